@@ -1,0 +1,147 @@
+"""FMI 2.0 co-simulation adapter of the gnss unit (``fmus/gnss.fmu``): a thin shell over
+:class:`gnss_fmu.model.GnssModel`.
+
+Timing: at ``do_step(t, h)`` the inputs hold the orbit unit's truth at ``t + h`` (the master
+steps orbit, then gnss, then taff); the outputs are the solutions at ``t + h``.  At exit of
+initialization mode the model is built from the parameters (an invalid parameter makes that
+call fail with a message naming it) and the solutions at the start time are computed from the
+inputs then set.  ``do_step`` never raises: an internal failure returns ``False``.
+Variable names: docs/interfaces.md and docs/gnss.md.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+
+from gnss_fmu.config import GnssConfig
+from gnss_fmu.model import GnssModel, TruthEcef
+
+_WHO = ("leader", "chaser")
+_AXES = ("x", "y", "z")
+
+_REAL_PARAMETERS = {
+    # name: unit ; defaults and meaning in gnss_fmu.config.GnssConfig
+    "pos_sigma_rel_rtn_r": "m", "pos_sigma_rel_rtn_t": "m", "pos_sigma_rel_rtn_n": "m",
+    "pos_bias_rel_rtn_r": "m", "pos_bias_rel_rtn_t": "m", "pos_bias_rel_rtn_n": "m",
+    "vel_sigma_rtn_r": "m/s", "vel_sigma_rtn_t": "m/s", "vel_sigma_rtn_n": "m/s",
+    "gm_tau": "s", "white_fraction": "1", "rx_correlation": "1", "isl_max_range": "m",
+    "leader_outlier_rtn_r": "m", "leader_outlier_rtn_t": "m", "leader_outlier_rtn_n": "m",
+    "chaser_outlier_rtn_r": "m", "chaser_outlier_rtn_t": "m", "chaser_outlier_rtn_n": "m",
+}
+_STRING_PARAMETERS = ("isl_outages", "leader_rx_outages", "chaser_rx_outages",
+                      "leader_outlier_windows", "chaser_outlier_windows")
+
+
+def _names(who: str, quantity: str) -> tuple[str, str, str]:
+    return tuple(f"{who}_{quantity}_ecef_{a}" for a in _AXES)
+
+
+def _units() -> dict[str, str]:
+    units = dict(_REAL_PARAMETERS)
+    for who in _WHO:
+        for q, u in (("r", "m"), ("v", "m/s"), ("nav_r", "m"), ("nav_v", "m/s")):
+            units.update({n: u for n in _names(who, q)})
+    units["isl_range"] = "m"
+    return units
+
+
+def _dependencies() -> dict[str, list[str]]:
+    own = {who: list(_names(who, "r") + _names(who, "v")) for who in _WHO}
+    chaser_r = list(_names("chaser", "r"))
+    leader_deps = own["leader"] + chaser_r          # ISL range gate uses the chaser's position
+    deps = {}
+    for n in _names("leader", "nav_r") + _names("leader", "nav_v") + ("leader_nav_valid",):
+        deps[n] = list(leader_deps)
+    for n in _names("chaser", "nav_r") + _names("chaser", "nav_v") + ("chaser_nav_valid",):
+        deps[n] = list(own["chaser"])
+    deps["isl_range"] = list(_names("leader", "r")) + chaser_r
+    return deps
+
+
+class Gnss(Fmi2Slave):
+    """GNSS receivers of leader (TSX) and chaser (TDX) and the ISL: ECEF truth in, navigation solutions out."""
+
+    author = "TAFF co-simulation project"
+    description = ("GNSS navigation solutions (Gauss-Markov + white errors in RTN, tuned to the "
+                   "paper's Table 2 GPS row) of leader and chaser; the leader's through the ISL")
+
+    FMU_UNITS = _units()
+    FMU_DEPENDENCIES = _dependencies()
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        defaults = GnssConfig()
+        self.seed = defaults.seed
+        self.register_variable(Integer("seed", causality=Fmi2Causality.parameter,
+                                       variability=Fmi2Variability.fixed,
+                                       description="seed of the receivers' random streams"))
+        for name in _REAL_PARAMETERS:
+            setattr(self, name, float(getattr(defaults, name)))
+            self.register_variable(Real(name, causality=Fmi2Causality.parameter,
+                                        variability=Fmi2Variability.fixed))
+        for name in _STRING_PARAMETERS:
+            setattr(self, name, getattr(defaults, name))
+            self.register_variable(String(name, causality=Fmi2Causality.parameter,
+                                          variability=Fmi2Variability.fixed,
+                                          description="windows 't0-t1,t2-t3', s since epoch"))
+        for who in _WHO:
+            for name in _names(who, "r") + _names(who, "v"):
+                setattr(self, name, 0.0)
+                self.register_variable(Real(name, causality=Fmi2Causality.input,
+                                            variability=Fmi2Variability.continuous))
+        for who in _WHO:
+            for name in _names(who, "nav_r") + _names(who, "nav_v"):
+                setattr(self, name, math.nan)
+                self.register_variable(Real(name, causality=Fmi2Causality.output,
+                                            variability=Fmi2Variability.continuous))
+            setattr(self, f"{who}_nav_valid", False)
+            self.register_variable(Boolean(f"{who}_nav_valid", causality=Fmi2Causality.output,
+                                           variability=Fmi2Variability.discrete))
+        self.isl_range = math.nan
+        self.register_variable(Real("isl_range", causality=Fmi2Causality.output,
+                                    variability=Fmi2Variability.continuous,
+                                    description="true leader-chaser separation"))
+        self._model = None
+        self._start_time = 0.0
+
+    # ------------------------------------------------------------------ lifecycle
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self._start_time = float(start_time)
+
+    def exit_initialization_mode(self):
+        params = {name: getattr(self, name) for name in _REAL_PARAMETERS}
+        params.update({name: getattr(self, name) for name in _STRING_PARAMETERS})
+        self._model = GnssModel(GnssConfig(seed=int(self.seed), **params))  # raises naming the field
+        self._compute(self._start_time)
+
+    def do_step(self, current_time, step_size):
+        try:
+            if self._model is None:
+                return False
+            self._compute(current_time + step_size)
+            return True
+        except Exception:  # never raise through FMI: report failure to the master
+            return False
+
+    # ------------------------------------------------------------------ copy in / out
+    def _read(self, who: str, quantity: str) -> np.ndarray:
+        return np.array([getattr(self, n) for n in _names(who, quantity)], dtype=float)
+
+    def _write(self, who: str, quantity: str, values: np.ndarray) -> None:
+        for n, x in zip(_names(who, quantity), values):
+            setattr(self, n, float(x))
+
+    def _compute(self, t_s: float) -> None:
+        truth = TruthEcef(self._read("leader", "r"), self._read("leader", "v"),
+                          self._read("chaser", "r"), self._read("chaser", "v"))
+        out = self._model.update(t_s, truth)
+        self._write("leader", "nav_r", out.leader_nav_r_ecef_m)
+        self._write("leader", "nav_v", out.leader_nav_v_ecef_m_s)
+        self._write("chaser", "nav_r", out.chaser_nav_r_ecef_m)
+        self._write("chaser", "nav_v", out.chaser_nav_v_ecef_m_s)
+        self.leader_nav_valid = bool(out.leader_nav_valid)
+        self.chaser_nav_valid = bool(out.chaser_nav_valid)
+        self.isl_range = float(out.isl_range_m)
