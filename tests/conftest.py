@@ -33,6 +33,7 @@ def built_fmu():
                 paths[name] = ensure_built(name)
             except BuildError as e:
                 failures[name] = f"cannot build fmus/{name}.fmu: {e}"
+            if name in failures:
                 pytest.fail(failures[name], pytrace=False)
         return paths[name]
 
