@@ -1,0 +1,126 @@
+"""Force model and Earth orientation of the orbit unit, on brahe (no network access).
+
+Each perturbation is one switch of :class:`~orbit_fmu.config.OrbitConfig`; this module
+only translates the configuration into brahe's ``ForceModelConfig`` and owns the
+data providers (Earth orientation parameters and space weather files bundled in
+brahe's wheel). brahe's ``initialize_eop()`` / ``initialize_sw()`` are never called:
+they download.
+"""
+
+from __future__ import annotations
+
+import os
+
+import brahe as bh
+import numpy as np
+
+from .config import OrbitConfig, SpacecraftConfig
+
+PARAM_MASS, PARAM_DRAG_AREA, PARAM_CD, PARAM_SRP_AREA, PARAM_CR = range(5)
+"""Indices of brahe's parameter vector [mass, drag_area, Cd, srp_area, Cr]."""
+
+BPN_NODE_S = 600.0
+"""Spacing of the cached bias-precession-nutation matrices, s (see EarthOrientation)."""
+
+
+def use_bundled_data() -> None:
+    """Point brahe at the EOP and space-weather files shipped in its wheel.
+
+    Sets ``BRAHE_NETWORK_MODE=offline`` unless the caller chose a mode, so that no
+    brahe call of this process can download anything. Idempotent; cheap.
+    """
+    os.environ.setdefault("BRAHE_NETWORK_MODE", "offline")
+    bh.set_global_eop_provider_from_file_provider(
+        bh.FileEOPProvider.from_default_standard(True, "Hold"))
+    bh.set_global_space_weather_provider(bh.FileSpaceWeatherProvider.from_default_file())
+
+
+def spacecraft_params(sc: SpacecraftConfig) -> np.ndarray:
+    """brahe's parameter vector [mass kg, drag area m2, Cd, SRP area m2, Cr]."""
+    return np.array([sc.mass, sc.drag_area, sc.cd, sc.srp_area, sc.cr], dtype=float)
+
+
+def force_model(cfg: OrbitConfig) -> "bh.ForceModelConfig":
+    """brahe force model of ``cfg``: EGM2008 n x n (or point mass), NRLMSISE-00 drag,
+    SRP with conical shadow, Sun and Moon (brahe's analytical ephemerides, bundled),
+    relativity; Earth orientation IAU 2006/2000A with the bundled EOP (full rotation).
+    """
+    src = bh.ParameterSource
+    if cfg.gravity_degree >= 2:
+        gravity = bh.GravityConfiguration(degree=cfg.gravity_degree, order=cfg.gravity_degree)
+    else:
+        gravity = bh.GravityConfiguration.point_mass()
+    kwargs = {
+        "gravity": gravity,
+        "relativity": bool(cfg.relativity_enabled),
+        "mass": src.parameter_index(PARAM_MASS),
+    }
+    if cfg.drag_enabled:
+        kwargs["drag"] = bh.DragConfiguration(
+            model=bh.AtmosphericModel.NRLMSISE00,
+            area=src.parameter_index(PARAM_DRAG_AREA),
+            cd=src.parameter_index(PARAM_CD))
+    if cfg.srp_enabled:
+        kwargs["srp"] = bh.SolarRadiationPressureConfiguration(
+            area=src.parameter_index(PARAM_SRP_AREA),
+            cr=src.parameter_index(PARAM_CR),
+            eclipse_model=bh.EclipseModel.CONICAL)
+    if cfg.third_body_enabled:
+        # LowPrecision = brahe's analytical Sun/Moon series (no SPICE kernel download).
+        kwargs["third_body"] = [
+            bh.ThirdBodyConfiguration(bh.ThirdBody.SUN, ephemeris_source=bh.EphemerisSource.LowPrecision),
+            bh.ThirdBodyConfiguration(bh.ThirdBody.MOON, ephemeris_source=bh.EphemerisSource.LowPrecision),
+        ]
+    return bh.ForceModelConfig(**kwargs)
+
+
+def propagation_config(cfg: OrbitConfig) -> "bh.NumericalPropagationConfig":
+    """DP54 (brahe's default adaptive integrator; not RKN1210, which must not carry drag)
+    with the configured tolerances, storing accelerations for quintic Hermite output."""
+    return (bh.NumericalPropagationConfig.with_method(bh.IntegrationMethod.DP54)
+            .with_abs_tol(cfg.abs_tol)
+            .with_rel_tol(cfg.rel_tol)
+            .with_store_accelerations(True))
+
+
+class EarthOrientation:
+    """GCRF -> ITRF transformation, the same IAU 2006/2000A model and EOP as the force model.
+
+    R(t) = W(t) E(t) Q(t) (brahe's polar_motion, earth_rotation, bias_precession_nutation).
+    Q, which costs ~45 us an evaluation, is taken at nodes every ``BPN_NODE_S`` s and
+    interpolated linearly (error < 1e-12 rad, a few micrometres at the orbit radius;
+    tests check against ``brahe.state_gcrf_to_itrf``); E and W are evaluated at each epoch.
+    v_itrf = W (E Q v - omega x E Q r), omega = (0, 0, OMEGA_EARTH) (brahe's convention).
+    """
+
+    def __init__(self, epoch0: "bh.Epoch") -> None:
+        self._epoch0 = epoch0
+        self._nodes: dict[int, np.ndarray] = {}
+        self._omega = np.array([0.0, 0.0, bh.OMEGA_EARTH])
+
+    def _bpn_node(self, k: int) -> np.ndarray:
+        q = self._nodes.get(k)
+        if q is None:
+            if len(self._nodes) > 8:
+                self._nodes.clear()
+            q = np.asarray(bh.bias_precession_nutation(self._epoch0 + k * BPN_NODE_S))
+            self._nodes[k] = q
+        return q
+
+    def rotation(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(E, W, Q) at t_s seconds after epoch0; R_gcrf_to_itrf = W E Q."""
+        k = int(np.floor(t_s / BPN_NODE_S))
+        f = t_s / BPN_NODE_S - k
+        q0 = self._bpn_node(k)
+        q = q0 if f == 0.0 else q0 + f * (self._bpn_node(k + 1) - q0)
+        epc = self._epoch0 + t_s
+        return np.asarray(bh.earth_rotation(epc)), np.asarray(bh.polar_motion(epc)), q
+
+    def gcrf_to_itrf(self, t_s: float, states_gcrf: np.ndarray) -> np.ndarray:
+        """ITRF states (n x 6, m, m/s) of GCRF states (n x 6) at t_s seconds after epoch0."""
+        e, w, q = self.rotation(t_s)
+        eq = e @ q
+        x = np.atleast_2d(states_gcrf)
+        r_pef = x[:, :3] @ eq.T
+        v_pef = x[:, 3:6] @ eq.T - np.cross(self._omega, r_pef)
+        return np.hstack((r_pef @ w.T, v_pef @ w.T))

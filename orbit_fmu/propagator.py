@@ -1,0 +1,155 @@
+"""Numerical propagation of leader and chaser with finite burns, on brahe.
+
+Why the propagation looks the way it does: stopping brahe's integrator at every 10 s
+communication step costs ~8x a bare propagation (each stop truncates a step of
+~30 s and restarts). Instead each satellite is integrated *ahead* (``lookahead_s``,
+600 s by default) with brahe's DP54 integrator storing every accepted step with its
+acceleration, and the states at the communication points are taken from brahe's
+quintic Hermite interpolation of that trajectory (measured error ~1e-5 m, see
+docs/orbit.md and tests). Burn start/end epochs are hard boundaries: the integrator
+lands exactly on them and a new *segment* (a fresh brahe propagator with the burns
+active in it as a control acceleration) starts from that exact state. When a new
+command's burn starts inside the already-integrated span, the span is cut back to
+the last accepted integrator step before the burn start (an exact state, not an
+interpolated one) and integration resumes from there.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import brahe as bh
+import numpy as np
+
+from .elements import rtn_basis
+from .thrusters import Burn
+
+_ZERO3 = np.zeros(3)
+
+
+def _make_control(accel_rtn: np.ndarray):
+    """brahe control input: constant RTN acceleration (m/s^2) of the active burns."""
+    a_rtn = np.array(accel_rtn, dtype=float)
+
+    def control(_t: float, x: np.ndarray, _params: np.ndarray) -> np.ndarray:
+        out = np.zeros(6)
+        out[3:6] = rtn_basis(x) @ a_rtn
+        return out
+
+    return control
+
+
+@dataclass
+class _Segment:
+    """Span [t_start, t_end] of constant thrust, integrated so far up to ``horizon``."""
+
+    t_start: float
+    t_end: float
+    burns: tuple[Burn, ...]
+    prop: object
+    horizon: float = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.horizon = self.t_start
+
+
+class SatellitePropagator:
+    """One satellite: GCRF truth from brahe with scheduled finite burns.
+
+    ``advance_to(t)`` integrates at least up to t (s since ``epoch0``); ``state(t)``
+    returns the GCRF state (m, m/s) there; ``schedule(burn)`` adds a burn (its start
+    must not precede the last queried step start).
+    """
+
+    def __init__(self, *, epoch0: "bh.Epoch", t0: float, state0: np.ndarray, params: np.ndarray,
+                 force_config, propagation_config_factory, lookahead_s: float) -> None:
+        self._epoch0 = epoch0
+        self._params = np.asarray(params, dtype=float)
+        self._force_config = force_config
+        self._pconf_factory = propagation_config_factory
+        self._lookahead_s = float(lookahead_s)
+        self._burns: list[Burn] = []
+        self._segments: list[_Segment] = [self._open_segment(t0, np.asarray(state0, dtype=float))]
+
+    # -- segments --------------------------------------------------------------------
+    def _boundary_after(self, t: float) -> float:
+        nxt = math.inf
+        for b in self._burns:
+            if b.t_start > t and b.t_start < nxt:
+                nxt = b.t_start
+            if b.t_end > t and b.t_end < nxt:
+                nxt = b.t_end
+        return nxt
+
+    def _open_segment(self, t_start: float, state: np.ndarray) -> _Segment:
+        active = tuple(b for b in self._burns if b.t_start <= t_start < b.t_end)
+        accel = sum((b.accel_rtn() for b in active), _ZERO3)
+        control = _make_control(accel) if active else None
+        prop = bh.NumericalOrbitPropagator(
+            self._epoch0 + t_start, state, self._pconf_factory(), self._force_config,
+            self._params, control_input=control)
+        prop.set_trajectory_mode(bh.TrajectoryMode.ALL_STEPS)
+        prop.set_interpolation_method(bh.InterpolationMethod.HERMITE_QUINTIC)
+        prop.set_eviction_policy_max_age(4.0 * self._lookahead_s + 3600.0)
+        return _Segment(t_start, self._boundary_after(t_start), active, prop)
+
+    @property
+    def horizon(self) -> float:
+        """How far the truth is integrated, s since epoch0."""
+        return self._segments[-1].horizon
+
+    def advance_to(self, t: float) -> None:
+        """Integrate at least to t (and up to ``lookahead_s`` beyond, never across a boundary)."""
+        while self._segments[-1].horizon < t:
+            seg = self._segments[-1]
+            if seg.horizon >= seg.t_end:
+                state = np.asarray(seg.prop.current_state())
+                self._segments.append(self._open_segment(seg.t_end, state))
+                if len(self._segments) > 4:
+                    del self._segments[:-4]
+                continue
+            target = min(seg.t_end, t + self._lookahead_s)
+            seg.prop.propagate_to(self._epoch0 + target)
+            seg.horizon = target
+
+    def state(self, t: float) -> np.ndarray:
+        """GCRF state (m, m/s) at t; t must lie in the integrated span of a kept segment."""
+        for seg in reversed(self._segments):
+            if seg.t_start <= t <= seg.horizon:
+                if t == seg.horizon:
+                    return np.asarray(seg.prop.current_state())
+                return np.asarray(seg.prop.state_eci(self._epoch0 + t))
+        raise RuntimeError(f"orbit: state at t={t} s outside the integrated span")
+
+    # -- burns -----------------------------------------------------------------------
+    def schedule(self, burn: Burn) -> None:
+        """Add a burn; cut the integrated span back if it already passed the burn start."""
+        self._burns.append(burn)
+        # forget burns that ended long ago (they can no longer be a boundary)
+        keep_after = self._segments[0].t_start
+        self._burns = [b for b in self._burns if b.t_end > keep_after]
+        if burn.t_start < self.horizon:
+            self._cut_back(burn.t_start)
+        else:
+            last = self._segments[-1]
+            last.t_end = min(last.t_end, burn.t_start)
+
+    def _cut_back(self, t_cut: float) -> None:
+        while len(self._segments) > 1 and self._segments[-1].t_start > t_cut:
+            self._segments.pop()
+        seg = self._segments[-1]
+        if seg.t_start > t_cut:
+            raise RuntimeError(f"orbit: cannot schedule a burn at t={t_cut} s, before the kept span")
+        t_node, x_node = seg.t_start, None
+        traj = seg.prop.trajectory
+        n = traj.len()
+        # last accepted integrator step at or before t_cut (exact states, not interpolated)
+        for idx in range(n - 1, -1, -1):
+            t_i = traj.epoch_at_idx(idx) - self._epoch0
+            if t_i <= t_cut:
+                t_node, x_node = t_i, np.asarray(traj.state_at_idx(idx))
+                break
+        if x_node is None or t_node < seg.t_start:
+            t_node, x_node = seg.t_start, np.asarray(seg.prop.initial_state())
+        self._segments[-1] = self._open_segment(t_node, x_node)
