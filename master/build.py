@@ -283,9 +283,10 @@ def _run_worker(spec: FmuSpec, tmp: Path) -> dict:
     except subprocess.TimeoutExpired:
         raise BuildError(f"{spec.name}: pythonfmu build took longer than {BUILD_TIMEOUT_S:.0f} s") from None
     if proc.returncode != 0 or not result.is_file():
-        tail = "\n".join((proc.stderr or proc.stdout).strip().splitlines()[-25:])
+        lines = (proc.stderr or proc.stdout).strip().splitlines() or ["(no output)"]
+        tail = "\n    ".join(lines[-20:])
         raise BuildError(f"{spec.name}: building {spec.slave_file} with pythonfmu failed "
-                         f"(exit {proc.returncode}):\n{tail}")
+                         f"(exit {proc.returncode}): {lines[-1]}\n  last lines of its output:\n    {tail}")
     return json.loads(result.read_text())
 
 
