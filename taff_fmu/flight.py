@@ -1,0 +1,339 @@
+"""The TAFF flight software's single entry point, called every 10 s (Sec. II.F, Fig. 4).
+
+``TaffFlightSoftware.step`` takes the two ECEF navigation solutions (the leader's over the
+ISL), the telecommands and any a-priori ground maneuvers, and returns the estimate, the
+state machines, the safety monitor and at most one new maneuver command.  It never raises:
+bad input is flagged in ``FlightOutput.flags``, the filter propagates through it, and no
+maneuver is commanded from an unconverged or invalid estimate.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntFlag
+
+import numpy as np
+
+from .frames import argument_of_latitude_rad, hill_frame, inclination_rad, inertial_velocity_from_ecef, mean_motion_rad_s, relative_state_hill, semimajor_axis_m
+from .observer import KnownManeuver, ObserverConfig, RelativeNavigationFilter
+from .safety import min_rn_separation_m
+from .state_machine import (
+    ControlContext,
+    InPlaneStateMachine,
+    ManeuverCommand,
+    OutOfPlaneStateMachine,
+    StepEvents,
+)
+from .telecommands import Telecommands, telecommand_problems
+
+R_MIN_M, R_MAX_M = 6.3e6, 8.0e6
+V_MIN_M_S, V_MAX_M_S = 6.0e3, 9.0e3
+MAX_SEPARATION_M = 50_000.0
+
+
+class Flag(IntFlag):
+    """Bits of ``FlightOutput.flags`` (the FMU output ``nav_flags``) raised at one update."""
+
+    NONE = 0
+    CHASER_MISSING = 1
+    LEADER_MISSING = 2
+    CHASER_INVALID_VALUES = 4
+    LEADER_INVALID_VALUES = 8
+    INCONSISTENT_PAIR = 16
+    MEASUREMENT_REJECTED = 32
+    TIME_INVALID = 64
+    TELECOMMAND_REFUSED = 128
+    INTERNAL_ERROR = 256
+    FILTER_REINITIALIZED = 512
+    SAFETY_INHIBIT = 1024
+    EXCLUSION_POSTPONED = 2048
+    COMMAND_TOO_LARGE = 4096
+    CONTROL_ABORTED = 8192
+    APRIORI_INVALID = 16384
+
+
+@dataclass(frozen=True)
+class NavSolution:
+    """One GNSS navigation solution in ECEF: position (m), velocity (m/s), and the receiver's valid flag."""
+
+    r_ecef_m: tuple[float, float, float]
+    v_ecef_m_s: tuple[float, float, float]
+    valid: bool
+
+    @classmethod
+    def missing(cls) -> "NavSolution":
+        nan3 = (math.nan, math.nan, math.nan)
+        return cls(nan3, nan3, False)
+
+
+@dataclass(frozen=True)
+class AprioriManeuver:
+    """A ground (absolute) maneuver announced a priori: satellite, sequence number, epoch (s), RTN dv (m/s)."""
+
+    by_leader: bool
+    count: int
+    epoch_s: float
+    dv_rtn_m_s: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Limits of the controller."""
+
+    max_dv_m_s: float = 0.05
+    """No command larger than this is issued (m/s)."""
+    da_rate_time_constant_s: float = 5.0 * 86400.0
+    """Time constant of the on-board estimate of the differential-drag drift of Da (s)."""
+
+
+@dataclass
+class FlightOutput:
+    """Everything the flight software reports at one update (DESIGN.md output names)."""
+
+    t_s: float = 0.0
+    roe_est_m: np.ndarray = field(default_factory=lambda: np.full(6, math.nan))
+    roe_sigma_m: np.ndarray = field(default_factory=lambda: np.full(6, math.nan))
+    fsm_inplane_state: int = 0
+    fsm_outofplane_state: int = 0
+    filter_converged: bool = False
+    cmd_id: int = 0
+    cmd_epoch_s: float = 0.0
+    cmd_dv_rtn_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    new_command: ManeuverCommand | None = None
+    min_rn_separation_m: float = math.nan
+    safety_alarm: bool = False
+    flags: int = 0
+    tc_refused_count: int = 0
+    tc_last_refusal: str = ""
+    da_rate_m_s: float = 0.0
+
+
+def _solution_plausible(nav: NavSolution) -> bool:
+    """A flagged-valid solution is used only if finite and of a low-Earth orbit's size (m, m/s)."""
+    try:
+        r = np.asarray(nav.r_ecef_m, dtype=float)
+        v = np.asarray(nav.v_ecef_m_s, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    if r.shape != (3,) or v.shape != (3,) or not (np.all(np.isfinite(r)) and np.all(np.isfinite(v))):
+        return False
+    return R_MIN_M <= float(np.linalg.norm(r)) <= R_MAX_M and V_MIN_M_S <= float(np.linalg.norm(v)) <= V_MAX_M_S
+
+
+class TaffFlightSoftware:
+    """The TAFF component: observer, guidance, control, state machines and safety monitor."""
+
+    def __init__(self, observer_config: ObserverConfig | None = None, controller_config: ControllerConfig | None = None, telecommands: Telecommands | None = None):
+        self.filter = RelativeNavigationFilter(observer_config or ObserverConfig())
+        self.controller_config = controller_config or ControllerConfig()
+        self.tc = telecommands or Telecommands()
+        if telecommand_problems(self.tc):
+            raise ValueError(f"initial telecommands refused: {telecommand_problems(self.tc)}")
+        self.inplane = InPlaneStateMachine()
+        self.outofplane = OutOfPlaneStateMachine()
+        self.out = FlightOutput()
+        self._last_t_s = -math.inf
+        self._last_seen_tc = self.tc
+        self._known_apriori: set[tuple[bool, int]] = set()
+        self._a_mean_m = math.nan
+        self._da_rate_m_s = 0.0
+        self._da_rate_ref: tuple[float, float] | None = None
+
+    # -- the entry point ------------------------------------------------------------------
+    def step(
+        self,
+        t_s: float,
+        *,
+        chaser: NavSolution,
+        leader: NavSolution,
+        tc: Telecommands | None = None,
+        apriori: tuple[AprioriManeuver, ...] = (),
+    ) -> FlightOutput:
+        """One 10 s update.  Never raises; see the module docstring."""
+        flags = Flag.NONE
+        try:
+            if not (isinstance(t_s, (int, float)) and math.isfinite(t_s)) or t_s <= self._last_t_s:
+                out = self._copy_output()
+                out.flags = int(Flag.TIME_INVALID)
+                out.new_command = None
+                self.out = out
+                return out
+            self._last_t_s = float(t_s)
+            flags |= self._accept_telecommands(tc)
+            flags |= self._accept_apriori(apriori)
+            flags |= self._navigate(float(t_s), chaser, leader)
+            flags |= self._control(float(t_s))
+        except Exception as exc:  # noqa: BLE001 - flight software must never raise
+            flags |= Flag.INTERNAL_ERROR
+            self.out.new_command = None
+            self.out.tc_last_refusal = f"internal error: {type(exc).__name__}: {exc}"
+        self.out.flags = int(flags)
+        return self.out
+
+    # -- telecommands and a-priori information -------------------------------------------
+    def _accept_telecommands(self, tc: Telecommands | None) -> Flag:
+        if tc is None or tc == self._last_seen_tc:
+            return Flag.NONE
+        self._last_seen_tc = tc
+        problems = telecommand_problems(tc)
+        if problems:
+            self.out.tc_refused_count += 1
+            self.out.tc_last_refusal = "; ".join(problems)
+            return Flag.TELECOMMAND_REFUSED
+        self.tc = tc
+        return Flag.NONE
+
+    def _accept_apriori(self, apriori: tuple[AprioriManeuver, ...]) -> Flag:
+        flags = Flag.NONE
+        cfg = self.filter.config
+        for m in apriori:
+            key = (bool(m.by_leader), int(m.count))
+            if key in self._known_apriori or m.count <= 0:
+                continue
+            dv = np.asarray(m.dv_rtn_m_s, dtype=float)
+            if not (math.isfinite(m.epoch_s) and dv.shape == (3,) and np.all(np.isfinite(dv)) and np.linalg.norm(dv) < 10.0):
+                flags |= Flag.APRIORI_INVALID
+                continue
+            self._known_apriori.add(key)
+            self.filter.add_maneuver(
+                KnownManeuver(float(m.epoch_s), tuple(float(v) for v in dv), bool(m.by_leader), cfg.maneuver_magnitude_sigma, 0.0)
+            )
+        return flags
+
+    # -- navigation ------------------------------------------------------------------------
+    def _navigate(self, t_s: float, chaser: NavSolution, leader: NavSolution) -> Flag:
+        flags = Flag.NONE
+        chaser_ok = leader_ok = False
+        if not chaser.valid:
+            flags |= Flag.CHASER_MISSING
+        elif not _solution_plausible(chaser):
+            flags |= Flag.CHASER_INVALID_VALUES
+        else:
+            chaser_ok = True
+        if not leader.valid:
+            flags |= Flag.LEADER_MISSING
+        elif not _solution_plausible(leader):
+            flags |= Flag.LEADER_INVALID_VALUES
+        else:
+            leader_ok = True
+
+        geometry = None
+        if chaser_ok:
+            r_c = np.asarray(chaser.r_ecef_m, dtype=float)
+            v_c = np.asarray(chaser.v_ecef_m_s, dtype=float)
+            v_inertial = inertial_velocity_from_ecef(r_c, v_c)
+            e_n = hill_frame(r_c, v_inertial)[2]
+            a_osc = semimajor_axis_m(r_c, v_inertial)
+            # the osculating a oscillates by ~10 km under J2: average it over about an orbit
+            self._a_mean_m = a_osc if math.isnan(self._a_mean_m) else self._a_mean_m + (a_osc - self._a_mean_m) * 10.0 / 5700.0
+            geometry = (argument_of_latitude_rad(r_c, e_n), inclination_rad(e_n), mean_motion_rad_s(self._a_mean_m), self._a_mean_m)
+
+        relative = None
+        if chaser_ok and leader_ok:
+            r_l = np.asarray(leader.r_ecef_m, dtype=float)
+            if float(np.linalg.norm(r_l - r_c)) > MAX_SEPARATION_M:
+                flags |= Flag.INCONSISTENT_PAIR
+            else:
+                dr, dv, _, _ = relative_state_hill(
+                    chaser_r_ecef_m=r_c, chaser_v_ecef_m_s=v_c, leader_r_ecef_m=r_l, leader_v_ecef_m_s=np.asarray(leader.v_ecef_m_s, dtype=float)
+                )
+                relative = (dr, dv)
+
+        f = self.filter
+        if f.initialized and f.needs_reinitialization:
+            f.initialized = False
+            flags |= Flag.FILTER_REINITIALIZED
+        if not f.initialized:
+            if relative is not None and geometry is not None:
+                u, inc, n, a = geometry
+                f.initialize(t_s=t_s, dr_rtn_m=relative[0], dv_rtn_m_s=relative[1], u_rad=u, i_rad=inc, n_rad_s=n, a_m=a)
+            return flags
+        if geometry is not None:
+            u, inc, n, a = geometry
+            f.time_update(t_s, u_rad=u, i_rad=inc, n_rad_s=n, a_m=a)
+        else:
+            f.time_update(t_s)
+        if relative is not None:
+            accepted, rejected = f.measurement_update(relative[0], u_rad=f.u_rad, i_rad=f.i_rad)
+            if rejected:
+                flags |= Flag.MEASUREMENT_REJECTED
+        self._update_da_rate(t_s)
+        return flags
+
+    def _update_da_rate(self, t_s: float) -> None:
+        """On-board estimate of the slow drift of Da (differential drag), a low-pass of the estimate's slope.
+
+        Da jumps at maneuvers are known a priori; the filtered slope over a few days is what
+        remains, mostly differential drag (used by the drift compensation, Eq. 36).
+        """
+        f = self.filter
+        if not f.converged():
+            return
+        if self._da_rate_ref is None:
+            self._da_rate_ref = (t_s, float(f.x_m[0]))
+            return
+        t0, da0 = self._da_rate_ref
+        if t_s - t0 < 2.0 * math.pi / f.n_rad_s:
+            return
+        rate = (float(f.x_m[0]) - da0) / (t_s - t0)
+        alpha = min(1.0, (t_s - t0) / self.controller_config.da_rate_time_constant_s)
+        self._da_rate_m_s += alpha * (rate - self._da_rate_m_s)
+        self._da_rate_ref = (t_s, float(f.x_m[0]))
+
+    # -- control ---------------------------------------------------------------------------
+    def _control(self, t_s: float) -> Flag:
+        f = self.filter
+        out = self.out
+        out.t_s = t_s
+        out.new_command = None
+        if not f.initialized:
+            out.filter_converged = False
+            out.fsm_inplane_state = int(self.inplane.state)
+            out.fsm_outofplane_state = int(self.outofplane.state)
+            return Flag.NONE
+        usable = f.converged()
+        separation = min_rn_separation_m(f.x_m)
+        alarm = separation < self.tc.safety_threshold_m
+        ctx = ControlContext(
+            t_s=t_s,
+            estimate_usable=usable,
+            filt=f,
+            tc=self.tc,
+            safety_alarm=alarm,
+            da_rate_m_s=self._da_rate_m_s,
+            max_dv_m_s=self.controller_config.max_dv_m_s,
+        )
+        events = StepEvents()
+        command = self.inplane.step(ctx, events, other_busy=self.outofplane.busy)
+        if command is None:
+            command = self.outofplane.step(ctx, events, other_busy=self.inplane.busy)
+        if command is not None:
+            cfg = f.config
+            f.add_maneuver(KnownManeuver(command.epoch_s, command.dv_rtn_m_s, False, cfg.maneuver_magnitude_sigma, cfg.maneuver_direction_sigma_rad))
+            out.cmd_id += 1
+            out.cmd_epoch_s = command.epoch_s
+            out.cmd_dv_rtn_m_s = command.dv_rtn_m_s
+            out.new_command = command
+        out.roe_est_m = f.x_m.copy()
+        out.roe_sigma_m = f.sigma_m()
+        out.filter_converged = usable
+        out.fsm_inplane_state = int(self.inplane.state)
+        out.fsm_outofplane_state = int(self.outofplane.state)
+        out.min_rn_separation_m = separation
+        out.safety_alarm = alarm
+        out.da_rate_m_s = self._da_rate_m_s
+        flags = Flag.NONE
+        if events.inhibited_by_safety:
+            flags |= Flag.SAFETY_INHIBIT
+        if events.postponed_by_exclusion:
+            flags |= Flag.EXCLUSION_POSTPONED
+        if events.refused_too_large:
+            flags |= Flag.COMMAND_TOO_LARGE
+        if events.aborted:
+            flags |= Flag.CONTROL_ABORTED
+        return flags
+
+    def _copy_output(self) -> FlightOutput:
+        o = self.out
+        return FlightOutput(**{k: getattr(o, k) for k in o.__dataclass_fields__})

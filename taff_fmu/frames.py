@@ -1,0 +1,85 @@
+"""Frames and navigation-solution geometry of the flight core, Eqs. (5), (45)-(48).
+
+Everything here works on the ECEF (ITRF) navigation solutions of the GNSS receivers, as the
+flight software receives them, in metres and metres per second.  The Hill frame
+(e_R, e_T, e_N) is the chaser's, Eq. (5); relative quantities are leader minus chaser.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .constants import GM_EARTH_M3_S2, OMEGA_EARTH_RAD_S
+
+_EARTH_ROTATION_RAD_S = np.array([0.0, 0.0, OMEGA_EARTH_RAD_S])
+_E_Z = np.array([0.0, 0.0, 1.0])
+
+
+def inertial_velocity_from_ecef(r_ecef_m: np.ndarray, v_ecef_m_s: np.ndarray) -> np.ndarray:
+    """Inertial velocity mapped in the Earth-fixed frame, Eq. (45): v = v_EF + omega_E x r_EF (m/s)."""
+    return v_ecef_m_s + np.cross(_EARTH_ROTATION_RAD_S, r_ecef_m)
+
+
+def hill_frame(r_m: np.ndarray, v_m_s: np.ndarray) -> np.ndarray:
+    """Hill frame of a satellite, Eq. (5), as a 3x3 matrix whose rows are e_R, e_T, e_N.
+
+    ``r_m`` and ``v_m_s`` are the inertial position and velocity expressed in any one frame
+    (GCRF, or ECEF with the inertial velocity of Eq. 45); the rows come out in that frame, so
+    ``hill_frame(r, v) @ x`` gives the R/T/N components of a vector x of that frame.
+    """
+    e_r = r_m / np.linalg.norm(r_m)
+    h = np.cross(r_m, v_m_s)
+    e_n = h / np.linalg.norm(h)
+    e_t = np.cross(e_n, e_r)
+    return np.vstack((e_r, e_t, e_n))
+
+
+def semimajor_axis_m(r_m: np.ndarray, v_m_s: np.ndarray) -> float:
+    """Osculating semimajor axis from the vis-viva equation, a = 1 / (2/r - v^2/mu) (m)."""
+    return 1.0 / (2.0 / float(np.linalg.norm(r_m)) - float(v_m_s @ v_m_s) / GM_EARTH_M3_S2)
+
+
+def mean_motion_rad_s(a_m: float) -> float:
+    """Mean orbit motion n = sqrt(mu / a^3), Eq. (9) (rad/s)."""
+    return math.sqrt(GM_EARTH_M3_S2 / a_m**3)
+
+
+def inclination_rad(e_n: np.ndarray) -> float:
+    """Inclination of the orbit whose normal is ``e_n`` (ECEF or GCRF: both share the z axis)."""
+    return math.acos(max(-1.0, min(1.0, float(e_n[2]))))
+
+
+def argument_of_latitude_rad(r_ecef_m: np.ndarray, e_n: np.ndarray) -> float:
+    """Argument of latitude u = atan2(k . r_EF, j . r_EF), Eqs. (47)-(48), in [0, 2 pi).
+
+    j points to the ascending node (e_Z x e_N normalised), k = e_N x j.  For the near-circular
+    orbits of TAFF this is used as the mean argument of latitude of the chaser.
+    """
+    j = np.cross(_E_Z, e_n)
+    j /= np.linalg.norm(j)
+    k = np.cross(e_n, j)
+    return math.atan2(float(k @ r_ecef_m), float(j @ r_ecef_m)) % (2.0 * math.pi)
+
+
+def relative_state_hill(
+    *,
+    chaser_r_ecef_m: np.ndarray,
+    chaser_v_ecef_m_s: np.ndarray,
+    leader_r_ecef_m: np.ndarray,
+    leader_v_ecef_m_s: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Relative position and velocity of the leader in the chaser's Hill frame, Eqs. (45)-(46).
+
+    Returns ``(dr_rtn_m, dv_rtn_m_s, hill_rows, n_rad_s)``: the relative position, the relative
+    velocity with respect to the rotating Hill frame (Eq. 46, frame rate n e_N), the Hill
+    frame rows in ECEF (Eq. 5) and the chaser's mean motion (Eq. 9, osculating a).
+    """
+    v_inertial = inertial_velocity_from_ecef(chaser_r_ecef_m, chaser_v_ecef_m_s)
+    rows = hill_frame(chaser_r_ecef_m, v_inertial)
+    n = mean_motion_rad_s(semimajor_axis_m(chaser_r_ecef_m, v_inertial))
+    dr_ef = leader_r_ecef_m - chaser_r_ecef_m
+    dv_ef = leader_v_ecef_m_s - chaser_v_ecef_m_s
+    dv = dv_ef + np.cross(_EARTH_ROTATION_RAD_S, dr_ef) - n * np.cross(rows[2], dr_ef)
+    return rows @ dr_ef, rows @ dv, rows, n

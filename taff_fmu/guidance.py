@@ -1,0 +1,134 @@
+"""Guidance with tolerance windows over a control period of N orbits, Eqs. (20)-(22), (31), (34)-(38), (43).
+
+Each control cycle plans desired ("man") values of De and Di at the lower edge of their
+tolerance windows, so that J2 lets them drift to the upper edge ("target" values) at the end
+of the period, and a target Da^t after the in-plane maneuver pair that makes Du drift across
+its window.  ROE in metres (a-scaled), angles in radians, times in seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .dynamics import eccentricity_phase_rate_rad_s, j2_gamma
+from .roe import DEX, DEY, DIX, DIY, DU
+
+
+def control_period_s(n_orbits: int, n_rad_s: float) -> float:
+    """Control period T = (2 pi / n) N, Eq. (31) (s)."""
+    return 2.0 * math.pi / n_rad_s * n_orbits
+
+
+def rotation_2d(angle_rad: float) -> np.ndarray:
+    """Elementary two-dimensional rotation matrix R(angle) of Eq. (22)."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[c, -s], [s, c]])
+
+
+def eccentricity_phase_drift_rad(*, n_rad_s: float, a_m: float, i_rad: float, period_s: float) -> float:
+    """Drift of the phase of De over one control period, delta phi_T = phi_dot T, Eq. (20) (rad)."""
+    return eccentricity_phase_rate_rad_s(n_rad_s=n_rad_s, a_m=a_m, i_rad=i_rad) * period_s
+
+
+def inclination_drift_m(*, adix_m: float, n_rad_s: float, a_m: float, i_rad: float, period_s: float) -> float:
+    """Drift of a Diy over one control period, delta i_T = 3 n gamma sin^2 i aDix T, Eq. (21) (m)."""
+    return 3.0 * n_rad_s * j2_gamma(a_m) * math.sin(i_rad) ** 2 * adix_m * period_s
+
+
+def desired_eccentricity_vector_m(ade_nominal_m: np.ndarray, phase_drift_rad: float) -> np.ndarray:
+    """De^man = R(-delta phi_T / 2) De^n, Eq. (22) (m)."""
+    return rotation_2d(-0.5 * phase_drift_rad) @ ade_nominal_m
+
+
+def desired_inclination_vector_m(adi_nominal_m: np.ndarray, inclination_drift_m_: float) -> np.ndarray:
+    """Di^man = Di^n - (0, delta i_T / 2), Eq. (22) (m)."""
+    return adi_nominal_m - np.array([0.0, 0.5 * inclination_drift_m_])
+
+
+def du_excursion_maneuver_pair_m(*, ade_nominal_m: np.ndarray, phase_drift_rad: float) -> float:
+    """Variation of a Du during the half orbit between the two maneuvers, Eq. (34) (m).
+
+    a dDu_dv = -(3 pi / 4) a |De^man - De^t| (Eqs. 32-34 with dDa ~ 0): the first maneuver
+    raises Da by a |dDe| / 2 for half an orbit, so Du decreases.  |De^man - De^t| is the chord
+    2 |sin(delta phi_T / 2)| a de^n between the two edges of the phase window.
+    """
+    chord = 2.0 * abs(math.sin(0.5 * phase_drift_rad)) * float(np.linalg.norm(ade_nominal_m))
+    return -0.75 * math.pi * chord
+
+
+def du_drift_j2_m(*, adix_m: float, n_rad_s: float, a_m: float, i_rad: float, period_s: float) -> float:
+    """Variation of a Du over one control period caused by J2, Eq. (35): -12 n gamma sin(2i) aDix T (m)."""
+    return -12.0 * n_rad_s * j2_gamma(a_m) * math.sin(2.0 * i_rad) * adix_m * period_s
+
+
+def du_drift_differential_drag_m(*, da_rate_m_s: float, n_rad_s: float, period_s: float) -> float:
+    """Variation of a Du over one control period caused by a constant drift of Da, Eq. (36) (m).
+
+    A constant differential along-track acceleration f_T (leader minus chaser) makes Da drift at
+    dDa/dt = 2 f_T / n (Gauss's equation, near-circular orbit); Eq. (19) integrated gives
+    a dDu_d = -3/2 n (dDa/dt) T^2 / 2 = -3/4 n (dDa/dt) T^2.  In terms of the paper's drag
+    parameters f_T = -rho v^2 (B_2 - B_1) / 2, this is +3/4 rho v^2 (B_2 - B_1) T^2 (the
+    paper prints a factor 1/4; see docs/taff.md).  The flight software has no density model:
+    ``da_rate_m_s`` is the on-board estimate of the differential-drag drift of Da.
+    """
+    return -0.75 * n_rad_s * da_rate_m_s * period_s**2
+
+
+def target_du_m(*, adu_nominal_m: float, du_excursion_total_m: float) -> float:
+    """Targeted a Du at the end of the control period, Du^t = Du^n - dDu_T / 2, Eqs. (37)-(38) (m)."""
+    return adu_nominal_m - 0.5 * du_excursion_total_m
+
+
+def target_da_m(*, adu_target_m: float, adu_now_m: float, da_now_m: float, ade_correction_norm_m: float, n_orbits: int, du_drift_other_m: float = 0.0) -> float:
+    """Target relative semimajor axis after the maneuver pair, Eq. (43) (m).
+
+    From Eqs. (39)-(42): a (Du^t - Du) = -3 pi (Da / 4 + a |dDe| / 4 + (N - 1/4) Da^t).
+    ``du_drift_other_m`` is the part of the Du variation over the period not caused by Da
+    (the J2 and differential-drag drifts of Eqs. 35-36); the paper's law leaves it out (0).
+    """
+    du_from_da = adu_target_m - adu_now_m - du_drift_other_m
+    return (-du_from_da / (3.0 * math.pi) - da_now_m / 4.0 - ade_correction_norm_m / 4.0) / (n_orbits - 0.25)
+
+
+@dataclass(frozen=True)
+class CycleGuidance:
+    """The guidance of one control cycle: desired ROE and the Du target (all m)."""
+
+    ade_desired_m: np.ndarray
+    adi_desired_m: np.ndarray
+    adu_target_m: float
+    du_drift_other_m: float
+    period_s: float
+
+
+def plan_cycle(
+    *, roe_nominal_m: np.ndarray, n_orbits: int, n_rad_s: float, a_m: float, i_rad: float, da_rate_m_s: float = 0.0, compensate_drift: bool = False
+) -> CycleGuidance:
+    """Desired De, Di and targeted Du of one control cycle, Eqs. (20)-(22), (31), (34)-(38).
+
+    With ``compensate_drift`` the J2 and differential-drag drifts of Du (Eqs. 35-36) are put
+    into the control law (Eq. 43) instead of being left to widen the Du window.
+    """
+    period = control_period_s(n_orbits, n_rad_s)
+    ade_n = np.array((roe_nominal_m[DEX], roe_nominal_m[DEY]))
+    adi_n = np.array((roe_nominal_m[DIX], roe_nominal_m[DIY]))
+    dphi = eccentricity_phase_drift_rad(n_rad_s=n_rad_s, a_m=a_m, i_rad=i_rad, period_s=period)
+    di_t = inclination_drift_m(adix_m=adi_n[0], n_rad_s=n_rad_s, a_m=a_m, i_rad=i_rad, period_s=period)
+    du_dv = du_excursion_maneuver_pair_m(ade_nominal_m=ade_n, phase_drift_rad=dphi)
+    du_j2 = du_drift_j2_m(adix_m=adi_n[0], n_rad_s=n_rad_s, a_m=a_m, i_rad=i_rad, period_s=period)
+    if compensate_drift:
+        du_drag = du_drift_differential_drag_m(da_rate_m_s=da_rate_m_s, n_rad_s=n_rad_s, period_s=period)
+        other, excursion = du_j2 + du_drag, du_dv
+    else:
+        other, excursion = 0.0, du_dv + du_j2
+    return CycleGuidance(
+        ade_desired_m=desired_eccentricity_vector_m(ade_n, dphi),
+        adi_desired_m=desired_inclination_vector_m(adi_n, di_t),
+        adu_target_m=target_du_m(adu_nominal_m=float(roe_nominal_m[DU]), du_excursion_total_m=excursion),
+        du_drift_other_m=other,
+        period_s=period,
+    )
+

@@ -1,0 +1,223 @@
+"""Relative navigation observer: an extended Kalman filter of the ROE, Eqs. (23)-(24), (49)-(55).
+
+State: the ROE vector (m) of :mod:`taff_fmu.roe`.  Initialisation from the first valid pair
+of navigation solutions through Eq. (23); time update with the J2 state transition matrix
+(Eqs. 49-51) and the maneuvers of either satellite (Eq. 24); scalar measurement updates of
+the three components of the relative position in the chaser's Hill frame (Eqs. 52-55) with
+innovation gating.  The covariance is kept symmetric and positive.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .dynamics import maneuver_matrix, state_transition_matrix
+from .roe import DA, DEX, DEY, DIX, DIY, DU, position_jacobian, roe_from_hill_state
+
+
+@dataclass(frozen=True)
+class ObserverConfig:
+    """Tuning of the observer (see docs/taff.md for where each number comes from)."""
+
+    measurement_sigma_rtn_m: tuple[float, float, float] = (13.3, 5.6, 5.1)
+    """1-sigma noise sigma of Eq. (53) for the R, T, N relative-position components (m)."""
+    process_noise_m2_s: tuple[float, float, float, float, float, float] = (1e-6, 1e-5, 1e-5, 1e-5, 1e-5, 1e-4)
+    """Diagonal process noise density of Eq. (51), Q = q dt, per ROE component (m^2/s)."""
+    initial_sigma_m: tuple[float, float, float, float, float, float] = (50.0, 50.0, 50.0, 30.0, 30.0, 100.0)
+    """1-sigma of the a-priori state from Eq. (23) (m)."""
+    gate_sigma: float = 5.0
+    """A scalar innovation larger than gate_sigma * sqrt(S) is rejected."""
+    max_rejected_epochs: int = 30
+    """Consecutive epochs with every component rejected before the filter re-initialises."""
+    converged_sigma_m: tuple[float, float, float, float] = (1.5, 4.0, 4.0, 8.0)
+    """Convergence: 1-sigma of Da, a|De|, a|Di|, aDu all below these (m)."""
+    max_update_gap_s: float = 600.0
+    """No measurement update for longer than this: the estimate is not used for control (s)."""
+    maneuver_magnitude_sigma: float = 0.02
+    """Relative 1-sigma execution error of a maneuver, added to the covariance (Eq. 24)."""
+    maneuver_direction_sigma_rad: float = math.radians(1.0)
+    """1-sigma pointing error of a maneuver, added to the covariance (Eq. 24) (rad)."""
+
+    def __post_init__(self) -> None:
+        for name in ("measurement_sigma_rtn_m", "process_noise_m2_s", "initial_sigma_m", "converged_sigma_m"):
+            values = getattr(self, name)
+            if not all(math.isfinite(v) and v >= 0.0 for v in values):
+                raise ValueError(f"ObserverConfig.{name} must be finite and >= 0, got {values}")
+        if min(self.measurement_sigma_rtn_m) <= 0.0:
+            raise ValueError("ObserverConfig.measurement_sigma_rtn_m must be > 0")
+        if not self.gate_sigma > 0.0:
+            raise ValueError(f"ObserverConfig.gate_sigma must be > 0, got {self.gate_sigma}")
+
+
+@dataclass(frozen=True)
+class KnownManeuver:
+    """A maneuver known to the observer a priori: epoch (s), RTN dv (m/s) of the satellite that burns."""
+
+    epoch_s: float
+    dv_rtn_m_s: tuple[float, float, float]
+    by_leader: bool
+    magnitude_sigma: float
+    direction_sigma_rad: float
+
+
+@dataclass
+class RelativeNavigationFilter:
+    """Extended Kalman filter of the ROE (Sec. II.E).  Plain state, no I/O."""
+
+    config: ObserverConfig = field(default_factory=ObserverConfig)
+    initialized: bool = False
+    t_s: float = 0.0
+    x_m: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    p_m2: np.ndarray = field(default_factory=lambda: np.eye(6))
+    u_rad: float = 0.0
+    i_rad: float = 0.0
+    n_rad_s: float = 0.0
+    a_m: float = 0.0
+    t_last_update_s: float = -math.inf
+    updates_since_init: int = 0
+    rejected_epochs: int = 0
+    pending: list[KnownManeuver] = field(default_factory=list)
+
+    def initialize(self, *, t_s: float, dr_rtn_m: np.ndarray, dv_rtn_m_s: np.ndarray, u_rad: float, i_rad: float, n_rad_s: float, a_m: float) -> None:
+        """A-priori state from Eq. (23) and the configured a-priori covariance."""
+        self.x_m = roe_from_hill_state(dr_rtn_m, dv_rtn_m_s, u_rad=u_rad, i_rad=i_rad, n_rad_s=n_rad_s)
+        self.p_m2 = np.diag(np.square(self.config.initial_sigma_m))
+        self.t_s, self.u_rad, self.i_rad, self.n_rad_s, self.a_m = t_s, u_rad, i_rad, n_rad_s, a_m
+        self.initialized = True
+        self.t_last_update_s = t_s
+        self.updates_since_init = 0
+        self.rejected_epochs = 0
+        # maneuvers already executed are contained in the measured state
+        self.pending = [m for m in self.pending if m.epoch_s > t_s]
+
+    def add_maneuver(self, maneuver: KnownManeuver) -> None:
+        """Announce a maneuver (own command fed back, or a ground maneuver from a-priori information)."""
+        self.pending.append(maneuver)
+
+    def time_update(self, t_s: float, *, u_rad: float | None = None, i_rad: float | None = None, n_rad_s: float | None = None, a_m: float | None = None) -> None:
+        """Propagate state and covariance to t_s, Eqs. (49)-(51), and apply maneuvers with epoch <= t_s, Eq. (24).
+
+        ``u_rad``/``i_rad``/``n_rad_s``/``a_m`` are the chaser's current geometry when a
+        navigation solution gives it; otherwise u is propagated with n.
+        """
+        dt = t_s - self.t_s
+        if dt > 0.0:
+            stm = state_transition_matrix(dt_s=dt, n_rad_s=self.n_rad_s, a_m=self.a_m, i_rad=self.i_rad)
+            self.x_m = stm @ self.x_m
+            self.p_m2 = stm @ self.p_m2 @ stm.T + np.diag(np.asarray(self.config.process_noise_m2_s) * dt)
+        u_now = (self.u_rad + self.n_rad_s * dt) % (2.0 * math.pi) if u_rad is None else u_rad
+        self.t_s = t_s
+        self.u_rad = u_now
+        if i_rad is not None:
+            self.i_rad = i_rad
+        if n_rad_s is not None:
+            self.n_rad_s = n_rad_s
+        if a_m is not None:
+            self.a_m = a_m
+        due = [m for m in self.pending if m.epoch_s <= t_s]
+        if due:
+            self.pending = [m for m in self.pending if m.epoch_s > t_s]
+            for m in due:
+                self._apply_maneuver(m)
+        self.symmetrize()
+
+    def _apply_maneuver(self, m: KnownManeuver) -> None:
+        """Eq. (24) at the current time for an impulse at m.epoch_s, with its execution covariance."""
+        b = self._maneuver_map(m, self.t_s)
+        dv = np.asarray(m.dv_rtn_m_s, dtype=float)
+        self.x_m = self.x_m + b @ dv
+        size = float(np.linalg.norm(dv))
+        if size > 0.0:
+            unit = dv / size
+            along = np.outer(unit, unit)
+            cov_dv = (m.magnitude_sigma * size) ** 2 * along + (m.direction_sigma_rad * size) ** 2 * (np.eye(3) - along)
+            self.p_m2 = self.p_m2 + b @ cov_dv @ b.T
+
+    def measurement_update(self, dr_rtn_m: np.ndarray, *, u_rad: float, i_rad: float) -> tuple[int, int]:
+        """Scalar updates with the three relative-position components, Eqs. (52)-(55).
+
+        Returns ``(accepted, rejected)`` component counts; a component whose innovation exceeds
+        the gate is rejected.  Every component rejected ``max_rejected_epochs`` times in a
+        row marks the filter for re-initialisation.
+        """
+        g_all = position_jacobian(u_rad, i_rad)
+        accepted = rejected = 0
+        sigmas = self.config.measurement_sigma_rtn_m
+        gate2 = self.config.gate_sigma**2
+        for k in range(3):
+            g = g_all[k]
+            pg = self.p_m2 @ g
+            s = float(g @ pg) + sigmas[k] ** 2
+            innovation = float(dr_rtn_m[k] - g @ self.x_m)
+            if innovation * innovation > gate2 * s:
+                rejected += 1
+                continue
+            gain = pg / s
+            self.x_m = self.x_m + gain * innovation
+            self.p_m2 = self.p_m2 - np.outer(gain, pg)
+            accepted += 1
+        self.symmetrize()
+        if accepted:
+            self.t_last_update_s = self.t_s
+            self.updates_since_init += 1
+            self.rejected_epochs = 0
+        else:
+            self.rejected_epochs += 1
+        return accepted, rejected
+
+    def symmetrize(self) -> None:
+        """Keep P symmetric and positive: average with its transpose, floor its diagonal."""
+        p = 0.5 * (self.p_m2 + self.p_m2.T)
+        diag = np.diagonal(p)
+        if np.any(diag <= 0.0) or not np.all(np.isfinite(p)):
+            p = np.diag(np.maximum(np.abs(np.nan_to_num(diag, nan=1.0, posinf=1e12)), 1e-6))
+        self.p_m2 = p
+
+    @property
+    def needs_reinitialization(self) -> bool:
+        """Too many consecutive epochs with every measurement rejected: the state is lost."""
+        return self.rejected_epochs >= self.config.max_rejected_epochs
+
+    def sigma_m(self) -> np.ndarray:
+        """1-sigma of each ROE component (m)."""
+        return np.sqrt(np.diagonal(self.p_m2))
+
+    def group_sigma_m(self) -> tuple[float, float, float, float]:
+        """1-sigma of Da, a|De|, a|Di|, aDu (the vector ones as root-sum-square of components) (m)."""
+        s2 = np.diagonal(self.p_m2)
+        return (
+            math.sqrt(s2[DA]),
+            math.sqrt(s2[DEX] + s2[DEY]),
+            math.sqrt(s2[DIX] + s2[DIY]),
+            math.sqrt(s2[DU]),
+        )
+
+    def converged(self) -> bool:
+        """Estimate usable for control: every group 1-sigma under its threshold and a recent update."""
+        if not self.initialized or self.t_s - self.t_last_update_s > self.config.max_update_gap_s:
+            return False
+        return all(s < limit for s, limit in zip(self.group_sigma_m(), self.config.converged_sigma_m))
+
+    def predict(self, t_s: float) -> np.ndarray:
+        """State predicted to t_s >= t with the J2 model and the pending known maneuvers (no covariance)."""
+        dt = t_s - self.t_s
+        x = state_transition_matrix(dt_s=dt, n_rad_s=self.n_rad_s, a_m=self.a_m, i_rad=self.i_rad) @ self.x_m
+        for m in self.pending:
+            if m.epoch_s <= t_s:
+                x = x + self._maneuver_map(m, t_s) @ np.asarray(m.dv_rtn_m_s)
+        return x
+
+    def _maneuver_map(self, m: KnownManeuver, t_s: float) -> np.ndarray:
+        return self.maneuver_map(epoch_s=m.epoch_s, t_eval_s=t_s, by_leader=m.by_leader)
+
+    def maneuver_map(self, *, epoch_s: float, t_eval_s: float, by_leader: bool = False) -> np.ndarray:
+        """Signed 6x3 map of Eq. (24): ROE change seen at t_eval_s >= epoch_s per m/s of a maneuver at epoch_s.
+
+        The maneuver's argument of latitude is extrapolated from the filter's current u with n.
+        """
+        u_m = self.u_rad + self.n_rad_s * (epoch_s - self.t_s)
+        b = maneuver_matrix(u_rad=u_m, i_rad=self.i_rad, n_rad_s=self.n_rad_s, dt_since_maneuver_s=t_eval_s - epoch_s)
+        return -b if by_leader else b

@@ -1,0 +1,346 @@
+"""Finite state machines of the in-plane and out-of-plane control sequences (Fig. 5).
+
+The paper gives the GRAFCET chart without its text; the states, actions and transitions
+below are this implementation's definition (docs/taff.md has the same tables).  A state's
+action runs at every 10 s update while the state is active; a transition fires only from the
+active state.  Any state returns to OFF (0) when control is disabled by telecommand, and the
+states that need the estimate (PLAN, FIRST_PENDING, SECOND_PENDING / PENDING) abort to OFF
+when it is not usable (unconverged, stale or invalid) -- no maneuver is ever commanded from
+such an estimate.
+
+In-plane (Eqs. 20-22, 29-31, 34-38, 43-44):
+
+| state | name           | action                                                        | transition to next                     |
+|-------|----------------|---------------------------------------------------------------|----------------------------------------|
+| 0     | OFF            | none                                                          | enabled and estimate usable -> 2       |
+| 1     | WAIT_CYCLE     | none                                                          | t >= start of next control cycle -> 2  |
+| 2     | PLAN           | guidance; u_M1 (Eq. 30) and t_M1 outside exclusion windows    | plan made -> 3                         |
+| 3     | FIRST_PENDING  | wait                                                          | t >= t_M1 - lead: command M1 -> 4      |
+| 4     | SECOND_PENDING | wait                                                          | t >= t_M2 - lead: command M2 (Eq. 44) -> 5 |
+| 5     | COMPLETE       | wait for M2 to be executed                                    | t > t_M2 -> 1                          |
+
+Out-of-plane (Eqs. 21-22, 25):
+
+| state | name     | action                                                  | transition                                   |
+|-------|----------|---------------------------------------------------------|----------------------------------------------|
+| 0     | OFF      | none                                                    | enabled and estimate usable -> 1             |
+| 1     | MONITOR  | compare Di with Di^man                                  | |dDi| > tolerance, in-plane idle -> 2       |
+| 2     | PENDING  | wait                                                    | t >= t_M - lead: command (Eq. 25) -> 3       |
+| 3     | COMPLETE | wait one orbit after the maneuver for the filter        | t > t_M + one orbit -> 1                     |
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from .control import along_track_pair_at_latitude, out_of_plane_maneuver, second_maneuver_dv_t
+from .guidance import CycleGuidance, plan_cycle, target_da_m
+from .observer import RelativeNavigationFilter
+from .roe import DA, DEX, DEY, DIX, DIY, DU
+from .safety import maneuver_worsens_safety
+from .telecommands import Telecommands
+
+TWO_PI = 2.0 * math.pi
+
+
+class InPlaneState(IntEnum):
+    OFF = 0
+    WAIT_CYCLE = 1
+    PLAN = 2
+    FIRST_PENDING = 3
+    SECOND_PENDING = 4
+    COMPLETE = 5
+
+
+class OutOfPlaneState(IntEnum):
+    OFF = 0
+    MONITOR = 1
+    PENDING = 2
+    COMPLETE = 3
+
+
+@dataclass(frozen=True)
+class ManeuverCommand:
+    """An impulsive maneuver for the chaser's thrusters: epoch (s), RTN dv (m/s), and its origin."""
+
+    epoch_s: float
+    dv_rtn_m_s: tuple[float, float, float]
+    source: str
+
+
+@dataclass(frozen=True)
+class ControlContext:
+    """What the state machines see at one update."""
+
+    t_s: float
+    estimate_usable: bool
+    filt: RelativeNavigationFilter
+    tc: Telecommands
+    safety_alarm: bool
+    da_rate_m_s: float
+    max_dv_m_s: float
+
+
+@dataclass
+class StepEvents:
+    """Side results of one update, for the flight software's flags."""
+
+    inhibited_by_safety: bool = False
+    postponed_by_exclusion: bool = False
+    refused_too_large: bool = False
+    aborted: bool = False
+
+
+def next_epoch_at_latitude_s(*, t_s: float, u_now_rad: float, u_target_rad: float, n_rad_s: float, earliest_s: float) -> float:
+    """First epoch >= earliest_s at which the mean argument of latitude equals u_target (u = u0 + n dt)."""
+    epoch = t_s + ((u_target_rad - u_now_rad) % TWO_PI) / n_rad_s
+    if epoch < earliest_s:
+        epoch += math.ceil((earliest_s - epoch) * n_rad_s / TWO_PI) * TWO_PI / n_rad_s
+    return epoch
+
+
+def in_exclusion_window(epoch_s: float, windows: tuple[tuple[float, float], ...]) -> bool:
+    """True when epoch_s falls inside one of the maneuver exclusion windows."""
+    return any(start <= epoch_s <= end for start, end in windows)
+
+
+def shift_past_exclusions(epochs_s: tuple[float, ...], *, orbit_s: float, windows: tuple[tuple[float, float], ...], max_orbits: int = 200) -> tuple[float, ...] | None:
+    """Delay a group of maneuver epochs by whole orbits (same orbit location) until none is excluded."""
+    for k in range(max_orbits + 1):
+        shifted = tuple(e + k * orbit_s for e in epochs_s)
+        if not any(in_exclusion_window(e, windows) for e in shifted):
+            return shifted
+    return None
+
+
+def _check_and_command(ctx: ControlContext, events: StepEvents, epoch_s: float, dv: np.ndarray, source: str) -> ManeuverCommand | None:
+    """Common gate of every command: size limit and the passive-safety inhibition (Eq. 56)."""
+    if not np.all(np.isfinite(dv)) or float(np.linalg.norm(dv)) > ctx.max_dv_m_s:
+        events.refused_too_large = True
+        return None
+    if ctx.safety_alarm:
+        filt = ctx.filt
+        before = filt.predict(epoch_s)
+        after = before + filt.maneuver_map(epoch_s=epoch_s, t_eval_s=epoch_s) @ dv
+        if maneuver_worsens_safety(before, after):
+            events.inhibited_by_safety = True
+            return None
+    return ManeuverCommand(epoch_s, (float(dv[0]), float(dv[1]), float(dv[2])), source)
+
+
+@dataclass
+class InPlaneStateMachine:
+    """In-plane control sequence: a pair of along-track maneuvers per control period."""
+
+    state: InPlaneState = InPlaneState.OFF
+    t_next_cycle_s: float = -math.inf
+    t1_s: float = math.nan
+    t2_s: float = math.nan
+    u1_rad: float = math.nan
+    da_target_m: float = math.nan
+    guidance: CycleGuidance | None = None
+
+    @property
+    def busy(self) -> bool:
+        return self.state in (InPlaneState.FIRST_PENDING, InPlaneState.SECOND_PENDING, InPlaneState.COMPLETE)
+
+    def _guidance(self, ctx: ControlContext) -> CycleGuidance:
+        f = ctx.filt
+        return plan_cycle(
+            roe_nominal_m=np.asarray(ctx.tc.roe_nominal_m, dtype=float),
+            n_orbits=ctx.tc.control_period_orbits,
+            n_rad_s=f.n_rad_s,
+            a_m=f.a_m,
+            i_rad=f.i_rad,
+            da_rate_m_s=ctx.da_rate_m_s,
+            compensate_drift=ctx.tc.drift_compensation,
+        )
+
+    def step(self, ctx: ControlContext, events: StepEvents, *, other_busy: bool) -> ManeuverCommand | None:
+        if not ctx.tc.inplane_enabled:
+            self.state = InPlaneState.OFF
+            return None
+        needs_estimate = self.state in (InPlaneState.PLAN, InPlaneState.FIRST_PENDING, InPlaneState.SECOND_PENDING)
+        if needs_estimate and not ctx.estimate_usable:
+            events.aborted = True
+            self.state = InPlaneState.OFF
+            return None
+        if self.state == InPlaneState.OFF:
+            if ctx.estimate_usable:
+                self.state = InPlaneState.PLAN
+            return None
+        if self.state == InPlaneState.WAIT_CYCLE:
+            if ctx.t_s >= self.t_next_cycle_s:
+                self.state = InPlaneState.PLAN if ctx.estimate_usable else InPlaneState.OFF
+            return None
+        if self.state == InPlaneState.PLAN:
+            if not other_busy:
+                self._plan(ctx, events)
+            return None
+        if self.state == InPlaneState.FIRST_PENDING:
+            return self._first(ctx, events) if ctx.t_s >= self.t1_s - ctx.tc.cmd_lead_time_s else None
+        if self.state == InPlaneState.SECOND_PENDING:
+            return self._second(ctx, events) if ctx.t_s >= self.t2_s - ctx.tc.cmd_lead_time_s else None
+        if self.state == InPlaneState.COMPLETE:
+            if ctx.t_s > self.t2_s:
+                self._finish_cycle(ctx)
+            return None
+        # unknown state: fall back to the safe one
+        self.state = InPlaneState.OFF
+        return None
+
+    def _plan(self, ctx: ControlContext, events: StepEvents) -> None:
+        """State 2: guidance of the cycle, location of the first maneuver (Eq. 30), exclusion windows."""
+        f = ctx.filt
+        self.guidance = g = self._guidance(ctx)
+        dde = g.ade_desired_m - np.array((f.x_m[DEX], f.x_m[DEY]))
+        self.u1_rad = math.atan2(float(dde[1]), float(dde[0])) % TWO_PI
+        orbit = TWO_PI / f.n_rad_s
+        t1 = next_epoch_at_latitude_s(
+            t_s=ctx.t_s, u_now_rad=f.u_rad, u_target_rad=self.u1_rad, n_rad_s=f.n_rad_s, earliest_s=ctx.t_s + ctx.tc.cmd_lead_time_s + 10.0
+        )
+        shifted = shift_past_exclusions((t1, t1 + 0.5 * orbit), orbit_s=orbit, windows=ctx.tc.exclusion_windows_s())
+        if shifted is None:
+            events.postponed_by_exclusion = True
+            self.t_next_cycle_s = ctx.t_s + orbit
+            self.state = InPlaneState.WAIT_CYCLE
+            return
+        if shifted[0] != t1:
+            events.postponed_by_exclusion = True
+        self.t1_s, self.t2_s = shifted
+        self.state = InPlaneState.FIRST_PENDING
+
+    def _first(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
+        """State 3 -> 4: the first maneuver of the pair from the estimate predicted to t_M1, Eqs. (29), (43)."""
+        f = ctx.filt
+        g = self.guidance = self._guidance(ctx)
+        x1 = f.predict(self.t1_s)
+        dde = g.ade_desired_m - np.array((x1[DEX], x1[DEY]))
+        direction = np.array((math.cos(self.u1_rad), math.sin(self.u1_rad)))
+        c = float(dde @ direction)  # the part of the correction achievable at the planned location
+        self.da_target_m = target_da_m(
+            adu_target_m=g.adu_target_m,
+            adu_now_m=float(x1[DU]),
+            da_now_m=float(x1[DA]),
+            ade_correction_norm_m=c,
+            n_orbits=ctx.tc.control_period_orbits,
+            du_drift_other_m=g.du_drift_other_m,
+        )
+        dv1, _, _ = along_track_pair_at_latitude(
+            ade_correction_m=dde, da_correction_m=self.da_target_m - float(x1[DA]), u1_rad=self.u1_rad, n_rad_s=f.n_rad_s
+        )
+        command = _check_and_command(ctx, events, self.t1_s, np.array([0.0, dv1, 0.0]), "inplane-1")
+        if command is None:
+            self._skip_cycle(ctx)
+            return None
+        self.state = InPlaneState.SECOND_PENDING
+        return command
+
+    def _second(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
+        """State 4 -> 5: the second maneuver recomputed from the current estimate, Eq. (44)."""
+        f = ctx.filt
+        windows = ctx.tc.exclusion_windows_s()
+        if in_exclusion_window(self.t2_s, windows):
+            shifted = shift_past_exclusions((self.t2_s,), orbit_s=TWO_PI / f.n_rad_s, windows=windows)
+            events.postponed_by_exclusion = True
+            if shifted is None:
+                self._skip_cycle(ctx)
+                return None
+            self.t2_s = shifted[0]
+            return None
+        x2 = f.predict(self.t2_s)
+        dv_t = second_maneuver_dv_t(da_target_m=self.da_target_m, da_now_m=float(x2[DA]), n_rad_s=f.n_rad_s)
+        command = _check_and_command(ctx, events, self.t2_s, np.array([0.0, dv_t, 0.0]), "inplane-2")
+        if command is None:
+            self._skip_cycle(ctx)
+            return None
+        self.state = InPlaneState.COMPLETE
+        return command
+
+    def _finish_cycle(self, ctx: ControlContext) -> None:
+        """State 5 -> 1: the next cycle is planned so that its first maneuver falls one period after this one."""
+        orbit = TWO_PI / ctx.filt.n_rad_s
+        period = orbit * ctx.tc.control_period_orbits
+        self.t_next_cycle_s = self.t1_s + period - 0.5 * orbit - ctx.tc.cmd_lead_time_s - 10.0
+        self.state = InPlaneState.WAIT_CYCLE
+
+    def _skip_cycle(self, ctx: ControlContext) -> None:
+        """A command was refused or inhibited: no maneuver this cycle, try again one orbit later."""
+        self.t_next_cycle_s = ctx.t_s + TWO_PI / ctx.filt.n_rad_s
+        self.state = InPlaneState.WAIT_CYCLE
+
+
+@dataclass
+class OutOfPlaneStateMachine:
+    """Out-of-plane control: one cross-track maneuver when Di leaves its tolerance (Eq. 25)."""
+
+    state: OutOfPlaneState = OutOfPlaneState.OFF
+    t_m_s: float = math.nan
+    u_m_rad: float = math.nan
+
+    @property
+    def busy(self) -> bool:
+        return self.state in (OutOfPlaneState.PENDING, OutOfPlaneState.COMPLETE)
+
+    def _correction_m(self, ctx: ControlContext, x: np.ndarray) -> np.ndarray:
+        f = ctx.filt
+        g = plan_cycle(
+            roe_nominal_m=np.asarray(ctx.tc.roe_nominal_m, dtype=float),
+            n_orbits=ctx.tc.control_period_orbits,
+            n_rad_s=f.n_rad_s,
+            a_m=f.a_m,
+            i_rad=f.i_rad,
+        )
+        return g.adi_desired_m - np.array((x[DIX], x[DIY]))
+
+    def step(self, ctx: ControlContext, events: StepEvents, *, other_busy: bool) -> ManeuverCommand | None:
+        if not ctx.tc.outofplane_enabled:
+            self.state = OutOfPlaneState.OFF
+            return None
+        if self.state == OutOfPlaneState.PENDING and not ctx.estimate_usable:
+            events.aborted = True
+            self.state = OutOfPlaneState.OFF
+            return None
+        f = ctx.filt
+        if self.state == OutOfPlaneState.OFF:
+            if ctx.estimate_usable:
+                self.state = OutOfPlaneState.MONITOR
+            return None
+        if self.state == OutOfPlaneState.MONITOR:
+            if not ctx.estimate_usable or other_busy:
+                return None
+            ddi = self._correction_m(ctx, f.x_m)
+            if float(np.linalg.norm(ddi)) <= ctx.tc.oop_tolerance_m:
+                return None
+            self.u_m_rad = out_of_plane_maneuver(ddi, f.n_rad_s).u_rad
+            orbit = TWO_PI / f.n_rad_s
+            t_m = next_epoch_at_latitude_s(
+                t_s=ctx.t_s, u_now_rad=f.u_rad, u_target_rad=self.u_m_rad, n_rad_s=f.n_rad_s, earliest_s=ctx.t_s + ctx.tc.cmd_lead_time_s + 10.0
+            )
+            shifted = shift_past_exclusions((t_m,), orbit_s=orbit, windows=ctx.tc.exclusion_windows_s())
+            if shifted is None:
+                events.postponed_by_exclusion = True
+                return None
+            events.postponed_by_exclusion = shifted[0] != t_m
+            self.t_m_s = shifted[0]
+            self.state = OutOfPlaneState.PENDING
+            return None
+        if self.state == OutOfPlaneState.PENDING:
+            if ctx.t_s < self.t_m_s - ctx.tc.cmd_lead_time_s:
+                return None
+            ddi = self._correction_m(ctx, f.predict(self.t_m_s))
+            direction = np.array((math.cos(self.u_m_rad), math.sin(self.u_m_rad)))
+            dv_n = -f.n_rad_s * float(ddi @ direction)  # Eq. (25) at the fixed location u_M
+            command = _check_and_command(ctx, events, self.t_m_s, np.array([0.0, 0.0, dv_n]), "outofplane")
+            self.state = OutOfPlaneState.COMPLETE if command is not None else OutOfPlaneState.MONITOR
+            return command
+        if self.state == OutOfPlaneState.COMPLETE:
+            if ctx.t_s > self.t_m_s + TWO_PI / f.n_rad_s:
+                self.state = OutOfPlaneState.MONITOR
+            return None
+        self.state = OutOfPlaneState.OFF
+        return None

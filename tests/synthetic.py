@@ -1,0 +1,144 @@
+"""Independent truth for the flight-core tests: Kepler elements to Cartesian, a J2 numerical
+propagator (scipy DOP853) and ECI -> ECEF by a rotation about z.
+
+Nothing here comes from ``taff_fmu`` except the constants, so the tests compare the flight
+core's analytical model against an independent numerical computation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from taff_fmu.constants import GM_EARTH_M3_S2, J2, OMEGA_EARTH_RAD_S, R_EARTH_M
+
+
+def solve_kepler(mean_anomaly_rad: float, e: float) -> float:
+    """Eccentric anomaly from the mean anomaly (Newton iteration)."""
+    ecc = mean_anomaly_rad if e < 0.8 else math.pi
+    for _ in range(50):
+        step = (ecc - e * math.sin(ecc) - mean_anomaly_rad) / (1.0 - e * math.cos(ecc))
+        ecc -= step
+        if abs(step) < 1e-15:
+            break
+    return ecc
+
+
+def elements_to_state(a, e, i, raan, argp, mean_anomaly):
+    """Cartesian inertial position (m) and velocity (m/s) from Keplerian elements (rad)."""
+    ecc = solve_kepler(mean_anomaly, e)
+    nu = 2.0 * math.atan2(math.sqrt(1 + e) * math.sin(ecc / 2), math.sqrt(1 - e) * math.cos(ecc / 2))
+    p = a * (1 - e * e)
+    r = p / (1 + e * math.cos(nu))
+    r_pf = np.array([r * math.cos(nu), r * math.sin(nu), 0.0])
+    v_pf = math.sqrt(GM_EARTH_M3_S2 / p) * np.array([-math.sin(nu), e + math.cos(nu), 0.0])
+    cO, sO, ci, si, cw, sw = math.cos(raan), math.sin(raan), math.cos(i), math.sin(i), math.cos(argp), math.sin(argp)
+    rot = np.array(
+        [
+            [cO * cw - sO * sw * ci, -cO * sw - sO * cw * ci, sO * si],
+            [sO * cw + cO * sw * ci, -sO * sw + cO * cw * ci, -cO * si],
+            [sw * si, cw * si, ci],
+        ]
+    )
+    return rot @ r_pf, rot @ v_pf
+
+
+def _accel(r, j2_on):
+    rn = np.linalg.norm(r)
+    acc = -GM_EARTH_M3_S2 * r / rn**3
+    if j2_on:
+        z2 = (r[2] / rn) ** 2
+        k = 1.5 * J2 * GM_EARTH_M3_S2 * R_EARTH_M**2 / rn**5
+        acc = acc + k * np.array([r[0] * (5 * z2 - 1), r[1] * (5 * z2 - 1), r[2] * (5 * z2 - 3)])
+    return acc
+
+
+def propagate(states0, times_s, *, j2_on=True, rtol=1e-11, atol=1e-6):
+    """Propagate a list of (r, v) states over times_s; returns arrays [sat][k] of r and v (ECI)."""
+    out = []
+    for r0, v0 in states0:
+        def rhs(_t, y):
+            return np.concatenate((y[3:], _accel(y[:3], j2_on)))
+        sol = solve_ivp(rhs, (times_s[0], times_s[-1]), np.concatenate((r0, v0)), method="DOP853", t_eval=times_s, rtol=rtol, atol=atol)
+        out.append((sol.y[:3].T, sol.y[3:].T))
+    return out
+
+
+def eci_to_ecef(r_eci, v_eci, t_s):
+    """ECI -> ECEF for a rotation about z at omega_E starting aligned at t = 0 (m, m/s)."""
+    theta = OMEGA_EARTH_RAD_S * t_s
+    c, s = math.cos(theta), math.sin(theta)
+    rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    r = rot @ r_eci
+    v = rot @ v_eci - np.cross([0.0, 0.0, OMEGA_EARTH_RAD_S], r)
+    return r, v
+
+
+def rtn_rows(r, v):
+    """Hill frame rows (R, T, N) of an inertial state, written independently of taff_fmu.frames."""
+    er = r / np.linalg.norm(r)
+    en = np.cross(r, v)
+    en /= np.linalg.norm(en)
+    return np.vstack((er, np.cross(en, er), en))
+
+
+LEADER_DEFAULT = dict(a=6892e3, e=0.001, i=math.radians(97.44), raan=math.radians(60.0), argp=math.radians(90.0), mean_anomaly=0.0)
+
+
+def _accel_many(r, j2_on=True):
+    """J2 acceleration of several satellites at once, r of shape (k, 3)."""
+    rn = np.linalg.norm(r, axis=1)[:, None]
+    acc = -GM_EARTH_M3_S2 * r / rn**3
+    if j2_on:
+        z2 = (r[:, 2:3] / rn) ** 2
+        k = 1.5 * J2 * GM_EARTH_M3_S2 * R_EARTH_M**2 / rn**5
+        acc = acc + k * r * np.hstack((5 * z2 - 1, 5 * z2 - 1, 5 * z2 - 3))
+    return acc
+
+
+class TwoSatelliteTruth:
+    """Leader (0) and chaser (1) under J2 by fixed-step RK4 (5 s), with impulsive chaser maneuvers.
+
+    Accurate to well below a metre per day in the *relative* state (the integration errors of the
+    two nearly identical orbits cancel), which is what the flight-core tests need.
+    """
+
+    def __init__(self, leader_r, leader_v, chaser_r, chaser_v, *, j2_on=True, substep_s=5.0):
+        self.r = np.array([leader_r, chaser_r], dtype=float)
+        self.v = np.array([leader_v, chaser_v], dtype=float)
+        self.t = 0.0
+        self.j2_on = j2_on
+        self.substep = substep_s
+        self.pending = []  # (epoch, sat index, dv_rtn)
+
+    def _rk4(self, h):
+        def f(r, v):
+            return v, _accel_many(r, self.j2_on)
+        r, v = self.r, self.v
+        k1r, k1v = f(r, v)
+        k2r, k2v = f(r + 0.5 * h * k1r, v + 0.5 * h * k1v)
+        k3r, k3v = f(r + 0.5 * h * k2r, v + 0.5 * h * k2v)
+        k4r, k4v = f(r + h * k3r, v + h * k3v)
+        self.r = r + h / 6 * (k1r + 2 * k2r + 2 * k3r + k4r)
+        self.v = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        self.t += h
+
+    def _advance(self, t_end):
+        while self.t < t_end - 1e-9:
+            self._rk4(min(self.substep, t_end - self.t))
+
+    def impulse(self, epoch_s, sat, dv_rtn):
+        self.pending.append((float(epoch_s), sat, np.asarray(dv_rtn, dtype=float)))
+        self.pending.sort(key=lambda p: p[0])
+
+    def step_to(self, t_end):
+        while self.pending and self.pending[0][0] <= t_end:
+            epoch, sat, dv = self.pending.pop(0)
+            self._advance(max(epoch, self.t))
+            self.v[sat] = self.v[sat] + rtn_rows(self.r[sat], self.v[sat]).T @ dv
+        self._advance(t_end)
+
+    def ecef(self, sat):
+        return eci_to_ecef(self.r[sat], self.v[sat], self.t)
