@@ -3,18 +3,26 @@
 
 Timing: at ``do_step(t, h)`` the inputs hold the orbit unit's truth at ``t + h`` (the master
 steps orbit, then gnss, then taff); the outputs are the solutions at ``t + h``.  At exit of
-initialization mode the model is built from the parameters (an invalid parameter makes that
-call fail with a message naming it) and the solutions at the start time are computed from the
-inputs then set.  ``do_step`` never raises: an internal failure returns ``False``.
+initialization mode the model is built from the parameters and the solutions at the start
+time are computed from the inputs then set.
+
+No method raises into the FMI layer: pythonfmu 0.7.0 turns a Python exception into
+fmi2Fatal without releasing the GIL state, and the host process later dies in garbage
+collection (reproduced with fmpy).  So an invalid parameter is logged (fmi2Error, message
+naming the parameter) at exit of initialization mode, the outputs stay NaN / invalid, and
+every ``do_step`` then returns ``False`` (fmi2Error to the master); any internal failure
+of a step likewise returns ``False``.
 Variable names: docs/interfaces.md and docs/gnss.md.
 """
 
 from __future__ import annotations
 
 import math
+from types import MappingProxyType
 
 import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Status
 
 from gnss_fmu.config import GnssConfig
 from gnss_fmu.model import GnssModel, TruthEcef
@@ -22,7 +30,7 @@ from gnss_fmu.model import GnssModel, TruthEcef
 _WHO = ("leader", "chaser")
 _AXES = ("x", "y", "z")
 
-_REAL_PARAMETERS = {
+_REAL_PARAMETERS = MappingProxyType({
     # name: unit ; defaults and meaning in gnss_fmu.config.GnssConfig
     "pos_sigma_rel_rtn_r": "m", "pos_sigma_rel_rtn_t": "m", "pos_sigma_rel_rtn_n": "m",
     "pos_bias_rel_rtn_r": "m", "pos_bias_rel_rtn_t": "m", "pos_bias_rel_rtn_n": "m",
@@ -30,7 +38,7 @@ _REAL_PARAMETERS = {
     "gm_tau": "s", "white_fraction": "1", "rx_correlation": "1", "isl_max_range": "m",
     "leader_outlier_rtn_r": "m", "leader_outlier_rtn_t": "m", "leader_outlier_rtn_n": "m",
     "chaser_outlier_rtn_r": "m", "chaser_outlier_rtn_t": "m", "chaser_outlier_rtn_n": "m",
-}
+})
 _STRING_PARAMETERS = ("isl_outages", "leader_rx_outages", "chaser_rx_outages",
                       "leader_outlier_windows", "chaser_outlier_windows")
 
@@ -106,25 +114,40 @@ class Gnss(Fmi2Slave):
                                     description="true leader-chaser separation"))
         self._model = None
         self._start_time = 0.0
+        self._init_error = ""
 
     # ------------------------------------------------------------------ lifecycle
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._start_time = float(start_time)
 
     def exit_initialization_mode(self):
-        params = {name: getattr(self, name) for name in _REAL_PARAMETERS}
-        params.update({name: getattr(self, name) for name in _STRING_PARAMETERS})
-        self._model = GnssModel(GnssConfig(seed=int(self.seed), **params))  # raises naming the field
-        self._compute(self._start_time)
+        try:
+            params = {name: getattr(self, name) for name in _REAL_PARAMETERS}
+            params.update({name: getattr(self, name) for name in _STRING_PARAMETERS})
+            self._model = GnssModel(GnssConfig(seed=int(self.seed), **params))
+            self._compute(self._start_time)
+        except Exception as exc:  # never raise through FMI (see module docstring)
+            self._model = None
+            self._init_error = f"{type(exc).__name__}: {exc}"
+            self.log(self._init_error, status=Fmi2Status.error)
 
     def do_step(self, current_time, step_size):
         try:
             if self._model is None:
+                self.log(f"gnss: not initialised ({self._init_error or 'exit_initialization_mode not called'})",
+                         status=Fmi2Status.error)
                 return False
             self._compute(current_time + step_size)
             return True
-        except Exception:  # never raise through FMI: report failure to the master
+        except Exception as exc:  # never raise through FMI: report failure to the master
+            self.log(f"gnss: do_step({current_time!r}, {step_size!r}) failed: {type(exc).__name__}: {exc}",
+                     status=Fmi2Status.error)
             return False
+
+    @property
+    def init_error(self) -> str:
+        """Why the model could not be built at exit of initialization mode ("" if it was)."""
+        return self._init_error
 
     # ------------------------------------------------------------------ copy in / out
     def _read(self, who: str, quantity: str) -> np.ndarray:

@@ -51,11 +51,12 @@ class Receiver:
         self._err_pos = np.full(3, np.nan)
         self._err_vel = np.full(3, np.nan)
         self._started = False
+        self._n_draws = sum(t.n_draws for t in self._pos_terms + self._vel_terms)
 
     @property
     def n_draws(self) -> int:
         """Standard-normal numbers one sample consumes."""
-        return sum(t.n_draws for t in self._pos_terms + self._vel_terms)
+        return self._n_draws
 
     @property
     def started(self) -> bool:
