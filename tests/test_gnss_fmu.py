@@ -20,8 +20,6 @@ Tolerances and their sources:
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -36,8 +34,6 @@ from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
 pytestmark = pytest.mark.fmu
 
-REPO = Path(__file__).resolve().parents[1]
-SLAVE = REPO / "gnss_fmu" / "gnss_slave.py"
 H_S = 10.0
 TABLE2_GPS_MEAN_M = np.array([0.0, 0.1, 0.1])
 TABLE2_GPS_STD_M = np.array([13.3, 5.6, 5.1])
@@ -98,12 +94,9 @@ def rtn_matrices(r_ecef, v_ecef):
 
 # ----------------------------------------------------------------------------- FMU driver
 @pytest.fixture(scope="module")
-def gnss_fmu_path(tmp_path_factory) -> Path:
-    """Build gnss.fmu from the current source in its own process (pythonfmu build)."""
-    out = tmp_path_factory.mktemp("fmus_gnss")
-    subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(SLAVE), "-d", str(out)],
-                   cwd=out, check=True, capture_output=True)
-    return out / "Gnss.fmu"
+def gnss_fmu_path(built_fmu) -> Path:
+    """fmus/gnss.fmu, rebuilt from the current sources when stale (tests/conftest.py)."""
+    return built_fmu("gnss")
 
 
 class GnssRun:
