@@ -258,7 +258,8 @@ def build_fmu(spec: FmuSpec, *, fmu_dir: Path = FMU_DIR, log=None) -> Path:
         "built_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }, indent=2) + "\n")
     if log:
-        log(f"built {target} in {time.monotonic() - t0:.1f} s")
+        checks = "fmpy validate and fmutool -check" if fmutool_ok else "fmpy validate"
+        log(f"built {target} in {time.monotonic() - t0:.1f} s; passes {checks}")
     return target
 
 
