@@ -118,7 +118,8 @@ def _solution_plausible(nav: NavSolution) -> bool:
         return False
     if r.shape != (3,) or v.shape != (3,) or not (np.all(np.isfinite(r)) and np.all(np.isfinite(v))):
         return False
-    return R_MIN_M <= float(np.linalg.norm(r)) <= R_MAX_M and V_MIN_M_S <= float(np.linalg.norm(v)) <= V_MAX_M_S
+    with np.errstate(over="ignore"):  # 1e300 is implausible, not an error
+        return R_MIN_M <= float(np.linalg.norm(r)) <= R_MAX_M and V_MIN_M_S <= float(np.linalg.norm(v)) <= V_MAX_M_S
 
 
 class TaffFlightSoftware:
@@ -154,7 +155,7 @@ class TaffFlightSoftware:
         flags = Flag.NONE
         try:
             if not (isinstance(t_s, (int, float)) and math.isfinite(t_s)) or t_s <= self._last_t_s:
-                out = self._copy_output()
+                out = self.snapshot()
                 out.flags = int(Flag.TIME_INVALID)
                 out.new_command = None
                 self.out = out
@@ -162,8 +163,9 @@ class TaffFlightSoftware:
             self._last_t_s = float(t_s)
             flags |= self._accept_telecommands(tc)
             flags |= self._accept_apriori(apriori)
-            flags |= self._navigate(float(t_s), chaser, leader)
-            flags |= self._control(float(t_s))
+            nav_flags, fresh = self._navigate(float(t_s), chaser, leader)
+            flags |= nav_flags
+            flags |= self._control(float(t_s), fresh)
         except Exception as exc:  # noqa: BLE001 - flight software must never raise
             flags |= Flag.INTERNAL_ERROR
             self.out.new_command = None
@@ -202,7 +204,11 @@ class TaffFlightSoftware:
         return flags
 
     # -- navigation ------------------------------------------------------------------------
-    def _navigate(self, t_s: float, chaser: NavSolution, leader: NavSolution) -> Flag:
+    def _navigate(self, t_s: float, chaser: NavSolution, leader: NavSolution) -> tuple[Flag, bool]:
+        """Input checks, geometry, filter initialisation, time and measurement updates.
+
+        Returns the flags and whether a measurement was accepted at this update.
+        """
         flags = Flag.NONE
         chaser_ok = leader_ok = False
         if not chaser.valid:
@@ -241,25 +247,27 @@ class TaffFlightSoftware:
                 relative = (dr, dv)
 
         f = self.filter
-        if f.initialized and f.needs_reinitialization:
+        if f.initialized and (f.needs_reinitialization or t_s - f.t_s > f.config.max_propagation_s):
             f.initialized = False
             flags |= Flag.FILTER_REINITIALIZED
         if not f.initialized:
             if relative is not None and geometry is not None:
                 u, inc, n, a = geometry
                 f.initialize(t_s=t_s, dr_rtn_m=relative[0], dv_rtn_m_s=relative[1], u_rad=u, i_rad=inc, n_rad_s=n, a_m=a)
-            return flags
+            return flags, False
         if geometry is not None:
             u, inc, n, a = geometry
             f.time_update(t_s, u_rad=u, i_rad=inc, n_rad_s=n, a_m=a)
         else:
             f.time_update(t_s)
+        fresh = False
         if relative is not None:
             accepted, rejected = f.measurement_update(relative[0], u_rad=f.u_rad, i_rad=f.i_rad)
+            fresh = accepted == 3
             if rejected:
                 flags |= Flag.MEASUREMENT_REJECTED
         self._update_da_rate(t_s)
-        return flags
+        return flags, fresh
 
     def _update_da_rate(self, t_s: float) -> None:
         """On-board estimate of the slow drift of Da (differential drag), a low-pass of the estimate's slope.
@@ -282,7 +290,7 @@ class TaffFlightSoftware:
         self._da_rate_ref = (t_s, float(f.x_m[0]))
 
     # -- control ---------------------------------------------------------------------------
-    def _control(self, t_s: float) -> Flag:
+    def _control(self, t_s: float, fresh_measurement: bool) -> Flag:
         f = self.filter
         out = self.out
         out.t_s = t_s
@@ -298,6 +306,7 @@ class TaffFlightSoftware:
         ctx = ControlContext(
             t_s=t_s,
             estimate_usable=usable,
+            fresh_measurement=fresh_measurement,
             filt=f,
             tc=self.tc,
             safety_alarm=alarm,
@@ -334,6 +343,7 @@ class TaffFlightSoftware:
             flags |= Flag.CONTROL_ABORTED
         return flags
 
-    def _copy_output(self) -> FlightOutput:
+    def snapshot(self) -> FlightOutput:
+        """A copy of the last output (the live one is updated in place at every step)."""
         o = self.out
         return FlightOutput(**{k: getattr(o, k) for k in o.__dataclass_fields__})

@@ -31,11 +31,13 @@ class ObserverConfig:
     gate_sigma: float = 5.0
     """A scalar innovation larger than gate_sigma * sqrt(S) is rejected."""
     max_rejected_epochs: int = 30
-    """Consecutive epochs with every component rejected before the filter re-initialises."""
+    """Consecutive epochs with a rejected component before the filter re-initialises (5 min)."""
     converged_sigma_m: tuple[float, float, float, float] = (1.5, 4.0, 4.0, 8.0)
     """Convergence: 1-sigma of Da, a|De|, a|Di|, aDu all below these (m)."""
     max_update_gap_s: float = 600.0
     """No measurement update for longer than this: the estimate is not used for control (s)."""
+    max_propagation_s: float = 6.0 * 3600.0
+    """A gap longer than this is not propagated: the filter re-initialises from the next valid pair (s)."""
     maneuver_magnitude_sigma: float = 0.02
     """Relative 1-sigma execution error of a maneuver, added to the covariance (Eq. 24)."""
     maneuver_direction_sigma_rad: float = math.radians(1.0)
@@ -140,8 +142,9 @@ class RelativeNavigationFilter:
         """Scalar updates with the three relative-position components, Eqs. (52)-(55).
 
         Returns ``(accepted, rejected)`` component counts; a component whose innovation exceeds
-        the gate is rejected.  Every component rejected ``max_rejected_epochs`` times in a
-        row marks the filter for re-initialisation.
+        the gate is rejected.  While the latest epoch had a rejection the estimate is suspect
+        (not converged); ``max_rejected_epochs`` such epochs in a row mark the filter for
+        re-initialisation.
         """
         g_all = position_jacobian(u_rad, i_rad)
         accepted = rejected = 0
@@ -163,9 +166,9 @@ class RelativeNavigationFilter:
         if accepted:
             self.t_last_update_s = self.t_s
             self.updates_since_init += 1
-            self.rejected_epochs = 0
-        else:
-            self.rejected_epochs += 1
+        # a state that keeps disagreeing with any measured component is suspect (a partial
+        # acceptance would otherwise let it diverge behind the gate)
+        self.rejected_epochs = self.rejected_epochs + 1 if rejected else 0
         return accepted, rejected
 
     def symmetrize(self) -> None:
@@ -196,8 +199,8 @@ class RelativeNavigationFilter:
         )
 
     def converged(self) -> bool:
-        """Estimate usable for control: every group 1-sigma under its threshold and a recent update."""
-        if not self.initialized or self.t_s - self.t_last_update_s > self.config.max_update_gap_s:
+        """Estimate usable for control: every group 1-sigma under its threshold, a recent update, no rejection."""
+        if not self.initialized or self.rejected_epochs or self.t_s - self.t_last_update_s > self.config.max_update_gap_s:
             return False
         return all(s < limit for s, limit in zip(self.group_sigma_m(), self.config.converged_sigma_m))
 

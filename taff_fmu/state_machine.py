@@ -78,6 +78,8 @@ class ControlContext:
 
     t_s: float
     estimate_usable: bool
+    fresh_measurement: bool
+    """The estimate was updated with a valid measurement at this very update (commands need it)."""
     filt: RelativeNavigationFilter
     tc: Telecommands
     safety_alarm: bool
@@ -182,15 +184,30 @@ class InPlaneStateMachine:
                 self._plan(ctx, events)
             return None
         if self.state == InPlaneState.FIRST_PENDING:
-            return self._first(ctx, events) if ctx.t_s >= self.t1_s - ctx.tc.cmd_lead_time_s else None
+            return self._when_due(ctx, events, self.t1_s, self._first)
         if self.state == InPlaneState.SECOND_PENDING:
-            return self._second(ctx, events) if ctx.t_s >= self.t2_s - ctx.tc.cmd_lead_time_s else None
+            return self._when_due(ctx, events, self.t2_s, self._second)
         if self.state == InPlaneState.COMPLETE:
             if ctx.t_s > self.t2_s:
                 self._finish_cycle(ctx)
             return None
         # unknown state: fall back to the safe one
         self.state = InPlaneState.OFF
+        return None
+
+    def _when_due(self, ctx: ControlContext, events: StepEvents, epoch_s: float, issue) -> ManeuverCommand | None:
+        """Issue a pending maneuver from lead time before its epoch, on an update with fresh data.
+
+        If no fresh measurement came before a quarter of the lead time remains, the cycle is
+        skipped (a command issued later could not be executed in time).
+        """
+        if ctx.t_s < epoch_s - ctx.tc.cmd_lead_time_s:
+            return None
+        if ctx.fresh_measurement:
+            return issue(ctx, events)
+        if ctx.t_s >= epoch_s - 0.25 * ctx.tc.cmd_lead_time_s:
+            events.aborted = True
+            self._skip_cycle(ctx)
         return None
 
     def _plan(self, ctx: ControlContext, events: StepEvents) -> None:
@@ -331,6 +348,11 @@ class OutOfPlaneStateMachine:
             return None
         if self.state == OutOfPlaneState.PENDING:
             if ctx.t_s < self.t_m_s - ctx.tc.cmd_lead_time_s:
+                return None
+            if not ctx.fresh_measurement:
+                if ctx.t_s >= self.t_m_s - 0.25 * ctx.tc.cmd_lead_time_s:
+                    events.aborted = True
+                    self.state = OutOfPlaneState.MONITOR
                 return None
             ddi = self._correction_m(ctx, f.predict(self.t_m_s))
             direction = np.array((math.cos(self.u_m_rad), math.sin(self.u_m_rad)))

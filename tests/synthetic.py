@@ -142,3 +142,57 @@ class TwoSatelliteTruth:
 
     def ecef(self, sat):
         return eci_to_ecef(self.r[sat], self.v[sat], self.t)
+
+
+TABLE2_GPS_SIGMA_RTN_M = np.array([13.3, 5.6, 5.1])
+"""The paper's Table 2 'GPS navigation' 1-sigma of the relative position (R, T, N), m."""
+
+
+def default_formation(roe0_m=(0.0, -150.0, -259.0, 0.0, 500.0, 65.0), mean_anomaly_rad=0.0):
+    """Leader on the paper's orbit and a chaser at the given ROE (Eq. 4 inverted), as a TwoSatelliteTruth."""
+    from taff_fmu.roe import KeplerianElements, chaser_elements_from_roe
+
+    L = LEADER_DEFAULT
+    lk = KeplerianElements(L["a"], L["e"], L["i"], L["raan"], L["argp"], mean_anomaly_rad)
+    ck = chaser_elements_from_roe(lk, np.asarray(roe0_m, dtype=float))
+    lr, lv = elements_to_state(*lk)
+    cr, cv = elements_to_state(*ck)
+    return TwoSatelliteTruth(lr, lv, cr, cv)
+
+
+def true_roe(truth):
+    """ROE of the truth by Eq. (23) from the exact relative state (the flight core's own convention)."""
+    from taff_fmu.frames import argument_of_latitude_rad, inclination_rad, relative_state_hill
+    from taff_fmu.roe import roe_from_hill_state
+
+    (rl, vl), (rc, vc) = truth.ecef(0), truth.ecef(1)
+    dr, dv, rows, n = relative_state_hill(chaser_r_ecef_m=rc, chaser_v_ecef_m_s=vc, leader_r_ecef_m=rl, leader_v_ecef_m_s=vl)
+    return roe_from_hill_state(dr, dv, u_rad=argument_of_latitude_rad(rc, rows[2]), i_rad=inclination_rad(rows[2]), n_rad_s=n)
+
+
+def run_flight(fsw, truth, *, steps, rng, sigma_rtn_m=TABLE2_GPS_SIGMA_RTN_M, tc=None, corrupt=None, execute=True, start_step=1, apriori=()):
+    """Close the loop between the flight software and the truth for ``steps`` 10 s updates.
+
+    White noise of ``sigma_rtn_m`` (chaser RTN) is put on the leader's solution, so the relative
+    position has that noise.  ``corrupt(k, chaser, leader) -> (chaser, leader)`` may replace the
+    solutions.  Commands are executed as impulses on the chaser when ``execute``.
+    Returns a list of (t, output copy, true ROE).
+    """
+    from taff_fmu.flight import NavSolution
+
+    records = []
+    for k in range(start_step, start_step + steps):
+        t = 10.0 * k
+        truth.step_to(t)
+        (rl, vl), (rc, vc) = truth.ecef(0), truth.ecef(1)
+        rows = rtn_rows(rc, vc + np.cross([0.0, 0.0, OMEGA_EARTH_RAD_S], rc))
+        noise = rows.T @ (rng.standard_normal(3) * sigma_rtn_m)
+        chaser = NavSolution(tuple(rc), tuple(vc), True)
+        leader = NavSolution(tuple(rl + noise), tuple(vl), True)
+        if corrupt is not None:
+            chaser, leader = corrupt(k, chaser, leader)
+        out = fsw.step(t, chaser=chaser, leader=leader, tc=tc, apriori=apriori)
+        if out.new_command is not None and execute:
+            truth.impulse(out.new_command.epoch_s, 1, out.new_command.dv_rtn_m_s)
+        records.append((t, fsw.snapshot(), true_roe(truth)))
+    return records

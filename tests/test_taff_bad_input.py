@@ -1,0 +1,198 @@
+"""Every bad-input path of the flight core's entry point: it never raises, flags the input,
+propagates, and never commands a maneuver from an invalid or unconverged estimate."""
+
+import ast
+import math
+import pathlib
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from synthetic import default_formation, run_flight
+from taff_fmu.flight import AprioriManeuver, Flag, NavSolution, TaffFlightSoftware
+from taff_fmu.telecommands import Telecommands, telecommand_problems
+
+ORBIT_STEPS = 569
+TAFF_DIR = pathlib.Path(__file__).resolve().parents[1] / "taff_fmu"
+
+
+@pytest.fixture(scope="module")
+def converged_state():
+    """A flight software converged on one orbit of data, with in-plane control on (state saved as a factory)."""
+    tc = Telecommands(inplane_enabled=True)
+    truth = default_formation(mean_anomaly_rad=0.2)
+    fsw = TaffFlightSoftware(telecommands=tc)
+    run_flight(fsw, truth, steps=ORBIT_STEPS, rng=np.random.default_rng(1), tc=tc, execute=False)
+    assert fsw.out.filter_converged
+    return fsw, truth, tc
+
+
+def _fresh(converged_state):
+    import copy
+
+    fsw, truth, tc = converged_state
+    return copy.deepcopy(fsw), copy.deepcopy(truth), tc
+
+
+def _nav(k, truth):
+    t = 10.0 * k
+    truth.step_to(t)
+    (rl, vl), (rc, vc) = truth.ecef(0), truth.ecef(1)
+    return t, NavSolution(tuple(rc), tuple(vc), True), NavSolution(tuple(rl), tuple(vl), True)
+
+
+BAD_SOLUTIONS = {
+    "flag invalid": lambda s: NavSolution(s.r_ecef_m, s.v_ecef_m_s, False),
+    "nan position": lambda s: NavSolution((math.nan, 0.0, 0.0), s.v_ecef_m_s, True),
+    "inf velocity": lambda s: NavSolution(s.r_ecef_m, (math.inf, 0.0, 0.0), True),
+    "huge position": lambda s: NavSolution((1e30, 1e30, 1e30), s.v_ecef_m_s, True),
+    "zero vector": lambda s: NavSolution((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), True),
+    "wrong shape": lambda s: NavSolution((1.0, 2.0), s.v_ecef_m_s, True),
+    "not numbers": lambda s: NavSolution(("a", "b", "c"), s.v_ecef_m_s, True),
+    "missing": lambda s: NavSolution.missing(),
+}
+
+
+@pytest.mark.parametrize("who", ["chaser", "leader"])
+@pytest.mark.parametrize("kind", sorted(BAD_SOLUTIONS))
+def test_bad_solution_is_flagged_and_propagated(converged_state, who, kind):
+    fsw, truth, _ = _fresh(converged_state)
+    x_before = fsw.filter.x_m.copy()
+    k = ORBIT_STEPS + 1
+    t, chaser, leader = _nav(k, truth)
+    if who == "chaser":
+        chaser = BAD_SOLUTIONS[kind](chaser)
+    else:
+        leader = BAD_SOLUTIONS[kind](leader)
+    out = fsw.step(t, chaser=chaser, leader=leader)
+    expected = {"chaser": Flag.CHASER_MISSING | Flag.CHASER_INVALID_VALUES, "leader": Flag.LEADER_MISSING | Flag.LEADER_INVALID_VALUES}[who]
+    assert out.flags & expected
+    assert not out.flags & Flag.INTERNAL_ERROR
+    assert fsw.filter.t_s == t  # propagated, not frozen
+    assert np.all(np.isfinite(out.roe_est_m))
+    assert np.max(np.abs(out.roe_est_m - x_before)) < 5.0
+
+
+def test_long_leader_outage_stops_control_then_it_reconverges_and_resumes(converged_state):
+    """No ISL for 40 minutes: estimate stale after 10 min, no command until it has converged again."""
+    fsw, truth, tc = _fresh(converged_state)
+    start, end = ORBIT_STEPS + 1, ORBIT_STEPS + 240
+
+    def outage(k, chaser, leader):
+        return (chaser, NavSolution.missing()) if start <= k < end else (chaser, leader)
+
+    records = run_flight(fsw, truth, steps=3 * ORBIT_STEPS, rng=np.random.default_rng(2), tc=tc, corrupt=outage, start_step=start)
+    for t, o, _ in records:
+        if o.new_command is not None:
+            assert o.filter_converged
+    during = [o for t, o, _ in records if t > 10.0 * start + 700.0 and t < 10.0 * end]
+    assert during and not any(o.filter_converged for o in during)
+    assert not any(o.new_command for o in during)
+    assert records[-1][1].filter_converged
+    assert any(o.new_command for t, o, _ in records if t > 10.0 * end)
+
+
+def test_inconsistent_pair_is_flagged(converged_state):
+    fsw, truth, _ = _fresh(converged_state)
+    t, chaser, leader = _nav(ORBIT_STEPS + 1, truth)
+    far = NavSolution(tuple(np.asarray(leader.r_ecef_m) + np.array([1e5, 0.0, 0.0])), leader.v_ecef_m_s, True)
+    out = fsw.step(t, chaser=chaser, leader=far)
+    assert out.flags & Flag.INCONSISTENT_PAIR
+
+
+@pytest.mark.parametrize("t_bad", [math.nan, math.inf, -5.0, "later", None])
+def test_time_not_increasing_or_not_a_number_is_flagged_and_nothing_changes(converged_state, t_bad):
+    fsw, truth, _ = _fresh(converged_state)
+    _, chaser, leader = _nav(ORBIT_STEPS + 1, truth)
+    x_before = fsw.filter.x_m.copy()
+    out = fsw.step(t_bad, chaser=chaser, leader=leader)
+    assert out.flags & Flag.TIME_INVALID and out.new_command is None
+    np.testing.assert_array_equal(fsw.filter.x_m, x_before)
+
+
+@pytest.mark.parametrize(
+    "change,field",
+    [
+        (dict(control_period_orbits=0), "control_period_orbits"),
+        (dict(control_period_orbits=2.5), "control_period_orbits"),
+        (dict(oop_tolerance_m=-1.0), "oop_tolerance_m"),
+        (dict(roe_nominal_m=(0.0, 300.0, 0.0, 0.0, 0.0, 0.0)), "passive safety"),
+        (dict(roe_nominal_m=(0.0, -300.0, 0.0, 0.0, 500.0, 65.0)), "passive safety"),
+        (dict(roe_nominal_m=(math.nan,) * 6), "roe_nominal_m"),
+        (dict(exclusion_start_s=100.0), "exclusion"),
+        (dict(exclusion_start_s=100.0, exclusion_end_s=50.0), "exclusion"),
+        (dict(cmd_lead_time_s=0.0), "cmd_lead_time_s"),
+        (dict(safety_threshold_m=math.nan), "safety_threshold_m"),
+    ],
+)
+def test_out_of_range_telecommand_is_refused_and_the_previous_one_kept(converged_state, change, field):
+    fsw, truth, tc = _fresh(converged_state)
+    bad = Telecommands(**{**tc.__dict__, **change})
+    assert any(field in p for p in telecommand_problems(bad))
+    t, chaser, leader = _nav(ORBIT_STEPS + 1, truth)
+    out = fsw.step(t, chaser=chaser, leader=leader, tc=bad)
+    assert out.flags & Flag.TELECOMMAND_REFUSED and out.tc_refused_count == 1 and field.split()[0] in out.tc_last_refusal
+    assert fsw.tc == tc
+    # the same refused set again is not counted twice; a good one is accepted
+    t, chaser, leader = _nav(ORBIT_STEPS + 2, truth)
+    out = fsw.step(t, chaser=chaser, leader=leader, tc=bad)
+    assert out.tc_refused_count == 1
+    good = Telecommands(**{**tc.__dict__, "control_period_orbits": 5})
+    t, chaser, leader = _nav(ORBIT_STEPS + 3, truth)
+    out = fsw.step(t, chaser=chaser, leader=leader, tc=good)
+    assert not out.flags & Flag.TELECOMMAND_REFUSED and fsw.tc == good
+
+
+def test_invalid_apriori_maneuver_is_flagged_and_ignored(converged_state):
+    fsw, truth, _ = _fresh(converged_state)
+    t, chaser, leader = _nav(ORBIT_STEPS + 1, truth)
+    bad = (AprioriManeuver(by_leader=True, count=1, epoch_s=math.nan, dv_rtn_m_s=(0.0, 0.05, 0.0)), AprioriManeuver(by_leader=False, count=1, epoch_s=t, dv_rtn_m_s=(0.0, math.inf, 0.0)))
+    out = fsw.step(t, chaser=chaser, leader=leader, apriori=bad)
+    assert out.flags & Flag.APRIORI_INVALID and not fsw.filter.pending
+
+
+def test_no_command_before_convergence():
+    tc = Telecommands(inplane_enabled=True)
+    truth = default_formation(roe0_m=(20.0, -150.0, -259.0, 0.0, 500.0, 65.0))
+    fsw = TaffFlightSoftware(telecommands=tc)
+    for t, o, _ in run_flight(fsw, truth, steps=400, rng=np.random.default_rng(4), tc=tc):
+        assert o.new_command is None or o.filter_converged
+        if not o.filter_converged:
+            assert o.fsm_inplane_state in (0, 1)
+
+
+finite = st.floats(allow_nan=True, allow_infinity=True, width=64)
+vec3 = st.tuples(finite, finite, finite)
+solution = st.builds(NavSolution, vec3, vec3, st.booleans())
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(steps=st.lists(st.tuples(st.floats(allow_nan=True, allow_infinity=True), solution, solution), min_size=1, max_size=8))
+def test_fuzz_entry_point_never_raises_and_never_commands_from_garbage(converged_state, steps):
+    """Random, NaN, huge and inconsistent inputs fed to a converged flight software."""
+    fsw, _, _ = _fresh(converged_state)
+    for t, chaser, leader in steps:
+        out = fsw.step(t, chaser=chaser, leader=leader)
+        assert not out.flags & Flag.INTERNAL_ERROR
+        assert out.new_command is None  # garbage never makes a converged-looking estimate here
+
+
+def test_flight_core_imports_only_the_standard_library_and_numpy():
+    allowed = set(sys.stdlib_module_names) | {"numpy"}
+    for path in TAFF_DIR.glob("*.py"):
+        if path.name == "taff_slave.py":
+            continue  # the FMI adapter imports pythonfmu; the flight core does not
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                if node.level > 0:
+                    continue  # relative: inside taff_fmu
+                names = [node.module]
+            else:
+                continue
+            for name in names:
+                assert name.split(".")[0] in allowed, f"{path.name} imports {name}"

@@ -1,0 +1,142 @@
+"""The state machines of Fig. 5 in closed loop with a J2 truth: a full in-plane cycle, the
+out-of-plane maneuver, exclusion windows and the safety inhibition."""
+
+import math
+
+import numpy as np
+import pytest
+
+from synthetic import default_formation, run_flight
+from taff_fmu.flight import ControllerConfig, Flag, TaffFlightSoftware
+from taff_fmu.guidance import control_period_s
+from taff_fmu.roe import DA, DIX, DIY, DU
+from taff_fmu.state_machine import InPlaneState, OutOfPlaneState
+from taff_fmu.telecommands import Telecommands
+
+ORBIT_S = 5690.0
+ORBIT_STEPS = int(ORBIT_S // 10)
+
+
+def states_visited(records, attr):
+    seq = []
+    for _, o, _ in records:
+        s = getattr(o, attr)
+        if not seq or seq[-1] != s:
+            seq.append(s)
+    return seq
+
+
+@pytest.fixture(scope="module")
+def inplane_run():
+    """Start 3 m of Da and 20 m of Du off nominal, in-plane control on, N = 3, three periods."""
+    tc = Telecommands(inplane_enabled=True, control_period_orbits=3)
+    truth = default_formation(roe0_m=(3.0, -145.0, -262.0, 0.0, 500.0, 85.0), mean_anomaly_rad=0.3)
+    fsw = TaffFlightSoftware(telecommands=tc)
+    return run_flight(fsw, truth, steps=10 * ORBIT_STEPS, rng=np.random.default_rng(5), tc=tc), fsw
+
+
+def test_inplane_full_cycle_visits_every_state_in_order(inplane_run):
+    records, _ = inplane_run
+    seq = states_visited(records, "fsm_inplane_state")
+    assert seq[:7] == [InPlaneState.OFF, InPlaneState.PLAN, InPlaneState.FIRST_PENDING, InPlaneState.SECOND_PENDING, InPlaneState.COMPLETE, InPlaneState.WAIT_CYCLE, InPlaneState.PLAN]
+    commands = [(t, o.new_command) for t, o, _ in records if o.new_command is not None]
+    assert [c.source for _, c in commands[:4]] == ["inplane-1", "inplane-2", "inplane-1", "inplane-2"]
+    ids = [o.cmd_id for _, o, _ in records]
+    assert ids == sorted(ids) and ids[-1] == len(commands)
+
+
+def test_commands_are_issued_ahead_half_an_orbit_apart_one_period_apart(inplane_run):
+    records, fsw = inplane_run
+    commands = [(t, o.new_command) for t, o, _ in records if o.new_command is not None]
+    lead = Telecommands().cmd_lead_time_s
+    for t_issue, c in commands:
+        assert c.epoch_s - t_issue >= lead - 10.0
+        assert np.linalg.norm(c.dv_rtn_m_s) < 0.01
+        assert c.dv_rtn_m_s[0] == 0.0 and c.dv_rtn_m_s[2] == 0.0
+    n = fsw.filter.n_rad_s
+    firsts = [c for _, c in commands if c.source == "inplane-1"]
+    seconds = [c for _, c in commands if c.source == "inplane-2"]
+    for a1, a2 in zip(firsts, seconds):
+        assert a2.epoch_s - a1.epoch_s == pytest.approx(math.pi / n, abs=30.0)
+    # after the first (transient) cycle, each first maneuver falls one control period after the
+    # previous one (the same orbit location, Sec. II.D)
+    assert len(firsts) >= 3
+    for a1, b1 in zip(firsts[1:], firsts[2:]):
+        assert b1.epoch_s - a1.epoch_s == pytest.approx(control_period_s(3, n), abs=0.1 * ORBIT_S)
+
+
+def test_the_pair_reaches_the_targeted_da_and_keeps_du_near_nominal(inplane_run):
+    records, fsw = inplane_run
+    commands = [c for _, o, _ in records if (c := o.new_command) is not None]
+    second_epochs = [c.epoch_s for c in commands if c.source == "inplane-2"]
+    # after the second maneuver of a cycle the true Da sits at the (small) target value
+    for epoch in second_epochs[1:]:
+        x = next(x for t, _, x in records if t > epoch + 600.0)
+        assert abs(x[DA]) < 2.0
+    late = np.array([x[DU] for t, _, x in records if t > 4 * ORBIT_S])
+    assert abs(late.mean() - 65.0) < 10.0 and late.std() < 15.0
+
+
+def test_out_of_plane_maneuver_corrects_di():
+    tc = Telecommands(outofplane_enabled=True, oop_tolerance_m=5.0)
+    truth = default_formation(roe0_m=(0.0, -150.0, -259.0, 15.0, 490.0, 65.0), mean_anomaly_rad=1.1)
+    fsw = TaffFlightSoftware(telecommands=tc)
+    records = run_flight(fsw, truth, steps=3 * ORBIT_STEPS, rng=np.random.default_rng(6), tc=tc)
+    seq = states_visited(records, "fsm_outofplane_state")
+    assert seq[:4] == [OutOfPlaneState.OFF, OutOfPlaneState.MONITOR, OutOfPlaneState.PENDING, OutOfPlaneState.COMPLETE]
+    commands = [c for _, o, _ in records if (c := o.new_command) is not None]
+    assert len(commands) == 1 and commands[0].source == "outofplane"
+    assert commands[0].dv_rtn_m_s[0] == 0.0 and commands[0].dv_rtn_m_s[1] == 0.0
+    x_end = records[-1][2]
+    assert np.hypot(x_end[DIX] - 0.0, x_end[DIY] - 500.0) < 5.0
+
+
+def test_exclusion_window_postpones_the_pair_to_the_same_orbit_location():
+    """A window over the first maneuver's epoch: the pair moves by whole orbits, nothing in the window."""
+    base_tc = Telecommands(inplane_enabled=True)
+    truth = default_formation(roe0_m=(3.0, -145.0, -262.0, 0.0, 500.0, 85.0), mean_anomaly_rad=0.3)
+    fsw = TaffFlightSoftware(telecommands=base_tc)
+    reference = run_flight(fsw, truth, steps=2 * ORBIT_STEPS, rng=np.random.default_rng(5), tc=base_tc)
+    first = next(c for _, o, _ in reference if (c := o.new_command) is not None)
+    window = (first.epoch_s - 300.0, first.epoch_s + 300.0)
+    tc = Telecommands(inplane_enabled=True, exclusion_start_s=window[0], exclusion_end_s=window[1])
+    truth = default_formation(roe0_m=(3.0, -145.0, -262.0, 0.0, 500.0, 85.0), mean_anomaly_rad=0.3)
+    fsw = TaffFlightSoftware(telecommands=tc)
+    records = run_flight(fsw, truth, steps=3 * ORBIT_STEPS, rng=np.random.default_rng(5), tc=tc)
+    commands = [c for _, o, _ in records if (c := o.new_command) is not None]
+    assert any(o.flags & Flag.EXCLUSION_POSTPONED for _, o, _ in records)
+    assert all(not (window[0] <= c.epoch_s <= window[1]) for c in commands)
+    orbits_later = (commands[0].epoch_s - first.epoch_s) / ORBIT_S
+    assert orbits_later == pytest.approx(round(orbits_later), abs=0.05) and round(orbits_later) >= 1
+
+
+def test_safety_alarm_is_raised_and_the_controller_works_towards_safety():
+    """A formation with De rotated 60 deg from the nominal (Eq. 56: 65 m) and a safe nominal: the alarm is
+    raised from the first converged estimate, and control brings the separation up."""
+    tc = Telecommands(inplane_enabled=True, safety_threshold_m=100.0)
+    truth = default_formation(roe0_m=(0.0, -290.0, -75.0, 0.0, 500.0, 65.0), mean_anomaly_rad=0.8)  # Eq. (56): 65 m
+    fsw = TaffFlightSoftware(telecommands=tc, controller_config=ControllerConfig(max_dv_m_s=0.1))
+    records = run_flight(fsw, truth, steps=6 * ORBIT_STEPS, rng=np.random.default_rng(8), tc=tc)
+    converged = [o for _, o, _ in records if o.filter_converged]
+    assert converged[0].safety_alarm and converged[0].min_rn_separation_m < 100.0
+    assert not converged[-1].safety_alarm and converged[-1].min_rn_separation_m > 150.0
+
+
+def test_under_alarm_a_command_that_reduces_the_separation_is_inhibited():
+    """The command gate: under alarm, of two opposite radial impulses (Eq. 24 moves a De by
+    -+dv_R/n) the one that lowers Eq. (56) is refused, the other one passes."""
+    from taff_fmu.observer import RelativeNavigationFilter
+    from taff_fmu.safety import min_rn_separation_m
+    from taff_fmu.state_machine import ControlContext, StepEvents, _check_and_command
+
+    filt = RelativeNavigationFilter()
+    filt.initialize(t_s=0.0, dr_rtn_m=np.zeros(3), dv_rtn_m_s=np.zeros(3), u_rad=0.0, i_rad=math.radians(97.44), n_rad_s=2 * math.pi / ORBIT_S, a_m=6892e3)
+    filt.x_m = np.array([0.0, 60.0, 30.0, 0.0, 500.0, 65.0])
+    ctx = ControlContext(t_s=0.0, estimate_usable=True, fresh_measurement=True, filt=filt, tc=Telecommands(), safety_alarm=True, da_rate_m_s=0.0, max_dv_m_s=0.05)
+    dv = np.array([0.005, 0.0, 0.0])
+    separation = {sign: min_rn_separation_m(filt.x_m + filt.maneuver_map(epoch_s=0.0, t_eval_s=0.0) @ (sign * dv)) for sign in (1, -1)}
+    worse_sign = min(separation, key=separation.get)
+    assert separation[worse_sign] < min_rn_separation_m(filt.x_m) < separation[-worse_sign]
+    worse, better = StepEvents(), StepEvents()
+    assert _check_and_command(ctx, worse, 0.0, worse_sign * dv, "test") is None and worse.inhibited_by_safety
+    assert _check_and_command(ctx, better, 0.0, -worse_sign * dv, "test") is not None and not better.inhibited_by_safety

@@ -1,0 +1,128 @@
+"""EKF observer (Eqs. 51-55): convergence on synthetic measurements with the paper's noise,
+maneuvers through Eq. (24), gating, covariance health."""
+
+import math
+
+import numpy as np
+import pytest
+
+from synthetic import TABLE2_GPS_SIGMA_RTN_M, default_formation, run_flight
+from taff_fmu.flight import AprioriManeuver, Flag, TaffFlightSoftware
+from taff_fmu.observer import ObserverConfig, RelativeNavigationFilter
+from taff_fmu.roe import DA
+
+ORBIT_S = 5690.0  # 514 km
+ORBIT_STEPS = int(ORBIT_S // 10)
+
+
+def group_errors(records):
+    """Errors of Da, a|De|, a|Di|, aDu (vector ones as norms of the component errors) (m)."""
+    e = np.array([o.roe_est_m - x for _, o, x in records])
+    return np.column_stack((e[:, 0], np.hypot(e[:, 1], e[:, 2]), np.hypot(e[:, 3], e[:, 4]), e[:, 5]))
+
+
+J2_TRUTH_BOUNDS_M = (3.0, 3.0, 3.0, 4.0)
+"""RMS bounds of Da, a|De|, a|Di|, aDu errors against the Eq. (23) truth under J2 (see below)."""
+
+
+@pytest.mark.parametrize("j2_on,bounds_m", [(False, (1.0, 1.5, 1.0, 2.0)), (True, J2_TRUTH_BOUNDS_M)])
+def test_converges_within_one_orbit_with_table2_noise(j2_on, bounds_m):
+    """White relative-position noise of Table 2 (13.3/5.6/5.1 m); start 10 m / 50 m off nominal.
+
+    Bounds on the RMS error over the second orbit: without J2 the truth of Eq. (23) differs from
+    the filter's linear model by terms of order e |Dalpha| (~0.6 m); with J2 the osculating
+    differential short-periodic terms (~J2 |Dalpha| ~ 1-2 m) add to it.
+    """
+    truth = default_formation(roe0_m=(10.0, -140.0, -250.0, 5.0, 490.0, 40.0), mean_anomaly_rad=0.4)
+    truth.j2_on = j2_on
+    fsw = TaffFlightSoftware()
+    records = run_flight(fsw, truth, steps=2 * ORBIT_STEPS, rng=np.random.default_rng(7))
+    t_converged = next(t for t, o, _ in records if o.filter_converged)
+    assert t_converged < ORBIT_S
+    assert all(o.filter_converged for _, o, _ in records[ORBIT_STEPS:])
+    rms = np.sqrt(np.mean(group_errors(records[ORBIT_STEPS:]) ** 2, axis=0))
+    assert np.all(rms < np.array(bounds_m)), rms
+
+
+def test_covariance_stays_symmetric_and_positive_over_a_day():
+    truth = default_formation(mean_anomaly_rad=1.0)
+    fsw = TaffFlightSoftware()
+    worst = math.inf
+    for t, o, _ in run_flight(fsw, truth, steps=8640, rng=np.random.default_rng(3))[::60]:
+        p = fsw.filter.p_m2
+        assert np.array_equal(p, p.T)
+    worst = min(worst, float(np.linalg.eigvalsh(fsw.filter.p_m2).min()))
+    assert worst > 0.0
+
+
+def test_a_priori_ground_maneuvers_of_both_satellites_are_applied_by_eq24():
+    """The scenario's absolute maneuver: 5 cm/s along-track on both, the chaser's 2 % larger, both
+    announced as 5 cm/s.  The 2 % (1.8 m of Da) is the only surprise: no rejection, and the filter
+    has it within one orbit.  Without the a-priori information the chaser's 90 m would be rejected.
+    """
+    truth = default_formation(mean_anomaly_rad=2.0)
+    fsw = TaffFlightSoftware()
+    rng = np.random.default_rng(11)
+    run_flight(fsw, truth, steps=ORBIT_STEPS, rng=rng)
+    epoch = 10.0 * ORBIT_STEPS + 305.0
+    truth.impulse(epoch, 0, (0.0, 0.05, 0.0))
+    truth.impulse(epoch, 1, (0.0, 0.051, 0.0))
+    announced = (
+        AprioriManeuver(by_leader=True, count=1, epoch_s=epoch, dv_rtn_m_s=(0.0, 0.05, 0.0)),
+        AprioriManeuver(by_leader=False, count=1, epoch_s=epoch, dv_rtn_m_s=(0.0, 0.05, 0.0)),
+    )
+    records = run_flight(fsw, truth, steps=ORBIT_STEPS, rng=rng, start_step=ORBIT_STEPS + 1, apriori=announced)
+    assert not any(o.flags & Flag.MEASUREMENT_REJECTED for _, o, _ in records)
+    # the execution uncertainty (2 % of each) inflates P: unconverged for a while, converged again within the orbit
+    converged = [o.filter_converged for _, o, _ in records]
+    assert not all(converged) and all(converged[-ORBIT_STEPS // 4 :])
+    true_jump = records[30][2][DA] - records[29][2][DA]  # across the epoch 5995 s
+    assert true_jump == pytest.approx(-2.0 * 0.001 / (2 * math.pi / ORBIT_S), rel=0.05)  # -(2/n) 1 mm/s = -1.8 m
+    rms = np.sqrt(np.mean(group_errors(records[-ORBIT_STEPS // 2 :]) ** 2, axis=0))
+    assert np.all(rms < np.array(J2_TRUTH_BOUNDS_M)), rms
+
+
+def test_unannounced_maneuver_is_rejected_by_the_gate_then_the_filter_recovers():
+    """A 3 cm/s radial impulse of the leader nobody announced: 27 m of a De and 54 m of a Du at once
+    (Eq. 24; radial, so no Da and a bounded formation).  The gate rejects the measurements, the
+    estimate is no longer 'converged', the filter re-initialises and reconverges."""
+    truth = default_formation(mean_anomaly_rad=2.5)
+    fsw = TaffFlightSoftware()
+    rng = np.random.default_rng(12)
+    run_flight(fsw, truth, steps=ORBIT_STEPS, rng=rng)
+    truth.impulse(10.0 * ORBIT_STEPS + 5.0, 0, (0.03, 0.0, 0.0))
+    records = run_flight(fsw, truth, steps=3 * ORBIT_STEPS, rng=rng, start_step=ORBIT_STEPS + 1)
+    assert any(o.flags & Flag.MEASUREMENT_REJECTED for _, o, _ in records)
+    t_reinit = next(t for t, o, _ in records if o.flags & Flag.FILTER_REINITIALIZED)
+    assert t_reinit < 10.0 * ORBIT_STEPS + ORBIT_S / 2
+    after = [(t, o, x) for t, o, x in records if t > t_reinit + ORBIT_S]
+    assert all(o.filter_converged for _, o, _ in after)
+    rms = np.sqrt(np.mean(group_errors(after) ** 2, axis=0))
+    assert np.all(rms < np.array(J2_TRUTH_BOUNDS_M)), rms
+
+
+def test_gating_rejects_a_one_kilometre_outlier():
+    filt = RelativeNavigationFilter(ObserverConfig())
+    x0 = np.array([0.0, -150.0, -259.0, 0.0, 500.0, 65.0])
+    filt.initialize(t_s=0.0, dr_rtn_m=np.zeros(3), dv_rtn_m_s=np.zeros(3), u_rad=0.0, i_rad=1.7, n_rad_s=0.0011, a_m=6.89e6)
+    filt.x_m = x0.copy()
+    filt.p_m2 = np.diag(np.square([1.0, 1.0, 1.0, 1.0, 1.0, 2.0]))
+    h = filt.x_m.copy()
+    from taff_fmu.roe import position_jacobian
+
+    z = position_jacobian(0.0, 1.7) @ h + np.array([1000.0, 0.0, 0.0])
+    accepted, rejected = filt.measurement_update(z, u_rad=0.0, i_rad=1.7)
+    assert rejected == 1 and accepted == 2
+    np.testing.assert_allclose(filt.x_m, x0, atol=1e-9)
+
+
+def test_observer_config_rejects_bad_values_with_the_field_name():
+    with pytest.raises(ValueError, match="measurement_sigma_rtn_m"):
+        ObserverConfig(measurement_sigma_rtn_m=(0.0, 1.0, 1.0))
+    with pytest.raises(ValueError, match="process_noise_m2_s"):
+        ObserverConfig(process_noise_m2_s=(math.nan,) * 6)
+
+
+def test_filter_sigma_reflects_the_table2_noise_levels():
+    """The default measurement noise of Eq. (53) is Table 2's GPS row."""
+    assert ObserverConfig().measurement_sigma_rtn_m == tuple(TABLE2_GPS_SIGMA_RTN_M)
