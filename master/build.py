@@ -421,6 +421,9 @@ def parse_unit(unit: str) -> tuple[dict[str, int], float]:
 
 _DEFAULT_VARIABILITY = "continuous"
 
+_XS_DOUBLE_SPECIALS = {"nan": "NaN", "inf": "INF", "+inf": "INF", "-inf": "-INF"}
+"""pythonfmu writes Python's ``nan``/``inf``; XML Schema's xs:double spells them ``NaN``/``INF``/``-INF``."""
+
 
 def _effective_initial(causality: str, variability: str, initial: str | None) -> str | None:
     """FMI 2.0 sec. 2.2.7: the ``initial`` a variable has when the attribute is absent."""
@@ -437,6 +440,8 @@ def postprocess_model_description(xml: bytes, *, units: Mapping[str, str],
                                   dependencies: Mapping[str, Sequence[str]]) -> bytes:
     """Add units, output dependencies and InitialUnknowns to a pythonfmu ``modelDescription.xml``.
 
+    - Real ``start``/``min``/``max``/``nominal`` written by Python as ``nan``/``inf``/``-inf``
+      are respelled ``NaN``/``INF``/``-INF`` (xs:double; pythonfmu 0.7 writes ``f"{x:.16g}"``);
     - every Real variable gets ``unit=`` from ``units`` (one ``UnitDefinitions/Unit`` per
       distinct unit, with its ``BaseUnit``); a Real variable without a unit, a unit for a
       variable that does not exist or is not Real, or an unparsable unit is an error;
@@ -510,10 +515,14 @@ def postprocess_model_description(xml: bytes, *, units: Mapping[str, str],
     if problems:
         raise BuildError("modelDescription.xml post-processing failed:\n  " + "\n  ".join(problems))
 
-    # apply: unit attributes and UnitDefinitions (schema order: after ModelExchange/CoSimulation)
+    # apply: unit attributes, xs:double spellings, UnitDefinitions (after ModelExchange/CoSimulation)
     for sv in svs:
         if type_elem(sv).tag == "Real":
-            type_elem(sv).set("unit", units[sv.get("name")])
+            real = type_elem(sv)
+            real.set("unit", units[sv.get("name")])
+            for attr in ("start", "min", "max", "nominal"):
+                if real.get(attr) is not None:
+                    real.set(attr, _XS_DOUBLE_SPECIALS.get(real.get(attr).lower(), real.get(attr)))
     for old in root.findall("UnitDefinitions"):
         root.remove(old)
     if unit_defs:

@@ -67,8 +67,9 @@ def _fmpy_problems(xml: bytes, tmp_path: Path) -> list[str]:
 
 
 def test_raw_pythonfmu_xml_fails_fmpy_validate(probe_raw_xml, tmp_path):
-    """The reason post-processing exists: pythonfmu 0.7 writes no InitialUnknowns."""
-    problems = _fmpy_problems(probe_raw_xml, tmp_path)
+    """The reason post-processing exists: pythonfmu 0.7 writes no InitialUnknowns (nor units)."""
+    schema_valid = probe_raw_xml.replace(b'start="nan"', b'start="NaN"')  # else fmpy stops at the schema
+    problems = _fmpy_problems(schema_valid, tmp_path)
     assert any("InitialUnknowns" in p for p in problems), problems
 
 
@@ -106,6 +107,15 @@ def test_indices_not_value_references(probe_raw_xml, probe_class):
     assert _structure(xml, "Outputs")["y_m"] == ["u_m"]
     y = ET.fromstring(xml).find("ModelStructure/Outputs/Unknown[@index='8']")
     assert y is not None and y.get("dependencies") == "5"  # u_m is the 5th ScalarVariable
+
+
+def test_nan_start_spelled_for_xml_schema(probe_raw_xml, probe_class, tmp_path):
+    assert b'name="nav_m"' in probe_raw_xml and b'start="nan"' in probe_raw_xml  # pythonfmu's spelling
+    xml = postprocess_model_description(probe_raw_xml, units=probe_class.FMU_UNITS,
+                                        dependencies=probe_class.FMU_DEPENDENCIES)
+    _, svs = _variables(xml)
+    assert svs["nav_m"].find("Real").get("start") == "NaN"
+    assert _fmpy_problems(xml, tmp_path) == []
 
 
 def test_output_with_initial_exact_is_not_an_initial_unknown(probe_raw_xml, probe_class, tmp_path):

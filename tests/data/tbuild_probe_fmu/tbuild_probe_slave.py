@@ -20,6 +20,7 @@ class TbuildProbe(Fmi2Slave):
         "z_m": "m",
         "angle_deg": "deg",
         "accel_m_s2": "m/s2",
+        "nav_m": "m",
     }
     FMU_DEPENDENCIES = {
         "y_m": ["u_m"],
@@ -43,6 +44,7 @@ class TbuildProbe(Fmi2Slave):
         self.accel_m_s2 = 0.0
         self.count = 0
         self.flag = False
+        self.nav_m = float("nan")  # "missing" as the gnss outputs say it: a NaN start value
         par, inp, out, loc = (Fmi2Causality.parameter, Fmi2Causality.input,
                               Fmi2Causality.output, Fmi2Causality.local)
         fixed, tunable, disc = Fmi2Variability.fixed, Fmi2Variability.tunable, Fmi2Variability.discrete
@@ -58,6 +60,7 @@ class TbuildProbe(Fmi2Slave):
         self.register_variable(Real("accel_m_s2", causality=out))
         self.register_variable(Integer("count", causality=out, variability=disc))
         self.register_variable(Boolean("flag", causality=out, variability=disc))
+        self.register_variable(Real("nav_m", causality=inp))
 
     def do_step(self, current_time, step_size):
         out = step(gain=self.gain, offset_m=self.offset_m, u_m=self.u_m, v_m_s=self.v_m_s,
