@@ -15,7 +15,7 @@ from enum import IntFlag
 
 import numpy as np
 
-from .frames import argument_of_latitude_rad, hill_frame, inclination_rad, inertial_velocity_from_ecef, mean_motion_rad_s, relative_state_hill, semimajor_axis_m
+from .frames import argument_of_latitude_rad, hill_frame, inclination_rad, inertial_velocity_from_ecef, mean_motion_rad_s, norm, relative_state_hill, semimajor_axis_m
 from .observer import KnownManeuver, ObserverConfig, RelativeNavigationFilter
 from .safety import min_rn_separation_m
 from .state_machine import (
@@ -112,14 +112,13 @@ class FlightOutput:
 def _solution_plausible(nav: NavSolution) -> bool:
     """A flagged-valid solution is used only if finite and of a low-Earth orbit's size (m, m/s)."""
     try:
-        r = np.asarray(nav.r_ecef_m, dtype=float)
-        v = np.asarray(nav.v_ecef_m_s, dtype=float)
+        r = [float(x) for x in nav.r_ecef_m]
+        v = [float(x) for x in nav.v_ecef_m_s]
     except (TypeError, ValueError):
         return False
-    if r.shape != (3,) or v.shape != (3,) or not (np.all(np.isfinite(r)) and np.all(np.isfinite(v))):
+    if len(r) != 3 or len(v) != 3 or not all(math.isfinite(x) for x in r + v):
         return False
-    with np.errstate(over="ignore"):  # 1e300 is implausible, not an error
-        return R_MIN_M <= float(np.linalg.norm(r)) <= R_MAX_M and V_MIN_M_S <= float(np.linalg.norm(v)) <= V_MAX_M_S
+    return R_MIN_M <= math.hypot(*r) <= R_MAX_M and V_MIN_M_S <= math.hypot(*v) <= V_MAX_M_S
 
 
 class TaffFlightSoftware:
@@ -224,27 +223,25 @@ class TaffFlightSoftware:
         else:
             leader_ok = True
 
-        geometry = None
+        geometry = relative = None
         if chaser_ok:
             r_c = np.asarray(chaser.r_ecef_m, dtype=float)
             v_c = np.asarray(chaser.v_ecef_m_s, dtype=float)
             v_inertial = inertial_velocity_from_ecef(r_c, v_c)
-            e_n = hill_frame(r_c, v_inertial)[2]
+            if leader_ok:
+                r_l = np.asarray(leader.r_ecef_m, dtype=float)
+                if norm(r_l - r_c) > MAX_SEPARATION_M:
+                    flags |= Flag.INCONSISTENT_PAIR
+                else:
+                    dr, dv, rows, _ = relative_state_hill(
+                        chaser_r_ecef_m=r_c, chaser_v_ecef_m_s=v_c, leader_r_ecef_m=r_l, leader_v_ecef_m_s=np.asarray(leader.v_ecef_m_s, dtype=float)
+                    )
+                    relative = (dr, dv)
+            e_n = rows[2] if relative is not None else hill_frame(r_c, v_inertial)[2]
             a_osc = semimajor_axis_m(r_c, v_inertial)
             # the osculating a oscillates by ~10 km under J2: average it over about an orbit
             self._a_mean_m = a_osc if math.isnan(self._a_mean_m) else self._a_mean_m + (a_osc - self._a_mean_m) * 10.0 / 5700.0
             geometry = (argument_of_latitude_rad(r_c, e_n), inclination_rad(e_n), mean_motion_rad_s(self._a_mean_m), self._a_mean_m)
-
-        relative = None
-        if chaser_ok and leader_ok:
-            r_l = np.asarray(leader.r_ecef_m, dtype=float)
-            if float(np.linalg.norm(r_l - r_c)) > MAX_SEPARATION_M:
-                flags |= Flag.INCONSISTENT_PAIR
-            else:
-                dr, dv, _, _ = relative_state_hill(
-                    chaser_r_ecef_m=r_c, chaser_v_ecef_m_s=v_c, leader_r_ecef_m=r_l, leader_v_ecef_m_s=np.asarray(leader.v_ecef_m_s, dtype=float)
-                )
-                relative = (dr, dv)
 
         f = self.filter
         if f.initialized and (f.needs_reinitialization or t_s - f.t_s > f.config.max_propagation_s):

@@ -13,13 +13,26 @@ import numpy as np
 
 from .constants import GM_EARTH_M3_S2, OMEGA_EARTH_RAD_S
 
-_EARTH_ROTATION_RAD_S = np.array([0.0, 0.0, OMEGA_EARTH_RAD_S])
-_E_Z = np.array([0.0, 0.0, 1.0])
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two 3-vectors (numpy.cross costs ~35 us a call, this ~2 us)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
+
+
+def norm(a: np.ndarray) -> float:
+    """Euclidean norm of a 3-vector."""
+    return math.sqrt(float(a @ a))
+
+
+def _cross_z(omega: float, r: np.ndarray) -> np.ndarray:
+    """(0, 0, omega) x r."""
+    return np.array((-omega * float(r[1]), omega * float(r[0]), 0.0))
 
 
 def inertial_velocity_from_ecef(r_ecef_m: np.ndarray, v_ecef_m_s: np.ndarray) -> np.ndarray:
     """Inertial velocity mapped in the Earth-fixed frame, Eq. (45): v = v_EF + omega_E x r_EF (m/s)."""
-    return v_ecef_m_s + np.cross(_EARTH_ROTATION_RAD_S, r_ecef_m)
+    return v_ecef_m_s + _cross_z(OMEGA_EARTH_RAD_S, r_ecef_m)
 
 
 def hill_frame(r_m: np.ndarray, v_m_s: np.ndarray) -> np.ndarray:
@@ -29,16 +42,16 @@ def hill_frame(r_m: np.ndarray, v_m_s: np.ndarray) -> np.ndarray:
     (GCRF, or ECEF with the inertial velocity of Eq. 45); the rows come out in that frame, so
     ``hill_frame(r, v) @ x`` gives the R/T/N components of a vector x of that frame.
     """
-    e_r = r_m / np.linalg.norm(r_m)
-    h = np.cross(r_m, v_m_s)
-    e_n = h / np.linalg.norm(h)
-    e_t = np.cross(e_n, e_r)
-    return np.vstack((e_r, e_t, e_n))
+    e_r = r_m / norm(r_m)
+    h = cross(r_m, v_m_s)
+    e_n = h / norm(h)
+    e_t = cross(e_n, e_r)
+    return np.array((e_r, e_t, e_n))
 
 
 def semimajor_axis_m(r_m: np.ndarray, v_m_s: np.ndarray) -> float:
     """Osculating semimajor axis from the vis-viva equation, a = 1 / (2/r - v^2/mu) (m)."""
-    return 1.0 / (2.0 / float(np.linalg.norm(r_m)) - float(v_m_s @ v_m_s) / GM_EARTH_M3_S2)
+    return 1.0 / (2.0 / norm(r_m) - float(v_m_s @ v_m_s) / GM_EARTH_M3_S2)
 
 
 def mean_motion_rad_s(a_m: float) -> float:
@@ -57,9 +70,9 @@ def argument_of_latitude_rad(r_ecef_m: np.ndarray, e_n: np.ndarray) -> float:
     j points to the ascending node (e_Z x e_N normalised), k = e_N x j.  For the near-circular
     orbits of TAFF this is used as the mean argument of latitude of the chaser.
     """
-    j = np.cross(_E_Z, e_n)
-    j /= np.linalg.norm(j)
-    k = np.cross(e_n, j)
+    j = np.array((-float(e_n[1]), float(e_n[0]), 0.0))  # e_Z x e_N
+    j /= norm(j)
+    k = cross(e_n, j)
     return math.atan2(float(k @ r_ecef_m), float(j @ r_ecef_m)) % (2.0 * math.pi)
 
 
@@ -81,5 +94,5 @@ def relative_state_hill(
     n = mean_motion_rad_s(semimajor_axis_m(chaser_r_ecef_m, v_inertial))
     dr_ef = leader_r_ecef_m - chaser_r_ecef_m
     dv_ef = leader_v_ecef_m_s - chaser_v_ecef_m_s
-    dv = dv_ef + np.cross(_EARTH_ROTATION_RAD_S, dr_ef) - n * np.cross(rows[2], dr_ef)
+    dv = dv_ef + _cross_z(OMEGA_EARTH_RAD_S, dr_ef) - n * cross(rows[2], dr_ef)
     return rows @ dr_ef, rows @ dv, rows, n

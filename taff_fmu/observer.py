@@ -175,7 +175,7 @@ class RelativeNavigationFilter:
         """Keep P symmetric and positive: average with its transpose, floor its diagonal."""
         p = 0.5 * (self.p_m2 + self.p_m2.T)
         diag = np.diagonal(p)
-        if np.any(diag <= 0.0) or not np.all(np.isfinite(p)):
+        if not (diag.min() > 0.0 and math.isfinite(p.sum())):
             p = np.diag(np.maximum(np.abs(np.nan_to_num(diag, nan=1.0, posinf=1e12)), 1e-6))
         self.p_m2 = p
 
@@ -190,7 +190,7 @@ class RelativeNavigationFilter:
 
     def group_sigma_m(self) -> tuple[float, float, float, float]:
         """1-sigma of Da, a|De|, a|Di|, aDu (the vector ones as root-sum-square of components) (m)."""
-        s2 = np.diagonal(self.p_m2)
+        s2 = np.diagonal(self.p_m2).tolist()
         return (
             math.sqrt(s2[DA]),
             math.sqrt(s2[DEX] + s2[DEY]),

@@ -16,12 +16,11 @@ def min_rn_separation_m(roe_m: np.ndarray) -> float:
     derived from Eq. (8) with Da = 0.  Parallel e/i vectors of equal size d give d,
     perpendicular ones give 0.  Returns 0 when both vectors vanish.
     """
-    de = np.array((roe_m[DEX], roe_m[DEY]))
-    di = np.array((roe_m[DIX], roe_m[DIY]))
-    denominator = float(de @ de + di @ di + np.linalg.norm(de + di) * np.linalg.norm(de - di))
-    if denominator <= 0.0:
+    ex, ey, ix, iy = float(roe_m[DEX]), float(roe_m[DEY]), float(roe_m[DIX]), float(roe_m[DIY])
+    denominator = ex * ex + ey * ey + ix * ix + iy * iy + math.hypot(ex + ix, ey + iy) * math.hypot(ex - ix, ey - iy)
+    if not denominator > 0.0:
         return 0.0
-    return math.sqrt(2.0) * abs(float(de @ di)) / math.sqrt(denominator)
+    return math.sqrt(2.0) * abs(ex * ix + ey * iy) / math.sqrt(denominator)
 
 
 def safety_alarm(roe_m: np.ndarray, threshold_m: float) -> bool:

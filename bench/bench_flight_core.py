@@ -1,0 +1,81 @@
+"""Benchmark: one TAFF flight-core call (a 10 s update with a full measurement update).
+
+Run by hand:  python bench/bench_flight_core.py [--calls 5000] [--write]
+It converges a flight software on one orbit of synthetic data (J2 truth of tests/synthetic.py),
+then times ``TaffFlightSoftware.step`` on the following pre-computed inputs and reports the
+median and the 95th percentile in microseconds.  ``--write`` appends the result to
+bench/flight-core-results.md with machine, date and commit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import pathlib
+import platform
+import statistics
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+from synthetic import default_formation, run_flight  # noqa: E402
+from taff_fmu.flight import NavSolution, TaffFlightSoftware  # noqa: E402
+from taff_fmu.telecommands import Telecommands  # noqa: E402
+
+
+def machine() -> str:
+    cpu = next((line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name")), platform.processor())
+    return f"{platform.node()} {platform.machine()} {cpu}, Python {platform.python_version()}, numpy {np.__version__}"
+
+
+def commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--calls", type=int, default=5000)
+    ap.add_argument("--write", action="store_true", help="append the result to bench/flight-core-results.md")
+    args = ap.parse_args()
+    tc = Telecommands(inplane_enabled=True)
+    truth = default_formation(mean_anomaly_rad=0.3)
+    fsw = TaffFlightSoftware(telecommands=tc)
+    rng = np.random.default_rng(1)
+    run_flight(fsw, truth, steps=600, rng=rng, tc=tc)
+    inputs = []
+    for k in range(601, 601 + args.calls):
+        t = 10.0 * k
+        truth.step_to(t)
+        (rl, vl), (rc, vc) = truth.ecef(0), truth.ecef(1)
+        inputs.append((t, NavSolution(tuple(rc), tuple(vc), True), NavSolution(tuple(rl + rng.normal(0, 5, 3)), tuple(vl), True)))
+    times_us = []
+    for t, chaser, leader in inputs:
+        t0 = time.perf_counter_ns()
+        fsw.step(t, chaser=chaser, leader=leader, tc=tc)
+        times_us.append((time.perf_counter_ns() - t0) / 1000.0)
+    median = statistics.median(times_us)
+    p95 = float(np.percentile(times_us, 95))
+    line = f"| {datetime.date.today()} | {commit()} | {machine()} | {args.calls} | {median:.1f} | {p95:.1f} |"
+    print(f"flight-core call: median {median:.1f} us, p95 {p95:.1f} us over {args.calls} calls")
+    if args.write:
+        out = ROOT / "bench" / "flight-core-results.md"
+        if not out.exists():
+            out.write_text(
+                "# Flight-core call benchmark\n\n`python bench/bench_flight_core.py --write`: one `TaffFlightSoftware.step`"
+                " (10 s update with a 3-component measurement update, in-plane control on). Goal: median under 100 us"
+                " (the paper's LEON-3 took 14 ms).\n\n| date | commit | machine | calls | median (us) | p95 (us) |\n|---|---|---|---|---|---|\n"
+            )
+        with out.open("a") as fh:
+            fh.write(line + "\n")
+
+
+if __name__ == "__main__":
+    main()
