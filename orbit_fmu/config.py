@@ -141,12 +141,15 @@ class OrbitConfig:
     """Epoch (centre) of the first ground maneuver, s since epoch_utc."""
     ground_man_interval: float = 172800.0
     """Interval between ground maneuvers, s; 0 disables the plan."""
-    abs_tol: float = 1.0e-8
-    """Integrator absolute tolerance (brahe DP54), m and m/s (not an FMU variable)."""
-    rel_tol: float = 1.0e-10
-    """Integrator relative tolerance, 1 (not an FMU variable)."""
+    abs_tol: float = 1.0e-12
+    """Integrator absolute tolerance (brahe RKF78), m and m/s (not an FMU variable;
+    justified by docs/orbit-convergence.md)."""
+    rel_tol: float = 1.0e-15
+    """Integrator relative tolerance, 1 (not an FMU variable; docs/orbit-convergence.md)."""
     lookahead_s: float = 600.0
-    """How far ahead of the current step the integrator runs before interpolating, s."""
+    """How far beyond the current step end the integrator runs before the states are
+    interpolated, s. About TAFF's command lead time (600 s), so a command seldom forces
+    a cut-back of the integrated span, and when it does little work is redone."""
 
     def __post_init__(self) -> None:
         self.validate()

@@ -75,9 +75,13 @@ def force_model(cfg: OrbitConfig) -> "bh.ForceModelConfig":
 
 
 def propagation_config(cfg: OrbitConfig) -> "bh.NumericalPropagationConfig":
-    """DP54 (brahe's default adaptive integrator; not RKN1210, which must not carry drag)
-    with the configured tolerances, storing accelerations for quintic Hermite output."""
-    return (bh.NumericalPropagationConfig.with_method(bh.IntegrationMethod.DP54)
+    """RKF78 (adaptive Runge-Kutta-Fehlberg 7(8); not RKN1210, which must not carry drag)
+    with the configured tolerances, storing accelerations for quintic Hermite output.
+
+    RKF78 rather than brahe's default DP54: at the accuracy needed (< 1 mm after a day in
+    the two-body case) it takes ~6x fewer force evaluations (docs/orbit-convergence.md).
+    """
+    return (bh.NumericalPropagationConfig.with_method(bh.IntegrationMethod.RKF78)
             .with_abs_tol(cfg.abs_tol)
             .with_rel_tol(cfg.rel_tol)
             .with_store_accelerations(True))
@@ -96,7 +100,7 @@ class EarthOrientation:
     def __init__(self, epoch0: "bh.Epoch") -> None:
         self._epoch0 = epoch0
         self._nodes: dict[int, np.ndarray] = {}
-        self._omega = np.array([0.0, 0.0, bh.OMEGA_EARTH])
+        self._omega_z = float(bh.OMEGA_EARTH)
 
     def _bpn_node(self, k: int) -> np.ndarray:
         q = self._nodes.get(k)
@@ -119,8 +123,15 @@ class EarthOrientation:
     def gcrf_to_itrf(self, t_s: float, states_gcrf: np.ndarray) -> np.ndarray:
         """ITRF states (n x 6, m, m/s) of GCRF states (n x 6) at t_s seconds after epoch0."""
         e, w, q = self.rotation(t_s)
-        eq = e @ q
+        weq = w @ (e @ q)
         x = np.atleast_2d(states_gcrf)
-        r_pef = x[:, :3] @ eq.T
-        v_pef = x[:, 3:6] @ eq.T - np.cross(self._omega, r_pef)
-        return np.hstack((r_pef @ w.T, v_pef @ w.T))
+        r_pef = x[:, :3] @ (e @ q).T
+        # omega x r_pef, omega = (0, 0, OMEGA_EARTH)
+        wxr = np.empty_like(r_pef)
+        wxr[:, 0] = -self._omega_z * r_pef[:, 1]
+        wxr[:, 1] = self._omega_z * r_pef[:, 0]
+        wxr[:, 2] = 0.0
+        out = np.empty((x.shape[0], 6))
+        out[:, :3] = x[:, :3] @ weq.T
+        out[:, 3:] = (x[:, 3:6] @ (e @ q).T - wxr) @ w.T
+        return out

@@ -2,11 +2,13 @@
 
 Why the propagation looks the way it does: stopping brahe's integrator at every 10 s
 communication step costs ~8x a bare propagation (each stop truncates a step of
-~30 s and restarts). Instead each satellite is integrated *ahead* (``lookahead_s``,
-600 s by default) with brahe's DP54 integrator storing every accepted step with its
-acceleration, and the states at the communication points are taken from brahe's
-quintic Hermite interpolation of that trajectory (measured error ~1e-5 m, see
-docs/orbit.md and tests). Burn start/end epochs are hard boundaries: the integrator
+~40 s and restarts). Instead each satellite is integrated *ahead* (to ``lookahead_s``
+beyond the step end, 600 s by default, in one ``propagate_to``) with brahe's RKF78
+integrator storing every accepted step with its acceleration, and the states at the
+communication points are taken from brahe's quintic Hermite interpolation of that
+trajectory (error < 1 mm, measured in the tests and docs/orbit-convergence.md).
+(brahe 1.8's ``step()`` / ``step_past()`` are not used: they took ~1000x more
+trajectory points than ``propagate_to`` and slowed down quadratically when measured.) Burn start/end epochs are hard boundaries: the integrator
 lands exactly on them and a new *segment* (a fresh brahe propagator with the burns
 active in it as a control acceleration) starts from that exact state. When a new
 command's burn starts inside the already-integrated span, the span is cut back to
