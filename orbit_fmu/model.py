@@ -140,14 +140,14 @@ class OrbitModel:
             log.warning("orbit: command %d refused at t=%.1f s: %s", result.ident, t_start,
                         result.reason.value)
             return
-        self._schedule(result)
+        self._schedule(result, t_start)
 
-    def _schedule(self, burn: Burn) -> None:
-        self.sats[burn.who].schedule(burn)
+    def _schedule(self, burn: Burn, keep_from: float) -> None:
+        self.sats[burn.who].schedule(burn, keep_from=keep_from)
         self.pending.append(burn)
         self.pending.sort(key=lambda b: b.t_end)
 
-    def _plan_ground(self, t_end: float) -> None:
+    def _plan_ground(self, t_start: float, t_end: float) -> None:
         # Schedule each planned maneuver well before the integration reaches it (no cut-back).
         reach = t_end + 2.0 * self.cfg.lookahead_s + 60.0
         for who in WHO:
@@ -158,7 +158,7 @@ class OrbitModel:
                 if burn is None:
                     break
                 self._ground_next[who] += 1
-                self._schedule(burn)
+                self._schedule(burn, t_start)
 
     def _peek_ground_start(self, who: str) -> float:
         cfg = self.cfg
@@ -203,7 +203,7 @@ class OrbitModel:
         return the outputs at t_end (the dict is reused: copy it to keep a snapshot)."""
         if not t_end > t_start:
             raise ValueError(f"orbit: step end {t_end} must be after its start {t_start}")
-        self._plan_ground(t_end)
+        self._plan_ground(t_start, t_end)
         self._take_command(t_start, cmd)
         for sat in self.sats.values():
             sat.advance_to(t_end)

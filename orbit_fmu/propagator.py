@@ -125,14 +125,19 @@ class SatellitePropagator:
         raise RuntimeError(f"orbit: state at t={t} s outside the integrated span")
 
     # -- burns -----------------------------------------------------------------------
-    def schedule(self, burn: Burn) -> None:
-        """Add a burn; cut the integrated span back if it already passed the burn start."""
+    def schedule(self, burn: Burn, *, keep_from: float) -> None:
+        """Add a burn; cut the integrated span back if it already passed the burn start.
+
+        ``keep_from`` (s): states from this epoch on must stay available (the current
+        step start); a cut-back restarts from an integrator step at or before
+        min(burn start, keep_from).
+        """
         self._burns.append(burn)
         # forget burns that ended long ago (they can no longer be a boundary)
         keep_after = self._segments[0].t_start
         self._burns = [b for b in self._burns if b.t_end > keep_after]
         if burn.t_start < self.horizon:
-            self._cut_back(burn.t_start)
+            self._cut_back(min(burn.t_start, keep_from))
         else:
             last = self._segments[-1]
             last.t_end = min(last.t_end, burn.t_start)
