@@ -74,6 +74,7 @@ class Orbit(Fmi2Slave):
         for name in REPORT_OUTPUTS_INT:
             setattr(self, name, 0)
         self._model = None
+        self._init_error = None
 
         par, fixed = Fmi2Causality.parameter, Fmi2Variability.fixed
         self.register_variable(String("epoch_utc", causality=par, variability=fixed))
@@ -115,17 +116,23 @@ class Orbit(Fmi2Slave):
             setattr(self, name, value)
 
     def exit_initialization_mode(self):
+        # An exception here takes pythonfmu 0.7 / fmpy down at process exit (segfault seen
+        # in freeInstance), so a bad parameter is logged here and every later do_step
+        # returns False (fmi2Error) with the same message.
         try:
             self._model = OrbitModel(self._config())
-        except Exception as exc:  # reported to the importer, which gets an error status
-            self.log(f"orbit: initialization failed: {exc}", Fmi2Status.error)
-            raise
+            self._init_error = None
+        except Exception as exc:
+            self._model = None
+            self._init_error = f"orbit: initialization failed: {exc}"
+            self.log(self._init_error, Fmi2Status.error)
+            return
         self._copy_outputs(self._model.out)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
             if self._model is None:
-                self.log("orbit: do_step before initialization", Fmi2Status.error)
+                self.log(self._init_error or "orbit: do_step before initialization", Fmi2Status.error)
                 return False
             cmd = Command(cmd_id=int(self.cmd_id), cmd_epoch=float(self.cmd_epoch),
                           cmd_dv_rtn=(float(self.cmd_dv_rtn_r), float(self.cmd_dv_rtn_t),
