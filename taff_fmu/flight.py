@@ -15,7 +15,7 @@ from enum import IntFlag
 
 import numpy as np
 
-from .frames import argument_of_latitude_rad, hill_frame, inclination_rad, inertial_velocity_from_ecef, mean_motion_rad_s, norm, relative_state_hill, semimajor_axis_m
+from .frames import argument_of_latitude_rad, hill_frame, inclination_rad, inertial_velocity_from_ecef, mean_motion_rad_s, norm, orbit_averaged_semimajor_axis_m, relative_state_hill, semimajor_axis_m
 from .observer import KnownManeuver, ObserverConfig, RelativeNavigationFilter
 from .safety import min_rn_separation_m
 from .state_machine import (
@@ -137,6 +137,7 @@ class TaffFlightSoftware:
         self._last_seen_tc = self.tc
         self._known_apriori: set[tuple[bool, int]] = set()
         self._a_mean_m = math.nan
+        self._t_geometry_s = -math.inf
         self._da_rate_m_s = 0.0
         self._da_rate_ref: tuple[float, float] | None = None
 
@@ -239,8 +240,8 @@ class TaffFlightSoftware:
                     relative = (dr, dv)
             e_n = rows[2] if relative is not None else hill_frame(r_c, v_inertial)[2]
             a_osc = semimajor_axis_m(r_c, v_inertial)
-            # the osculating a oscillates by ~10 km under J2: average it over about an orbit
-            self._a_mean_m = a_osc if math.isnan(self._a_mean_m) else self._a_mean_m + (a_osc - self._a_mean_m) * 10.0 / 5700.0
+            self._a_mean_m = orbit_averaged_semimajor_axis_m(self._a_mean_m, a_osc, t_s - self._t_geometry_s)
+            self._t_geometry_s = t_s
             geometry = (argument_of_latitude_rad(r_c, e_n), inclination_rad(e_n), mean_motion_rad_s(self._a_mean_m), self._a_mean_m)
 
         f = self.filter

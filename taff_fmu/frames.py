@@ -54,6 +54,21 @@ def semimajor_axis_m(r_m: np.ndarray, v_m_s: np.ndarray) -> float:
     return 1.0 / (2.0 / norm(r_m) - float(v_m_s @ v_m_s) / GM_EARTH_M3_S2)
 
 
+SEMIMAJOR_AXIS_AVERAGING_S = 5700.0
+"""Time constant of the orbit-averaged semimajor axis (about one orbit at 514 km), s."""
+
+
+def orbit_averaged_semimajor_axis_m(a_mean_m: float, a_osculating_m: float, dt_s: float) -> float:
+    """First-order low-pass of the osculating a over about an orbit (J2 makes it oscillate by ~10 km).
+
+    Both the flight software and the testbed's truth use this average for n in Eqs. (9), (23),
+    so that the two compute ROE with the same convention.  NaN ``a_mean_m`` starts the average.
+    """
+    if math.isnan(a_mean_m):
+        return a_osculating_m
+    return a_mean_m + (a_osculating_m - a_mean_m) * min(1.0, dt_s / SEMIMAJOR_AXIS_AVERAGING_S)
+
+
 def mean_motion_rad_s(a_m: float) -> float:
     """Mean orbit motion n = sqrt(mu / a^3), Eq. (9) (rad/s)."""
     return math.sqrt(GM_EARTH_M3_S2 / a_m**3)

@@ -1,0 +1,180 @@
+"""The fmpy master: instantiate the three FMUs, connect them by the table, step them at
+t_k = t0 + k h (h = 10 s, orbit -> gnss -> taff), record every step, always free every instance.
+
+A failing unit (Discard, Error, an exception in its slave) stops the run with a message naming
+the unit, the call, the time and the variables; Ctrl-C or SIGTERM stops it cleanly.  In every
+case the rows written so far stay on disk and ``summary.json`` says where the run stopped.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from master.build import ensure_built
+from master.connections import UNIT_ORDER, connections, inputs_of
+from master.fmi import FmuUnit, UnitError
+from master.results import DERIVED_COLUMNS, RunInfo, TimeSeriesWriter, TruthGeometry, read_time_series, summarize, write_summary
+from master.scenario import STEP_S, Scenario
+from taff_fmu.roe import ROE_NAMES
+
+
+class RunStopped(Exception):
+    """The run was asked to stop (Ctrl-C or SIGTERM)."""
+
+
+@dataclass
+class RunResult:
+    out_dir: Path
+    summary: dict
+    status: str
+
+
+def _outputs(unit: FmuUnit) -> list[str]:
+    return [v.name for v in unit.md.modelVariables if v.causality == "output"]
+
+
+class _Wiring:
+    """Ports of one unit: its inputs (grouped by type, fed from the latest values) and its outputs."""
+
+    def __init__(self, unit: FmuUnit, table):
+        self.unit = unit
+        feeds = inputs_of(unit.name, table)
+        by_kind: dict[str, list] = {}
+        for c in feeds:
+            by_kind.setdefault(unit.variables[c.dst].type, []).append(c)
+        self.inputs = [(unit.port([c.dst for c in cs]), [(c.src_unit, c.src) for c in cs]) for cs in by_kind.values()]
+        names = _outputs(unit)
+        by_kind_out: dict[str, list[str]] = {}
+        for n in names:
+            by_kind_out.setdefault(unit.variables[n].type, []).append(n)
+        self.outputs = [unit.port(ns) for ns in by_kind_out.values()]
+        self.output_names = [n for p in self.outputs for n in p.names]
+
+    def push(self, latest: dict[str, dict[str, float]]) -> None:
+        for port, sources in self.inputs:
+            self.unit.set(port, [latest[u][n] for u, n in sources])
+
+    def pull(self, into: dict[str, float]) -> None:
+        for port in self.outputs:
+            into.update(zip(port.names, self.unit.get(port)))
+
+
+def _progress(total_steps: int, quiet: bool):
+    if quiet:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total_steps, unit="step", desc="simulating", file=sys.stderr, mininterval=1.0, dynamic_ncols=True)
+
+
+def run_scenario(scenario: Scenario, out_dir: Path, *, quiet: bool = False, fail_at_step: int | None = None) -> RunResult:
+    """Run a scenario into ``out_dir``: timeseries.csv, summary.json (and the plots, by the caller).
+
+    ``fail_at_step`` is a test hook: raise a UnitError as if the taff unit failed at that step.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = {name: ensure_built(name) for name in UNIT_ORDER}
+    table = connections(announce_leader=scenario.announces("leader"), announce_chaser=scenario.announces("chaser"))
+    steps = scenario.steps
+    t0, h = 0.0, STEP_S
+    t_end = t0 + steps * h
+    units: dict[str, FmuUnit] = {}
+    writer: TimeSeriesWriter | None = None
+    status, message, t_reached = "completed", "", t0
+    unit_time = {name: 0.0 for name in UNIT_ORDER}
+    wall0 = time.perf_counter()
+    previous_sigterm = signal.getsignal(signal.SIGTERM)
+
+    def on_sigterm(signum, frame):
+        raise RunStopped("terminated by SIGTERM")
+
+    bar = None
+    try:
+        signal.signal(signal.SIGTERM, on_sigterm)
+    except ValueError:  # not the main thread: SIGTERM stays as it is
+        previous_sigterm = None
+    try:
+        for name in UNIT_ORDER:
+            units[name] = FmuUnit(name, paths[name])
+        for name in UNIT_ORDER:
+            unit = units[name]
+            unit.instantiate(start_time_s=t0, stop_time_s=t_end)
+            params = scenario.unit_parameters(name)
+            if name == "taff":
+                params = {**params, **scenario.telecommands}
+            unit.set_parameters(params)
+            unit.exit_initialization()
+        wiring = {name: _Wiring(units[name], table) for name in UNIT_ORDER}
+        latest: dict[str, dict[str, float]] = {name: {} for name in UNIT_ORDER}
+        for name in UNIT_ORDER:
+            wiring[name].pull(latest[name])
+        columns = ["time", *(n for name in UNIT_ORDER for n in wiring[name].output_names), *DERIVED_COLUMNS]
+        writer = TimeSeriesWriter(out_dir / "timeseries.csv", columns)
+        nominal = np.array([scenario.telecommands.get(f"tc_roe_nominal_{c}", d) for c, d in zip(ROE_NAMES, (0.0, -150.0, -259.0, 0.0, 500.0, 65.0))])
+        truth = TruthGeometry(roe_nominal_m=nominal)
+        bar = _progress(steps, quiet)
+        for k in range(steps):
+            t = t0 + k * h  # from the step counter, never accumulated
+            for name in UNIT_ORDER:
+                c0 = time.perf_counter()
+                w = wiring[name]
+                w.push(latest)
+                w.unit.do_step(t, h)
+                if fail_at_step is not None and k == fail_at_step and name == "taff":
+                    raise UnitError("taff", "fmi2DoStep", t, "Error (injected by test)")
+                w.pull(latest[name])
+                unit_time[name] += time.perf_counter() - c0
+            t_next = t0 + (k + 1) * h
+            row = {**latest["orbit"], **latest["gnss"], **latest["taff"]}
+            writer.write([t_next, *(row[n] for n in columns[1 : len(columns) - len(DERIVED_COLUMNS)]), *truth.derive(t_next, row)])
+            t_reached = t_next
+            if bar is not None and (k + 1) % 360 == 0:
+                bar.update(360)
+                wall = time.perf_counter() - wall0
+                bar.set_postfix_str(f"day {t_next / 86400:.2f}, {t_next / max(wall, 1e-9):.0f}x real time", refresh=False)
+    except UnitError as exc:
+        status, message = "failed", str(exc)
+    except (KeyboardInterrupt, RunStopped) as exc:
+        status, message = "interrupted", str(exc) or "interrupted (Ctrl-C)"
+    finally:
+        if bar is not None:
+            bar.close()
+        for unit in units.values():
+            unit.close()
+        if writer is not None:
+            writer.close()
+        if previous_sigterm is not None:
+            signal.signal(signal.SIGTERM, previous_sigterm)
+    wall = time.perf_counter() - wall0
+    unit_time["master"] = max(0.0, wall - sum(unit_time.values()))
+    if status != "completed":
+        message = f"{message}; stopped at t = {t_reached:.0f} s (day {t_reached / 86400:.3f}); rows up to there are in {out_dir / 'timeseries.csv'}"
+    info = RunInfo(
+        scenario=scenario.name,
+        days_planned=scenario.days,
+        control_period_orbits=scenario.control_period_orbits,
+        wall_time_s=wall,
+        status=status,
+        stopped_at_s=t_reached,
+        seed=scenario.seed,
+        unit_time_s=unit_time,
+        message=message,
+    )
+    summary = {"scenario": scenario.name, "status": status, "message": message, "stopped_at_s": t_reached, "wall_time_s": wall}
+    csv_path = out_dir / "timeseries.csv"
+    if csv_path.exists():
+        series = read_time_series(csv_path)
+        if series["time"].size:
+            summary = summarize(series, info)
+    write_summary(out_dir / "summary.json", summary)
+    return RunResult(out_dir, summary, status)
+
+
+__all__ = ["RunResult", "RunStopped", "run_scenario"]

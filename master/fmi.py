@@ -1,0 +1,159 @@
+"""One FMU instance of the testbed, and the one place every FMI call goes through.
+
+:class:`FmuUnit` wraps fmpy's ``FMU2Slave``: variables are addressed by name, values move
+through pre-allocated ctypes arrays (:class:`Port`), and every call is made by
+:meth:`FmuUnit.call`, which turns a status above Warning into a :class:`UnitError` naming
+the unit, the FMI function, the simulation time, the variables involved and the last
+messages the FMU logged.  :meth:`FmuUnit.close` always terminates and frees the instance.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+from collections import deque
+from pathlib import Path
+from typing import Any, Iterable
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave, fmi2Boolean, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Integer, fmi2Real, fmi2String, fmi2ValueReference
+from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+
+STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+_CTYPE = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}
+_calloc = ctypes.CDLL(None).calloc
+_calloc.restype, _calloc.argtypes = ctypes.c_void_p, (ctypes.c_size_t, ctypes.c_size_t)
+_free = ctypes.CDLL(None).free
+_free.argtypes = (ctypes.c_void_p,)
+
+
+class UnitError(RuntimeError):
+    """An FMU call failed: which unit, which call, at what simulation time, on which variables."""
+
+    def __init__(self, unit: str, call: str, time_s: float, status: str, variables: Iterable[str] = (), messages: Iterable[str] = ()):
+        self.unit, self.call, self.time_s, self.status = unit, call, time_s, status
+        self.variables = tuple(variables)
+        self.messages = tuple(messages)
+        detail = f"; variables: {', '.join(self.variables)}" if self.variables else ""
+        logged = f"; the unit logged: {' | '.join(self.messages)}" if self.messages else ""
+        super().__init__(f"unit '{unit}' failed in {call} at t = {time_s:.1f} s: status {status}{detail}{logged}")
+
+
+class Port:
+    """A fixed group of variables of one type, with its ctypes arrays allocated once."""
+
+    def __init__(self, names: tuple[str, ...], vrs: list[int], kind: str):
+        self.names = names
+        self.kind = kind
+        self.n = len(names)
+        self.vr = (fmi2ValueReference * self.n)(*vrs)
+        self.values = (_CTYPE[kind] * self.n)()
+
+
+class FmuUnit:
+    """One instance of an FMU, driven by name."""
+
+    def __init__(self, name: str, path: Path):
+        self.name = name
+        self.path = Path(path)
+        self.md = read_model_description(str(self.path))
+        self.variables = {v.name: v for v in self.md.modelVariables}
+        self._unzipdir = extract(str(self.path))
+        self.messages: deque[str] = deque(maxlen=8)
+        self.time_s = 0.0
+        self.fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self._unzipdir,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
+        self._fn = self.fmu._functions
+        self._instantiated = self._initialized = False
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_free)
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(ctypes.byref(self._callbacks))
+        except Exception:  # noqa: BLE001 - fall back to unformatted messages
+            pass
+
+    def _log(self, _env, _instance, status, _category, message) -> None:
+        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+        self.messages.append(f"[{STATUS_NAMES[status] if 0 <= status < 6 else status}] {text}")
+
+    # -- the one call wrapper -------------------------------------------------------------
+    def call(self, fname: str, *args: Any, variables: Iterable[str] = ()) -> None:
+        status = self._fn[fname](self.fmu.component, *args)
+        if status > 1:
+            raise UnitError(self.name, fname, self.time_s, STATUS_NAMES[status] if status < 6 else str(status), variables, list(self.messages))
+
+    # -- lifecycle --------------------------------------------------------------------------
+    def instantiate(self, *, start_time_s: float, stop_time_s: float) -> None:
+        resources = (Path(self._unzipdir) / "resources").as_uri().encode()
+        self.fmu.callbacks = self._callbacks
+        self.fmu.component = self._fn["fmi2Instantiate"](self.name.encode(), 1, self.md.guid.encode(), resources, ctypes.byref(self._callbacks), 0, 0)
+        if not self.fmu.component:
+            raise UnitError(self.name, "fmi2Instantiate", start_time_s, "NULL", messages=list(self.messages))
+        self._instantiated = True
+        self.time_s = start_time_s
+        self.call("fmi2SetupExperiment", 0, 0.0, start_time_s, 1, stop_time_s)
+        self.call("fmi2EnterInitializationMode")
+
+    def set_parameters(self, values: dict[str, Any]) -> None:
+        """Set named start values (parameters or inputs) in initialization mode, typed by the FMU."""
+        for name, value in values.items():
+            var = self.variables.get(name)
+            if var is None:
+                raise UnitError(self.name, "set parameter", self.time_s, "unknown variable", [name])
+            vr = (fmi2ValueReference * 1)(var.valueReference)
+            if var.type == "String":
+                self.call("fmi2SetString", vr, 1, (fmi2String * 1)(str(value).encode()), variables=[name])
+            else:
+                arr = (_CTYPE[var.type] * 1)(value if var.type == "Real" else int(value))
+                self.call(f"fmi2Set{var.type}", vr, 1, arr, variables=[name])
+
+    def exit_initialization(self) -> None:
+        self.call("fmi2ExitInitializationMode")
+        self._initialized = True
+
+    def port(self, names: Iterable[str]) -> Port:
+        names = tuple(names)
+        missing = [n for n in names if n not in self.variables]
+        if missing:
+            raise UnitError(self.name, "port", self.time_s, "unknown variables", missing)
+        kinds = {self.variables[n].type for n in names}
+        if len(kinds) != 1:
+            raise ValueError(f"{self.name}: a port holds one type, got {kinds} for {names}")
+        return Port(names, [self.variables[n].valueReference for n in names], kinds.pop())
+
+    def get(self, port: Port) -> list:
+        self.call(f"fmi2Get{port.kind}", port.vr, port.n, port.values, variables=port.names)
+        return port.values[:]
+
+    def set(self, port: Port, values) -> None:
+        port.values[:] = values
+        self.call(f"fmi2Set{port.kind}", port.vr, port.n, port.values, variables=port.names)
+
+    def do_step(self, t_s: float, h_s: float) -> None:
+        self.time_s = t_s
+        self.call("fmi2DoStep", t_s, h_s, 1)
+        self.time_s = t_s + h_s
+
+    def close(self) -> None:
+        """Terminate (if initialised) and free the instance, whatever state it is in."""
+        try:
+            if self._initialized:
+                self._initialized = False
+                try:
+                    self._fn["fmi2Terminate"](self.fmu.component)
+                except Exception:  # noqa: BLE001 - freeing must still happen
+                    pass
+            if self._instantiated:
+                self._instantiated = False
+                self._fn["fmi2FreeInstance"](self.fmu.component)
+            self.fmu.freeLibrary()
+        finally:
+            shutil.rmtree(self._unzipdir, ignore_errors=True)

@@ -1,0 +1,215 @@
+"""What a run leaves: the time series (CSV, written as it goes), the truth-derived quantities,
+and ``summary.json`` computed from the time series.
+
+The true ROE and the errors are computed from the orbit unit's truth with the flight core's own
+conventions (:mod:`taff_fmu.frames`, :mod:`taff_fmu.roe`): chaser Hill frame, Eqs. (45)-(47),
+Eq. (23) with an orbit-averaged a.  Per row:
+
+- ``roe_true_*``: Eq. (23) applied to the true relative state (m);
+- ``gps_err_{r,t,n}``: relative position of the two navigation solutions minus the true one (m);
+- ``filt_err_{r,t,n}``: relative position of the estimated ROE (Eq. 8) minus the true one (m);
+- ``ctrl_err_{r,t,n}``: true relative position minus the ideal elliptic motion of the nominal
+  ROE (Eq. 8) at the chaser's true argument of latitude (m).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from taff_fmu.frames import argument_of_latitude_rad, inclination_rad, mean_motion_rad_s, orbit_averaged_semimajor_axis_m, relative_state_hill, semimajor_axis_m, inertial_velocity_from_ecef
+from taff_fmu.roe import ROE_NAMES, hill_state_from_roe, position_jacobian, roe_from_hill_state
+
+RTN = ("r", "t", "n")
+DERIVED_COLUMNS = (
+    *(f"roe_true_{c}" for c in ROE_NAMES),
+    *(f"gps_err_{c}" for c in RTN),
+    *(f"filt_err_{c}" for c in RTN),
+    *(f"ctrl_err_{c}" for c in RTN),
+    "u_true",
+)
+FLUSH_EVERY_ROWS = 360
+"""Rows between flushes of the time series (one simulated hour)."""
+
+
+def _vec(row: dict, prefix: str) -> np.ndarray:
+    return np.array([row[f"{prefix}_x"], row[f"{prefix}_y"], row[f"{prefix}_z"]], dtype=float)
+
+
+@dataclass
+class TruthGeometry:
+    """Truth-side quantities of one row, with the orbit-averaged a carried from row to row."""
+
+    roe_nominal_m: np.ndarray
+    a_mean_m: float = math.nan
+    t_prev_s: float = -math.inf
+
+    def derive(self, t_s: float, row: dict) -> list[float]:
+        r_c, v_c = _vec(row, "chaser_r_ecef"), _vec(row, "chaser_v_ecef")
+        r_l, v_l = _vec(row, "leader_r_ecef"), _vec(row, "leader_v_ecef")
+        dr, dv, rows, _ = relative_state_hill(chaser_r_ecef_m=r_c, chaser_v_ecef_m_s=v_c, leader_r_ecef_m=r_l, leader_v_ecef_m_s=v_l)
+        self.a_mean_m = orbit_averaged_semimajor_axis_m(self.a_mean_m, semimajor_axis_m(r_c, inertial_velocity_from_ecef(r_c, v_c)), t_s - self.t_prev_s)
+        self.t_prev_s = t_s
+        n = mean_motion_rad_s(self.a_mean_m)
+        u = argument_of_latitude_rad(r_c, rows[2])
+        inc = inclination_rad(rows[2])
+        roe_true = roe_from_hill_state(dr, dv, u_rad=u, i_rad=inc, n_rad_s=n)
+        if row.get("leader_nav_valid") and row.get("chaser_nav_valid"):
+            gps = rows @ (_vec(row, "leader_nav_r_ecef") - _vec(row, "chaser_nav_r_ecef")) - dr
+        else:
+            gps = np.full(3, math.nan)
+        est = np.array([row[f"roe_est_{c}"] for c in ROE_NAMES], dtype=float)
+        filt = position_jacobian(u, inc) @ est - dr
+        nominal_dr, _ = hill_state_from_roe(self.roe_nominal_m, u_rad=u, i_rad=inc, n_rad_s=n)
+        ctrl = dr - nominal_dr
+        return [*roe_true.tolist(), *gps.tolist(), *filt.tolist(), *ctrl.tolist(), u]
+
+
+class TimeSeriesWriter:
+    """CSV time series, one row per communication step, flushed every simulated hour.
+
+    Numbers only (Booleans as 0/1, missing as nan), so that numpy reads it back directly.
+    """
+
+    def __init__(self, path: Path, columns: list[str]):
+        self.path = Path(path)
+        self.columns = columns
+        self._fh = self.path.open("w", newline="", buffering=1 << 20)
+        self._writer = csv.writer(self._fh)
+        self._writer.writerow(columns)
+        self._fh.flush()
+        self.rows = 0
+
+    def write(self, values: list) -> None:
+        self._writer.writerow([repr(float(v)) if not isinstance(v, (bool, int)) else int(v) for v in values])
+        self.rows += 1
+        if self.rows % FLUSH_EVERY_ROWS == 0:
+            self._fh.flush()
+
+    def close(self) -> None:
+        if not self._fh.closed:
+            self._fh.flush()
+            self._fh.close()
+
+
+def read_time_series(path: Path) -> dict[str, np.ndarray]:
+    """The CSV back as columns of floats (a row cut short by a killed process is dropped)."""
+    text = Path(path).read_text()
+    lines = text.splitlines()
+    header = lines[0].split(",")
+    body = [ln for ln in lines[1:] if ln.count(",") == len(header) - 1]
+    if not body:
+        return {h: np.zeros(0) for h in header}
+    data = np.loadtxt(io.StringIO("\n".join(body)), delimiter=",", ndmin=2)
+    return {h: data[:, k] for k, h in enumerate(header)}
+
+
+def _mean_std(x: np.ndarray) -> list[float]:
+    x = x[np.isfinite(x)]
+    return [float(np.mean(x)), float(np.std(x))] if x.size else [math.nan, math.nan]
+
+
+def _rms(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x * x))) if x.size else math.nan
+
+
+@dataclass
+class RunInfo:
+    """What the master knows about a run beside its time series."""
+
+    scenario: str
+    days_planned: float
+    control_period_orbits: int
+    wall_time_s: float
+    status: str
+    stopped_at_s: float
+    seed: int
+    unit_time_s: dict[str, float] = field(default_factory=dict)
+    message: str = ""
+
+
+def summarize(series: dict[str, np.ndarray], info: RunInfo, *, orbit_s: float = 5690.0) -> dict:
+    """summary.json from the time series: Tables 1 and 2, the maneuvers, the run (DESIGN.md keys).
+
+    Navigation figures are taken after the filter first converged; control figures after the
+    first orbit (the paper's runs start converged on the nominal formation).
+    """
+    t = series["time"]
+    converged = series.get("filter_converged", np.zeros_like(t)) > 0.5
+    t_conv = float(t[np.argmax(converged)]) if converged.any() else math.nan
+    nav = t >= (t_conv if math.isfinite(t_conv) else np.inf)
+    ctl = t >= orbit_s
+    err = {c: series[f"roe_est_{c}"] - series[f"roe_true_{c}"] for c in ROE_NAMES}
+    navigation_rms = {
+        "da": _rms(err["da"][nav]),
+        "de": _rms(np.hypot(err["dex"], err["dey"])[nav]),
+        "di": _rms(np.hypot(err["dix"], err["diy"])[nav]),
+        "du": _rms(err["du"][nav]),
+    }
+    rel = {
+        "gps": {c: _mean_std(series[f"gps_err_{c}"][nav | ~nav]) for c in RTN},
+        "filtered": {c: _mean_std(series[f"filt_err_{c}"][nav]) for c in RTN},
+        "control": {c: _mean_std(series[f"ctrl_err_{c}"][ctl]) for c in RTN},
+    }
+    maneuvers = executed_maneuvers(series)
+    dv = np.array([m["dv"] for m in maneuvers])
+    days = float(t[-1] / 86400.0) if t.size else 0.0
+    return {
+        "scenario": info.scenario,
+        "status": info.status,
+        "message": info.message,
+        "stopped_at_s": info.stopped_at_s,
+        "days": days,
+        "days_planned": info.days_planned,
+        "control_period_orbits": info.control_period_orbits,
+        "seed": info.seed,
+        "wall_time_s": info.wall_time_s,
+        "unit_time_s": info.unit_time_s,
+        "filter_convergence_time_s": t_conv,
+        "navigation_rms": navigation_rms,
+        "relative_position_error": rel,
+        "maneuvers": {
+            "count": int(dv.size),
+            "dv_mean": float(dv.mean()) if dv.size else 0.0,
+            "dv_max": float(dv.max()) if dv.size else 0.0,
+            "dv_total": float(dv.sum()),
+            "dv_per_day": float(dv.sum() / days) if days > 0 else 0.0,
+            "refused": int(series["cmd_refused_count"][-1]) if t.size else 0,
+            "ground": int(series["leader_ground_man_count"][-1] + series["chaser_ground_man_count"][-1]) if t.size else 0,
+        },
+    }
+
+
+def executed_maneuvers(series: dict[str, np.ndarray]) -> list[dict]:
+    """TAFF maneuvers the orbit unit executed: one entry per new ``chaser_cmd_exec_id``."""
+    ids = series["chaser_cmd_exec_id"]
+    out = []
+    if ids.size == 0:
+        return out
+    change = np.flatnonzero(np.diff(ids, prepend=0.0) != 0)
+    for k in change:
+        if ids[k] <= 0:
+            continue
+        dv = np.array([series[f"chaser_cmd_exec_dv_rtn_{c}"][k] for c in RTN])
+        out.append({"id": int(ids[k]), "epoch_s": float(series["chaser_cmd_exec_epoch"][k]), "dv_rtn": dv.tolist(), "dv": float(np.linalg.norm(dv))})
+    return out
+
+
+def write_summary(path: Path, summary: dict) -> None:
+    def clean(x):
+        if isinstance(x, float) and not math.isfinite(x):
+            return None
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items()}
+        if isinstance(x, list):
+            return [clean(v) for v in x]
+        return x
+
+    Path(path).write_text(json.dumps(clean(summary), indent=2) + "\n")
