@@ -33,8 +33,82 @@ def _add_build(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=build.run_from_args)
 
 
+def _run(args: argparse.Namespace) -> int:
+    from master.cosim import run_scenario
+    from master.report import write_report
+    from master.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+        if args.days is not None:
+            scenario = scenario.with_days(args.days)
+    except ScenarioError as exc:
+        print(f"taff run: {exc}", file=sys.stderr)
+        return 2
+    out = args.out or f"runs/{scenario.name}"
+    print(f"taff run: {scenario.name}, {scenario.days:g} days ({scenario.steps} steps of 10 s) -> {out}", file=sys.stderr)
+    result = run_scenario(scenario, out, quiet=args.quiet)
+    report = write_report(result.out_dir, command=" ".join(["taff", "run", *(sys.argv[2:] if len(sys.argv) > 2 else [])]))
+    s = result.summary
+    if result.status != "completed":
+        print(f"taff run: {s.get('message')}", file=sys.stderr)
+    if "navigation_rms" in s:
+        nav, ctl = s["navigation_rms"], s["relative_position_error"]["control"]
+        print(
+            f"navigation RMS Da {nav['da']:.2f} m, a|De| {nav['de']:.2f} m, a|Di| {nav['di']:.2f} m, aDu {nav['du']:.2f} m; "
+            f"control R {ctl['r'][0]:.1f} +- {ctl['r'][1]:.1f} m, T {ctl['t'][0]:.1f} +- {ctl['t'][1]:.1f} m; "
+            f"{s['maneuvers']['count']} maneuvers, {1000 * s['maneuvers']['dv_total']:.1f} mm/s; wall {s['wall_time_s']:.1f} s",
+            file=sys.stderr,
+        )
+    print(f"results: {result.out_dir}/timeseries.csv, summary.json, {report.name}, fig7.png, errors.png", file=sys.stderr)
+    return {"completed": 0, "interrupted": 130}.get(result.status, 1)
+
+
+def _add_run(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "run",
+        help="run a scenario (default: tandemx_n3, the paper's 10-day N = 3 case)",
+        description=(
+            "Run a scenario of scenarios/ (by name or path) through the three FMUs: a progress bar with\n"
+            "simulated time and speed; the time series written as it goes (timeseries.csv, flushed every\n"
+            "simulated hour, kept when the run stops early); summary.json; report.md; fig7.png, errors.png."),
+        epilog="example: taff run                               # tandemx_n3, 10 days, into runs/tandemx_n3\n"
+               "         taff run tandemx_n15 --out runs/n15 --days 2",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("scenario", nargs="?", default=None, help="scenario name in scenarios/ or a .toml path (default: tandemx_n3)")
+    parser.add_argument("--out", default=None, help="output directory (default: runs/<scenario name>)")
+    parser.add_argument("--days", type=float, default=None, help="simulated days, overriding the scenario's")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(handler=_run)
+
+
+def _report(args: argparse.Namespace) -> int:
+    from master.report import write_report
+
+    try:
+        path = write_report(args.run_dir)
+    except FileNotFoundError as exc:
+        print(f"taff report: {args.run_dir} is not a run directory ({exc.filename} missing)", file=sys.stderr)
+        return 2
+    print(path)
+    return 0
+
+
+def _add_report(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "report",
+        help="write report.md and the plots of a run directory from its time series",
+        description="Recompute the paper's Tables 1 and 2 from DIR/timeseries.csv and DIR/summary.json, beside the paper's figures; write DIR/report.md, fig7.png, errors.png.",
+    )
+    parser.add_argument("run_dir", metavar="DIR", help="a directory written by 'taff run'")
+    parser.set_defaults(handler=_report)
+
+
 SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_build,
+    _add_run,
+    _add_report,
 )
 """Each adds one subcommand to the ``taff`` parser; ``taff --help`` lists them in this order."""
 

@@ -1,0 +1,95 @@
+"""``report.md`` of a run: the paper's figures beside this run's, computed from its time series."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from master.plots import plot_errors, plot_fig7
+from master.results import RTN, read_time_series
+
+PAPER = {
+    "navigation_rms": {"da": 0.8, "de": 1.4, "di": 1.8, "du": 2.9},
+    "gps": {"r": (0.0, 13.3), "t": (0.1, 5.6), "n": (0.1, 5.1)},
+    "filtered": {"r": (0.0, 1.4), "t": (0.0, 3.5), "n": (0.0, 1.9)},
+    "control": {3: {"r": (0.4, 1.8), "t": (1.1, 12.8)}, 15: {"r": (0.1, 4.0), "t": (30.0, 38.0)}},
+    "typical_maneuver_mm_s": {3: 1.5, 15: 8.0},
+}
+"""The paper's Tables 1 and 2 and Sec. III.B (DESIGN.md)."""
+
+
+def _ms(pair) -> str:
+    if pair is None or any(v is None or (isinstance(v, float) and not math.isfinite(v)) for v in pair):
+        return "n/a"
+    return f"{pair[0]:.1f} ± {pair[1]:.1f}"
+
+
+def write_report(run_dir: Path, *, command: str = "") -> Path:
+    """Write report.md and the plots (fig7.png, errors.png) of a run directory; returns the report path."""
+    run_dir = Path(run_dir)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    series = read_time_series(run_dir / "timeseries.csv")
+    title = f"{summary.get('scenario', '')} (N = {summary.get('control_period_orbits')})"
+    plot_fig7(series, run_dir / "fig7.png", title=title)
+    plot_errors(series, run_dir / "errors.png", title=title)
+    n_orbits = summary.get("control_period_orbits")
+    nav = summary["navigation_rms"]
+    rel = summary["relative_position_error"]
+    man = summary["maneuvers"]
+    lines = [
+        f"# Run report: {summary.get('scenario')}",
+        "",
+        f"Status: **{summary.get('status')}** — {summary.get('days', 0):.2f} of {summary.get('days_planned', 0):.2f} days simulated"
+        f" in {summary.get('wall_time_s', 0):.1f} s wall time; control period N = {n_orbits}; seed {summary.get('seed')}.",
+    ]
+    if summary.get("message"):
+        lines += ["", f"> {summary['message']}"]
+    if command:
+        lines += ["", f"Command: `{command}`"]
+    lines += [
+        "",
+        "All figures below are computed from `timeseries.csv` by `taff report` (navigation after the filter's",
+        "first convergence, control after the first orbit).",
+        "",
+        "## Table 1: observer performance (RMS of the ROE error)",
+        "",
+        "| element | paper | this run |",
+        "|---|---|---|",
+    ]
+    for key, label in (("da", "Δa"), ("de", "a|Δe|"), ("di", "a|Δi|"), ("du", "aΔu")):
+        value = nav.get(key)
+        lines.append(f"| {label} | {PAPER['navigation_rms'][key]} m | {value:.2f} m |" if value is not None else f"| {label} | {PAPER['navigation_rms'][key]} m | n/a |")
+    conv = summary.get("filter_convergence_time_s")
+    lines.append(f"| filter convergence | within 1 orbit | {conv / 5690.0:.2f} orbits ({conv:.0f} s) |" if conv is not None else "| filter convergence | within 1 orbit | never |")
+    lines += ["", "## Table 2: relative-position errors (mean ± std, m)", "", "| | paper R | run R | paper T | run T | paper N | run N |", "|---|---|---|---|---|---|---|"]
+    control_paper = PAPER["control"].get(n_orbits, {})
+    for key, label, paper in (("gps", "GPS navigation", PAPER["gps"]), ("filtered", "Filtered navigation", PAPER["filtered"]), ("control", f"Relative control N = {n_orbits}", control_paper)):
+        cells = []
+        for c in RTN:
+            cells += [_ms(paper.get(c)) if paper.get(c) else "—", _ms(rel[key][c])]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    typical = PAPER["typical_maneuver_mm_s"].get(n_orbits)
+    days = summary.get("days") or 0.0
+    lines += [
+        "",
+        "## Maneuvers",
+        "",
+        "| | paper | this run |",
+        "|---|---|---|",
+        f"| typical size | ~{typical} mm/s | mean {1000 * man['dv_mean']:.2f} mm/s, max {1000 * man['dv_max']:.2f} mm/s |" if typical else f"| typical size | — | mean {1000 * man['dv_mean']:.2f} mm/s |",
+        f"| count | — | {man['count']} ({man['count'] / days:.1f} per day) |" if days else f"| count | — | {man['count']} |",
+        f"| total dv | — | {1000 * man['dv_total']:.1f} mm/s ({1000 * man.get('dv_per_day', 0):.2f} mm/s per day) |",
+        f"| refused by the orbit unit | — | {man.get('refused', 0)} |",
+        f"| ground maneuvers (both satellites) | 5 cm/s every 2 days | {man.get('ground', 0)} |",
+        "",
+        "## Plots",
+        "",
+        "![Fig. 7 style](fig7.png)",
+        "",
+        "![errors](errors.png)",
+        "",
+    ]
+    path = run_dir / "report.md"
+    path.write_text("\n".join(lines))
+    return path
