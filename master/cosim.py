@@ -35,6 +35,31 @@ class RunResult:
     status: str
 
 
+class _StopRequest:
+    """Ctrl-C and SIGTERM only set a flag, checked between steps.
+
+    An exception raised by a signal handler could surface inside a pythonfmu slave's Python code
+    while the FMU's C layer is on the stack, which crashes the process; a flag cannot.
+    """
+
+    def __init__(self) -> None:
+        self.reason = ""
+        self._previous = {}
+        for sig, name in ((signal.SIGINT, "interrupted (Ctrl-C)"), (signal.SIGTERM, "terminated by SIGTERM")):
+            try:
+                self._previous[sig] = signal.signal(sig, lambda *_args, _name=name: self._request(_name))
+            except ValueError:  # not the main thread: leave the handlers alone
+                pass
+
+    def _request(self, reason: str) -> None:
+        self.reason = self.reason or reason
+
+    def restore(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous = {}
+
+
 def _outputs(unit: FmuUnit) -> list[str]:
     return [v.name for v in unit.md.modelVariables if v.causality == "output"]
 
@@ -90,16 +115,8 @@ def run_scenario(scenario: Scenario, out_dir: Path, *, quiet: bool = False, fail
     status, message, t_reached = "completed", "", t0
     unit_time = {name: 0.0 for name in UNIT_ORDER}
     wall0 = time.perf_counter()
-    previous_sigterm = signal.getsignal(signal.SIGTERM)
-
-    def on_sigterm(signum, frame):
-        raise RunStopped("terminated by SIGTERM")
-
+    stop = _StopRequest()
     bar = None
-    try:
-        signal.signal(signal.SIGTERM, on_sigterm)
-    except ValueError:  # not the main thread: SIGTERM stays as it is
-        previous_sigterm = None
     try:
         for name in UNIT_ORDER:
             units[name] = FmuUnit(name, paths[name])
@@ -135,6 +152,8 @@ def run_scenario(scenario: Scenario, out_dir: Path, *, quiet: bool = False, fail
             row = {**latest["orbit"], **latest["gnss"], **latest["taff"]}
             writer.write([t_next, *(row[n] for n in columns[1 : len(columns) - len(DERIVED_COLUMNS)]), *truth.derive(t_next, row)])
             t_reached = t_next
+            if stop.reason:
+                raise RunStopped(stop.reason)
             if bar is not None and (k + 1) % 360 == 0:
                 bar.update(360)
                 wall = time.perf_counter() - wall0
@@ -150,8 +169,7 @@ def run_scenario(scenario: Scenario, out_dir: Path, *, quiet: bool = False, fail
             unit.close()
         if writer is not None:
             writer.close()
-        if previous_sigterm is not None:
-            signal.signal(signal.SIGTERM, previous_sigterm)
+        stop.restore()
     wall = time.perf_counter() - wall0
     unit_time["master"] = max(0.0, wall - sum(unit_time.values()))
     if status != "completed":

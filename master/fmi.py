@@ -94,7 +94,7 @@ class FmuUnit:
     def instantiate(self, *, start_time_s: float, stop_time_s: float) -> None:
         resources = (Path(self._unzipdir) / "resources").as_uri().encode()
         self.fmu.callbacks = self._callbacks
-        self.fmu.component = self._fn["fmi2Instantiate"](self.name.encode(), 1, self.md.guid.encode(), resources, ctypes.byref(self._callbacks), 0, 0)
+        self.fmu.component = self._fn["fmi2Instantiate"](self.name.encode(), 1, self.md.guid.encode(), resources, ctypes.byref(self._callbacks), 0, 1)
         if not self.fmu.component:
             raise UnitError(self.name, "fmi2Instantiate", start_time_s, "NULL", messages=list(self.messages))
         self._instantiated = True

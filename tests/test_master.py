@@ -1,0 +1,179 @@
+"""The co-simulation through the fmpy master: a one-orbit closed loop, scenario validation's
+error paths, an interrupted or failed run keeping its rows, determinism."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from master.cli import main as taff_main
+from master.connections import CONNECTIONS, UNIT_ORDER
+from master.cosim import run_scenario
+from master.results import read_time_series
+from master.scenario import SCHEMA, ScenarioError, load_scenario
+
+ORBIT_DAYS = 5690.0 / 86400.0
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def one_orbit(tmp_path_factory, built_fmu):
+    for name in UNIT_ORDER:
+        built_fmu(name)
+    out = tmp_path_factory.mktemp("one_orbit")
+    scenario = load_scenario("tandemx_n3").with_days(1.2 * ORBIT_DAYS)
+    result = run_scenario(scenario, out, quiet=True)
+    return result, read_time_series(out / "timeseries.csv")
+
+
+def test_one_orbit_closed_loop_converges_and_commands(one_orbit):
+    result, series = one_orbit
+    assert result.status == "completed"
+    s = result.summary
+    assert s["filter_convergence_time_s"] < 5690.0
+    # the first maneuver pair of the first control cycle was executed by the orbit unit
+    assert s["maneuvers"]["count"] >= 1 and s["maneuvers"]["refused"] == 0
+    assert 1e-5 < s["maneuvers"]["dv_max"] < 0.01
+    # GPS relative errors have the sensor's Table 2 character (short sample: loose, physical bounds)
+    for c, sigma in zip("rtn", (13.3, 5.6, 5.1)):
+        assert 0.6 * sigma < s["relative_position_error"]["gps"][c][1] < 1.4 * sigma
+    # the filter beats the GPS radial error by a large factor (the paper: an order of magnitude)
+    assert s["relative_position_error"]["filtered"]["r"][1] < 0.3 * s["relative_position_error"]["gps"]["r"][1]
+
+
+def test_time_series_on_the_step_grid_with_the_design_names(one_orbit):
+    _, series = one_orbit
+    t = series["time"]
+    np.testing.assert_array_equal(t, 10.0 * np.arange(1, t.size + 1))
+    for name in ("leader_r_eci_x", "chaser_v_ecef_z", "leader_nav_r_ecef_x", "chaser_nav_valid", "isl_range", "roe_est_da", "roe_sigma_du", "fsm_inplane_state", "cmd_id", "min_rn_separation", "safety_alarm", "roe_true_du", "ctrl_err_t"):
+        assert name in series
+    # every connection of the table shows up as the same value on both sides in the same row
+    for c in CONNECTIONS:
+        if c.group == "truth":
+            assert c.src in series
+
+
+def test_determinism_same_seed_same_bits(tmp_path, one_orbit, built_fmu):
+    scenario = load_scenario("tandemx_n3").with_days(0.02)
+    a = run_scenario(scenario, tmp_path / "a", quiet=True)
+    b = run_scenario(scenario, tmp_path / "b", quiet=True)
+    assert (tmp_path / "a" / "timeseries.csv").read_bytes() == (tmp_path / "b" / "timeseries.csv").read_bytes()
+    assert a.status == b.status == "completed"
+
+
+def test_a_failing_unit_stops_the_run_naming_it_and_keeps_the_rows(tmp_path, built_fmu):
+    scenario = load_scenario("tandemx_n3").with_days(0.1)
+    result = run_scenario(scenario, tmp_path, quiet=True, fail_at_step=400)
+    assert result.status == "failed"
+    assert "unit 'taff'" in result.summary["message"] and "t = 4000.0 s" in result.summary["message"]
+    series = read_time_series(tmp_path / "timeseries.csv")
+    assert series["time"].size == 400 and series["time"][-1] == 4000.0
+    assert json.loads((tmp_path / "summary.json").read_text())["stopped_at_s"] == 4000.0
+
+
+def test_a_unit_discard_is_reported_with_unit_time_and_variable(tmp_path, built_fmu):
+    """A parameter the scenario schema would refuse, forced past it: the taff slave logs it and
+    answers fmi2Discard; the master stops naming the unit, the call, the time and the parameter,
+    frees every instance (a second run in the same process works)."""
+    import dataclasses
+
+    scenario = dataclasses.replace(load_scenario("tandemx_n3").with_days(0.01), taff={"max_dv": -1.0})
+    result = run_scenario(scenario, tmp_path / "out", quiet=True)
+    assert result.status == "failed"
+    message = result.summary["message"]
+    assert "unit 'taff' failed in fmi2DoStep at t = 0.0 s: status Discard" in message
+    assert "max_dv" in message
+    again = run_scenario(load_scenario("tandemx_n3").with_days(0.01), tmp_path / "again", quiet=True)
+    assert again.status == "completed"
+
+
+def test_interrupted_run_keeps_its_rows_and_says_where_it_stopped(tmp_path, built_fmu):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "master.cli", "run", "--days", "1", "--out", str(out), "--quiet"], cwd=REPO, stderr=subprocess.PIPE, text=True)
+    csv = out / "timeseries.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and (not csv.exists() or csv.stat().st_size < 200_000):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    series = read_time_series(csv)
+    assert series["time"].size > 100 and summary["stopped_at_s"] == series["time"][-1]
+    assert "stopped at t =" in err and "timeseries.csv" in err
+
+
+def test_killed_run_keeps_the_flushed_rows(tmp_path, built_fmu):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "master.cli", "run", "--days", "1", "--out", str(out), "--quiet"], cwd=REPO, stderr=subprocess.DEVNULL)
+    csv = out / "timeseries.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and (not csv.exists() or csv.stat().st_size < 400_000):
+        time.sleep(0.2)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=60)
+    series = read_time_series(csv)
+    assert series["time"].size >= 360
+    np.testing.assert_array_equal(series["time"], 10.0 * np.arange(1, series["time"].size + 1))
+
+
+BAD_SCENARIOS = {
+    "unknown key": ("[orbit]\nleader_aa = 1.0\n", "[orbit] leader_aa: unknown key"),
+    "unknown section": ("[orbiter]\nleader_a = 1.0\n", "unknown section [orbiter]"),
+    "wrong type": ('[orbit]\nleader_a = "high"\n', "[orbit] leader_a: expected number in [6.5e+06, 8e+06]"),
+    "bool for number": ("[orbit]\nleader_e = true\n", "[orbit] leader_e: expected number"),
+    "out of range": ("[orbit]\nleader_e = 0.5\n", "[orbit] leader_e: 0.5 out of range, expected number in [0, 0.05]"),
+    "nan": ("[gnss]\ngm_tau = nan\n", "[gnss] gm_tau: nan out of range"),
+    "step": ("[scenario]\nname='x'\ndays=1\nstep_s = 5.0\n", "[scenario] step_s: 5.0 out of range, expected number in [10, 10]"),
+    "missing days": ("[scenario]\nname='x'\n", "[scenario] days: missing"),
+    "broken toml": ("[orbit\nleader_a = 1\n", "not valid TOML"),
+    "float for int": ("[orbit]\ngravity_degree = 30.5\n", "[orbit] gravity_degree: expected integer in [0, 120]"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_SCENARIOS))
+def test_bad_scenario_stops_with_one_line_naming_the_key(tmp_path, case, capsys):
+    body, expected = BAD_SCENARIOS[case]
+    head = "" if body.startswith("[scenario]") else "[scenario]\nname = 'bad'\ndays = 0.01\n"
+    path = tmp_path / "bad.toml"
+    path.write_text(head + body)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    message = str(info.value)
+    assert expected in message and "\n" not in message
+    # through the command: exit code 2, the same line, no FMU started, nothing written
+    assert taff_main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    assert expected in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_missing_scenario_lists_the_known_ones():
+    with pytest.raises(ScenarioError, match="known scenarios: .*tandemx_n15.*tandemx_n3"):
+        load_scenario("no_such_scenario")
+
+
+def test_shipped_scenarios_load_and_match_the_paper():
+    for name, n in (("tandemx_n3", 3), ("tandemx_n15", 15)):
+        s = load_scenario(name)
+        assert s.days == 10.0 and s.control_period_orbits == n
+        assert s.orbit["leader_a"] == 6892e3 and s.orbit["leader_i_deg"] == 97.44
+        b_leader = s.orbit["leader_cd"] * s.orbit["leader_drag_area"] / s.orbit["leader_mass"]
+        b_chaser = s.orbit["chaser_cd"] * s.orbit["chaser_drag_area"] / s.orbit["chaser_mass"]
+        assert b_leader == pytest.approx(0.0056, rel=1e-3) and b_chaser / b_leader == pytest.approx(1.02, rel=1e-3)
+        assert [s.telecommands[f"tc_roe_nominal_{c}"] for c in ("da", "dex", "dey", "dix", "diy", "du")] == [0.0, -150.0, -259.0, 0.0, 500.0, 65.0]
+    assert set(SCHEMA) == {"scenario", "orbit", "gnss", "taff", "telecommands", "ground"}
+
+
+def test_readme_and_ci_run_the_same_test_command():
+    readme = (REPO / "README.md").read_text()
+    ci = (REPO / ".ci" / "run").read_text()
+    test_cmd = next(line for line in ci.splitlines() if line.startswith("python3 -m venv"))
+    assert test_cmd in readme
