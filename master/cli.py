@@ -105,10 +105,48 @@ def _add_report(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=_report)
 
 
+def _export_ssp(args: argparse.Namespace) -> int:
+    from master.scenario import ScenarioError, load_scenario
+    from master.ssp import SspExportError, export_ssp
+
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as exc:
+        print(f"taff export-ssp: {exc}", file=sys.stderr)
+        return 2
+    out = args.out or f"{scenario.name}.ssp"
+    try:
+        path = export_ssp(scenario, out)
+    except SspExportError as exc:
+        print(f"taff export-ssp: {exc}", file=sys.stderr)
+        return 1
+    print(path)
+    return 0
+
+
+def _add_export_ssp(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "export-ssp",
+        help="write the testbed of a scenario as an SSP 1.0 file (three FMUs, connections, parameters)",
+        description=(
+            "Write an SSP 1.0 file: SystemStructure.ssd with the components orbit, gnss, taff, their\n"
+            "connectors and the connections of master/connections.py; the FMUs under resources/; the\n"
+            "scenario's parameter values and telecommands as resources/<unit>.ssv parameter bindings.\n"
+            "Validated against the SSP 1.0 schemas shipped with fmpy; readable by fmpy.ssp.ssd.read_ssd."),
+        epilog="example: taff export-ssp --out testbed.ssp          # tandemx_n3\n"
+               "         taff export-ssp tandemx_n15 --out n15.ssp",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("scenario", nargs="?", default=None, help="scenario name in scenarios/ or a .toml path (default: tandemx_n3)")
+    parser.add_argument("--out", default=None, metavar="FILE.ssp", help="output file (default: <scenario name>.ssp)")
+    parser.set_defaults(handler=_export_ssp)
+
+
 SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_build,
     _add_run,
     _add_report,
+    _add_export_ssp,
 )
 """Each adds one subcommand to the ``taff`` parser; ``taff --help`` lists them in this order."""
 
