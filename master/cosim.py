@@ -133,6 +133,7 @@ def run_scenario(scenario: Scenario, out_dir: Path, *, quiet: bool = False, fail
         for name in UNIT_ORDER:
             wiring[name].pull(latest[name])
         columns = ["time", *(n for name in UNIT_ORDER for n in wiring[name].output_names), *DERIVED_COLUMNS]
+        recorded = columns[1 : len(columns) - len(DERIVED_COLUMNS)]
         writer = TimeSeriesWriter(out_dir / "timeseries.csv", columns)
         nominal = np.array([scenario.telecommands.get(f"tc_roe_nominal_{c}", d) for c, d in zip(ROE_NAMES, (0.0, -150.0, -259.0, 0.0, 500.0, 65.0))])
         truth = TruthGeometry(roe_nominal_m=nominal)
@@ -150,7 +151,7 @@ def run_scenario(scenario: Scenario, out_dir: Path, *, quiet: bool = False, fail
                 unit_time[name] += time.perf_counter() - c0
             t_next = t0 + (k + 1) * h
             row = {**latest["orbit"], **latest["gnss"], **latest["taff"]}
-            writer.write([t_next, *(row[n] for n in columns[1 : len(columns) - len(DERIVED_COLUMNS)]), *truth.derive(t_next, row)])
+            writer.write([t_next, *map(row.__getitem__, recorded), *truth.derive(t_next, row)])
             t_reached = t_next
             if stop.reason:
                 raise RunStopped(stop.reason)

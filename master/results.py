@@ -14,7 +14,6 @@ Eq. (23) with an orbit-averaged a.  Per row:
 
 from __future__ import annotations
 
-import csv
 import io
 import json
 import math
@@ -81,13 +80,13 @@ class TimeSeriesWriter:
         self.path = Path(path)
         self.columns = columns
         self._fh = self.path.open("w", newline="", buffering=1 << 20)
-        self._writer = csv.writer(self._fh)
-        self._writer.writerow(columns)
+        self._fh.write(",".join(columns) + "\n")
         self._fh.flush()
         self.rows = 0
 
     def write(self, values: list) -> None:
-        self._writer.writerow([repr(float(v)) if not isinstance(v, (bool, int)) else int(v) for v in values])
+        """One row of floats and ints (shortest round-trip repr: the values are exact on reading)."""
+        self._fh.write(",".join(map(repr, values)) + "\n")
         self.rows += 1
         if self.rows % FLUSH_EVERY_ROWS == 0:
             self._fh.flush()
