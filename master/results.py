@@ -5,7 +5,12 @@ The true ROE and the errors are computed from the orbit unit's truth with the fl
 conventions (:mod:`taff_fmu.frames`, :mod:`taff_fmu.roe`): chaser Hill frame, Eqs. (45)-(47),
 Eq. (23) with an orbit-averaged a.  Per row:
 
-- ``roe_true_*``: Eq. (23) applied to the true relative state (m);
+- ``roe_true_*``: Eq. (4) applied to the osculating Keplerian elements of the two true GCRF
+  states (brahe's conversion), i.e. the ROE by their definition (m).  Eq. (23) on the true
+  Cartesian relative state was tried first and is the worse reference: over the 10-day N = 3
+  run it sits 1.6 m from the filter's Da on average and carries orbit-periodic terms of ~1 m
+  (the Hill frame of an eccentric, J2-perturbed chaser rotates at |r x v| / r^2, not n), see
+  docs/validation.md;
 - ``gps_err_{r,t,n}``: relative position of the two navigation solutions minus the true one (m);
 - ``filt_err_{r,t,n}``: relative position of the estimated ROE (Eq. 8) minus the true one (m);
 - ``ctrl_err_{r,t,n}``: true relative position minus the ideal elliptic motion of the nominal
@@ -23,7 +28,9 @@ from pathlib import Path
 import numpy as np
 
 from taff_fmu.frames import argument_of_latitude_rad, inclination_rad, mean_motion_rad_s, orbit_averaged_semimajor_axis_m, relative_state_hill, semimajor_axis_m, inertial_velocity_from_ecef
-from taff_fmu.roe import ROE_NAMES, hill_state_from_roe, position_jacobian, roe_from_hill_state
+import brahe
+
+from taff_fmu.roe import ROE_NAMES, KeplerianElements, hill_state_from_roe, position_jacobian, roe_from_elements
 
 RTN = ("r", "t", "n")
 DERIVED_COLUMNS = (
@@ -35,6 +42,13 @@ DERIVED_COLUMNS = (
 )
 FLUSH_EVERY_ROWS = 360
 """Rows between flushes of the time series (one simulated hour)."""
+
+
+def _osculating_elements(row: dict, who: str) -> KeplerianElements:
+    """Osculating Keplerian elements of a satellite's true GCRF state (brahe's conversion)."""
+    state = np.array([row[f"{who}_{q}_eci_{a}"] for q in ("r", "v") for a in ("x", "y", "z")])
+    a, e, i, raan, argp, mean_anomaly = brahe.state_eci_to_koe(state, brahe.AngleFormat.RADIANS)
+    return KeplerianElements(float(a), float(e), float(i), float(raan), float(argp), float(mean_anomaly))
 
 
 def _vec(row: dict, prefix: str) -> np.ndarray:
@@ -58,7 +72,7 @@ class TruthGeometry:
         n = mean_motion_rad_s(self.a_mean_m)
         u = argument_of_latitude_rad(r_c, rows[2])
         inc = inclination_rad(rows[2])
-        roe_true = roe_from_hill_state(dr, dv, u_rad=u, i_rad=inc, n_rad_s=n)
+        roe_true = roe_from_elements(_osculating_elements(row, "chaser"), _osculating_elements(row, "leader"))
         if row.get("leader_nav_valid") and row.get("chaser_nav_valid"):
             gps = rows @ (_vec(row, "leader_nav_r_ecef") - _vec(row, "chaser_nav_r_ecef")) - dr
         else:

@@ -169,7 +169,7 @@ def test_shipped_scenarios_load_and_match_the_paper():
         b_chaser = s.orbit["chaser_cd"] * s.orbit["chaser_drag_area"] / s.orbit["chaser_mass"]
         assert b_leader == pytest.approx(0.0056, rel=1e-3) and b_chaser / b_leader == pytest.approx(1.02, rel=1e-3)
         assert [s.telecommands[f"tc_roe_nominal_{c}"] for c in ("da", "dex", "dey", "dix", "diy", "du")] == [0.0, -150.0, -259.0, 0.0, 500.0, 65.0]
-    assert set(SCHEMA) == {"scenario", "orbit", "gnss", "taff", "telecommands", "ground"}
+    assert set(SCHEMA) == {"scenario", "orbit", "gnss", "taff", "telecommands", "ground", "montecarlo"}
 
 
 def test_readme_and_ci_run_the_same_test_command():
@@ -177,3 +177,28 @@ def test_readme_and_ci_run_the_same_test_command():
     ci = (REPO / ".ci" / "run").read_text()
     test_cmd = next(line for line in ci.splitlines() if line.startswith("python3 -m venv"))
     assert test_cmd in readme
+
+
+def test_true_roe_of_the_first_step_is_the_scenarios_initial_roe(one_orbit):
+    """The orbit unit builds the chaser from Eq. (4) inverted; the master's truth is Eq. (4) on the
+    osculating elements: after one 10 s step they agree to the few centimetres that J2 and the
+    relative motion change in 10 s."""
+    _, series = one_orbit
+    scenario = load_scenario("tandemx_n3")
+    for c in ("da", "dex", "dey", "dix", "diy", "du"):
+        assert series[f"roe_true_{c}"][0] == pytest.approx(scenario.orbit[f"roe0_{c}"], abs=0.1)
+
+
+def test_truth_elements_conversion_matches_an_independent_one():
+    """brahe's state -> osculating elements (used for the truth) against tests/synthetic's elements -> state."""
+    from synthetic import elements_to_state
+    from master.results import _osculating_elements
+
+    elements = (6892e3, 0.001, math.radians(97.44), math.radians(159.6), math.radians(90.0), 0.7)
+    r, v = elements_to_state(*elements)
+    row = {f"chaser_{q}_eci_{a}": float(x) for q, vec in (("r", r), ("v", v)) for a, x in zip("xyz", vec)}
+    got = _osculating_elements(row, "chaser")
+    assert got.a_m == pytest.approx(elements[0], abs=1e-3)
+    assert got.e == pytest.approx(elements[1], abs=1e-12)
+    for k in (2, 3, 4, 5):
+        assert got[k] == pytest.approx(elements[k], abs=1e-9)
