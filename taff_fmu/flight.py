@@ -270,22 +270,26 @@ class TaffFlightSoftware:
     def _update_da_rate(self, t_s: float) -> None:
         """On-board estimate of the slow drift of Da (differential drag), a low-pass of the estimate's slope.
 
-        Da jumps at maneuvers are known a priori; the filtered slope over a few days is what
-        remains, mostly differential drag (used by the drift compensation, Eq. 36).
+        The slope of Da once the known maneuvers' jumps (Eq. 24) are taken out, measured over
+        orbit-long baselines and low-passed over days: what remains is mostly differential drag
+        (used by the drift compensation, Eq. 36).  The execution errors of the maneuvers (2 %)
+        make it noisy; the time constant averages them.
         """
         f = self.filter
         if not f.converged():
+            self._da_rate_ref = None  # a gap or a re-initialisation: start a new baseline
             return
+        da_drift = float(f.x_m[0]) - f.maneuver_da_sum_m  # Da without the known maneuvers' jumps
         if self._da_rate_ref is None:
-            self._da_rate_ref = (t_s, float(f.x_m[0]))
+            self._da_rate_ref = (t_s, da_drift)
             return
         t0, da0 = self._da_rate_ref
         if t_s - t0 < 2.0 * math.pi / f.n_rad_s:
             return
-        rate = (float(f.x_m[0]) - da0) / (t_s - t0)
+        rate = (da_drift - da0) / (t_s - t0)
         alpha = min(1.0, (t_s - t0) / self.controller_config.da_rate_time_constant_s)
         self._da_rate_m_s += alpha * (rate - self._da_rate_m_s)
-        self._da_rate_ref = (t_s, float(f.x_m[0]))
+        self._da_rate_ref = (t_s, da_drift)
 
     # -- control ---------------------------------------------------------------------------
     def _control(self, t_s: float, fresh_measurement: bool) -> Flag:

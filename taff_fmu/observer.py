@@ -82,6 +82,8 @@ class RelativeNavigationFilter:
     updates_since_init: int = 0
     rejected_epochs: int = 0
     pending: list[KnownManeuver] = field(default_factory=list)
+    maneuver_da_sum_m: float = 0.0
+    """Sum of the Da changes of every maneuver applied (Eq. 24), to tell drift from maneuvers (m)."""
 
     def initialize(self, *, t_s: float, dr_rtn_m: np.ndarray, dv_rtn_m_s: np.ndarray, u_rad: float, i_rad: float, n_rad_s: float, a_m: float) -> None:
         """A-priori state from Eq. (23) and the configured a-priori covariance."""
@@ -130,7 +132,9 @@ class RelativeNavigationFilter:
         """Eq. (24) at the current time for an impulse at m.epoch_s, with its execution covariance."""
         b = self._maneuver_map(m, self.t_s)
         dv = np.asarray(m.dv_rtn_m_s, dtype=float)
-        self.x_m = self.x_m + b @ dv
+        change = b @ dv
+        self.x_m = self.x_m + change
+        self.maneuver_da_sum_m += float(change[DA])
         size = float(np.linalg.norm(dv))
         if size > 0.0:
             unit = dv / size
