@@ -2,8 +2,9 @@
 
 A scenario has the sections ``[scenario]`` (name, length, seed), ``[orbit]``, ``[gnss]`` and
 ``[taff]`` (parameters of the three FMUs, by their FMU variable names), ``[telecommands]``
-(the ``tc_*`` inputs of the TAFF FMU, set at the start) and ``[ground]`` (how the ground's
-a-priori maneuver information reaches TAFF).  Every key is checked against :data:`SCHEMA`:
+(the ``tc_*`` inputs of the TAFF FMU, set at the start), ``[ground]`` (how the ground's
+a-priori maneuver information reaches TAFF) and, optionally, ``[montecarlo]`` (the dispersions
+of a campaign, ``taff montecarlo``; see master/montecarlo.py).  Every key is checked against :data:`SCHEMA`:
 an unknown key, a wrong type or a value out of range stops the load with one line naming the
 key and the allowed range (:class:`ScenarioError`).  Keys left out take the unit's default.
 """
@@ -118,6 +119,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "announce_leader": Key(bool),
         "announce_chaser": Key(bool),
     },
+    "montecarlo": {  # dispersions of a campaign (master/montecarlo.py); 0 or absent: not dispersed
+        "roe0_sigma_m": Key(float, 0.0, 1000.0),
+        "ballistic_sigma": Key(float, 0.0, 0.5),
+        "srp_sigma": Key(float, 0.0, 0.5),
+        "thrust_n_sigma": Key(float, 0.0, 0.5),
+        "thrust_error_scale_sigma": Key(float, 0.0, 1.0),
+        "gps_sigma_scale_sigma": Key(float, 0.0, 1.0),
+    },
 }
 """Every key a scenario may hold.  The telecommands take any number: the flight software
 validates them itself (a refused one is part of what a scenario may test)."""
@@ -138,6 +147,8 @@ class Scenario:
     telecommands: dict[str, Any] = field(default_factory=dict)
     ground: dict[str, bool] = field(default_factory=dict)
     source: str = ""
+    montecarlo: dict[str, float] = field(default_factory=dict)
+    """Dispersions of a Monte Carlo campaign (``[montecarlo]``, see master/montecarlo.py); unused by one run."""
 
     @property
     def steps(self) -> int:
@@ -230,4 +241,5 @@ def load_scenario(name_or_path: str | Path | None = None) -> Scenario:
         telecommands=sections.get("telecommands", {}),
         ground=sections.get("ground", {}),
         source=source,
+        montecarlo=sections.get("montecarlo", {}),
     )
