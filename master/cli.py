@@ -142,11 +142,72 @@ def _add_export_ssp(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=_export_ssp)
 
 
+def _montecarlo(args: argparse.Namespace) -> int:
+    from master.montecarlo import CampaignError, run_campaign
+    from master.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+        if args.days is not None:
+            scenario = scenario.with_days(args.days)
+    except ScenarioError as exc:
+        print(f"taff montecarlo: {exc}", file=sys.stderr)
+        return 2
+    where = f"scheduler {args.scheduler}" if args.scheduler else f"local cluster of {args.workers} worker processes"
+    print(f"taff montecarlo: {scenario.name}, {args.runs} runs of {scenario.days:g} days on a {where} -> {args.out}", file=sys.stderr)
+    command = " ".join(["taff montecarlo", *([args.scenario] if args.scenario else []), f"--runs {args.runs}",
+                        *([f"--scheduler {args.scheduler}"] if args.scheduler else [f"--workers {args.workers}"]),
+                        *([f"--days {args.days:g}"] if args.days is not None else []), f"--out {args.out}"])
+    try:
+        result = run_campaign(scenario, args.out, runs=args.runs, workers=args.workers, scheduler=args.scheduler,
+                              progress=not args.quiet, command=command)
+    except CampaignError as exc:
+        print(f"taff montecarlo: {exc}", file=sys.stderr)
+        return 2
+    c = result.campaign
+    print(f"taff montecarlo: {c['completed']} of {args.runs} runs completed ({len(result.executed)} run now, "
+          f"{len(result.skipped)} already done), {len(c['failed'])} failed", file=sys.stderr)
+    for f in c["failed"]:
+        print(f"  failed: {f['name']} seed {f['seed']}: {f['message']}", file=sys.stderr)
+    if result.status == "interrupted":
+        print("taff montecarlo: interrupted; run the same command again to resume", file=sys.stderr)
+        return 130
+    print(f"results: {args.out}/campaign.md, campaign.json, hist_*.png, runs/", file=sys.stderr)
+    return 0 if not c["failed"] and not c["missing"] else 1
+
+
+def _add_montecarlo(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "montecarlo",
+        help="run a Monte Carlo campaign of a scenario on Dask (local cluster or --scheduler), resumable",
+        description=(
+            "Run M runs of a scenario with seeds derived from the scenario seed and the run number, and the\n"
+            "parameter dispersions of its [montecarlo] section (master/montecarlo.py), on a Dask LocalCluster of\n"
+            "W single-threaded worker processes or on an existing scheduler.  Each run is written to\n"
+            "DIR/runs/run_XXXX/ as it finishes; a run that fails is reported with its seed and the others go on;\n"
+            "the same command again resumes (runs whose summary.json says completed are not redone).  Writes\n"
+            "DIR/campaign.json, campaign.md and hist_*.png: distributions of Tables 1 and 2 and of the dv budget,\n"
+            "the worst runs.  Workers of a remote cluster need this project installed (they build the FMUs)."),
+        epilog="example: taff montecarlo tandemx_n3 --runs 50 --days 2 --out runs/mc_n3\n"
+               "         taff montecarlo tandemx_n3 --runs 200 --scheduler tcp://10.0.0.5:8786 --out /shared/mc",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("scenario", nargs="?", default=None, help="scenario name in scenarios/ or a .toml path (default: tandemx_n3)")
+    parser.add_argument("--runs", type=int, required=True, metavar="M", help="number of runs")
+    parser.add_argument("--workers", type=int, default=2, metavar="W", help="worker processes of the local cluster (default 2)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS", help="address of an existing Dask scheduler (tcp://host:port)")
+    parser.add_argument("--days", type=float, default=None, help="simulated days of each run, overriding the scenario's")
+    parser.add_argument("--out", required=True, metavar="DIR", help="campaign directory (resumed if it holds this campaign)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(handler=_montecarlo)
+
+
 SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_build,
     _add_run,
     _add_report,
     _add_export_ssp,
+    _add_montecarlo,
 )
 """Each adds one subcommand to the ``taff`` parser; ``taff --help`` lists them in this order."""
 
