@@ -47,7 +47,7 @@ def test_run_seeds_are_deterministic_distinct_and_in_range():
 
 
 def test_without_montecarlo_section_only_the_seed_changes():
-    base = load_scenario("tandemx_n3")
+    base = dataclasses.replace(load_scenario("tandemx_n3"), montecarlo={})
     run, dispersed = disperse(base, 3)
     assert dispersed == {}
     assert run.seed == run_seed(base.seed, 3)
@@ -79,6 +79,12 @@ def test_setting_one_dispersion_leaves_the_other_draws_unchanged(scenario):
         a, b = disperse(scenario, i)[0], disperse(only_roe, i)[0]
         assert all(a.orbit[f"roe0_{c}"] == b.orbit[f"roe0_{c}"] for c in ("da", "dex", "dey", "dix", "diy", "du"))
         assert b.orbit["chaser_cd"] == scenario.orbit["chaser_cd"]
+
+
+def test_shipped_scenarios_disperse():
+    for name in ("tandemx_n3", "tandemx_n15"):
+        mc = load_scenario(name).montecarlo
+        assert mc["roe0_sigma_m"] > 0 and mc["ballistic_sigma"] > 0 and mc["gps_sigma_scale_sigma"] > 0
 
 
 def test_montecarlo_section_is_validated(tmp_path):
