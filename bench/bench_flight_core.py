@@ -40,18 +40,15 @@ def commit() -> str:
         return "unknown"
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--calls", type=int, default=5000)
-    ap.add_argument("--write", action="store_true", help="append the result to bench/flight-core-results.md")
-    args = ap.parse_args()
+def measure(calls: int = 5000) -> tuple[float, float]:
+    """Median and 95th percentile of one flight-core call, us, over ``calls`` calls (bench/run_all.py uses it)."""
     tc = Telecommands(inplane_enabled=True)
     truth = default_formation(mean_anomaly_rad=0.3)
     fsw = TaffFlightSoftware(telecommands=tc)
     rng = np.random.default_rng(1)
     run_flight(fsw, truth, steps=600, rng=rng, tc=tc)
     inputs = []
-    for k in range(601, 601 + args.calls):
+    for k in range(601, 601 + calls):
         t = 10.0 * k
         truth.step_to(t)
         (rl, vl), (rc, vc) = truth.ecef(0), truth.ecef(1)
@@ -61,8 +58,15 @@ def main() -> None:
         t0 = time.perf_counter_ns()
         fsw.step(t, chaser=chaser, leader=leader, tc=tc)
         times_us.append((time.perf_counter_ns() - t0) / 1000.0)
-    median = statistics.median(times_us)
-    p95 = float(np.percentile(times_us, 95))
+    return statistics.median(times_us), float(np.percentile(times_us, 95))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--calls", type=int, default=5000)
+    ap.add_argument("--write", action="store_true", help="append the result to bench/flight-core-results.md")
+    args = ap.parse_args()
+    median, p95 = measure(args.calls)
     line = f"| {datetime.date.today()} | {commit()} | {machine()} | {args.calls} | {median:.1f} | {p95:.1f} |"
     print(f"flight-core call: median {median:.1f} us, p95 {p95:.1f} us over {args.calls} calls")
     if args.write:
