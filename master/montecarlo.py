@@ -279,6 +279,10 @@ class CampaignResult:
     """``{"name", "seed", "message"}`` of each run that failed."""
     campaign: dict = field(default_factory=dict)
     """The content of campaign.json."""
+    runs_phase_s: float = 0.0
+    """Wall time from the first submission to the last result (0 when nothing was run), s."""
+    summary_phase_s: float = 0.0
+    """Wall time of writing the campaign summary and its plots, s."""
 
 
 @contextlib.contextmanager
@@ -374,14 +378,20 @@ def run_campaign(
             with contextlib.ExitStack() as stack:
                 if client is None:
                     client = stack.enter_context(dask_client(workers=workers, scheduler=scheduler))
-                _submit_and_collect(client, specs, index, index_path, result, bar)
+                t0 = time.perf_counter()
+                try:
+                    _submit_and_collect(client, specs, index, index_path, result, bar)
+                finally:
+                    result.runs_phase_s = time.perf_counter() - t0
     except KeyboardInterrupt:
         result.status = "interrupted"
     finally:
         if bar is not None:
             bar.close()
         _write_json(index_path, index)
+    t0 = time.perf_counter()
     result.campaign = summarize_campaign(out, runs=runs, scenario=scenario, command=command)
+    result.summary_phase_s = time.perf_counter() - t0
     return result
 
 

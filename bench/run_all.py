@@ -1,0 +1,241 @@
+"""Every benchmark of the project, one command; writes bench/RESULTS.md (machine, date, commit).
+
+    python bench/run_all.py [--campaign-days 0.5] [--campaign-runs 8] [--loop-days 10] [--quick]
+
+1. flight-core call: ``bench_flight_core.measure`` (median and p95 of one TaffFlightSoftware.step);
+2. orbit unit against bare brahe: ``bench_orbit.bare`` / ``unit`` / ``fmu``, one simulated day;
+3. one closed loop of tandemx_n3 (10 days) through ``master.cosim.run_scenario``: wall time and
+   the shares of ``unit_time_s`` (orbit, gnss, taff, master);
+4. a campaign of 8 runs (``master.montecarlo.run_campaign``) on a LocalCluster of 1 and of 2
+   worker processes: wall time from submission to the last result (cluster start-up reported
+   apart), throughput, speed-up and scaling efficiency.  The runs are shortened (default 0.5
+   day each, ``--campaign-days``): 8 x 10 days would take ~15 min on one core.
+
+The load averages of the machine before and after each part are recorded: on a shared machine
+other processes compete for the cores, and the figures are only as clean as the load says.
+``--quick`` (orbit 0.1 day, loop 0.2 day, campaign 0.05 day) checks the script, not the product.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime as dt
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench"))
+
+GOAL_SCALING = 1.8
+GOAL_LOOP_S = 60.0
+
+
+def _git(*args: str) -> str:
+    try:
+        return subprocess.run(["git", "-C", str(ROOT), *args], capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return ""
+
+
+def _load() -> str:
+    one, five, fifteen = os.getloadavg()
+    return f"{one:.2f} / {five:.2f} / {fifteen:.2f}"
+
+
+def _cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def bench_flight_core(calls: int) -> dict:
+    import bench_flight_core
+
+    load0 = _load()
+    median, p95 = bench_flight_core.measure(calls)
+    return {"calls": calls, "median_us": median, "p95_us": p95, "load_before": load0, "load_after": _load()}
+
+
+def bench_orbit(days: float) -> dict:
+    import bench_orbit
+    from orbit_fmu.config import OrbitConfig
+
+    load0 = _load()
+    cfg = OrbitConfig()
+    n = int(round(days * 86400.0 / bench_orbit.H))
+    t_bare = bench_orbit.bare(cfg, n * bench_orbit.H)
+    t_unit = bench_orbit.unit(cfg, n)
+    t_fmu = bench_orbit.fmu(n)
+    return {"days": days, "steps": n, "bare_s": t_bare, "unit_s": t_unit, "fmu_s": t_fmu, "load_before": load0, "load_after": _load()}
+
+
+def bench_closed_loop(days: float, work: Path) -> dict:
+    from master.cosim import run_scenario
+    from master.scenario import load_scenario
+
+    scenario = load_scenario("tandemx_n3").with_days(days)
+    load0 = _load()
+    t0 = time.perf_counter()
+    result = run_scenario(scenario, work / "closed_loop", quiet=True)
+    wall = time.perf_counter() - t0
+    s = result.summary
+    return {"days": days, "status": result.status, "wall_s": wall, "run_wall_time_s": s.get("wall_time_s"),
+            "unit_time_s": s.get("unit_time_s", {}), "load_before": load0, "load_after": _load()}
+
+
+def bench_campaign(runs: int, days: float, workers: int, work: Path) -> dict:
+    from master.montecarlo import dask_client, run_campaign
+    from master.scenario import load_scenario
+
+    scenario = load_scenario("tandemx_n3").with_days(days)
+    out = work / f"campaign_{workers}w"
+    shutil.rmtree(out, ignore_errors=True)
+    load0 = _load()
+    t0 = time.perf_counter()
+    with dask_client(workers=workers) as client:
+        t_up = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        result = run_campaign(scenario, out, runs=runs, client=client, progress=False)
+        wall = time.perf_counter() - t1
+    c = result.campaign
+    run_walls = c["metrics"]["wall_time_s"]
+    return {"workers": workers, "runs": runs, "days": days, "cluster_start_s": t_up, "wall_s": wall,
+            "runs_phase_s": result.runs_phase_s, "summary_phase_s": result.summary_phase_s,
+            "throughput_runs_per_min": 60.0 * runs / result.runs_phase_s, "completed": c["completed"], "failed": len(c["failed"]),
+            "run_wall_mean_s": run_walls["mean"], "load_before": load0, "load_after": _load()}
+
+
+def _markdown(r: dict, args: argparse.Namespace) -> str:
+    fc, orb, loop, camp = r["flight_core"], r["orbit"], r["closed_loop"], r["campaign"]
+    lines = [
+        "# Benchmarks",
+        "",
+        f"Written by `{r['command']}`; every figure below was measured by that one run.",
+        "",
+        f"- date: {r['date']}",
+        f"- commit: {r['commit']}{' (working tree with uncommitted changes: ' + r['dirty'] + ')' if r['dirty'] else ''}",
+        f"- machine: `{r['uname']}`, {os.cpu_count()} logical CPUs, CPU {r['cpu']}",
+        f"- Python {platform.python_version()}; load averages (1/5/15 min) at the start: {r['load_start']}, at the end: {r['load_end']}",
+        f"- total time of the command: {r['total_s']:.0f} s",
+        "",
+        "## 1. Flight-core call (`bench/bench_flight_core.py`)",
+        "",
+        "| calls | median (us) | p95 (us) | goal | load before/after |",
+        "|---:|---:|---:|---|---|",
+        f"| {fc['calls']} | {fc['median_us']:.1f} | {fc['p95_us']:.1f} | median < 100 us: {'met' if fc['median_us'] < 100 else 'MISSED'} (paper LEON-3: 14 ms) | {fc['load_before']} -> {fc['load_after']} |",
+        "",
+        f"## 2. Orbit unit against bare brahe (`bench/bench_orbit.py`), {orb['days']:g} day, {orb['steps']} steps of 10 s",
+        "",
+        "| what | wall (s) | ratio to bare |",
+        "|---|---:|---:|",
+        f"| brahe bare propagation, 2 satellites | {orb['bare_s']:.2f} | 1.00 |",
+        f"| orbit model, update every 10 s | {orb['unit_s']:.2f} | {orb['unit_s'] / orb['bare_s']:.2f} |",
+        f"| fmus/orbit.fmu through fmpy | {orb['fmu_s']:.2f} | {orb['fmu_s'] / orb['bare_s']:.2f} |",
+        "",
+        f"Goal <= 1.5x bare: model {'met' if orb['unit_s'] / orb['bare_s'] <= 1.5 else 'MISSED'}, FMU {'met' if orb['fmu_s'] / orb['bare_s'] <= 1.5 else 'MISSED'}. Load {orb['load_before']} -> {orb['load_after']}.",
+        "",
+        f"## 3. Closed loop, tandemx_n3, {loop['days']:g} days (`master.cosim.run_scenario`)",
+        "",
+    ]
+    ut = loop["unit_time_s"] or {}
+    total = sum(ut.values()) or float("nan")
+    lines += [
+        f"Wall time {loop['wall_s']:.1f} s (status {loop['status']}); goal < {GOAL_LOOP_S:g} s for 10 days: "
+        + (("met" if loop["wall_s"] < GOAL_LOOP_S else "MISSED") if loop["days"] == 10 else f"not judged ({loop['days']:g} days run)")
+        + f". Load {loop['load_before']} -> {loop['load_after']}.",
+        "",
+        "| part | time (s) | share |",
+        "|---|---:|---:|",
+        *(f"| {k} | {v:.1f} | {100 * v / total:.0f} % |" for k, v in ut.items()),
+        "",
+        "(`unit_time_s` of summary.json: each unit's set-inputs + doStep + get-outputs; master = the rest: time-series row,"
+        " truth geometry, CSV writing.)",
+        "",
+        f"## 4. Campaign of {camp[0]['runs']} runs of {camp[0]['days']:g} day (tandemx_n3 with its [montecarlo] dispersions) on 1 and 2 workers",
+        "",
+        "Throughput = runs / runs phase (first submission to last result, cluster already started; each worker's first"
+        " run includes its imports and FMU loading, as in any campaign).  The summary phase (campaign.json, campaign.md,"
+        " histograms; serial, in the client) and the cluster start-up are given apart; the whole call is 'campaign wall'.",
+        "",
+        "| workers | cluster start (s) | runs phase (s) | summary phase (s) | campaign wall (s) | runs/min | mean run wall inside the worker (s) | completed | failed | load before/after |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+        *(f"| {c['workers']} | {c['cluster_start_s']:.1f} | {c['runs_phase_s']:.1f} | {c['summary_phase_s']:.1f} | {c['wall_s']:.1f} | {c['throughput_runs_per_min']:.2f} | {c['run_wall_mean_s']:.2f} | {c['completed']} | {c['failed']} | {c['load_before']} -> {c['load_after']} |" for c in camp),
+        "",
+    ]
+    speedup = camp[1]["throughput_runs_per_min"] / camp[0]["throughput_runs_per_min"]
+    whole = camp[0]["wall_s"] / camp[1]["wall_s"]
+    lines += [
+        f"Whole call (runs + summary) 1 -> 2 workers: {whole:.2f}x.",
+        f"Throughput speed-up 1 -> 2 workers: **{speedup:.2f}x**, scaling efficiency {100 * speedup / 2:.0f} %; goal >= {GOAL_SCALING}x: "
+        f"{'met' if speedup >= GOAL_SCALING else 'MISSED'}.",
+        "",
+        "## Notes",
+        "",
+        f"- The machine has {os.cpu_count()} logical CPUs shared with other sessions; a load average above the number of"
+        " workers in use during a part means other processes competed for the cores in it, and its figures are pessimistic.",
+        "- Goals: flight-core call < 100 us; orbit unit <= 1.5x bare brahe; 10-day closed loop < 60 s; campaign throughput"
+        " >= 1.8x from 1 to 2 workers.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--calls", type=int, default=5000, help="flight-core calls timed")
+    ap.add_argument("--orbit-days", type=float, default=1.0)
+    ap.add_argument("--loop-days", type=float, default=10.0)
+    ap.add_argument("--campaign-runs", type=int, default=8)
+    ap.add_argument("--campaign-days", type=float, default=0.5)
+    ap.add_argument("--quick", action="store_true", help="tiny lengths: checks the script, not the product")
+    ap.add_argument("--out", type=Path, default=ROOT / "bench" / "RESULTS.md")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.calls, args.orbit_days, args.loop_days, args.campaign_days = 500, 0.1, 0.2, 0.05
+    from master.build import UNITS, ensure_built
+
+    for name in UNITS:  # built before any timing
+        ensure_built(name)
+    t_start = time.perf_counter()
+    dirty = _git("status", "--porcelain", "--untracked-files=no")
+    r = {
+        "command": " ".join(["python bench/run_all.py", *(argv if argv is not None else sys.argv[1:])]),
+        "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "commit": _git("rev-parse", "--short", "HEAD") or "unknown",
+        "dirty": ", ".join(line[3:] for line in dirty.splitlines()),
+        "uname": " ".join(platform.uname()),
+        "cpu": _cpu(),
+        "load_start": _load(),
+    }
+    with tempfile.TemporaryDirectory(prefix="taff-bench-") as tmp:
+        work = Path(tmp)
+        print("1/4 flight-core call ...", file=sys.stderr, flush=True)
+        r["flight_core"] = bench_flight_core(args.calls)
+        print(f"    median {r['flight_core']['median_us']:.1f} us\n2/4 orbit unit vs bare brahe ({args.orbit_days:g} day) ...", file=sys.stderr, flush=True)
+        r["orbit"] = bench_orbit(args.orbit_days)
+        print(f"    bare {r['orbit']['bare_s']:.2f} s, unit {r['orbit']['unit_s']:.2f} s, fmu {r['orbit']['fmu_s']:.2f} s\n"
+              f"3/4 closed loop ({args.loop_days:g} days) ...", file=sys.stderr, flush=True)
+        r["closed_loop"] = bench_closed_loop(args.loop_days, work)
+        print(f"    {r['closed_loop']['wall_s']:.1f} s\n4/4 campaign of {args.campaign_runs} x {args.campaign_days:g} day on 1 and 2 workers ...", file=sys.stderr, flush=True)
+        r["campaign"] = [bench_campaign(args.campaign_runs, args.campaign_days, w, work) for w in (1, 2)]
+    r["load_end"] = _load()
+    r["total_s"] = time.perf_counter() - t_start
+    text = _markdown(r, args)
+    args.out.write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
