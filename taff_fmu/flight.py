@@ -83,8 +83,8 @@ class ControllerConfig:
 
     max_dv_m_s: float = 0.05
     """No command larger than this is issued (m/s)."""
-    da_rate_time_constant_s: float = 5.0 * 86400.0
-    """Time constant of the on-board estimate of the differential-drag drift of Da (s)."""
+    drift_estimate_gain: float = 0.3
+    """Gain of the cycle-to-cycle update of the on-board Du drift estimate (see state_machine)."""
 
 
 @dataclass
@@ -138,8 +138,6 @@ class TaffFlightSoftware:
         self._known_apriori: set[tuple[bool, int]] = set()
         self._a_mean_m = math.nan
         self._t_geometry_s = -math.inf
-        self._da_rate_m_s = 0.0
-        self._da_rate_ref: tuple[float, float] | None = None
 
     # -- the entry point ------------------------------------------------------------------
     def step(
@@ -264,32 +262,7 @@ class TaffFlightSoftware:
             fresh = accepted == 3
             if rejected:
                 flags |= Flag.MEASUREMENT_REJECTED
-        self._update_da_rate(t_s)
         return flags, fresh
-
-    def _update_da_rate(self, t_s: float) -> None:
-        """On-board estimate of the slow drift of Da (differential drag), a low-pass of the estimate's slope.
-
-        The slope of Da once the known maneuvers' jumps (Eq. 24) are taken out, measured over
-        orbit-long baselines and low-passed over days: what remains is mostly differential drag
-        (used by the drift compensation, Eq. 36).  The execution errors of the maneuvers (2 %)
-        make it noisy; the time constant averages them.
-        """
-        f = self.filter
-        if not f.converged():
-            self._da_rate_ref = None  # a gap or a re-initialisation: start a new baseline
-            return
-        da_drift = float(f.x_m[0]) - f.maneuver_da_sum_m  # Da without the known maneuvers' jumps
-        if self._da_rate_ref is None:
-            self._da_rate_ref = (t_s, da_drift)
-            return
-        t0, da0 = self._da_rate_ref
-        if t_s - t0 < 2.0 * math.pi / f.n_rad_s:
-            return
-        rate = (da_drift - da0) / (t_s - t0)
-        alpha = min(1.0, (t_s - t0) / self.controller_config.da_rate_time_constant_s)
-        self._da_rate_m_s += alpha * (rate - self._da_rate_m_s)
-        self._da_rate_ref = (t_s, da_drift)
 
     # -- control ---------------------------------------------------------------------------
     def _control(self, t_s: float, fresh_measurement: bool) -> Flag:
@@ -312,7 +285,7 @@ class TaffFlightSoftware:
             filt=f,
             tc=self.tc,
             safety_alarm=alarm,
-            da_rate_m_s=self._da_rate_m_s,
+            drift_estimate_gain=self.controller_config.drift_estimate_gain,
             max_dv_m_s=self.controller_config.max_dv_m_s,
         )
         events = StepEvents()
@@ -321,7 +294,7 @@ class TaffFlightSoftware:
             command = self.outofplane.step(ctx, events, other_busy=self.inplane.busy)
         if command is not None:
             cfg = f.config
-            f.add_maneuver(KnownManeuver(command.epoch_s, command.dv_rtn_m_s, False, cfg.maneuver_magnitude_sigma, cfg.maneuver_direction_sigma_rad))
+            f.add_maneuver(KnownManeuver(command.epoch_s, command.dv_rtn_m_s, False, cfg.maneuver_magnitude_sigma, cfg.maneuver_direction_sigma_rad, own=True))
             out.cmd_id += 1
             out.cmd_epoch_s = command.epoch_s
             out.cmd_dv_rtn_m_s = command.dv_rtn_m_s
@@ -333,7 +306,7 @@ class TaffFlightSoftware:
         out.fsm_outofplane_state = int(self.outofplane.state)
         out.min_rn_separation_m = separation
         out.safety_alarm = alarm
-        out.da_rate_m_s = self._da_rate_m_s
+        out.da_rate_m_s = self.inplane.da_drift_rate_m_s
         flags = Flag.NONE
         if events.inhibited_by_safety:
             flags |= Flag.SAFETY_INHIBIT

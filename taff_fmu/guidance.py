@@ -101,6 +101,9 @@ class CycleGuidance:
     adi_desired_m: np.ndarray
     adu_target_m: float
     du_drift_other_m: float
+    """The Du drift put into Eq. (43): J2 + drag when compensating, else 0 (m)."""
+    du_drift_j2_m: float
+    """The J2 drift of Du over the period, Eq. (35) (m)."""
     period_s: float
 
 
@@ -129,6 +132,7 @@ def plan_cycle(
         adi_desired_m=desired_inclination_vector_m(adi_n, di_t),
         adu_target_m=target_du_m(adu_nominal_m=float(roe_nominal_m[DU]), du_excursion_total_m=excursion),
         du_drift_other_m=other,
+        du_drift_j2_m=du_j2,
         period_s=period,
     )
 

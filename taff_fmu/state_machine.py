@@ -83,8 +83,8 @@ class ControlContext:
     filt: RelativeNavigationFilter
     tc: Telecommands
     safety_alarm: bool
-    da_rate_m_s: float
     max_dv_m_s: float
+    drift_estimate_gain: float = 0.3
 
 
 @dataclass
@@ -145,6 +145,11 @@ class InPlaneStateMachine:
     u1_rad: float = math.nan
     da_target_m: float = math.nan
     guidance: CycleGuidance | None = None
+    da_drift_rate_m_s: float = 0.0
+    """On-board estimate of the slow drift of Da (differential drag), from the Du residual of each cycle."""
+    du_target_prev_m: float = math.nan
+    t_target_prev_s: float = math.nan
+    t_cycle_start_s: float = math.nan
 
     @property
     def busy(self) -> bool:
@@ -158,7 +163,7 @@ class InPlaneStateMachine:
             n_rad_s=f.n_rad_s,
             a_m=f.a_m,
             i_rad=f.i_rad,
-            da_rate_m_s=ctx.da_rate_m_s,
+            da_rate_m_s=self.da_drift_rate_m_s,
             compensate_drift=ctx.tc.drift_compensation,
         )
 
@@ -234,8 +239,9 @@ class InPlaneStateMachine:
     def _first(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
         """State 3 -> 4: the first maneuver of the pair from the estimate predicted to t_M1, Eqs. (29), (43)."""
         f = ctx.filt
-        g = self.guidance = self._guidance(ctx)
         x1 = f.predict(self.t1_s)
+        self._update_drift_estimate(ctx, x1)
+        g = self.guidance = self._guidance(ctx)
         dde = g.ade_desired_m - np.array((x1[DEX], x1[DEY]))
         direction = np.array((math.cos(self.u1_rad), math.sin(self.u1_rad)))
         c = float(dde @ direction)  # the part of the correction achievable at the planned location
@@ -254,8 +260,29 @@ class InPlaneStateMachine:
         if command is None:
             self._skip_cycle(ctx)
             return None
+        self.du_target_prev_m, self.t_target_prev_s, self.t_cycle_start_s = g.adu_target_m, self.t1_s + g.period_s, self.t1_s
         self.state = InPlaneState.SECOND_PENDING
         return command
+
+    def _update_drift_estimate(self, ctx: ControlContext, x1: np.ndarray) -> None:
+        """Learn the Du drift of differential drag from the residual of the last cycle.
+
+        At the first maneuver of a cycle Du should sit at the previous cycle's target Du^t
+        (Eq. 43 is exact in the linear model).  The residual, plus the drift that was put into
+        Eq. (43) last cycle, minus its J2 part (Eq. 35), is the observed drag drift; through
+        Eq. (36), a dDu_d = -3/4 n (dDa/dt) T^2, it gives an observed Da drift rate, and the
+        estimate moves a fraction ``drift_estimate_gain`` towards it.  Cycles disturbed by a
+        ground maneuver (2 % of 5 cm/s: metres of Da) or that did not end where planned are not used.
+        """
+        f, prev = ctx.filt, self.guidance
+        if prev is None or not math.isfinite(self.du_target_prev_m):
+            return
+        if abs(self.t1_s - self.t_target_prev_s) > 0.1 * TWO_PI / f.n_rad_s or f.t_last_external_maneuver_s >= self.t_cycle_start_s:
+            return
+        residual = float(x1[DU]) - self.du_target_prev_m
+        drag_observed = residual + prev.du_drift_other_m - prev.du_drift_j2_m
+        rate_observed = drag_observed / (-0.75 * f.n_rad_s * prev.period_s**2)
+        self.da_drift_rate_m_s += ctx.drift_estimate_gain * (rate_observed - self.da_drift_rate_m_s)
 
     def _second(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
         """State 4 -> 5: the second maneuver recomputed from the current estimate, Eq. (44)."""

@@ -132,7 +132,7 @@ def test_under_alarm_a_command_that_reduces_the_separation_is_inhibited():
     filt = RelativeNavigationFilter()
     filt.initialize(t_s=0.0, dr_rtn_m=np.zeros(3), dv_rtn_m_s=np.zeros(3), u_rad=0.0, i_rad=math.radians(97.44), n_rad_s=2 * math.pi / ORBIT_S, a_m=6892e3)
     filt.x_m = np.array([0.0, 60.0, 30.0, 0.0, 500.0, 65.0])
-    ctx = ControlContext(t_s=0.0, estimate_usable=True, fresh_measurement=True, filt=filt, tc=Telecommands(), safety_alarm=True, da_rate_m_s=0.0, max_dv_m_s=0.05)
+    ctx = ControlContext(t_s=0.0, estimate_usable=True, fresh_measurement=True, filt=filt, tc=Telecommands(), safety_alarm=True, max_dv_m_s=0.05)
     dv = np.array([0.005, 0.0, 0.0])
     separation = {sign: min_rn_separation_m(filt.x_m + filt.maneuver_map(epoch_s=0.0, t_eval_s=0.0) @ (sign * dv)) for sign in (1, -1)}
     worse_sign = min(separation, key=separation.get)

@@ -83,14 +83,14 @@ def test_a_priori_ground_maneuvers_of_both_satellites_are_applied_by_eq24():
 
 
 def test_unannounced_maneuver_is_rejected_by_the_gate_then_the_filter_recovers():
-    """A 3 cm/s radial impulse of the leader nobody announced: 27 m of a De and 54 m of a Du at once
+    """A 10 cm/s radial impulse of the leader nobody announced: 90 m of a De and 180 m of a Du at once
     (Eq. 24; radial, so no Da and a bounded formation).  The gate rejects the measurements, the
     estimate is no longer 'converged', the filter re-initialises and reconverges."""
     truth = default_formation(mean_anomaly_rad=2.5)
     fsw = TaffFlightSoftware()
     rng = np.random.default_rng(12)
     run_flight(fsw, truth, steps=ORBIT_STEPS, rng=rng)
-    truth.impulse(10.0 * ORBIT_STEPS + 5.0, 0, (0.03, 0.0, 0.0))
+    truth.impulse(10.0 * ORBIT_STEPS + 5.0, 0, (0.1, 0.0, 0.0))
     records = run_flight(fsw, truth, steps=3 * ORBIT_STEPS, rng=rng, start_step=ORBIT_STEPS + 1)
     assert any(o.flags & Flag.MEASUREMENT_REJECTED for _, o, _ in records)
     t_reinit = next(t for t, o, _ in records if o.flags & Flag.FILTER_REINITIALIZED)
@@ -123,6 +123,18 @@ def test_observer_config_rejects_bad_values_with_the_field_name():
         ObserverConfig(process_noise_m2_s=(math.nan,) * 6)
 
 
-def test_filter_sigma_reflects_the_table2_noise_levels():
-    """The default measurement noise of Eq. (53) is Table 2's GPS row."""
-    assert ObserverConfig().measurement_sigma_rtn_m == tuple(TABLE2_GPS_SIGMA_RTN_M)
+def test_filter_sigma_is_table2_made_equivalent_white():
+    """Eq. (53)'s sigma: Table 2's GPS row scaled for the receivers' 60 s correlation.
+
+    Independent check: the variance of the mean of n samples of a Gauss-Markov sequence
+    (rho = exp(-10/60)) plus 10 % white equals that of n white samples of the equivalent sigma,
+    for n large (here computed by the exact double sum)."""
+    from taff_fmu.observer import equivalent_white_sigma_m
+
+    rho, n = math.exp(-10.0 / 60.0), 4000
+    k = np.arange(-(n - 1), n)
+    var_mean = (0.9 * np.sum((n - np.abs(k)) * rho ** np.abs(k)) + 0.1 * n) / n**2
+    factor = equivalent_white_sigma_m(1.0, correlation_time_s=60.0, step_s=10.0, white_fraction=0.1) ** 2
+    assert factor / n == pytest.approx(var_mean, rel=0.01)
+    expected = tuple(round(s * math.sqrt(factor), 2) for s in TABLE2_GPS_SIGMA_RTN_M)
+    assert ObserverConfig().measurement_sigma_rtn_m == expected
