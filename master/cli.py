@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 
 def _add_build(subparsers: argparse._SubParsersAction) -> None:
@@ -202,11 +203,54 @@ def _add_montecarlo(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=_montecarlo)
 
 
+def _faults(args: argparse.Namespace) -> int:
+    from master.fault_campaign import FAULT_DIR, fault_scenarios, run_campaign, table_markdown
+    from master.scenario import ScenarioError
+
+    paths = fault_scenarios()
+    if args.only:
+        paths = [FAULT_DIR / f"{name}.toml" for name in args.only]
+    out = Path(args.out)
+    try:
+        rows = run_campaign(out, days=args.days, paths=paths, quiet=True, log=lambda m: print(m, file=sys.stderr))
+    except ScenarioError as exc:
+        print(f"taff faults: {exc}", file=sys.stderr)
+        return 2
+    command = " ".join(["taff", *(sys.argv[1:] if len(sys.argv) > 1 else ["faults"])])
+    text = f"# Fault campaign\n\nMade by `{command}`; definitions of the columns in docs/faults.md.\n\n" + table_markdown(rows)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "faults.md").write_text(text)
+    print(text)
+    failed = [r for r in rows if not r.passed]
+    print(f"taff faults: {len(rows)} faults, {len(failed)} failed; table in {out / 'faults.md'}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _add_faults(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "faults",
+        help="run every fault scenario of scenarios/faults/ and write the table of what TAFF did",
+        description=(
+            "Run each scenario of scenarios/faults/ (and its fault-free reference once) and write\n"
+            "DIR/faults.md: per fault what the unit did, the peak control error during and after it,\n"
+            "the time to recover, the maneuvers commanded while invalid (must be 0) and the check of\n"
+            "the behaviour docs/faults.md expects.  Exit code 1 when a check fails."),
+        epilog="example: taff faults --out runs/faults\n"
+               "         taff faults --days 0.5 --only isl_outage outlier",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--days", type=float, default=None, help="simulated days of each scenario, overriding theirs")
+    parser.add_argument("--out", default="runs/faults", help="output directory (default: runs/faults)")
+    parser.add_argument("--only", nargs="+", metavar="NAME", default=None, help="only these scenarios of scenarios/faults/ (file stems)")
+    parser.set_defaults(handler=_faults)
+
+
 SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_build,
     _add_run,
     _add_report,
     _add_export_ssp,
+    _add_faults,
     _add_montecarlo,
 )
 """Each adds one subcommand to the ``taff`` parser; ``taff --help`` lists them in this order."""

@@ -18,6 +18,7 @@ import numpy as np
 
 from master.build import ensure_built
 from master.connections import UNIT_ORDER, connections, inputs_of
+from master.faults import FaultInjector, start_value
 from master.fmi import FmuUnit, UnitError
 from master.results import DERIVED_COLUMNS, RunInfo, TimeSeriesWriter, TruthGeometry, read_time_series, summarize, write_summary
 from master.scenario import STEP_S, Scenario
@@ -125,10 +126,12 @@ def run_scenario(scenario: Scenario, out_dir: Path, *, quiet: bool = False, fail
             unit.instantiate(start_time_s=t0, stop_time_s=t_end)
             params = scenario.unit_parameters(name)
             if name == "taff":
-                params = {**params, **scenario.telecommands}
+                params = {**params, **scenario.initial_telecommands()}
             unit.set_parameters(params)
             unit.exit_initialization()
         wiring = {name: _Wiring(units[name], table) for name in UNIT_ORDER}
+        tc_start = scenario.initial_telecommands()
+        faults = FaultInjector(scenario.faults, telecommands_before={n: tc_start.get(n, start_value(v)) for n, v in units["taff"].variables.items() if n.startswith("tc_") and v.causality == "input"})
         latest: dict[str, dict[str, float]] = {name: {} for name in UNIT_ORDER}
         for name in UNIT_ORDER:
             wiring[name].pull(latest[name])
@@ -140,16 +143,26 @@ def run_scenario(scenario: Scenario, out_dir: Path, *, quiet: bool = False, fail
         bar = _progress(steps, quiet)
         for k in range(steps):
             t = t0 + k * h  # from the step counter, never accumulated
+            t_next = t0 + (k + 1) * h
             for name in UNIT_ORDER:
                 c0 = time.perf_counter()
                 w = wiring[name]
-                w.push(latest)
+                if name == "orbit" and faults.touches_commands:
+                    w.push({**latest, "taff": faults.command_view(latest["taff"])})
+                elif name == "taff" and faults.faults:
+                    changes = faults.telecommand_changes(t_next)
+                    if changes:
+                        w.unit.set_parameters(changes)
+                    w.push({**latest, "orbit": faults.apriori_view(latest["orbit"])} if faults.touches_apriori else latest)
+                else:
+                    w.push(latest)
                 w.unit.do_step(t, h)
                 if fail_at_step is not None and k == fail_at_step and name == "taff":
                     raise UnitError("taff", "fmi2DoStep", t, "Error (injected by test)")
                 w.pull(latest[name])
+                if name == "gnss":
+                    faults.nav(t_next, latest["gnss"])
                 unit_time[name] += time.perf_counter() - c0
-            t_next = t0 + (k + 1) * h
             row = {**latest["orbit"], **latest["gnss"], **latest["taff"]}
             writer.write([t_next, *map(row.__getitem__, recorded), *truth.derive(t_next, row)])
             t_reached = t_next

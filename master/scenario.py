@@ -147,6 +147,8 @@ class Scenario:
     telecommands: dict[str, Any] = field(default_factory=dict)
     ground: dict[str, bool] = field(default_factory=dict)
     source: str = ""
+    faults: tuple = ()
+    """The validated ``[[faults]]`` entries (:class:`master.faults.Fault`)."""
     montecarlo: dict[str, float] = field(default_factory=dict)
     """Dispersions of a Monte Carlo campaign (``[montecarlo]``, see master/montecarlo.py); unused by one run."""
 
@@ -170,7 +172,19 @@ class Scenario:
             params.setdefault("seed", self.seed)
         if unit == "gnss":
             params.setdefault("seed", (self.seed * 7919 + 1) % INT_MAX)
+            if self.faults:
+                from master.faults import gnss_parameters
+
+                params = gnss_parameters(self.faults, params)
         return params
+
+    def initial_telecommands(self) -> dict[str, Any]:
+        """The telecommands set at the start: ``[telecommands]`` with an exclusion-window fault's window."""
+        if not self.faults:
+            return dict(self.telecommands)
+        from master.faults import initial_telecommands
+
+        return initial_telecommands(self.faults, self.telecommands)
 
     def with_days(self, days: float) -> "Scenario":
         check_value(self.source, "scenario", "days", days)
@@ -220,9 +234,10 @@ def load_scenario(name_or_path: str | Path | None = None) -> Scenario:
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{source}: cannot read: {exc}") from None
     sections: dict[str, dict[str, Any]] = {}
+    faults_raw = raw.pop("faults", None)
     for section, body in raw.items():
         if section not in SCHEMA:
-            raise ScenarioError(f"{source}: unknown section [{section}] (allowed: {', '.join(SCHEMA)})")
+            raise ScenarioError(f"{source}: unknown section [{section}] (allowed: {', '.join(SCHEMA)}, [[faults]])")
         if not isinstance(body, dict):
             raise ScenarioError(f"{source}: {section} must be a [section] table, got {type(body).__name__}")
         sections[section] = {key: check_value(source, section, key, value) for key, value in body.items()}
@@ -230,6 +245,11 @@ def load_scenario(name_or_path: str | Path | None = None) -> Scenario:
     for required in ("name", "days"):
         if required not in head:
             raise ScenarioError(f"{source}: [scenario] {required}: missing (expected {SCHEMA['scenario'][required].describe()})")
+    faults: tuple = ()
+    if faults_raw is not None:
+        from master.faults import parse_faults
+
+        faults = parse_faults(source, faults_raw, telecommands=sections.get("telecommands", {}))
     return Scenario(
         name=head["name"],
         description=head.get("description", ""),
@@ -242,4 +262,5 @@ def load_scenario(name_or_path: str | Path | None = None) -> Scenario:
         ground=sections.get("ground", {}),
         source=source,
         montecarlo=sections.get("montecarlo", {}),
+        faults=faults,
     )

@@ -51,6 +51,8 @@ class Flag(IntFlag):
     COMMAND_TOO_LARGE = 4096
     CONTROL_ABORTED = 8192
     APRIORI_INVALID = 16384
+    CHASER_STALE = 32768
+    LEADER_STALE = 65536
 
 
 @dataclass(frozen=True)
@@ -136,6 +138,7 @@ class TaffFlightSoftware:
         self._last_t_s = -math.inf
         self._last_seen_tc = self.tc
         self._known_apriori: set[tuple[bool, int]] = set()
+        self._last_solution: dict[str, tuple | None] = {"chaser": None, "leader": None}
         self._a_mean_m = math.nan
         self._t_geometry_s = -math.inf
 
@@ -221,6 +224,12 @@ class TaffFlightSoftware:
             flags |= Flag.LEADER_INVALID_VALUES
         else:
             leader_ok = True
+        if chaser_ok and self._stale("chaser", chaser):
+            flags |= Flag.CHASER_STALE
+            chaser_ok = False
+        if leader_ok and self._stale("leader", leader):
+            flags |= Flag.LEADER_STALE
+            leader_ok = False
 
         geometry = relative = None
         if chaser_ok:
@@ -263,6 +272,17 @@ class TaffFlightSoftware:
             if rejected:
                 flags |= Flag.MEASUREMENT_REJECTED
         return flags, fresh
+
+    def _stale(self, who: str, nav: NavSolution) -> bool:
+        """A plausible solution bit-identical to the previous plausible one of the same receiver.
+
+        A working receiver's solution moves (about 76 km in 10 s) and carries fresh noise, so an
+        exact repeat is a frozen output (a stuck receiver or a stale ISL buffer): used as missing.
+        """
+        key = (tuple(float(x) for x in nav.r_ecef_m), tuple(float(x) for x in nav.v_ecef_m_s))
+        stale = key == self._last_solution[who]
+        self._last_solution[who] = key
+        return stale
 
     # -- control ---------------------------------------------------------------------------
     def _control(self, t_s: float, fresh_measurement: bool) -> Flag:

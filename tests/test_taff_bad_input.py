@@ -196,3 +196,80 @@ def test_flight_core_imports_only_the_standard_library_and_numpy():
                 continue
             for name in names:
                 assert name.split(".")[0] in allowed, f"{path.name} imports {name}"
+
+
+BAD_INPUT = (Flag.CHASER_MISSING | Flag.LEADER_MISSING | Flag.CHASER_INVALID_VALUES | Flag.LEADER_INVALID_VALUES | Flag.INCONSISTENT_PAIR
+             | Flag.MEASUREMENT_REJECTED | Flag.TIME_INVALID | Flag.INTERNAL_ERROR | Flag.CHASER_STALE | Flag.LEADER_STALE)
+
+
+@pytest.mark.parametrize("frozen", ["both", "chaser", "leader"])
+def test_frozen_solution_is_flagged_stale_used_as_missing_and_control_resumes(converged_state, frozen):
+    """Issue 7, stuck receiver: a pair frozen in ECEF keeps a constant relative position and a constant
+    u, which the filter cannot tell from a good pair; an exact repeat of a receiver's last solution is
+    therefore treated as missing (found by the stuck_solution fault scenario: before this check the
+    frozen pair was accepted and a maneuver was commanded from it)."""
+    fsw, truth, tc = _fresh(converged_state)
+    start, end = ORBIT_STEPS + 1, ORBIT_STEPS + 181  # 30 min frozen
+    held = {}
+
+    def stuck(k, chaser, leader):
+        if not start <= k < end:
+            return chaser, leader
+        held.setdefault("pair", (chaser, leader))
+        c, l = held["pair"]
+        return (c if frozen in ("both", "chaser") else chaser), (l if frozen in ("both", "leader") else leader)
+
+    records = run_flight(fsw, truth, steps=2 * ORBIT_STEPS, rng=np.random.default_rng(5), tc=tc, corrupt=stuck, start_step=start)
+    bits = {"both": Flag.CHASER_STALE | Flag.LEADER_STALE, "chaser": Flag.CHASER_STALE, "leader": Flag.LEADER_STALE}[frozen]
+    window = [o for t, o, _ in records if 10.0 * start < t < 10.0 * end]  # the first frozen update is still the real one
+    assert window and all(o.flags & bits == bits for o in window)
+    assert not any(o.new_command for o in window)
+    assert not any(o.filter_converged for t, o, _ in records if 10.0 * start + 700.0 < t < 10.0 * end)
+    for t, o, _ in records:
+        assert o.new_command is None or (o.filter_converged and not o.flags & BAD_INPUT)
+    assert records[-1][1].filter_converged and any(o.new_command for t, o, _ in records if t > 10.0 * end)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(faults=st.lists(st.tuples(st.sampled_from(["good", "freeze", "jump", "swap", "nan", "invalid", "far", "time"]), st.sampled_from(["chaser", "leader", "both"]), st.floats(-5e3, 5e3)), min_size=20, max_size=60))
+def test_fuzz_plausible_but_wrong_inputs_never_command_from_invalid_data(converged_state, faults):
+    """Realistic solutions with faults mixed in (frozen, 1 km-class jumps, swapped satellites, NaN,
+    flagged invalid, far apart, time repeated): never raises, and a command comes only from a
+    converged estimate at an update whose input was entirely good."""
+    fsw, truth, tc = _fresh(converged_state)
+    k0 = ORBIT_STEPS + 1
+    last = {}
+
+    def corrupt(k, chaser, leader):
+        kind, who, x = faults[(k - k0) % len(faults)]
+        pair = {"chaser": chaser, "leader": leader}
+        if kind == "good":
+            last.update(pair)
+            return chaser, leader
+        for w in (("chaser", "leader") if who == "both" else (who,)):
+            s = pair[w]
+            if kind == "freeze":
+                pair[w] = last.get(w, s)
+            elif kind == "jump":
+                pair[w] = NavSolution(tuple(np.asarray(s.r_ecef_m) + np.array([x, -x, 0.5 * x])), s.v_ecef_m_s, True)
+            elif kind == "swap":
+                pair = {"chaser": leader, "leader": chaser}
+            elif kind == "nan":
+                pair[w] = NavSolution((s.r_ecef_m[0], math.nan, s.r_ecef_m[2]), s.v_ecef_m_s, True)
+            elif kind == "invalid":
+                pair[w] = NavSolution(s.r_ecef_m, s.v_ecef_m_s, False)
+            elif kind == "far":
+                pair[w] = NavSolution(tuple(np.asarray(s.r_ecef_m) * (1.0 + abs(x) * 1e-5)), s.v_ecef_m_s, True)
+        last.update({"chaser": chaser, "leader": leader})
+        return pair["chaser"], pair["leader"]
+
+    for k in range(k0, k0 + 3 * len(faults)):
+        t = 10.0 * k
+        truth.step_to(t)
+        (rl, vl), (rc, vc) = truth.ecef(0), truth.ecef(1)
+        chaser, leader = corrupt(k, NavSolution(tuple(rc), tuple(vc), True), NavSolution(tuple(rl), tuple(vl), True))
+        t_in = t - 10.0 if faults[(k - k0) % len(faults)][0] == "time" else t
+        out = fsw.step(t_in, chaser=chaser, leader=leader, tc=tc)
+        assert not out.flags & Flag.INTERNAL_ERROR
+        if out.new_command is not None:
+            assert out.filter_converged and not out.flags & BAD_INPUT, (t, Flag(out.flags))
