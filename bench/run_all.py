@@ -49,6 +49,42 @@ def _load() -> str:
     return f"{one:.2f} / {five:.2f} / {fifteen:.2f}"
 
 
+class CpuProbe:
+    """CPU used by the machine and by this process tree over a part of the benchmark (psutil).
+
+    ``other_cores``: the average number of cores that other processes kept busy meanwhile
+    (machine busy time minus this process tree's, over the wall time): 0 on an idle machine.
+    """
+
+    def __init__(self) -> None:
+        import psutil
+
+        self._psutil = psutil
+        self.t0 = time.perf_counter()
+        self.busy0, self.own0 = self._busy(), self._own()
+
+    def _busy(self) -> float:
+        c = self._psutil.cpu_times()
+        return c.user + c.nice + c.system + getattr(c, "irq", 0.0) + getattr(c, "softirq", 0.0)
+
+    def _own(self) -> float:
+        me = self._psutil.Process()
+        t = me.cpu_times()
+        total = t.user + t.system + t.children_user + t.children_system
+        for child in me.children(recursive=True):
+            try:
+                ct = child.cpu_times()
+                total += ct.user + ct.system
+            except self._psutil.Error:
+                pass
+        return total
+
+    def stop(self) -> dict:
+        wall = time.perf_counter() - self.t0
+        busy, own = self._busy() - self.busy0, self._own() - self.own0
+        return {"wall_s": wall, "own_cores": own / wall, "other_cores": max(0.0, busy - own) / wall}
+
+
 def _cpu() -> str:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -63,8 +99,9 @@ def bench_flight_core(calls: int) -> dict:
     import bench_flight_core
 
     load0 = _load()
+    probe = CpuProbe()
     median, p95 = bench_flight_core.measure(calls)
-    return {"calls": calls, "median_us": median, "p95_us": p95, "load_before": load0, "load_after": _load()}
+    return {"calls": calls, "median_us": median, "p95_us": p95, "load_before": load0, "load_after": _load(), "cpu": probe.stop()}
 
 
 def bench_orbit(days: float) -> dict:
@@ -72,12 +109,13 @@ def bench_orbit(days: float) -> dict:
     from orbit_fmu.config import OrbitConfig
 
     load0 = _load()
+    probe = CpuProbe()
     cfg = OrbitConfig()
     n = int(round(days * 86400.0 / bench_orbit.H))
     t_bare = bench_orbit.bare(cfg, n * bench_orbit.H)
     t_unit = bench_orbit.unit(cfg, n)
     t_fmu = bench_orbit.fmu(n)
-    return {"days": days, "steps": n, "bare_s": t_bare, "unit_s": t_unit, "fmu_s": t_fmu, "load_before": load0, "load_after": _load()}
+    return {"days": days, "steps": n, "bare_s": t_bare, "unit_s": t_unit, "fmu_s": t_fmu, "load_before": load0, "load_after": _load(), "cpu": probe.stop()}
 
 
 def bench_closed_loop(days: float, work: Path) -> dict:
@@ -86,12 +124,14 @@ def bench_closed_loop(days: float, work: Path) -> dict:
 
     scenario = load_scenario("tandemx_n3").with_days(days)
     load0 = _load()
+    probe = CpuProbe()
     t0 = time.perf_counter()
     result = run_scenario(scenario, work / "closed_loop", quiet=True)
     wall = time.perf_counter() - t0
+    cpu = probe.stop()
     s = result.summary
     return {"days": days, "status": result.status, "wall_s": wall, "run_wall_time_s": s.get("wall_time_s"),
-            "unit_time_s": s.get("unit_time_s", {}), "load_before": load0, "load_after": _load()}
+            "unit_time_s": s.get("unit_time_s", {}), "load_before": load0, "load_after": _load(), "cpu": cpu}
 
 
 def bench_campaign(runs: int, days: float, workers: int, work: Path) -> dict:
@@ -105,15 +145,17 @@ def bench_campaign(runs: int, days: float, workers: int, work: Path) -> dict:
     t0 = time.perf_counter()
     with dask_client(workers=workers) as client:
         t_up = time.perf_counter() - t0
+        probe = CpuProbe()
         t1 = time.perf_counter()
         result = run_campaign(scenario, out, runs=runs, client=client, progress=False)
         wall = time.perf_counter() - t1
+        cpu = probe.stop()
     c = result.campaign
     run_walls = c["metrics"]["wall_time_s"]
     return {"workers": workers, "runs": runs, "days": days, "cluster_start_s": t_up, "wall_s": wall,
             "runs_phase_s": result.runs_phase_s, "summary_phase_s": result.summary_phase_s,
             "throughput_runs_per_min": 60.0 * runs / result.runs_phase_s, "completed": c["completed"], "failed": len(c["failed"]),
-            "run_wall_mean_s": run_walls["mean"], "load_before": load0, "load_after": _load()}
+            "run_wall_mean_s": run_walls["mean"], "load_before": load0, "load_after": _load(), "cpu": cpu}
 
 
 def _markdown(r: dict, args: argparse.Namespace) -> str:
@@ -131,9 +173,9 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         "",
         "## 1. Flight-core call (`bench/bench_flight_core.py`)",
         "",
-        "| calls | median (us) | p95 (us) | goal | load before/after |",
-        "|---:|---:|---:|---|---|",
-        f"| {fc['calls']} | {fc['median_us']:.1f} | {fc['p95_us']:.1f} | median < 100 us: {'met' if fc['median_us'] < 100 else 'MISSED'} (paper LEON-3: 14 ms) | {fc['load_before']} -> {fc['load_after']} |",
+        "| calls | median (us) | p95 (us) | goal | other processes' cores |",
+        "|---:|---:|---:|---|---:|",
+        f"| {fc['calls']} | {fc['median_us']:.1f} | {fc['p95_us']:.1f} | median < 100 us: {'met' if fc['median_us'] < 100 else 'MISSED'} (paper LEON-3: 14 ms) | {fc['cpu']['other_cores']:.2f} |",
         "",
         f"## 2. Orbit unit against bare brahe (`bench/bench_orbit.py`), {orb['days']:g} day, {orb['steps']} steps of 10 s",
         "",
@@ -143,7 +185,7 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         f"| orbit model, update every 10 s | {orb['unit_s']:.2f} | {orb['unit_s'] / orb['bare_s']:.2f} |",
         f"| fmus/orbit.fmu through fmpy | {orb['fmu_s']:.2f} | {orb['fmu_s'] / orb['bare_s']:.2f} |",
         "",
-        f"Goal <= 1.5x bare: model {'met' if orb['unit_s'] / orb['bare_s'] <= 1.5 else 'MISSED'}, FMU {'met' if orb['fmu_s'] / orb['bare_s'] <= 1.5 else 'MISSED'}. Load {orb['load_before']} -> {orb['load_after']}.",
+        f"Goal <= 1.5x bare: model {'met' if orb['unit_s'] / orb['bare_s'] <= 1.5 else 'MISSED'}, FMU {'met' if orb['fmu_s'] / orb['bare_s'] <= 1.5 else 'MISSED'}. Other processes kept {orb['cpu']['other_cores']:.2f} cores busy meanwhile.",
         "",
         f"## 3. Closed loop, tandemx_n3, {loop['days']:g} days (`master.cosim.run_scenario`)",
         "",
@@ -153,7 +195,7 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
     lines += [
         f"Wall time {loop['wall_s']:.1f} s (status {loop['status']}); goal < {GOAL_LOOP_S:g} s for 10 days: "
         + (("met" if loop["wall_s"] < GOAL_LOOP_S else "MISSED") if loop["days"] == 10 else f"not judged ({loop['days']:g} days run)")
-        + f". Load {loop['load_before']} -> {loop['load_after']}.",
+        + f". Other processes kept {loop['cpu']['other_cores']:.2f} of the {os.cpu_count()} cores busy meanwhile (this run: {loop['cpu']['own_cores']:.2f}).",
         "",
         "| part | time (s) | share |",
         "|---|---:|---:|",
@@ -168,9 +210,9 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         " run includes its imports and FMU loading, as in any campaign).  The summary phase (campaign.json, campaign.md,"
         " histograms; serial, in the client) and the cluster start-up are given apart; the whole call is 'campaign wall'.",
         "",
-        "| workers | cluster start (s) | runs phase (s) | summary phase (s) | campaign wall (s) | runs/min | mean run wall inside the worker (s) | completed | failed | load before/after |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
-        *(f"| {c['workers']} | {c['cluster_start_s']:.1f} | {c['runs_phase_s']:.1f} | {c['summary_phase_s']:.1f} | {c['wall_s']:.1f} | {c['throughput_runs_per_min']:.2f} | {c['run_wall_mean_s']:.2f} | {c['completed']} | {c['failed']} | {c['load_before']} -> {c['load_after']} |" for c in camp),
+        "| workers | cluster start (s) | runs phase (s) | summary phase (s) | campaign wall (s) | runs/min | mean run wall inside the worker (s) | completed | failed | campaign's cores | other processes' cores |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        *(f"| {c['workers']} | {c['cluster_start_s']:.1f} | {c['runs_phase_s']:.1f} | {c['summary_phase_s']:.1f} | {c['wall_s']:.1f} | {c['throughput_runs_per_min']:.2f} | {c['run_wall_mean_s']:.2f} | {c['completed']} | {c['failed']} | {c['cpu']['own_cores']:.2f} | {c['cpu']['other_cores']:.2f} |" for c in camp),
         "",
     ]
     speedup = camp[1]["throughput_runs_per_min"] / camp[0]["throughput_runs_per_min"]
@@ -182,8 +224,10 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         "",
         "## Notes",
         "",
-        f"- The machine has {os.cpu_count()} logical CPUs shared with other sessions; a load average above the number of"
-        " workers in use during a part means other processes competed for the cores in it, and its figures are pessimistic.",
+        f"- The machine has {os.cpu_count()} logical CPUs shared with other sessions. \"Other processes' cores\" is the machine's"
+        " busy CPU time minus this benchmark's process tree's, over the part's wall time (psutil): the average number of cores"
+        " others took meanwhile. Where it is not near 0 the part competed for the cores and its figures are pessimistic;"
+        " where it differs between the 1- and 2-worker campaigns, the speed-up is distorted by it.",
         "- Goals: flight-core call < 100 us; orbit unit <= 1.5x bare brahe; 10-day closed loop < 60 s; campaign throughput"
         " >= 1.8x from 1 to 2 workers.",
         "",
