@@ -17,7 +17,8 @@ In-plane (Eqs. 20-22, 29-31, 34-38, 43-44):
 | 2     | PLAN           | guidance; u_M1 (Eq. 30) and t_M1 outside exclusion windows    | plan made -> 3                         |
 | 3     | FIRST_PENDING  | wait                                                          | t >= t_M1 - lead: command M1 -> 4      |
 | 4     | SECOND_PENDING | wait                                                          | t >= t_M2 - lead: command M2 (Eq. 44) -> 5 |
-| 5     | COMPLETE       | wait for M2 to be executed                                    | t > t_M2 -> 1                          |
+| 5     | COMPLETE       | wait for M2 to be executed                                    | t > t_M2 -> 1 (-> 6 with the mid-period trim) |
+| 6     | TRIM_PENDING   | (option, beyond the paper) wait for the middle of the period  | t >= t_trim - lead and fresh data: command the trim -> 1 |
 
 Out-of-plane (Eqs. 21-22, 25):
 
@@ -54,6 +55,7 @@ class InPlaneState(IntEnum):
     FIRST_PENDING = 3
     SECOND_PENDING = 4
     COMPLETE = 5
+    TRIM_PENDING = 6
 
 
 class OutOfPlaneState(IntEnum):
@@ -147,13 +149,17 @@ class InPlaneStateMachine:
     guidance: CycleGuidance | None = None
     da_drift_rate_m_s: float = 0.0
     """On-board estimate of the slow drift of Da (differential drag), from the Du residual of each cycle."""
-    du_target_prev_m: float = math.nan
-    t_target_prev_s: float = math.nan
-    t_cycle_start_s: float = math.nan
+    t_trim_s: float = math.nan
+    # the Du plan in force: the target at its end, and the drift it assumed (for the drift estimate)
+    plan_du_target_m: float = math.nan
+    plan_t_start_s: float = math.nan
+    plan_t_end_s: float = math.nan
+    plan_other_m: float = 0.0
+    plan_j2_m: float = 0.0
 
     @property
     def busy(self) -> bool:
-        return self.state in (InPlaneState.FIRST_PENDING, InPlaneState.SECOND_PENDING, InPlaneState.COMPLETE)
+        return self.state in (InPlaneState.FIRST_PENDING, InPlaneState.SECOND_PENDING, InPlaneState.COMPLETE, InPlaneState.TRIM_PENDING)
 
     def _guidance(self, ctx: ControlContext) -> CycleGuidance:
         f = ctx.filt
@@ -171,7 +177,7 @@ class InPlaneStateMachine:
         if not ctx.tc.inplane_enabled:
             self.state = InPlaneState.OFF
             return None
-        needs_estimate = self.state in (InPlaneState.PLAN, InPlaneState.FIRST_PENDING, InPlaneState.SECOND_PENDING)
+        needs_estimate = self.state in (InPlaneState.PLAN, InPlaneState.FIRST_PENDING, InPlaneState.SECOND_PENDING, InPlaneState.TRIM_PENDING)
         if needs_estimate and not ctx.estimate_usable:
             events.aborted = True
             self.state = InPlaneState.OFF
@@ -195,6 +201,15 @@ class InPlaneStateMachine:
         if self.state == InPlaneState.COMPLETE:
             if ctx.t_s > self.t2_s:
                 self._finish_cycle(ctx)
+            return None
+        if self.state == InPlaneState.TRIM_PENDING:
+            if ctx.t_s < self.t_trim_s - ctx.tc.cmd_lead_time_s:
+                return None
+            if ctx.fresh_measurement:
+                return self._trim(ctx, events)
+            if ctx.t_s >= self.t_trim_s - 0.25 * ctx.tc.cmd_lead_time_s:
+                events.aborted = True
+                self.state = InPlaneState.WAIT_CYCLE  # no trim this period; the cycle goes on
             return None
         # unknown state: fall back to the safe one
         self.state = InPlaneState.OFF
@@ -260,29 +275,61 @@ class InPlaneStateMachine:
         if command is None:
             self._skip_cycle(ctx)
             return None
-        self.du_target_prev_m, self.t_target_prev_s, self.t_cycle_start_s = g.adu_target_m, self.t1_s + g.period_s, self.t1_s
+        self._set_plan(g.adu_target_m, self.t1_s, self.t1_s + g.period_s, g.du_drift_other_m, g.du_drift_j2_m)
         self.state = InPlaneState.SECOND_PENDING
         return command
 
-    def _update_drift_estimate(self, ctx: ControlContext, x1: np.ndarray) -> None:
-        """Learn the Du drift of differential drag from the residual of the last cycle.
+    def _set_plan(self, du_target_m: float, t_start_s: float, t_end_s: float, other_m: float, j2_m: float) -> None:
+        self.plan_du_target_m, self.plan_t_start_s, self.plan_t_end_s, self.plan_other_m, self.plan_j2_m = du_target_m, t_start_s, t_end_s, other_m, j2_m
 
-        At the first maneuver of a cycle Du should sit at the previous cycle's target Du^t
-        (Eq. 43 is exact in the linear model).  The residual, plus the drift that was put into
-        Eq. (43) last cycle, minus its J2 part (Eq. 35), is the observed drag drift; through
-        Eq. (36), a dDu_d = -3/4 n (dDa/dt) T^2, it gives an observed Da drift rate, and the
-        estimate moves a fraction ``drift_estimate_gain`` towards it.  Cycles disturbed by a
-        ground maneuver (2 % of 5 cm/s: metres of Da) or that did not end where planned are not used.
+    def _update_drift_estimate(self, ctx: ControlContext, x1: np.ndarray) -> None:
+        """Learn the Du drift of differential drag from the residual of the last plan.
+
+        At the first maneuver of a cycle Du should sit at the target of the plan in force (Eq. 43,
+        or the mid-period trim; both exact in the linear model).  The residual, plus the drift the
+        plan assumed, minus its J2 part (Eq. 35), is the observed drag drift over the plan's span
+        S; through Eq. (36), a dDu_d = -3/4 n (dDa/dt) S^2, it gives an observed Da drift rate,
+        and the estimate moves a fraction ``drift_estimate_gain`` towards it.  Plans disturbed by
+        a ground maneuver (2 % of 5 cm/s: metres of Da) or not ending at this maneuver are not used.
+
+        What is learned is the effective drift the control sees: besides drag it holds the
+        filter's lag behind a drifting Da (measured: about 1.5 times 2 f_T / n, docs/validation.md).
         """
-        f, prev = ctx.filt, self.guidance
-        if prev is None or not math.isfinite(self.du_target_prev_m):
+        f = ctx.filt
+        if not math.isfinite(self.plan_du_target_m):
             return
-        if abs(self.t1_s - self.t_target_prev_s) > 0.1 * TWO_PI / f.n_rad_s or f.t_last_external_maneuver_s >= self.t_cycle_start_s:
+        if abs(self.t1_s - self.plan_t_end_s) > 0.1 * TWO_PI / f.n_rad_s or f.t_last_external_maneuver_s >= self.plan_t_start_s:
             return
-        residual = float(x1[DU]) - self.du_target_prev_m
-        drag_observed = residual + prev.du_drift_other_m - prev.du_drift_j2_m
-        rate_observed = drag_observed / (-0.75 * f.n_rad_s * prev.period_s**2)
+        span = self.plan_t_end_s - self.plan_t_start_s
+        residual = float(x1[DU]) - self.plan_du_target_m
+        drag_observed = residual + self.plan_other_m - self.plan_j2_m
+        rate_observed = drag_observed / (-0.75 * f.n_rad_s * span**2)
         self.da_drift_rate_m_s += ctx.drift_estimate_gain * (rate_observed - self.da_drift_rate_m_s)
+
+    def _trim(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
+        """State 6 -> 1 (option): one along-track burn in the middle of the period re-aims Du at its target.
+
+        With t_e the end of the period (the next first maneuver) and S = t_e - t_trim, Eq. (19)
+        gives Du(t_e) = Du + other - 3/2 n Da' S, so Da' = (Du + other - Du^t) / (3/2 n S) and
+        dv_T = -(n/2)(Da' - Da) (Eq. 24); ``other`` is the J2 and drag drift over S when the
+        drift compensation is on.  It halves the lever arm of the Da error of the pair (3/2 n T
+        per metre) and removes a ground maneuver's error within the period.
+        """
+        f = ctx.filt
+        x = f.predict(self.t_trim_s)
+        span = self.plan_t_end_s - self.t_trim_s
+        g = self.guidance
+        j2 = g.du_drift_j2_m * span / g.period_s if g is not None else 0.0
+        other = 0.0
+        if ctx.tc.drift_compensation:
+            other = j2 - 0.75 * f.n_rad_s * self.da_drift_rate_m_s * span**2
+        da_new = (float(x[DU]) + other - self.plan_du_target_m) / (1.5 * f.n_rad_s * span)
+        dv_t = -0.5 * f.n_rad_s * (da_new - float(x[DA]))
+        self.state = InPlaneState.WAIT_CYCLE
+        command = _check_and_command(ctx, events, self.t_trim_s, np.array([0.0, dv_t, 0.0]), "inplane-trim")
+        if command is not None:
+            self._set_plan(self.plan_du_target_m, self.t_trim_s, self.plan_t_end_s, other, j2)
+        return command
 
     def _second(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
         """State 4 -> 5: the second maneuver recomputed from the current estimate, Eq. (44)."""
@@ -311,6 +358,10 @@ class InPlaneStateMachine:
         period = orbit * ctx.tc.control_period_orbits
         self.t_next_cycle_s = self.t1_s + period - 0.5 * orbit - ctx.tc.cmd_lead_time_s - 10.0
         self.state = InPlaneState.WAIT_CYCLE
+        if ctx.tc.midcycle_trim:
+            self.t_trim_s = self.t2_s + 0.5 * (self.plan_t_end_s - self.t2_s)
+            if not in_exclusion_window(self.t_trim_s, ctx.tc.exclusion_windows_s()):
+                self.state = InPlaneState.TRIM_PENDING
 
     def _skip_cycle(self, ctx: ControlContext) -> None:
         """A command was refused or inhibited: no maneuver this cycle, try again one orbit later."""

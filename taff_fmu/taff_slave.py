@@ -17,6 +17,7 @@ Variable names: docs/interfaces.md; equations and state machines: docs/taff.md.
 from __future__ import annotations
 
 import math
+import pickle
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
@@ -44,7 +45,7 @@ _TC_REAL = {
     "tc_oop_tolerance": "m",
     "tc_safety_threshold": "m",
 }
-_TC_BOOL = ("tc_inplane_enabled", "tc_outofplane_enabled", "tc_drift_compensation")
+_TC_BOOL = ("tc_inplane_enabled", "tc_outofplane_enabled", "tc_drift_compensation", "tc_midcycle_trim")
 _TC_INT = ("tc_control_period_orbits",)
 _APRIORI_REAL = {f"apriori_{who}_man_{q}": u for who in _WHO for q, u in (("epoch", "s"), *((f"dv_rtn_{c}", "m/s") for c in _RTN))}
 _APRIORI_INT = tuple(f"apriori_{who}_man_count" for who in _WHO)
@@ -201,6 +202,7 @@ class Taff(Fmi2Slave):
             oop_tolerance_m=float(self.tc_oop_tolerance),
             safety_threshold_m=float(self.tc_safety_threshold),
             drift_compensation=bool(self.tc_drift_compensation),
+            midcycle_trim=bool(self.tc_midcycle_trim),
         )
 
     def _apriori(self) -> tuple[AprioriManeuver, ...]:
@@ -231,3 +233,19 @@ class Taff(Fmi2Slave):
         self.tc_refused_count = int(out.tc_refused_count)
         self.filter_converged = bool(out.filter_converged)
         self.safety_alarm = bool(out.safety_alarm)
+
+    # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate) --------------------------
+    # pythonfmu's default state holds the registered variables only; the plain-Python model
+    # behind them (filter, state machines, random generators, ...) is pickled with them.
+    _INTERNAL_STATE = ("_fsw", "_last_tc_inputs", "_init_error")
+
+    def _get_fmu_state(self):
+        return {"variables": super()._get_fmu_state(), "internal": pickle.dumps({n: getattr(self, n) for n in self._INTERNAL_STATE})}
+
+    def _set_fmu_state(self, state):
+        super()._set_fmu_state(state["variables"])
+        for name, value in pickle.loads(state["internal"]).items():
+            setattr(self, name, value)
+
+    _fmu_state_to_bytes = staticmethod(pickle.dumps)
+    _fmu_state_from_bytes = staticmethod(pickle.loads)

@@ -39,6 +39,8 @@ class Telecommands:
     """Passive-safety alarm: predicted minimum R/N separation of Eq. (56) below this (m)."""
     drift_compensation: bool = False
     """Put the J2 and differential-drag drifts of Du (Eqs. 35-36) into the control law (off in the paper)."""
+    midcycle_trim: bool = False
+    """Beyond the paper: one along-track trim burn in the middle of each period re-aims Du at its target."""
 
     def exclusion_windows_s(self) -> tuple[tuple[float, float], ...]:
         """The active exclusion windows as (start, end) pairs (s)."""
