@@ -18,6 +18,7 @@ Variable names: docs/interfaces.md and docs/gnss.md.
 from __future__ import annotations
 
 import math
+import pickle
 from types import MappingProxyType
 
 import numpy as np
@@ -168,3 +169,19 @@ class Gnss(Fmi2Slave):
         self.leader_nav_valid = bool(out.leader_nav_valid)
         self.chaser_nav_valid = bool(out.chaser_nav_valid)
         self.isl_range = float(out.isl_range_m)
+
+    # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate) --------------------------
+    # pythonfmu's default state holds the registered variables only; the plain-Python model
+    # behind them (filter, state machines, random generators, ...) is pickled with them.
+    _INTERNAL_STATE = ("_model", "_start_time", "_init_error")
+
+    def _get_fmu_state(self):
+        return {"variables": super()._get_fmu_state(), "internal": pickle.dumps({n: getattr(self, n) for n in self._INTERNAL_STATE})}
+
+    def _set_fmu_state(self, state):
+        super()._set_fmu_state(state["variables"])
+        for name, value in pickle.loads(state["internal"]).items():
+            setattr(self, name, value)
+
+    _fmu_state_to_bytes = staticmethod(pickle.dumps)
+    _fmu_state_from_bytes = staticmethod(pickle.loads)

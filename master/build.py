@@ -312,7 +312,9 @@ def _worker(request_file: Path, result_file: Path) -> None:
         req = stage / "requirements.txt"
         req.write_text("".join(f"{r}\n" for r in spec.requirements))
         project_files.append(req)
-    fmu = FmuBuilder.build_FMU(spec.slave_file, dest=out_dir / f"{spec.name}.fmu", project_files=project_files)
+    # get/set and serialize FMU state: each slave saves its whole internal state (issue 7, checkpoints)
+    fmu = FmuBuilder.build_FMU(spec.slave_file, dest=out_dir / f"{spec.name}.fmu", project_files=project_files,
+                               canGetAndSetFMUstate="true", canSerializeFMUstate="true")
     Path(result_file).write_text(json.dumps({"fmu": str(fmu), "units": units, "dependencies": dependencies}))
 
 

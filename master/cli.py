@@ -48,7 +48,13 @@ def _run(args: argparse.Namespace) -> int:
         return 2
     out = args.out or f"runs/{scenario.name}"
     print(f"taff run: {scenario.name}, {scenario.days:g} days ({scenario.steps} steps of 10 s) -> {out}", file=sys.stderr)
-    result = run_scenario(scenario, out, quiet=args.quiet)
+    from master.cosim import CheckpointError
+
+    try:
+        result = run_scenario(scenario, out, quiet=args.quiet, resume_from=args.resume)
+    except CheckpointError as exc:
+        print(f"taff run: cannot resume: {exc}", file=sys.stderr)
+        return 2
     report = write_report(result.out_dir, command=" ".join(["taff", "run", *(sys.argv[2:] if len(sys.argv) > 2 else [])]))
     s = result.summary
     if result.status != "completed":
@@ -74,13 +80,16 @@ def _add_run(subparsers: argparse._SubParsersAction) -> None:
             "simulated time and speed; the time series written as it goes (timeseries.csv, flushed every\n"
             "simulated hour, kept when the run stops early); summary.json; report.md; fig7.png, errors.png."),
         epilog="example: taff run                               # tandemx_n3, 10 days, into runs/tandemx_n3\n"
-               "         taff run tandemx_n15 --out runs/n15 --days 2",
+               "         taff run tandemx_n15 --out runs/n15 --days 2\n"
+               "         taff run --out runs/tandemx_n3 --resume runs/tandemx_n3   # after a crash or Ctrl-C",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("scenario", nargs="?", default=None, help="scenario name in scenarios/ or a .toml path (default: tandemx_n3)")
     parser.add_argument("--out", default=None, help="output directory (default: runs/<scenario name>)")
     parser.add_argument("--days", type=float, default=None, help="simulated days, overriding the scenario's")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--resume", metavar="DIR", default=None,
+                        help="continue the run in DIR from its checkpoint (written at every completed orbit; same scenario; --out may be DIR)")
     parser.set_defaults(handler=_run)
 
 

@@ -4,10 +4,20 @@ t_k = t0 + k h (h = 10 s, orbit -> gnss -> taff), record every step, always free
 A failing unit (Discard, Error, an exception in its slave) stops the run with a message naming
 the unit, the call, the time and the variables; Ctrl-C or SIGTERM stops it cleanly.  In every
 case the rows written so far stay on disk and ``summary.json`` says where the run stopped.
+
+At the end of every completed orbit the run writes ``checkpoint/`` beside its time series: the
+serialized FMU state of each unit (fmi2GetFMUstate + fmi2SerializeFMUstate; each slave saves its
+whole internal state), the master's own state and the length of the time series then.
+``run_scenario(..., resume_from=DIR)`` (``taff run --resume DIR``) restores them and continues;
+the time series comes out byte for byte the same as an uninterrupted run's (tested).
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
+import pickle
+import shutil
 import signal
 import sys
 import time
@@ -99,13 +109,80 @@ def _progress(total_steps: int, quiet: bool):
     return tqdm(total=total_steps, unit="step", desc="simulating", file=sys.stderr, mininterval=1.0, dynamic_ncols=True)
 
 
-def run_scenario(scenario: Scenario, out_dir: Path, *, quiet: bool = False, fail_at_step: int | None = None) -> RunResult:
+CHECKPOINT_DIR = "checkpoint"
+CHECKPOINT_VERSION = 1
+
+
+class CheckpointError(ValueError):
+    """A checkpoint cannot be resumed (missing, another scenario, another version)."""
+
+
+def steps_per_orbit(scenario: Scenario) -> int:
+    """Communication steps in one Keplerian orbit of the leader (the checkpoint interval)."""
+    a_m = float(scenario.orbit.get("leader_a", 6892.0e3))
+    return max(1, int(2.0 * np.pi * np.sqrt(a_m**3 / 3.986004418e14) // STEP_S))
+
+
+def _fingerprint(scenario: Scenario) -> str:
+    """What must not change between a run and its resumption: every unit's parameters, the
+    telecommands, the ground links and the faults (the length may)."""
+    parts = [sorted(scenario.unit_parameters(n).items()) for n in UNIT_ORDER]
+    parts += [sorted(scenario.initial_telecommands().items()), sorted(scenario.ground.items()), repr(scenario.faults)]
+    return hashlib.sha256(repr(parts).encode()).hexdigest()
+
+
+def _write_checkpoint(out_dir: Path, units: dict, master: dict) -> None:
+    """Replace ``out_dir/checkpoint`` atomically (written beside it, then renamed)."""
+    tmp = out_dir / f".{CHECKPOINT_DIR}.tmp"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    for name, unit in units.items():
+        (tmp / f"{name}.fmustate").write_bytes(unit.get_state_bytes())
+    (tmp / "master.pkl").write_bytes(pickle.dumps(master))
+    final = out_dir / CHECKPOINT_DIR
+    old = out_dir / f".{CHECKPOINT_DIR}.old"
+    shutil.rmtree(old, ignore_errors=True)
+    if final.exists():
+        os.replace(final, old)
+    os.replace(tmp, final)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def read_checkpoint(run_dir: Path, scenario: Scenario) -> tuple[dict, dict[str, bytes], bytes]:
+    """(master state, unit states, time-series bytes up to the checkpoint) of ``run_dir``."""
+    where = Path(run_dir) / CHECKPOINT_DIR
+    try:
+        master = pickle.loads((where / "master.pkl").read_bytes())
+        states = {name: (where / f"{name}.fmustate").read_bytes() for name in UNIT_ORDER}
+        with open(Path(run_dir) / "timeseries.csv", "rb") as fh:
+            csv = fh.read(master["csv_bytes"])
+    except (OSError, pickle.UnpicklingError, KeyError, EOFError) as exc:
+        raise CheckpointError(f"{where}: no usable checkpoint ({type(exc).__name__}: {exc})") from None
+    if master.get("version") != CHECKPOINT_VERSION:
+        raise CheckpointError(f"{where}: checkpoint version {master.get('version')!r}, this master writes {CHECKPOINT_VERSION}")
+    if master["fingerprint"] != _fingerprint(scenario):
+        raise CheckpointError(f"{where}: written by another scenario or other parameters ({master['scenario']!r}); resume needs the same one")
+    if len(csv) != master["csv_bytes"]:
+        raise CheckpointError(f"{where}: timeseries.csv is shorter than at the checkpoint")
+    if master["k_next"] > scenario.steps:
+        raise CheckpointError(f"{where}: checkpoint at t = {master['k_next'] * STEP_S:.0f} s is beyond the scenario's end")
+    return master, states, csv
+
+
+def run_scenario(scenario: Scenario, out_dir: Path, *, quiet: bool = False, fail_at_step: int | None = None,
+                 resume_from: Path | None = None, checkpoints: bool = True) -> RunResult:
     """Run a scenario into ``out_dir``: timeseries.csv, summary.json (and the plots, by the caller).
 
     ``fail_at_step`` is a test hook: raise a UnitError as if the taff unit failed at that step.
+    ``resume_from``: a run directory with a checkpoint of this scenario; the run continues from it
+    (``out_dir`` may be the same directory).  ``checkpoints``: write one at every completed orbit.
+    Raises :class:`CheckpointError` before starting when the checkpoint cannot be used.
     """
     out_dir = Path(out_dir)
+    resumed = read_checkpoint(resume_from, scenario) if resume_from is not None else None
     out_dir.mkdir(parents=True, exist_ok=True)
+    orbit_steps = steps_per_orbit(scenario)
+    fingerprint = _fingerprint(scenario) if checkpoints else ""
     paths = {name: ensure_built(name) for name in UNIT_ORDER}
     table = connections(announce_leader=scenario.announces("leader"), announce_chaser=scenario.announces("chaser"))
     steps = scenario.steps
@@ -137,11 +214,27 @@ def run_scenario(scenario: Scenario, out_dir: Path, *, quiet: bool = False, fail
             wiring[name].pull(latest[name])
         columns = ["time", *(n for name in UNIT_ORDER for n in wiring[name].output_names), *DERIVED_COLUMNS]
         recorded = columns[1 : len(columns) - len(DERIVED_COLUMNS)]
-        writer = TimeSeriesWriter(out_dir / "timeseries.csv", columns)
         nominal = np.array([scenario.telecommands.get(f"tc_roe_nominal_{c}", d) for c, d in zip(ROE_NAMES, (0.0, -150.0, -259.0, 0.0, 500.0, 65.0))])
         truth = TruthGeometry(roe_nominal_m=nominal)
+        k_first = 0
+        if resumed is not None:
+            master_state, unit_states, csv_bytes = resumed
+            if master_state["columns"] != columns:
+                raise CheckpointError(f"{resume_from}: the time-series columns changed since the checkpoint (FMUs rebuilt with other variables)")
+            for name in UNIT_ORDER:
+                units[name].set_state_bytes(unit_states[name])
+            latest, truth, faults = master_state["latest"], master_state["truth"], master_state["faults"]
+            k_first = master_state["k_next"]
+            t_reached = t0 + k_first * h
+        writer = TimeSeriesWriter(out_dir / "timeseries.csv", columns)
+        if resumed is not None:  # the rows up to the checkpoint, as they were
+            header_end = csv_bytes.index(b"\n") + 1
+            writer._fh.write(csv_bytes[header_end:].decode())
+            writer.rows = master_state["k_next"]
         bar = _progress(steps, quiet)
-        for k in range(steps):
+        if bar is not None and k_first:
+            bar.update(k_first)
+        for k in range(k_first, steps):
             t = t0 + k * h  # from the step counter, never accumulated
             t_next = t0 + (k + 1) * h
             for name in UNIT_ORDER:
@@ -166,6 +259,11 @@ def run_scenario(scenario: Scenario, out_dir: Path, *, quiet: bool = False, fail
             row = {**latest["orbit"], **latest["gnss"], **latest["taff"]}
             writer.write([t_next, *map(row.__getitem__, recorded), *truth.derive(t_next, row)])
             t_reached = t_next
+            if checkpoints and (k + 1) % orbit_steps == 0 and k + 1 < steps:
+                writer._fh.flush()
+                _write_checkpoint(out_dir, units, {
+                    "version": CHECKPOINT_VERSION, "scenario": scenario.name, "fingerprint": fingerprint, "k_next": k + 1,
+                    "latest": latest, "truth": truth, "faults": faults, "columns": columns, "csv_bytes": (out_dir / "timeseries.csv").stat().st_size})
             if stop.reason:
                 raise RunStopped(stop.reason)
             if bar is not None and (k + 1) % 360 == 0:
@@ -209,4 +307,4 @@ def run_scenario(scenario: Scenario, out_dir: Path, *, quiet: bool = False, fail
     return RunResult(out_dir, summary, status)
 
 
-__all__ = ["RunResult", "RunStopped", "run_scenario"]
+__all__ = ["CheckpointError", "RunResult", "RunStopped", "read_checkpoint", "run_scenario", "steps_per_orbit"]

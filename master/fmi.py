@@ -137,6 +137,29 @@ class FmuUnit:
         port.values[:] = values
         self.call(f"fmi2Set{port.kind}", port.vr, port.n, port.values, variables=port.names)
 
+    def get_state_bytes(self) -> bytes:
+        """The instance's whole state, serialized (fmi2GetFMUstate, fmi2SerializeFMUstate)."""
+        state = ctypes.c_void_p()
+        self.call("fmi2GetFMUstate", ctypes.byref(state))
+        try:
+            size = ctypes.c_size_t()
+            self.call("fmi2SerializedFMUstateSize", state, ctypes.byref(size))
+            buf = ctypes.create_string_buffer(size.value)
+            self.call("fmi2SerializeFMUstate", state, buf, size)
+            return buf.raw
+        finally:
+            self._fn["fmi2FreeFMUstate"](self.fmu.component, ctypes.byref(state))
+
+    def set_state_bytes(self, data: bytes) -> None:
+        """Restore a state of :meth:`get_state_bytes` (fmi2DeSerializeFMUstate, fmi2SetFMUstate)."""
+        state = ctypes.c_void_p()
+        buf = ctypes.create_string_buffer(data, len(data))
+        self.call("fmi2DeSerializeFMUstate", buf, ctypes.c_size_t(len(data)), ctypes.byref(state))
+        try:
+            self.call("fmi2SetFMUstate", state)
+        finally:
+            self._fn["fmi2FreeFMUstate"](self.fmu.component, ctypes.byref(state))
+
     def do_step(self, t_s: float, h_s: float) -> None:
         self.time_s = t_s
         self.call("fmi2DoStep", t_s, h_s, 1)

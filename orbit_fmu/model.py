@@ -7,6 +7,7 @@ outputs at ``t_end`` keyed by the variable names of docs/interfaces.md.
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 from dataclasses import dataclass
@@ -118,6 +119,25 @@ class OrbitModel:
         self.out: dict[str, float | int] = {name: 0.0 for name in STATE_OUTPUTS + REPORT_OUTPUTS_REAL}
         self.out.update({name: 0 for name in REPORT_OUTPUTS_INT})
         self._write_states(0.0)
+
+    # -- state (FMU get/set state) ----------------------------------------------------
+    _STATE_FIELDS = ("rngs", "last_cmd_id", "pending", "executed", "refusals", "_ground_next", "t", "out")
+
+    def snapshot(self) -> dict:
+        """The whole evolving state, as an independent copy: random generators, burns, reports,
+        outputs and each satellite's propagation (:meth:`SatellitePropagator.snapshot`)."""
+        snap = copy.deepcopy({name: getattr(self, name) for name in self._STATE_FIELDS})
+        snap["sats"] = {who: copy.deepcopy(sat.snapshot()) for who, sat in self.sats.items()}
+        return snap
+
+    def restore(self, snap: dict) -> None:
+        """Continue from a :meth:`snapshot` of a model with the same configuration."""
+        state = copy.deepcopy(snap)
+        sats = state.pop("sats")
+        for who, sat in self.sats.items():
+            sat.restore(sats[who])
+        for name in self._STATE_FIELDS:
+            setattr(self, name, state[name])
 
     # -- inputs ----------------------------------------------------------------------
     def _take_command(self, t_start: float, cmd: Command) -> None:

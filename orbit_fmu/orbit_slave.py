@@ -7,6 +7,7 @@ outputs out; it never raises (an internal failure is logged and reported as Fals
 
 from __future__ import annotations
 
+import pickle
 import traceback
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
@@ -143,3 +144,24 @@ class Orbit(Fmi2Slave):
         except Exception:
             self.log(f"orbit: do_step failed at t={current_time}: {traceback.format_exc()}", Fmi2Status.error)
             return False
+
+    # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate) --------------------------
+    # pythonfmu's default state holds the registered variables only; the model's integrator,
+    # burns and random generators are added (OrbitModel.snapshot: the propagation is replayed
+    # from exact segment start states, bit for bit).
+    def _get_fmu_state(self):
+        model = None if self._model is None else self._model.snapshot()
+        return {"variables": super()._get_fmu_state(), "model": model, "init_error": self._init_error}
+
+    def _set_fmu_state(self, state):
+        super()._set_fmu_state(state["variables"])
+        self._init_error = state["init_error"]
+        if state["model"] is None:
+            self._model = None
+            return
+        if self._model is None:
+            self._model = OrbitModel(self._config())
+        self._model.restore(state["model"])
+
+    _fmu_state_to_bytes = staticmethod(pickle.dumps)
+    _fmu_state_from_bytes = staticmethod(pickle.loads)

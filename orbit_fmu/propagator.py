@@ -50,7 +50,11 @@ class _Segment:
     t_end: float
     burns: tuple[Burn, ...]
     prop: object
+    state0: np.ndarray
+    """Exact GCRF state at ``t_start`` the segment started from."""
     horizon: float = field(init=False)
+    targets: list[float] = field(init=False, default_factory=list)
+    """Every ``propagate_to`` target so far: replaying them from ``state0`` repeats the bits."""
 
     def __post_init__(self) -> None:
         self.horizon = self.t_start
@@ -86,6 +90,9 @@ class SatellitePropagator:
 
     def _open_segment(self, t_start: float, state: np.ndarray) -> _Segment:
         active = tuple(b for b in self._burns if b.t_start <= t_start < b.t_end)
+        return _Segment(t_start, self._boundary_after(t_start), active, self._propagator(t_start, state, active), np.array(state, dtype=float))
+
+    def _propagator(self, t_start: float, state: np.ndarray, active: tuple[Burn, ...]):
         accel = sum((b.accel_rtn() for b in active), _ZERO3)
         control = _make_control(accel) if active else None
         prop = bh.NumericalOrbitPropagator(
@@ -94,7 +101,28 @@ class SatellitePropagator:
         prop.set_trajectory_mode(bh.TrajectoryMode.ALL_STEPS)
         prop.set_interpolation_method(bh.InterpolationMethod.HERMITE_QUINTIC)
         prop.set_eviction_policy_max_age(4.0 * self._lookahead_s + 3600.0)
-        return _Segment(t_start, self._boundary_after(t_start), active, prop)
+        return prop
+
+    # -- state (FMU get/set state) ----------------------------------------------------
+    def snapshot(self) -> dict:
+        """Everything needed to continue bit for bit: the burns and, per kept segment, its start
+        state and its ``propagate_to`` targets (brahe's integrator cannot be copied)."""
+        return {"burns": list(self._burns),
+                "segments": [(s.t_start, s.t_end, s.burns, s.state0.copy(), list(s.targets), s.horizon) for s in self._segments]}
+
+    def restore(self, snap: dict) -> None:
+        """Rebuild the segments of a :meth:`snapshot` by replaying their integration from the
+        exact start states (same calls, same adaptive steps: the same bits)."""
+        self._burns = list(snap["burns"])
+        segments = []
+        for t_start, t_end, burns, state0, targets, horizon in snap["segments"]:
+            prop = self._propagator(t_start, np.array(state0, dtype=float), tuple(burns))
+            for target in targets:
+                prop.propagate_to(self._epoch0 + target)
+            seg = _Segment(t_start, t_end, tuple(burns), prop, np.array(state0, dtype=float))
+            seg.horizon, seg.targets = horizon, list(targets)
+            segments.append(seg)
+        self._segments = segments
 
     @property
     def horizon(self) -> float:
@@ -112,6 +140,7 @@ class SatellitePropagator:
                     del self._segments[:-4]
                 continue
             target = min(seg.t_end, t + self._lookahead_s)
+            seg.targets.append(target)
             seg.prop.propagate_to(self._epoch0 + target)
             seg.horizon = target
 
