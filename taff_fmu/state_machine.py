@@ -18,7 +18,7 @@ In-plane (Eqs. 20-22, 29-31, 34-38, 43-44):
 | 3     | FIRST_PENDING  | wait                                                          | t >= t_M1 - lead: command M1 -> 4      |
 | 4     | SECOND_PENDING | wait                                                          | t >= t_M2 - lead: command M2 (Eq. 44) -> 5 |
 | 5     | COMPLETE       | wait for M2 to be executed                                    | t > t_M2 -> 1 (-> 6 with the mid-period trim) |
-| 6     | TRIM_PENDING   | (option, beyond the paper) wait for the middle of the period  | t >= t_trim - lead and fresh data: command the trim -> 1 |
+| 6     | TRIM_PENDING   | (option, beyond the paper) wait for the middle of the period, or for one orbit after a ground maneuver (from 1) | t >= t_trim - lead and fresh data: command the trim -> 1 |
 
 Out-of-plane (Eqs. 21-22, 25):
 
@@ -150,6 +150,7 @@ class InPlaneStateMachine:
     da_drift_rate_m_s: float = 0.0
     """On-board estimate of the slow drift of Da (differential drag), from the Du residual of each cycle."""
     t_trim_s: float = math.nan
+    external_handled_s: float = -math.inf
     # the Du plan in force: the target at its end, and the drift it assumed (for the drift estimate)
     plan_du_target_m: float = math.nan
     plan_t_start_s: float = math.nan
@@ -189,6 +190,8 @@ class InPlaneStateMachine:
         if self.state == InPlaneState.WAIT_CYCLE:
             if ctx.t_s >= self.t_next_cycle_s:
                 self.state = InPlaneState.PLAN if ctx.estimate_usable else InPlaneState.OFF
+            elif ctx.tc.midcycle_trim:
+                self._trim_after_ground_maneuver(ctx)
             return None
         if self.state == InPlaneState.PLAN:
             if not other_busy:
@@ -203,6 +206,7 @@ class InPlaneStateMachine:
                 self._finish_cycle(ctx)
             return None
         if self.state == InPlaneState.TRIM_PENDING:
+            self._trim_after_ground_maneuver(ctx)
             if ctx.t_s < self.t_trim_s - ctx.tc.cmd_lead_time_s:
                 return None
             if ctx.fresh_measurement:
@@ -305,6 +309,23 @@ class InPlaneStateMachine:
         drag_observed = residual + self.plan_other_m - self.plan_j2_m
         rate_observed = drag_observed / (-0.75 * f.n_rad_s * span**2)
         self.da_drift_rate_m_s += ctx.drift_estimate_gain * (rate_observed - self.da_drift_rate_m_s)
+
+    def _trim_after_ground_maneuver(self, ctx: ControlContext) -> None:
+        """With the trim on, a ground maneuver inside the period brings the trim forward (or adds one)
+        to one orbit after it, when the filter has taken in the maneuver's execution error: the
+        formation "can be corrected right after the perturbation" (Sec. III.B) instead of drifting
+        to the end of the period.  Skipped when less than two orbits of the period remain."""
+        f = ctx.filt
+        t_ext = f.t_last_external_maneuver_s
+        if not (math.isfinite(self.plan_t_end_s) and t_ext > self.plan_t_start_s and t_ext > self.external_handled_s):
+            return
+        self.external_handled_s = t_ext
+        orbit = TWO_PI / f.n_rad_s
+        t_trim = max(t_ext + orbit, ctx.t_s + ctx.tc.cmd_lead_time_s + 10.0)
+        if t_trim > self.plan_t_end_s - 2.0 * orbit or in_exclusion_window(t_trim, ctx.tc.exclusion_windows_s()):
+            return
+        self.t_trim_s = t_trim  # replaces a mid-period trim not yet made
+        self.state = InPlaneState.TRIM_PENDING
 
     def _trim(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
         """State 6 -> 1 (option): one along-track burn in the middle of the period re-aims Du at its target.
