@@ -57,7 +57,7 @@ def write_report(run_dir: Path, *, command: str = "") -> Path:
         "| element | paper | this run |",
         "|---|---|---|",
     ]
-    for key, label in (("da", "Δa"), ("de", "a|Δe|"), ("di", "a|Δi|"), ("du", "aΔu")):
+    for key, label in (("da", "Δa"), ("de", "a\\|Δe\\|"), ("di", "a\\|Δi\\|"), ("du", "aΔu")):
         value = nav.get(key)
         lines.append(f"| {label} | {PAPER['navigation_rms'][key]} m | {value:.2f} m |" if value is not None else f"| {label} | {PAPER['navigation_rms'][key]} m | n/a |")
     conv = summary.get("filter_convergence_time_s")
