@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 from master.plots import plot_errors, plot_fig7
-from master.results import RTN, read_time_series
+from master.results import RTN, RunInfo, read_time_series, summarize
 
 PAPER = {
     "navigation_rms": {"da": 0.8, "de": 1.4, "di": 1.8, "du": 2.9},
@@ -28,8 +28,20 @@ def _ms(pair) -> str:
 def write_report(run_dir: Path, *, command: str = "") -> Path:
     """Write report.md and the plots (fig7.png, errors.png) of a run directory; returns the report path."""
     run_dir = Path(run_dir)
-    summary = json.loads((run_dir / "summary.json").read_text())
+    run_info = json.loads((run_dir / "summary.json").read_text())
     series = read_time_series(run_dir / "timeseries.csv")
+    # every figure is recomputed from the time series; summary.json gives only the run's facts
+    summary = summarize(series, RunInfo(
+        scenario=run_info.get("scenario", ""),
+        days_planned=run_info.get("days_planned", 0.0),
+        control_period_orbits=run_info.get("control_period_orbits"),
+        wall_time_s=run_info.get("wall_time_s", 0.0),
+        status=run_info.get("status", ""),
+        stopped_at_s=run_info.get("stopped_at_s", 0.0),
+        seed=run_info.get("seed", 0),
+        unit_time_s=run_info.get("unit_time_s", {}),
+        message=run_info.get("message", ""),
+    ))
     title = f"{summary.get('scenario', '')} (N = {summary.get('control_period_orbits')})"
     plot_fig7(series, run_dir / "fig7.png", title=title)
     plot_errors(series, run_dir / "errors.png", title=title)
