@@ -159,7 +159,7 @@ def bench_campaign(runs: int, days: float, workers: int, work: Path) -> dict:
 
 
 def _markdown(r: dict, args: argparse.Namespace) -> str:
-    fc, orb, loop, camp = r["flight_core"], r["orbit"], r["closed_loop"], r["campaign"]
+    fc, orb, loop, camp = r["flight_core"], r["orbit"], r["closed_loop"], r["campaign_all"]
     lines = [
         "# Benchmarks",
         "",
@@ -215,10 +215,16 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         *(f"| {c['workers']} | {c['cluster_start_s']:.1f} | {c['runs_phase_s']:.1f} | {c['summary_phase_s']:.1f} | {c['wall_s']:.1f} | {c['throughput_runs_per_min']:.2f} | {c['run_wall_mean_s']:.2f} | {c['completed']} | {c['failed']} | {c['cpu']['own_cores']:.2f} | {c['cpu']['other_cores']:.2f} |" for c in camp),
         "",
     ]
+    camp = r["campaign"]
     speedup = camp[1]["throughput_runs_per_min"] / camp[0]["throughput_runs_per_min"]
     whole = camp[0]["wall_s"] / camp[1]["wall_s"]
+    per_core = (camp[1]["throughput_runs_per_min"] / camp[1]["cpu"]["own_cores"]) / (camp[0]["throughput_runs_per_min"] / camp[0]["cpu"]["own_cores"])
     lines += [
-        f"Whole call (runs + summary) 1 -> 2 workers: {whole:.2f}x.",
+        f"Campaigns run interleaved (1, 2, 1, 2 ... workers, {len(r['campaign_all']) // 2} of each); the speed-up uses the fastest of each"
+        f" worker count (runs phase {camp[0]['runs_phase_s']:.1f} s on 1, {camp[1]['runs_phase_s']:.1f} s on 2).",
+        "",
+        f"Whole call (runs + summary) 1 -> 2 workers: {whole:.2f}x. Throughput per core the campaign obtained"
+        f" (runs/min divided by the campaign's cores): 2 workers / 1 worker = {per_core:.2f} (1.0 = no parallel overhead).",
         f"Throughput speed-up 1 -> 2 workers: **{speedup:.2f}x**, scaling efficiency {100 * speedup / 2:.0f} %; goal >= {GOAL_SCALING}x: "
         f"{'met' if speedup >= GOAL_SCALING else 'MISSED'}.",
         "",
@@ -242,6 +248,7 @@ def main(argv=None) -> int:
     ap.add_argument("--loop-days", type=float, default=10.0)
     ap.add_argument("--campaign-runs", type=int, default=8)
     ap.add_argument("--campaign-days", type=float, default=0.5)
+    ap.add_argument("--campaign-repeats", type=int, default=2, help="campaigns per worker count, interleaved; the best is used")
     ap.add_argument("--quick", action="store_true", help="tiny lengths: checks the script, not the product")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "RESULTS.md")
     args = ap.parse_args(argv)
@@ -272,7 +279,11 @@ def main(argv=None) -> int:
               f"3/4 closed loop ({args.loop_days:g} days) ...", file=sys.stderr, flush=True)
         r["closed_loop"] = bench_closed_loop(args.loop_days, work)
         print(f"    {r['closed_loop']['wall_s']:.1f} s\n4/4 campaign of {args.campaign_runs} x {args.campaign_days:g} day on 1 and 2 workers ...", file=sys.stderr, flush=True)
-        r["campaign"] = [bench_campaign(args.campaign_runs, args.campaign_days, w, work) for w in (1, 2)]
+        # interleaved 1, 2, 1, 2 ... workers: contention by other sessions drifts over minutes, and the
+        # best of each count is the least disturbed measurement of it
+        r["campaign_all"] = [bench_campaign(args.campaign_runs, args.campaign_days, w, work)
+                             for _ in range(args.campaign_repeats) for w in (1, 2)]
+        r["campaign"] = [min((c for c in r["campaign_all"] if c["workers"] == w), key=lambda c: c["runs_phase_s"]) for w in (1, 2)]
     r["load_end"] = _load()
     r["total_s"] = time.perf_counter() - t_start
     text = _markdown(r, args)
