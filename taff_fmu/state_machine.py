@@ -18,7 +18,7 @@ In-plane (Eqs. 20-22, 29-31, 34-38, 43-44):
 | 3     | FIRST_PENDING  | wait                                                          | t >= t_M1 - lead: command M1 -> 4      |
 | 4     | SECOND_PENDING | wait                                                          | t >= t_M2 - lead: command M2 (Eq. 44) -> 5 |
 | 5     | COMPLETE       | wait for M2 to be executed                                    | t > t_M2 -> 1 (-> 6 with the mid-period trim) |
-| 6     | TRIM_PENDING   | (option, beyond the paper) wait for the middle of the period, or for one orbit after a ground maneuver (from 1) | t >= t_trim - lead and fresh data: command the trim -> 1 |
+| 6     | TRIM_PENDING   | (option, beyond the paper) wait for the next trim: the rest of the period split among max(1, (T - pi/n) / 5 orbits) trims, or one orbit after a ground maneuver (from 1) | t >= t_trim - lead and fresh data: command the trim -> 6 (next trim) or 1 |
 
 Out-of-plane (Eqs. 21-22, 25):
 
@@ -107,6 +107,15 @@ def next_epoch_at_latitude_s(*, t_s: float, u_now_rad: float, u_target_rad: floa
     return epoch
 
 
+TRIM_SPACING_ORBITS = 5.0
+"""Trims are spaced by about this many orbits (N = 15: two; N = 3: one, in the middle)."""
+
+
+def trims_per_period(span_s: float, orbit_s: float) -> int:
+    """Number of trims between the second maneuver and the end of the period (at least one)."""
+    return max(1, int(span_s / (TRIM_SPACING_ORBITS * orbit_s)))
+
+
 def in_exclusion_window(epoch_s: float, windows: tuple[tuple[float, float], ...]) -> bool:
     """True when epoch_s falls inside one of the maneuver exclusion windows."""
     return any(start <= epoch_s <= end for start, end in windows)
@@ -150,6 +159,7 @@ class InPlaneStateMachine:
     da_drift_rate_m_s: float = 0.0
     """On-board estimate of the slow drift of Da (differential drag), from the Du residual of each cycle."""
     t_trim_s: float = math.nan
+    trims_left: int = 0
     external_handled_s: float = -math.inf
     # the Du plan in force: the target at its end, and the drift it assumed (for the drift estimate)
     plan_du_target_m: float = math.nan
@@ -347,9 +357,11 @@ class InPlaneStateMachine:
         da_new = (float(x[DU]) + other - self.plan_du_target_m) / (1.5 * f.n_rad_s * span)
         dv_t = -0.5 * f.n_rad_s * (da_new - float(x[DA]))
         self.state = InPlaneState.WAIT_CYCLE
+        self.trims_left -= 1
         command = _check_and_command(ctx, events, self.t_trim_s, np.array([0.0, dv_t, 0.0]), "inplane-trim")
         if command is not None:
             self._set_plan(self.plan_du_target_m, self.t_trim_s, self.plan_t_end_s, other, j2)
+        self._schedule_trim(ctx, after_s=self.t_trim_s)
         return command
 
     def _second(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
@@ -380,9 +392,16 @@ class InPlaneStateMachine:
         self.t_next_cycle_s = self.t1_s + period - 0.5 * orbit - ctx.tc.cmd_lead_time_s - 10.0
         self.state = InPlaneState.WAIT_CYCLE
         if ctx.tc.midcycle_trim:
-            self.t_trim_s = self.t2_s + 0.5 * (self.plan_t_end_s - self.t2_s)
-            if not in_exclusion_window(self.t_trim_s, ctx.tc.exclusion_windows_s()):
-                self.state = InPlaneState.TRIM_PENDING
+            self.trims_left = trims_per_period(self.plan_t_end_s - self.t2_s, orbit)
+            self._schedule_trim(ctx, after_s=self.t2_s)
+
+    def _schedule_trim(self, ctx: ControlContext, *, after_s: float) -> None:
+        """Next trim: the rest of the period after ``after_s`` split evenly among the trims left."""
+        if self.trims_left <= 0:
+            return
+        self.t_trim_s = after_s + (self.plan_t_end_s - after_s) / (self.trims_left + 1)
+        if not in_exclusion_window(self.t_trim_s, ctx.tc.exclusion_windows_s()):
+            self.state = InPlaneState.TRIM_PENDING
 
     def _skip_cycle(self, ctx: ControlContext) -> None:
         """A command was refused or inhibited: no maneuver this cycle, try again one orbit later."""

@@ -140,3 +140,26 @@ def test_under_alarm_a_command_that_reduces_the_separation_is_inhibited():
     worse, better = StepEvents(), StepEvents()
     assert _check_and_command(ctx, worse, 0.0, worse_sign * dv, "test") is None and worse.inhibited_by_safety
     assert _check_and_command(ctx, better, 0.0, -worse_sign * dv, "test") is not None and not better.inhibited_by_safety
+
+
+def test_drift_compensation_learns_the_differential_drag_and_removes_the_du_bias():
+    """A constant differential along-track acceleration on the leader (drag-like, 10x TanDEM-X's
+    so that a day shows it) makes Da drift at 2 f / n (Gauss) and biases Du under the paper's law.
+    The on-board estimate, learned from the cycles' Du residuals with the compensation on, has the
+    drift's sign and size (it learns the effective drift, which includes the filter's lag behind a
+    drifting Da: measured 1.55 x, hence bounds of 0.7..2.5 x 2 f / n).  With the compensation and
+    the mid-period trim the mean along-track error of the second half-day is under half the paper
+    law's (measured 1.0 m against 9.3 m; compensation alone 5.2 m)."""
+    f_t = -1e-8  # m/s^2, leader minus chaser
+    results = {}
+    for compensate, trim in ((False, False), (True, False), (True, True)):
+        tc = Telecommands(inplane_enabled=True, control_period_orbits=3, drift_compensation=compensate, midcycle_trim=trim)
+        truth = default_formation(mean_anomaly_rad=0.3)
+        truth.leader_along_track_accel = f_t
+        fsw = TaffFlightSoftware(telecommands=tc)
+        records = run_flight(fsw, truth, steps=8640, rng=np.random.default_rng(9), tc=tc)
+        late = np.array([x[DU] for t, _, x in records if t > 43200.0])
+        results[(compensate, trim)] = (fsw.inplane.da_drift_rate_m_s, late.mean() - 65.0)
+    expected_rate = 2.0 * f_t / (2 * math.pi / ORBIT_S)
+    assert 0.7 < results[(True, False)][0] / expected_rate < 2.5
+    assert abs(results[(True, True)][1]) < 0.5 * abs(results[(False, False)][1])
