@@ -87,6 +87,8 @@ class ControllerConfig:
     """No command larger than this is issued (m/s)."""
     drift_estimate_gain: float = 0.3
     """Gain of the cycle-to-cycle update of the on-board Du drift estimate (see state_machine)."""
+    drift_reference_span_orbits: float = 15.0
+    """Plans spanning this many orbits or more update the drift estimate with the full gain."""
 
 
 @dataclass
@@ -306,6 +308,7 @@ class TaffFlightSoftware:
             tc=self.tc,
             safety_alarm=alarm,
             drift_estimate_gain=self.controller_config.drift_estimate_gain,
+            drift_reference_span_orbits=self.controller_config.drift_reference_span_orbits,
             max_dv_m_s=self.controller_config.max_dv_m_s,
         )
         events = StepEvents()

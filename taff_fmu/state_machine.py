@@ -87,6 +87,7 @@ class ControlContext:
     safety_alarm: bool
     max_dv_m_s: float
     drift_estimate_gain: float = 0.3
+    drift_reference_span_orbits: float = 15.0
 
 
 @dataclass
@@ -318,7 +319,9 @@ class InPlaneStateMachine:
         residual = float(x1[DU]) - self.plan_du_target_m
         drag_observed = residual + self.plan_other_m - self.plan_j2_m
         rate_observed = drag_observed / (-0.75 * f.n_rad_s * span**2)
-        self.da_drift_rate_m_s += ctx.drift_estimate_gain * (rate_observed - self.da_drift_rate_m_s)
+        # the residual's noise (metres, whatever the span) weighs 1/S^2 in the rate: short spans count less
+        weight = min(1.0, (span / (ctx.drift_reference_span_orbits * TWO_PI / f.n_rad_s)) ** 2)
+        self.da_drift_rate_m_s += ctx.drift_estimate_gain * weight * (rate_observed - self.da_drift_rate_m_s)
 
     def _trim_after_ground_maneuver(self, ctx: ControlContext) -> None:
         """With the trim on, a ground maneuver inside the period brings the trim forward (or adds one)

@@ -156,7 +156,8 @@ def test_drift_compensation_learns_the_differential_drag_and_removes_the_du_bias
         tc = Telecommands(inplane_enabled=True, control_period_orbits=3, drift_compensation=compensate, midcycle_trim=trim)
         truth = default_formation(mean_anomaly_rad=0.3)
         truth.leader_along_track_accel = f_t
-        fsw = TaffFlightSoftware(telecommands=tc)
+        # a day of N = 3 cycles: let them teach the estimate with the full gain (default: N >= 15)
+        fsw = TaffFlightSoftware(telecommands=tc, controller_config=ControllerConfig(drift_reference_span_orbits=2.0))
         records = run_flight(fsw, truth, steps=8640, rng=np.random.default_rng(9), tc=tc)
         late = np.array([x[DU] for t, _, x in records if t > 43200.0])
         results[(compensate, trim)] = (fsw.inplane.da_drift_rate_m_s, late.mean() - 65.0)
