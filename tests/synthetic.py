@@ -105,7 +105,8 @@ class TwoSatelliteTruth:
     two nearly identical orbits cancel), which is what the flight-core tests need.
     """
 
-    def __init__(self, leader_r, leader_v, chaser_r, chaser_v, *, j2_on=True, substep_s=5.0):
+    def __init__(self, leader_r, leader_v, chaser_r, chaser_v, *, j2_on=True, substep_s=5.0, leader_along_track_accel_m_s2=0.0):
+        self.leader_along_track_accel = leader_along_track_accel_m_s2  # e.g. differential drag
         self.r = np.array([leader_r, chaser_r], dtype=float)
         self.v = np.array([leader_v, chaser_v], dtype=float)
         self.t = 0.0
@@ -115,7 +116,10 @@ class TwoSatelliteTruth:
 
     def _rk4(self, h):
         def f(r, v):
-            return v, _accel_many(r, self.j2_on)
+            acc = _accel_many(r, self.j2_on)
+            if self.leader_along_track_accel:
+                acc[0] = acc[0] + self.leader_along_track_accel * v[0] / np.linalg.norm(v[0])
+            return v, acc
         r, v = self.r, self.v
         k1r, k1v = f(r, v)
         k2r, k2v = f(r + 0.5 * h * k1r, v + 0.5 * h * k1v)
