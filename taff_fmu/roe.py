@@ -61,7 +61,7 @@ def chaser_elements_from_roe(leader: KeplerianElements, roe_m: np.ndarray) -> Ke
     ex = leader.e * math.cos(leader.argp_rad) - adex / a
     ey = leader.e * math.sin(leader.argp_rad) - adey / a
     e = math.hypot(ex, ey)
-    argp = math.atan2(ey, ex) if e > 0.0 else 0.0
+    argp = math.atan2(ey, ex) if e > 0.0 else leader.argp_rad  # circular chaser: u is what counts
     inc = leader.i_rad - adix / a
     raan = leader.raan_rad - adiy / (a * math.sin(inc))
     u = leader.argp_rad + leader.mean_anomaly_rad - adu / a
