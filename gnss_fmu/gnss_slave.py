@@ -18,7 +18,6 @@ Variable names: docs/interfaces.md and docs/gnss.md.
 from __future__ import annotations
 
 import math
-import pickle
 from types import MappingProxyType
 
 import numpy as np
@@ -26,6 +25,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from pythonfmu.enums import Fmi2Status
 
 from gnss_fmu.config import GnssConfig
+from taff_fmu.fmu_state import PickledInternalState
 from gnss_fmu.model import GnssModel, TruthEcef
 
 _WHO = ("leader", "chaser")
@@ -70,7 +70,7 @@ def _dependencies() -> dict[str, list[str]]:
     return deps
 
 
-class Gnss(Fmi2Slave):
+class Gnss(PickledInternalState, Fmi2Slave):
     """GNSS receivers of leader (TSX) and chaser (TDX) and the ISL: ECEF truth in, navigation solutions out."""
 
     author = "TAFF co-simulation project"
@@ -170,18 +170,6 @@ class Gnss(Fmi2Slave):
         self.chaser_nav_valid = bool(out.chaser_nav_valid)
         self.isl_range = float(out.isl_range_m)
 
-    # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate) --------------------------
-    # pythonfmu's default state holds the registered variables only; the plain-Python model
-    # behind them (filter, state machines, random generators, ...) is pickled with them.
+    # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate): the model behind the variables
+    # (filter, state machines, random generators, ...) is pickled with them (taff_fmu.fmu_state).
     _INTERNAL_STATE = ("_model", "_start_time", "_init_error")
-
-    def _get_fmu_state(self):
-        return {"variables": super()._get_fmu_state(), "internal": pickle.dumps({n: getattr(self, n) for n in self._INTERNAL_STATE})}
-
-    def _set_fmu_state(self, state):
-        super()._set_fmu_state(state["variables"])
-        for name, value in pickle.loads(state["internal"]).items():
-            setattr(self, name, value)
-
-    _fmu_state_to_bytes = staticmethod(pickle.dumps)
-    _fmu_state_from_bytes = staticmethod(pickle.loads)

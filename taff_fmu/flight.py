@@ -207,31 +207,25 @@ class TaffFlightSoftware:
         return flags
 
     # -- navigation ------------------------------------------------------------------------
+    def _solution_flag(self, who: str, nav: NavSolution, missing: Flag, invalid: Flag, stale: Flag) -> Flag:
+        """Why one solution cannot be used (NONE when it can): flagged invalid, implausible, or frozen."""
+        if not nav.valid:
+            return missing
+        if not _solution_plausible(nav):
+            return invalid
+        if self._stale(who, nav):
+            return stale
+        return Flag.NONE
+
     def _navigate(self, t_s: float, chaser: NavSolution, leader: NavSolution) -> tuple[Flag, bool]:
         """Input checks, geometry, filter initialisation, time and measurement updates.
 
         Returns the flags and whether a measurement was accepted at this update.
         """
-        flags = Flag.NONE
-        chaser_ok = leader_ok = False
-        if not chaser.valid:
-            flags |= Flag.CHASER_MISSING
-        elif not _solution_plausible(chaser):
-            flags |= Flag.CHASER_INVALID_VALUES
-        else:
-            chaser_ok = True
-        if not leader.valid:
-            flags |= Flag.LEADER_MISSING
-        elif not _solution_plausible(leader):
-            flags |= Flag.LEADER_INVALID_VALUES
-        else:
-            leader_ok = True
-        if chaser_ok and self._stale("chaser", chaser):
-            flags |= Flag.CHASER_STALE
-            chaser_ok = False
-        if leader_ok and self._stale("leader", leader):
-            flags |= Flag.LEADER_STALE
-            leader_ok = False
+        chaser_flag = self._solution_flag("chaser", chaser, Flag.CHASER_MISSING, Flag.CHASER_INVALID_VALUES, Flag.CHASER_STALE)
+        leader_flag = self._solution_flag("leader", leader, Flag.LEADER_MISSING, Flag.LEADER_INVALID_VALUES, Flag.LEADER_STALE)
+        flags = chaser_flag | leader_flag
+        chaser_ok, leader_ok = not chaser_flag, not leader_flag
 
         geometry = relative = None
         if chaser_ok:

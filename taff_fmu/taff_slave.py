@@ -17,11 +17,11 @@ Variable names: docs/interfaces.md; equations and state machines: docs/taff.md.
 from __future__ import annotations
 
 import math
-import pickle
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
+from taff_fmu.fmu_state import PickledInternalState
 from taff_fmu.flight import AprioriManeuver, ControllerConfig, NavSolution, TaffFlightSoftware
 from taff_fmu.observer import ObserverConfig
 from taff_fmu.roe import ROE_NAMES
@@ -78,7 +78,7 @@ def _units() -> dict[str, str]:
     return units
 
 
-class Taff(Fmi2Slave):
+class Taff(PickledInternalState, Fmi2Slave):
     """TAFF flight software: navigation solutions and telecommands in; estimate, state machines,
     safety monitor and maneuver commands out (D'Amico et al., Sec. II)."""
 
@@ -234,18 +234,6 @@ class Taff(Fmi2Slave):
         self.filter_converged = bool(out.filter_converged)
         self.safety_alarm = bool(out.safety_alarm)
 
-    # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate) --------------------------
-    # pythonfmu's default state holds the registered variables only; the plain-Python model
-    # behind them (filter, state machines, random generators, ...) is pickled with them.
+    # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate): the model behind the variables
+    # (filter, state machines, random generators, ...) is pickled with them (taff_fmu.fmu_state).
     _INTERNAL_STATE = ("_fsw", "_last_tc_inputs", "_init_error")
-
-    def _get_fmu_state(self):
-        return {"variables": super()._get_fmu_state(), "internal": pickle.dumps({n: getattr(self, n) for n in self._INTERNAL_STATE})}
-
-    def _set_fmu_state(self, state):
-        super()._set_fmu_state(state["variables"])
-        for name, value in pickle.loads(state["internal"]).items():
-            setattr(self, name, value)
-
-    _fmu_state_to_bytes = staticmethod(pickle.dumps)
-    _fmu_state_from_bytes = staticmethod(pickle.loads)
