@@ -328,7 +328,8 @@ def test_taff_fmu_runs_without_the_project(built_fmu, tmp_path):
         import json, sys
         sys.meta_path[:] = [f for f in sys.meta_path if "__editable__" not in type(f).__module__
                             and "__editable__" not in getattr(f, "__name__", "")]
-        sys.path[:] = [p for p in sys.path if p and not p.startswith({str(build.REPO_ROOT)!r})]
+        # drop the source tree, but not a virtualenv that lives inside it (as in CI's clone)
+        sys.path[:] = [p for p in sys.path if p and not (p.startswith({str(build.REPO_ROOT)!r}) and "site-packages" not in p)]
         class Block:
             def find_spec(self, name, path=None, target=None):
                 if name.split(".")[0] in ("orbit_fmu", "gnss_fmu", "master"):
