@@ -15,13 +15,30 @@ def _ground_epochs_days(series: dict[str, np.ndarray]) -> list[float]:
     return sorted({round(float(series["leader_ground_man_epoch"][i] if series["leader_ground_man_count"][i] > 0 else series["chaser_ground_man_epoch"][i]) / 86400.0, 4) for i in k})
 
 
-def plot_fig7(series: dict[str, np.ndarray], path: Path, *, title: str = "") -> Path:
-    """Fig. 7-style panels: a) Da, b) phase of De, c) a Du, d) tangential maneuvers; dashed: ground maneuvers."""
+def _pyplot():
+    """matplotlib's pyplot on the file-only Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def _save(fig, ax, path: Path, title: str) -> Path:
+    """Legend on the first panel, the title, and the PNG."""
+    ax[0].legend(loc="upper right", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _pyplot().close(fig)
+    return Path(path)
+
+
+def plot_fig7(series: dict[str, np.ndarray], path: Path, *, title: str = "") -> Path:
+    """Fig. 7-style panels: a) Da, b) phase of De, c) a Du, d) tangential maneuvers; dashed: ground maneuvers."""
+    plt = _pyplot()
     t = series["time"] / 86400.0
     fig, ax = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
     ax[0].plot(t, series["roe_true_da"], lw=0.6, label="true")
@@ -44,22 +61,12 @@ def plot_fig7(series: dict[str, np.ndarray], path: Path, *, title: str = "") -> 
         for d in _ground_epochs_days(series):
             a.axvline(d, ls="--", color="gray", lw=0.8)
         a.grid(alpha=0.3)
-    ax[0].legend(loc="upper right", fontsize=8)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, ax, path, title)
 
 
 def plot_errors(series: dict[str, np.ndarray], path: Path, *, title: str = "") -> Path:
     """Relative-position errors over time: GPS, filtered and control, R/T/N (Table 2's quantities)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     t = series["time"] / 86400.0
     fig, ax = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
     for k, c in enumerate(RTN):
@@ -68,11 +75,5 @@ def plot_errors(series: dict[str, np.ndarray], path: Path, *, title: str = "") -
         ax[k].plot(t, series[f"ctrl_err_{c}"], lw=0.6, label="control")
         ax[k].set_ylabel(f"{'RTN'[k]} error [m]")
         ax[k].grid(alpha=0.3)
-    ax[0].legend(loc="upper right", fontsize=8)
     ax[-1].set_xlabel("time [days]")
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return _save(fig, ax, path, title)
