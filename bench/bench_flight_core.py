@@ -22,6 +22,7 @@ import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "bench"))
 
 from synthetic import default_formation, run_flight  # noqa: E402
 from taff_fmu.flight import NavSolution, TaffFlightSoftware  # noqa: E402
@@ -29,7 +30,9 @@ from taff_fmu.telecommands import Telecommands  # noqa: E402
 
 
 def machine() -> str:
-    cpu = next((line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name")), platform.processor())
+    from bench_orbit import cpu_name
+
+    cpu = cpu_name()
     return f"{platform.node()} {platform.machine()} {cpu}, Python {platform.python_version()}, numpy {np.__version__}"
 
 

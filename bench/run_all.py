@@ -85,16 +85,6 @@ class CpuProbe:
         return {"wall_s": wall, "own_cores": own / wall, "other_cores": max(0.0, busy - own) / wall}
 
 
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
 def bench_flight_core(calls: int) -> dict:
     import bench_flight_core
 
@@ -258,6 +248,8 @@ def main(argv=None) -> int:
 
     for name in UNITS:  # built before any timing
         ensure_built(name)
+    from bench_orbit import cpu_name
+
     t_start = time.perf_counter()
     dirty = _git("status", "--porcelain", "--untracked-files=no")
     r = {
@@ -266,7 +258,7 @@ def main(argv=None) -> int:
         "commit": _git("rev-parse", "--short", "HEAD") or "unknown",
         "dirty": ", ".join(line[3:] for line in dirty.splitlines()),
         "uname": " ".join(platform.uname()),
-        "cpu": _cpu(),
+        "cpu": cpu_name(),
         "load_start": _load(),
     }
     with tempfile.TemporaryDirectory(prefix="taff-bench-") as tmp:
