@@ -34,17 +34,24 @@ def _add_build(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=build.run_from_args)
 
 
-def _run(args: argparse.Namespace) -> int:
-    from master.cosim import run_scenario
-    from master.report import write_report
+def _scenario_or_none(command: str, name: str | None, days: float | None = None):
+    """The validated scenario (with ``days`` if given), or None after printing the one-line reason."""
     from master.scenario import ScenarioError, load_scenario
 
     try:
-        scenario = load_scenario(args.scenario)
-        if args.days is not None:
-            scenario = scenario.with_days(args.days)
+        scenario = load_scenario(name)
+        return scenario if days is None else scenario.with_days(days)
     except ScenarioError as exc:
-        print(f"taff run: {exc}", file=sys.stderr)
+        print(f"taff {command}: {exc}", file=sys.stderr)
+        return None
+
+
+def _run(args: argparse.Namespace) -> int:
+    from master.cosim import run_scenario
+    from master.report import write_report
+
+    scenario = _scenario_or_none("run", args.scenario, args.days)
+    if scenario is None:
         return 2
     out = args.out or f"runs/{scenario.name}"
     print(f"taff run: {scenario.name}, {scenario.days:g} days ({scenario.steps} steps of 10 s) -> {out}", file=sys.stderr)
@@ -116,13 +123,10 @@ def _add_report(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _export_ssp(args: argparse.Namespace) -> int:
-    from master.scenario import ScenarioError, load_scenario
     from master.ssp import SspExportError, export_ssp
 
-    try:
-        scenario = load_scenario(args.scenario)
-    except ScenarioError as exc:
-        print(f"taff export-ssp: {exc}", file=sys.stderr)
+    scenario = _scenario_or_none("export-ssp", args.scenario)
+    if scenario is None:
         return 2
     out = args.out or f"{scenario.name}.ssp"
     try:
@@ -154,14 +158,9 @@ def _add_export_ssp(subparsers: argparse._SubParsersAction) -> None:
 
 def _montecarlo(args: argparse.Namespace) -> int:
     from master.montecarlo import CampaignError, run_campaign
-    from master.scenario import ScenarioError, load_scenario
 
-    try:
-        scenario = load_scenario(args.scenario)
-        if args.days is not None:
-            scenario = scenario.with_days(args.days)
-    except ScenarioError as exc:
-        print(f"taff montecarlo: {exc}", file=sys.stderr)
+    scenario = _scenario_or_none("montecarlo", args.scenario, args.days)
+    if scenario is None:
         return 2
     where = f"scheduler {args.scheduler}" if args.scheduler else f"local cluster of {args.workers} worker processes"
     print(f"taff montecarlo: {scenario.name}, {args.runs} runs of {scenario.days:g} days on a {where} -> {args.out}", file=sys.stderr)
