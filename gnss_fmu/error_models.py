@@ -47,7 +47,23 @@ def _sigma_vector(sigma, name: str) -> np.ndarray:
     return s
 
 
-class GaussMarkov1(ErrorTerm):
+class _PerAxisSigmaTerm(ErrorTerm):
+    """A term driven by one standard-normal number per axis, scaled by a per-axis 1-sigma."""
+
+    def __init__(self, sigma, name: str):
+        self._sigma = _sigma_vector(sigma, name)
+
+    @property
+    def n_draws(self) -> int:
+        return self._sigma.size
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """Stationary 1-sigma per axis (units of the process)."""
+        return self._sigma.copy()
+
+
+class GaussMarkov1(_PerAxisSigmaTerm):
     """First-order Gauss-Markov process with per-axis stationary 1-sigma ``sigma``, time constant ``tau_s``.
 
     Exact discrete update over a step ``h``: ``x_{k+1} = exp(-h/tau) x_k +
@@ -61,20 +77,11 @@ class GaussMarkov1(ErrorTerm):
     """
 
     def __init__(self, sigma, *, tau_s: float):
-        self._sigma = _sigma_vector(sigma, "GaussMarkov1")
+        super().__init__(sigma, "GaussMarkov1")
         if not (np.isfinite(tau_s) and tau_s > 0.0):
             raise ValueError(f"GaussMarkov1: tau_s must be finite and > 0 s, got {tau_s!r}")
         self._tau_s = float(tau_s)
         self._x = np.full(self._sigma.size, np.nan)
-
-    @property
-    def n_draws(self) -> int:
-        return self._sigma.size
-
-    @property
-    def sigma(self) -> np.ndarray:
-        """Stationary 1-sigma per axis (units of the process)."""
-        return self._sigma.copy()
 
     @property
     def tau_s(self) -> float:
@@ -95,19 +102,11 @@ class GaussMarkov1(ErrorTerm):
         return self._x.copy()
 
 
-class WhiteNoise(ErrorTerm):
+class WhiteNoise(_PerAxisSigmaTerm):
     """Zero-mean white noise with per-axis 1-sigma ``sigma``: ``x_k = sigma w_k``."""
 
     def __init__(self, sigma):
-        self._sigma = _sigma_vector(sigma, "WhiteNoise")
-
-    @property
-    def n_draws(self) -> int:
-        return self._sigma.size
-
-    @property
-    def sigma(self) -> np.ndarray:
-        return self._sigma.copy()
+        super().__init__(sigma, "WhiteNoise")
 
     def start(self, w: np.ndarray) -> np.ndarray:
         return self._sigma * w
