@@ -19,7 +19,6 @@ other processes compete for the cores, and the figures are only as clean as the 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import datetime as dt
 import os
 import platform

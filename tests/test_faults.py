@@ -11,7 +11,7 @@ import pytest
 
 from master.connections import UNIT_ORDER
 from master.fault_campaign import assess, commands_while_invalid, fault_scenarios, recovery_time_s
-from master.faults import FaultInjector, gnss_parameters, parse_faults
+from master.faults import FaultInjector, parse_faults
 from master.scenario import ScenarioError, load_scenario
 
 HEAD = textwrap.dedent("""\
