@@ -1,86 +1,31 @@
 """Parameters of the GNSS receivers and inter-satellite link unit, validated once.
 
-Every field carries its unit in its docstring; :meth:`GnssConfig.validate` (called by
-``__post_init__``) raises :class:`GnssConfigError` naming the offending field, which is
-also the FMI parameter of the same name in ``fmus/gnss.fmu``.
-
-Where the defaults come from (details in ``docs/gnss.md``):
-
-- ``pos_sigma_rel_rtn_{r,t,n}``, ``pos_bias_rel_rtn_{r,t,n}``: Table 2 of the paper, row
-  "GPS navigation" (mean +- standard deviation of the relative-position error, chaser RTN):
-  R 0.0 +- 13.3, T 0.1 +- 5.6, N 0.1 +- 5.1 m.
-- ``gm_tau``: Sec. II.E, the receivers' own Kalman filter "smooths the receiver kinematic
-  fixes over a short time scale, typically 1 min" -> 60 s.
-- ``vel_sigma_rtn_{r,t,n}``: a receiver meeting 0.01 m/s (1 sigma) per axis.
-- ``isl_max_range``: Sec. I, the S-band ISL "can work at a distance of up to 4 km".
+Names, defaults, units, ranges and meaning of the parameters are those of
+:data:`gnss_fmu.interface.INTERFACE` (the one place they are written; docs/gnss.md says where
+each number comes from).  :meth:`GnssConfig.validate` (called by ``__post_init__``) checks every
+field there and raises :class:`GnssConfigError` naming it; the scenario loader calls
+:func:`parameter_problems`, the same code.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
 
-__all__ = ["GnssConfigError", "Window", "parse_windows", "GnssConfig"]
+from .interface import INTERFACE, WINDOW_PARAMETERS
+from .windows import GnssConfigError, Window, parse_windows
 
+__all__ = ["GnssConfigError", "Window", "parse_windows", "GnssConfig", "parameter_problems"]
 
-class GnssConfigError(ValueError):
-    """A parameter of the gnss unit is invalid; the message names the parameter."""
-
-
-@dataclass(frozen=True)
-class Window:
-    """A scripted time window ``[start_s, end_s)`` in seconds since the scenario epoch."""
-
-    start_s: float
-    end_s: float
-
-    def contains(self, t_s: float) -> bool:
-        """True when ``start_s <= t_s < end_s`` (closed at the start, open at the end)."""
-        return self.start_s <= t_s < self.end_s
-
-
-def parse_windows(text: str, name: str) -> tuple[Window, ...]:
-    """Parse ``"t0-t1,t2-t3"`` (s since epoch) into windows; ``""`` gives none.
-
-    Whitespace is ignored.  Each window needs finite ``t0 < t1``, ``t0 >= 0`` (times are
-    seconds since the scenario epoch, never negative); overlapping windows are allowed.
-    Raises :class:`GnssConfigError` naming the parameter ``name`` on any malformed entry.
-
-    >>> parse_windows("100-200, 3600-3660.5", "isl_outages")
-    (Window(start_s=100.0, end_s=200.0), Window(start_s=3600.0, end_s=3660.5))
-    """
-    if not isinstance(text, str):
-        raise GnssConfigError(f"gnss: parameter {name!r} must be a string like 't0-t1,t2-t3', got {text!r}")
-    windows = []
-    stripped = "".join(text.split())
-    if not stripped:
-        return ()
-    for item in stripped.split(","):
-        parts = item.split("-")
-        if len(parts) != 2 or not parts[0] or not parts[1]:
-            raise GnssConfigError(
-                f"gnss: parameter {name!r}: window {item!r} is not 't0-t1' "
-                f"(seconds since epoch, non-negative, e.g. '3600-3900')")
-        try:
-            start_s, end_s = float(parts[0]), float(parts[1])
-        except ValueError:
-            raise GnssConfigError(
-                f"gnss: parameter {name!r}: window {item!r} has a non-numeric bound") from None
-        if not (math.isfinite(start_s) and math.isfinite(end_s)):
-            raise GnssConfigError(f"gnss: parameter {name!r}: window {item!r} has a non-finite bound")
-        if not start_s < end_s:
-            raise GnssConfigError(f"gnss: parameter {name!r}: window {item!r} needs t0 < t1")
-        windows.append(Window(start_s, end_s))
-    return tuple(windows)
-
-
-def _windows_field(doc: str):
-    return field(default="", metadata={"doc": doc})
+_D = INTERFACE.defaults()
 
 
 @dataclass(frozen=True)
 class GnssConfig:
-    """Configuration of both receivers, their error model and the ISL (SI units).
+    """Configuration of both receivers, their error model and the ISL (SI units); one field per
+    FMU parameter of the same name.
 
     Relative-position error = (leader error) - (chaser error), in the chaser's RTN frame;
     its per-axis standard deviations ``pos_sigma_rel_rtn_*`` and means ``pos_bias_rel_rtn_*``
@@ -88,89 +33,42 @@ class GnssConfig:
     them and the inter-receiver correlation ``rx_correlation`` (see :attr:`pos_sigma_rx_rtn`).
     """
 
-    seed: int = 1
-    """Seed of the random streams (Integer); same seed and inputs give the same bits."""
-    pos_sigma_rel_rtn_r: float = 13.3
-    """1-sigma relative-position error, radial, m (Table 2, GPS navigation)."""
-    pos_sigma_rel_rtn_t: float = 5.6
-    """1-sigma relative-position error, along-track, m (Table 2)."""
-    pos_sigma_rel_rtn_n: float = 5.1
-    """1-sigma relative-position error, cross-track, m (Table 2)."""
-    pos_bias_rel_rtn_r: float = 0.0
-    """Mean relative-position error, radial, m (Table 2); carried by the leader's receiver."""
-    pos_bias_rel_rtn_t: float = 0.1
-    """Mean relative-position error, along-track, m (Table 2)."""
-    pos_bias_rel_rtn_n: float = 0.1
-    """Mean relative-position error, cross-track, m (Table 2)."""
-    vel_sigma_rtn_r: float = 0.01
-    """1-sigma velocity error of each receiver, radial, m/s."""
-    vel_sigma_rtn_t: float = 0.01
-    """1-sigma velocity error of each receiver, along-track, m/s."""
-    vel_sigma_rtn_n: float = 0.01
-    """1-sigma velocity error of each receiver, cross-track, m/s."""
-    gm_tau: float = 60.0
-    """Correlation time of the first-order Gauss-Markov error, s (Sec. II.E, ~1 min)."""
-    white_fraction: float = 0.1
-    """Share (0..1) of each error variance that is white noise; the rest is Gauss-Markov."""
-    rx_correlation: float = 0.0
-    """Correlation coefficient (0 <= rho < 1) between the two receivers' errors, same axis."""
-    isl_max_range: float = 4000.0
-    """Maximum separation at which the ISL delivers the leader's solution, m (Sec. I)."""
-    isl_outages: str = _windows_field("ISL outage windows 't0-t1,...' (s since epoch)")
-    """ISL outage windows ``"t0-t1,t2-t3"`` (s since epoch): leader's solution not delivered."""
-    leader_rx_outages: str = _windows_field("leader receiver outage windows")
-    """Leader receiver outage windows (s since epoch): no leader solution."""
-    chaser_rx_outages: str = _windows_field("chaser receiver outage windows")
-    """Chaser receiver outage windows (s since epoch): no chaser solution."""
-    leader_outlier_windows: str = _windows_field("leader outlier windows")
-    """Windows (s since epoch) in which the leader's position carries the outlier jump."""
-    chaser_outlier_windows: str = _windows_field("chaser outlier windows")
-    """Windows (s since epoch) in which the chaser's position carries the outlier jump."""
-    leader_outlier_rtn_r: float = 0.0
-    """Leader outlier position jump, radial (leader RTN), m."""
-    leader_outlier_rtn_t: float = 0.0
-    """Leader outlier position jump, along-track, m."""
-    leader_outlier_rtn_n: float = 0.0
-    """Leader outlier position jump, cross-track, m."""
-    chaser_outlier_rtn_r: float = 0.0
-    """Chaser outlier position jump, radial (chaser RTN), m."""
-    chaser_outlier_rtn_t: float = 0.0
-    """Chaser outlier position jump, along-track, m."""
-    chaser_outlier_rtn_n: float = 0.0
-    """Chaser outlier position jump, cross-track, m."""
+    seed: int = _D["seed"]
+    pos_sigma_rel_rtn_r: float = _D["pos_sigma_rel_rtn_r"]
+    pos_sigma_rel_rtn_t: float = _D["pos_sigma_rel_rtn_t"]
+    pos_sigma_rel_rtn_n: float = _D["pos_sigma_rel_rtn_n"]
+    pos_bias_rel_rtn_r: float = _D["pos_bias_rel_rtn_r"]
+    pos_bias_rel_rtn_t: float = _D["pos_bias_rel_rtn_t"]
+    pos_bias_rel_rtn_n: float = _D["pos_bias_rel_rtn_n"]
+    vel_sigma_rtn_r: float = _D["vel_sigma_rtn_r"]
+    vel_sigma_rtn_t: float = _D["vel_sigma_rtn_t"]
+    vel_sigma_rtn_n: float = _D["vel_sigma_rtn_n"]
+    gm_tau: float = _D["gm_tau"]
+    white_fraction: float = _D["white_fraction"]
+    rx_correlation: float = _D["rx_correlation"]
+    isl_max_range: float = _D["isl_max_range"]
+    isl_outages: str = _D["isl_outages"]
+    leader_rx_outages: str = _D["leader_rx_outages"]
+    chaser_rx_outages: str = _D["chaser_rx_outages"]
+    leader_outlier_windows: str = _D["leader_outlier_windows"]
+    chaser_outlier_windows: str = _D["chaser_outlier_windows"]
+    leader_outlier_rtn_r: float = _D["leader_outlier_rtn_r"]
+    leader_outlier_rtn_t: float = _D["leader_outlier_rtn_t"]
+    leader_outlier_rtn_n: float = _D["leader_outlier_rtn_n"]
+    chaser_outlier_rtn_r: float = _D["chaser_outlier_rtn_r"]
+    chaser_outlier_rtn_t: float = _D["chaser_outlier_rtn_t"]
+    chaser_outlier_rtn_n: float = _D["chaser_outlier_rtn_n"]
 
     def __post_init__(self) -> None:
         self.validate()
 
     # ----------------------------------------------------------------- validation
     def validate(self) -> None:
-        """Raise :class:`GnssConfigError` naming the first invalid field."""
+        """Raise :class:`GnssConfigError` naming the first field its interface range refuses."""
         for f in fields(self):
-            value = getattr(self, f.name)
-            if f.type in ("float", float):
-                if isinstance(value, bool) or not isinstance(value, (int, float)):
-                    raise GnssConfigError(f"gnss: parameter {f.name!r} must be a real number, got {value!r}")
-                if not math.isfinite(value):
-                    raise GnssConfigError(f"gnss: parameter {f.name!r} must be finite, got {value!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise GnssConfigError(f"gnss: parameter 'seed' must be a non-negative integer, got {self.seed!r}")
-        for name in ("pos_sigma_rel_rtn_r", "pos_sigma_rel_rtn_t", "pos_sigma_rel_rtn_n",
-                     "vel_sigma_rtn_r", "vel_sigma_rtn_t", "vel_sigma_rtn_n"):
-            if getattr(self, name) < 0.0:
-                raise GnssConfigError(f"gnss: parameter {name!r} must be >= 0, got {getattr(self, name)!r}")
-        if not self.gm_tau > 0.0:
-            raise GnssConfigError(f"gnss: parameter 'gm_tau' must be > 0 s, got {self.gm_tau!r}")
-        if not 0.0 <= self.white_fraction <= 1.0:
-            raise GnssConfigError(
-                f"gnss: parameter 'white_fraction' must be in [0, 1], got {self.white_fraction!r}")
-        if not 0.0 <= self.rx_correlation < 1.0:
-            raise GnssConfigError(
-                f"gnss: parameter 'rx_correlation' must be in [0, 1), got {self.rx_correlation!r}")
-        if not self.isl_max_range > 0.0:
-            raise GnssConfigError(f"gnss: parameter 'isl_max_range' must be > 0 m, got {self.isl_max_range!r}")
-        for name in ("isl_outages", "leader_rx_outages", "chaser_rx_outages",
-                     "leader_outlier_windows", "chaser_outlier_windows"):
-            parse_windows(getattr(self, name), name)
+            why = INTERFACE[f.name].problem(getattr(self, f.name))
+            if why:
+                raise GnssConfigError(why if f.name in WINDOW_PARAMETERS else f"gnss: parameter {f.name!r} {why}")
 
     # ----------------------------------------------------------------- derived values
     def windows(self, name: str) -> tuple[Window, ...]:
@@ -203,3 +101,15 @@ class GnssConfig:
         if who not in ("leader", "chaser"):
             raise ValueError(f"gnss: unknown satellite {who!r}")
         return tuple(getattr(self, f"{who}_outlier_rtn_{axis}") for axis in "rtn")
+
+
+def parameter_problems(values: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """What this unit refuses at initialisation in these parameter values (the others at their
+    defaults): ``[(name, reason)]``, empty when it accepts them."""
+    out = []
+    for name, value in values.items():
+        var = INTERFACE.get(name)
+        why = "is not a parameter of the gnss unit" if var is None or var.causality != "parameter" else var.problem(value)
+        if why:
+            out.append((name, why))
+    return out

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gnss_fmu.config import Window
+from gnss_fmu.windows import Window
 
 __all__ = ["IslLink", "separation_m"]
 

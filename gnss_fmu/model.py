@@ -21,7 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gnss_fmu.config import GnssConfig, Window
+from gnss_fmu.config import GnssConfig
+from gnss_fmu.windows import Window
 from gnss_fmu.error_models import ConstantBias, GaussMarkov1, WhiteNoise
 from gnss_fmu.isl import IslLink, separation_m
 from gnss_fmu.receiver import CorrelatedPairNormals, Receiver

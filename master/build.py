@@ -1,26 +1,26 @@
 """Build the three FMUs of the testbed (``taff build``) and keep them up to date.
 
-Each unit package holds one pythonfmu slave class; this module turns it into
-``fmus/<name>.fmu`` in four steps:
+Each unit package holds one pythonfmu slave class with its interface (``INTERFACE``,
+:mod:`fmu_support.interface`); this module turns it into ``fmus/<name>.fmu`` in four steps:
 
 1. **build** with pythonfmu 0.7 in a subprocess of its own (pythonfmu imports the
-   slave module and edits ``sys.path`` while it builds).  The same subprocess
-   reads the slave class's ``FMU_UNITS`` and ``FMU_DEPENDENCIES`` attributes.
-2. **post-process** ``modelDescription.xml`` (pythonfmu writes neither units nor
-   dependencies nor ``InitialUnknowns``, so its FMUs fail ``fmpy validate`` and
-   look all-feedthrough to a master): add ``UnitDefinitions`` and ``unit=`` on
-   every Real variable, and rewrite ``ModelStructure`` per FMI 2.0 sec. 2.2.8:
-   ``Outputs`` with ``dependencies`` (1-based ``ScalarVariable`` indices of the
-   inputs each output depends on directly) and ``InitialUnknowns``.
-3. **validate** with ``fmpy validate`` and ``fmutool -check``.
+   slave module and edits ``sys.path`` while it builds).  The same subprocess reads the
+   slave class's interface: units, output dependencies and min/max of every variable.
+   The unit's package and the neutral package ``fmu_support`` are bundled.
+2. **post-process** ``modelDescription.xml`` (:mod:`master.model_description`, pure): units,
+   ``min``/``max``, ``ModelStructure`` per FMI 2.0 sec. 2.2.8.
+3. **validate** with ``fmpy validate`` and ``fmutool -check`` (:mod:`master.fmu_validation`).
 4. **install** into ``fmus/`` beside a stamp ``fmus/.build-<name>.json`` holding a
-   content hash of the sources, so :func:`ensure_built` rebuilds only when stale.
+   content hash of what determines the FMU (the bundled packages, the post-processor, the
+   build recipe :data:`RECIPE`, pythonfmu's version), so :func:`ensure_built` rebuilds only
+   when stale, and not when this module's messages or command line change.
 
 The registry :data:`UNITS` is the one place that says which package becomes which FMU.
 
 Example::
 
-    from master.build import ensure_built, validate_fmu
+    from master.build import ensure_built
+    from master.fmu_validation import validate_fmu
     path = ensure_built("taff")          # builds only if a source changed
     assert validate_fmu(path) == []
 """
@@ -33,20 +33,21 @@ import dataclasses
 import fcntl
 import hashlib
 import importlib
-import importlib.util
 import json
 import os
-import re
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
 import zipfile
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from xml.etree import ElementTree as ET
+
+from master import model_description
+from master.fmu_validation import fmutool_available, validate_fmu
+from master.model_description import ModelDescriptionError, postprocess_model_description
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 """The repository root: parent of the unit packages and of ``fmus/``."""
@@ -57,11 +58,14 @@ FMU_DIR = REPO_ROOT / "fmus"
 BUILD_TIMEOUT_S = 600.0
 """Upper bound on one pythonfmu build subprocess, s."""
 
-FMUTOOL_TIMEOUT_S = 120.0
-"""Upper bound on one ``fmutool -check`` subprocess, s."""
+PROJECT_PACKAGES = ("orbit_fmu", "gnss_fmu", "taff_fmu", "fmu_support", "master")
+"""Top-level packages of this project (pyproject.toml)."""
 
-PROJECT_PACKAGES = ("orbit_fmu", "gnss_fmu", "taff_fmu", "master")
-"""Top-level packages of this project (pyproject.toml); a self-contained FMU bundles only its own."""
+SHARED_PACKAGE = "fmu_support"
+"""The neutral package bundled into every FMU beside the unit's own (standard library only)."""
+
+RECIPE = {"project_packages": [SHARED_PACKAGE], "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true"}
+"""What the build subprocess does with a unit beyond its package: part of the build stamp's hash."""
 
 
 @dataclass(frozen=True)
@@ -69,10 +73,10 @@ class FmuSpec:
     """What to build: one unit package and its pythonfmu slave class.
 
     ``package`` lives in ``source_root``; the slave is ``<package>/<slave_module>.py``.
-    The whole package is bundled into the FMU's ``resources/`` (pythonfmu puts that
-    folder first on ``sys.path`` when the FMU is instantiated).  A ``self_contained``
-    unit must not import any other package of this project (checked at build time),
-    and gets ``resources/requirements.txt`` listing ``requirements``.
+    The whole package and :data:`SHARED_PACKAGE` are bundled into the FMU's ``resources/``
+    (pythonfmu adds that folder to ``sys.path`` when the FMU is instantiated).  A
+    ``self_contained`` unit must not import any other package of this project (checked at
+    build time), and gets ``resources/requirements.txt`` listing ``requirements``.
     """
 
     name: str
@@ -123,27 +127,39 @@ _SKIP_DIRS = {"__pycache__", ".pytest_cache", ".mypy_cache"}
 _SKIP_SUFFIXES = {".pyc", ".pyo", ".fmu"}
 
 
-def package_files(spec: FmuSpec) -> list[Path]:
-    """The files of ``spec``'s package that go into the FMU (sorted; no caches, no byte code)."""
-    if not spec.package_dir.is_dir():
-        raise BuildError(f"{spec.name}: package directory {spec.package_dir} does not exist")
+def _files_of(package_dir: Path) -> list[Path]:
     files = []
-    for path in sorted(spec.package_dir.rglob("*")):
-        rel = path.relative_to(spec.package_dir)
+    for path in sorted(package_dir.rglob("*")):
+        rel = path.relative_to(package_dir)
         if path.is_file() and not (_SKIP_DIRS & set(rel.parts)) and path.suffix not in _SKIP_SUFFIXES:
             files.append(path)
     return files
 
 
+def package_files(spec: FmuSpec) -> list[Path]:
+    """The files of ``spec``'s package that go into the FMU (sorted; no caches, no byte code)."""
+    if not spec.package_dir.is_dir():
+        raise BuildError(f"{spec.name}: package directory {spec.package_dir} does not exist")
+    return _files_of(spec.package_dir)
+
+
+def shared_files() -> list[Path]:
+    """The files of :data:`SHARED_PACKAGE` that go into every FMU."""
+    return _files_of(REPO_ROOT / SHARED_PACKAGE)
+
+
 def sources_hash(spec: FmuSpec) -> str:
-    """SHA-256 over the package files (names and contents), this build script and the spec."""
+    """SHA-256 over what determines the FMU: the unit's and the shared package's files (names
+    and contents), the modelDescription post-processor, :data:`RECIPE`, the spec and pythonfmu's
+    version."""
     h = hashlib.sha256()
-    h.update(json.dumps({**spec.to_json(), "source_root": ""}, sort_keys=True).encode())
+    h.update(json.dumps({**spec.to_json(), "source_root": "", "recipe": RECIPE}, sort_keys=True).encode())
     h.update(_pythonfmu_version().encode())
-    for path in package_files(spec):
-        h.update(path.relative_to(spec.package_dir).as_posix().encode() + b"\0")
-        h.update(hashlib.sha256(path.read_bytes()).digest())
-    h.update(b"build.py\0" + hashlib.sha256(Path(__file__).read_bytes()).digest())
+    for root, files in ((spec.package_dir, package_files(spec)), (REPO_ROOT / SHARED_PACKAGE, shared_files())):
+        for path in files:
+            h.update(f"{root.name}/{path.relative_to(root).as_posix()}".encode() + b"\0")
+            h.update(hashlib.sha256(path.read_bytes()).digest())
+    h.update(b"model_description.py\0" + hashlib.sha256(Path(model_description.__file__).read_bytes()).digest())
     return h.hexdigest()
 
 
@@ -177,7 +193,7 @@ def stale_reason(spec: FmuSpec, fmu_dir: Path = FMU_DIR) -> str | None:
     if recorded.get("fmu_sha256") != _file_sha256(fmu):
         return f"{fmu} was changed after it was built"
     if recorded.get("sources_sha256") != sources_hash(spec):
-        return f"sources of {spec.package} (or master/build.py) changed"
+        return f"sources of {spec.package} (or {SHARED_PACKAGE}, or master/model_description.py) changed"
     return None
 
 
@@ -228,13 +244,14 @@ def build_fmu(spec: FmuSpec, *, fmu_dir: Path = FMU_DIR, log=None) -> Path:
         with zipfile.ZipFile(built) as zf:
             xml = zf.read("modelDescription.xml")
         try:
-            new_xml = postprocess_model_description(xml, units=meta["units"], dependencies=meta["dependencies"])
-        except BuildError as e:
+            new_xml = postprocess_model_description(xml, units=meta["units"], dependencies=meta["dependencies"],
+                                                    bounds={k: tuple(v) for k, v in meta["bounds"].items()})
+        except ModelDescriptionError as e:
             raise BuildError(f"{spec.name} ({spec.slave_file.relative_to(spec.source_root)}, "
                              f"class {spec.slave_class}): {e}") from None
         final_tmp = tmp / f"{spec.name}.fmu"
         _rewrite_zip(built, final_tmp, {"modelDescription.xml": new_xml})
-        fmutool_ok = _fmutool_available()
+        fmutool_ok = fmutool_available()
         problems = validate_fmu(final_tmp, require_fmutool=False)
         if problems:
             raise BuildError(f"{spec.name}: the built FMU does not validate:\n  " + "\n  ".join(problems))
@@ -263,15 +280,10 @@ def build_fmu(spec: FmuSpec, *, fmu_dir: Path = FMU_DIR, log=None) -> Path:
     return target
 
 
-def build_all(names: Sequence[str] = (), *, force: bool = False, log=None) -> dict[str, Path]:
-    """``taff build``: ensure each named FMU (all of :data:`UNITS` when none) is built."""
-    return {name: ensure_built(name, force=force, log=log) for name in (names or tuple(UNITS))}
-
-
 # --------------------------------------------------------------------------- build subprocess
 
 def _run_worker(spec: FmuSpec, tmp: Path) -> dict:
-    """Run pythonfmu in a fresh interpreter; return ``{"fmu", "units", "dependencies"}``."""
+    """Run pythonfmu in a fresh interpreter; return ``{"fmu", "units", "dependencies", "bounds"}``."""
     request, result = tmp / "request.json", tmp / "result.json"
     request.write_text(json.dumps({"spec": spec.to_json(), "out_dir": str(tmp / "out")}))
     env = dict(os.environ)
@@ -292,55 +304,55 @@ def _run_worker(spec: FmuSpec, tmp: Path) -> dict:
 
 
 def _worker(request_file: Path, result_file: Path) -> None:
-    """Body of the build subprocess: read the slave's metadata, stage the package, run pythonfmu."""
+    """Body of the build subprocess: read the slave's interface, stage the packages, run pythonfmu."""
     request = json.loads(Path(request_file).read_text())
     spec = FmuSpec.from_json(request["spec"])
     out_dir = Path(request["out_dir"])
     sys.path.insert(0, str(spec.source_root))
-    units, dependencies = read_slave_metadata(spec)
+    metadata = read_slave_metadata(spec)
 
     from pythonfmu.builder import FmuBuilder
 
     stage = out_dir / "stage"
-    staged_pkg = stage / spec.package
-    for src in package_files(spec):
-        dst = staged_pkg / src.relative_to(spec.package_dir)
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(src, dst)
-    project_files = [staged_pkg]
+    project_files = []
+    for package_dir, files in ((spec.package_dir, package_files(spec)), (REPO_ROOT / SHARED_PACKAGE, shared_files())):
+        staged = stage / package_dir.name
+        for src in files:
+            dst = staged / src.relative_to(package_dir)
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dst)
+        project_files.append(staged)
     if spec.requirements:
         req = stage / "requirements.txt"
         req.write_text("".join(f"{r}\n" for r in spec.requirements))
         project_files.append(req)
-    # get/set and serialize FMU state: each slave saves its whole internal state (issue 7, checkpoints)
+    # get/set and serialize FMU state: each slave saves its whole internal state (checkpoints)
     fmu = FmuBuilder.build_FMU(spec.slave_file, dest=out_dir / f"{spec.name}.fmu", project_files=project_files,
-                               canGetAndSetFMUstate="true", canSerializeFMUstate="true")
-    Path(result_file).write_text(json.dumps({"fmu": str(fmu), "units": units, "dependencies": dependencies}))
+                               canGetAndSetFMUstate=RECIPE["canGetAndSetFMUstate"],
+                               canSerializeFMUstate=RECIPE["canSerializeFMUstate"])
+    Path(result_file).write_text(json.dumps({"fmu": str(fmu), **metadata}))
 
 
-def read_slave_metadata(spec: FmuSpec) -> tuple[dict[str, str], dict[str, list[str]]]:
-    """Import the slave class and return its ``(FMU_UNITS, FMU_DEPENDENCIES)``, type-checked."""
+def read_slave_metadata(spec: FmuSpec) -> dict[str, dict]:
+    """Import the slave class and return ``{"units", "dependencies", "bounds"}`` of its
+    ``INTERFACE`` (:class:`fmu_support.interface.Interface`)."""
+    from fmu_support.interface import Interface
+
     module_name = f"{spec.package}.{spec.slave_module}"
     module = importlib.import_module(module_name)
     cls = getattr(module, spec.slave_class, None)
     if cls is None:
         raise BuildError(f"{spec.name}: {module_name} has no class {spec.slave_class}")
-    where = f"{spec.name}: {module_name}.{spec.slave_class}"
-    units = getattr(cls, "FMU_UNITS", None)
-    deps = getattr(cls, "FMU_DEPENDENCIES", None)
-    if not isinstance(units, Mapping) or not all(isinstance(k, str) and isinstance(v, str) for k, v in units.items()):
-        raise BuildError(f"{where}.FMU_UNITS must be a dict {{variable name: unit string}}, got {units!r:.200}")
-    if not isinstance(deps, Mapping) or not all(
-            isinstance(k, str) and isinstance(v, (list, tuple)) and all(isinstance(i, str) for i in v)
-            for k, v in deps.items()):
-        raise BuildError(f"{where}.FMU_DEPENDENCIES must be a dict {{output name: [input names]}}, "
-                         f"got {deps!r:.200}")
-    return dict(units), {k: list(v) for k, v in deps.items()}
+    interface = getattr(cls, "INTERFACE", None)
+    if not isinstance(interface, Interface):
+        raise BuildError(f"{spec.name}: {module_name}.{spec.slave_class}.INTERFACE must be an "
+                         f"fmu_support.interface.Interface, got {interface!r:.200}")
+    return {"units": interface.units(), "dependencies": interface.dependencies(), "bounds": interface.bounds()}
 
 
 def _check_self_contained(spec: FmuSpec) -> None:
-    """Fail if a self-contained package imports another package of this project."""
-    others = set(PROJECT_PACKAGES) - {spec.package}
+    """Fail if a self-contained package imports a package of this project it does not carry."""
+    others = set(PROJECT_PACKAGES) - {spec.package, SHARED_PACKAGE}
     offenders = []
     for path in package_files(spec):
         if path.suffix != ".py":
@@ -357,7 +369,7 @@ def _check_self_contained(spec: FmuSpec) -> None:
                     offenders.append(f"{path.relative_to(spec.source_root)}:{node.lineno} imports {name}")
     if offenders:
         raise BuildError(f"{spec.name}: {spec.package} must be self-contained (its FMU carries only its own "
-                         "package) but:\n  " + "\n  ".join(offenders))
+                         f"package and {SHARED_PACKAGE}) but:\n  " + "\n  ".join(offenders))
 
 
 def _rewrite_zip(src: Path, dst: Path, replace: Mapping[str, bytes]) -> None:
@@ -366,274 +378,6 @@ def _rewrite_zip(src: Path, dst: Path, replace: Mapping[str, bytes]) -> None:
             data = replace.get(item.filename)
             zout.writestr(item.filename, data if data is not None else zin.read(item.filename),
                           compress_type=zipfile.ZIP_DEFLATED)
-
-
-# --------------------------------------------------------------------------- units
-
-_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-"""The exponents of an FMI 2.0 ``BaseUnit`` (fmi2Unit.xsd), in schema order."""
-
-_UNIT_SYMBOLS: dict[str, tuple[dict[str, int], float]] = {
-    **{b: ({b: 1}, 1.0) for b in _BASE_UNITS},
-    "g": ({"kg": 1}, 1e-3),
-    "km": ({"m": 1}, 1e3),
-    "N": ({"kg": 1, "m": 1, "s": -2}, 1.0),
-    "J": ({"kg": 1, "m": 2, "s": -2}, 1.0),
-    "W": ({"kg": 1, "m": 2, "s": -3}, 1.0),
-    "Pa": ({"kg": 1, "m": -1, "s": -2}, 1.0),
-    "Hz": ({"s": -1}, 1.0),
-    "deg": ({"rad": 1}, 0.017453292519943295),
-}
-"""Unit symbols a unit string may be built from: base-unit exponents and factor to SI."""
-
-_TOKEN = re.compile(r"^([A-Za-z]+)(-?\d+)?$")
-
-
-def parse_unit(unit: str) -> tuple[dict[str, int], float]:
-    """Base-unit exponents and factor of a unit string like ``"m/s2"``, ``"kg.m2"``, ``"deg"`` or ``"1"``.
-
-    Grammar: ``numerator[/denominator]``, each a ``.``- or ``*``-separated product of
-    symbols with optional integer exponents (``m2``, ``s-1``); ``"1"`` is dimensionless.
-
-    >>> parse_unit("m/s2")
-    ({'m': 1, 's': -2}, 1.0)
-    """
-    parts = unit.split("/")
-    if not unit or len(parts) > 2:
-        raise ValueError(f"cannot parse unit {unit!r}")
-    exps: dict[str, int] = {}
-    factor = 1.0
-    for sign, part in zip((1, -1), parts):
-        if part == "1":
-            continue
-        for token in re.split(r"[.*]", part):
-            m = _TOKEN.match(token)
-            if not m or m.group(1) not in _UNIT_SYMBOLS:
-                raise ValueError(f"cannot parse unit {unit!r}: unknown symbol {token!r} "
-                                 f"(known: {', '.join(_UNIT_SYMBOLS)}, or '1')")
-            power = sign * int(m.group(2) or 1)
-            base, f = _UNIT_SYMBOLS[m.group(1)]
-            factor *= f ** power
-            for b, e in base.items():
-                exps[b] = exps.get(b, 0) + e * power
-    return {b: exps[b] for b in _BASE_UNITS if exps.get(b)}, factor
-
-
-# --------------------------------------------------------------------------- modelDescription.xml
-
-_DEFAULT_VARIABILITY = "continuous"
-
-_XS_DOUBLE_SPECIALS = {"nan": "NaN", "inf": "INF", "+inf": "INF", "-inf": "-INF"}
-"""pythonfmu writes Python's ``nan``/``inf``; XML Schema's xs:double spells them ``NaN``/``INF``/``-INF``."""
-
-
-def _effective_initial(causality: str, variability: str, initial: str | None) -> str | None:
-    """FMI 2.0 sec. 2.2.7: the ``initial`` a variable has when the attribute is absent."""
-    if initial is not None:
-        return initial
-    if causality in ("parameter",) or variability == "constant":
-        return "exact"
-    if causality in ("calculatedParameter", "output", "local"):
-        return "calculated"
-    return None  # input, independent
-
-
-def postprocess_model_description(xml: bytes, *, units: Mapping[str, str],
-                                  dependencies: Mapping[str, Sequence[str]]) -> bytes:
-    """Add units, output dependencies and InitialUnknowns to a pythonfmu ``modelDescription.xml``.
-
-    - Real ``start``/``min``/``max``/``nominal`` written by Python as ``nan``/``inf``/``-inf``
-      are respelled ``NaN``/``INF``/``-INF`` (xs:double; pythonfmu 0.7 writes ``f"{x:.16g}"``);
-    - every Real variable gets ``unit=`` from ``units`` (one ``UnitDefinitions/Unit`` per
-      distinct unit, with its ``BaseUnit``); a Real variable without a unit, a unit for a
-      variable that does not exist or is not Real, or an unparsable unit is an error;
-    - ``ModelStructure/Outputs`` lists every output (index order) with ``dependencies`` =
-      the sorted 1-based ``ScalarVariable`` indices of ``dependencies[output]`` (FMI 2.0
-      sec. 2.2.8: at communication points the knowns of a co-simulation FMU are its
-      inputs); every output needs an entry and every entry must name inputs;
-    - ``ModelStructure/InitialUnknowns`` lists, in index order, the outputs whose
-      ``initial`` is ``approx``/``calculated`` and the calculated parameters.  Their
-      knowns in Initialization Mode are inputs and variables with ``initial="exact"``:
-      an output is declared to depend on its direct inputs and (conservatively) on
-      every parameter; a calculated parameter on every parameter.
-
-    All problems are collected and raised together as one :class:`BuildError`.
-    """
-    root = ET.fromstring(xml)
-    if root.get("fmiVersion") != "2.0":
-        raise BuildError(f"expected an FMI 2.0 modelDescription.xml, got fmiVersion={root.get('fmiVersion')!r}")
-    model_variables = root.find("ModelVariables")
-    svs = model_variables.findall("ScalarVariable") if model_variables is not None else []
-    index = {sv.get("name"): i + 1 for i, sv in enumerate(svs)}
-    by_name = {sv.get("name"): sv for sv in svs}
-
-    def type_elem(sv):
-        return next(iter(sv))
-
-    def causality(sv):
-        return sv.get("causality", "local")
-
-    problems: list[str] = []
-
-    # units
-    for name, unit in units.items():
-        if name not in by_name:
-            problems.append(f"FMU_UNITS names {name!r}, which is not a variable of the FMU")
-        elif type_elem(by_name[name]).tag != "Real":
-            problems.append(f"FMU_UNITS gives {name!r} a unit, but it is {type_elem(by_name[name]).tag} "
-                            "(only Real variables carry a unit in FMI 2.0)")
-    unit_defs: dict[str, tuple[dict[str, int], float]] = {}
-    for sv in svs:
-        name = sv.get("name")
-        if type_elem(sv).tag != "Real":
-            continue
-        if name not in units:
-            problems.append(f"Real variable {name!r} ({causality(sv)}) has no unit in FMU_UNITS "
-                            "(use '1' for a dimensionless quantity)")
-            continue
-        try:
-            unit_defs[units[name]] = parse_unit(units[name])
-        except ValueError as e:
-            problems.append(f"variable {name!r}: {e}")
-
-    # dependencies
-    outputs = [sv for sv in svs if causality(sv) == "output"]
-    for name, deps in dependencies.items():
-        if name not in by_name:
-            problems.append(f"FMU_DEPENDENCIES names {name!r}, which is not a variable of the FMU")
-        elif causality(by_name[name]) != "output":
-            problems.append(f"FMU_DEPENDENCIES names {name!r}, which is not an output "
-                            f"(causality={causality(by_name[name])})")
-        for dep in deps:
-            if dep not in by_name:
-                problems.append(f"FMU_DEPENDENCIES[{name!r}] names unknown input {dep!r}")
-            elif causality(by_name[dep]) != "input":
-                problems.append(f"FMU_DEPENDENCIES[{name!r}] names {dep!r}, which is not an input "
-                                f"(causality={causality(by_name[dep])})")
-    for sv in outputs:
-        if sv.get("name") not in dependencies:
-            problems.append(f"output {sv.get('name')!r} has no entry in FMU_DEPENDENCIES "
-                            "(use [] for an output that depends on no input directly)")
-    if problems:
-        raise BuildError("modelDescription.xml post-processing failed:\n  " + "\n  ".join(problems))
-
-    # apply: unit attributes, xs:double spellings, UnitDefinitions (after ModelExchange/CoSimulation)
-    for sv in svs:
-        if type_elem(sv).tag == "Real":
-            real = type_elem(sv)
-            real.set("unit", units[sv.get("name")])
-            for attr in ("start", "min", "max", "nominal"):
-                if real.get(attr) is not None:
-                    real.set(attr, _XS_DOUBLE_SPECIALS.get(real.get(attr).lower(), real.get(attr)))
-    for old in root.findall("UnitDefinitions"):
-        root.remove(old)
-    if unit_defs:
-        unit_defs_elem = ET.Element("UnitDefinitions")
-        for unit in sorted(unit_defs):
-            exps, factor = unit_defs[unit]
-            attrib = {b: str(e) for b, e in exps.items()}
-            if factor != 1.0:
-                attrib["factor"] = repr(factor)
-            ET.SubElement(ET.SubElement(unit_defs_elem, "Unit", name=unit), "BaseUnit", attrib)
-        position = max((i + 1 for i, child in enumerate(root) if child.tag in ("ModelExchange", "CoSimulation")),
-                       default=0)
-        root.insert(position, unit_defs_elem)
-
-    # ModelStructure
-    parameters = [index[sv.get("name")] for sv in svs if causality(sv) == "parameter"]
-    for old in root.findall("ModelStructure"):
-        root.remove(old)
-    structure = ET.SubElement(root, "ModelStructure")
-    if outputs:
-        outputs_elem = ET.SubElement(structure, "Outputs")
-        for sv in outputs:
-            deps = sorted({index[d] for d in dependencies[sv.get("name")]})
-            ET.SubElement(outputs_elem, "Unknown", index=str(index[sv.get("name")]),
-                          dependencies=" ".join(map(str, deps)))
-    initial_unknowns = []
-    for sv in svs:
-        cz = causality(sv)
-        init = _effective_initial(cz, sv.get("variability", _DEFAULT_VARIABILITY), sv.get("initial"))
-        if cz == "output" and init in ("approx", "calculated"):
-            deps = sorted({index[d] for d in dependencies[sv.get("name")]} | set(parameters))
-        elif cz == "calculatedParameter":
-            deps = sorted(parameters)
-        else:
-            continue
-        initial_unknowns.append((index[sv.get("name")], deps))
-    if initial_unknowns:
-        iu_elem = ET.SubElement(structure, "InitialUnknowns")
-        for i, deps in initial_unknowns:
-            ET.SubElement(iu_elem, "Unknown", index=str(i), dependencies=" ".join(map(str, deps)))
-
-    for elem in root.iter():  # re-indent from scratch
-        if elem.text is not None and not elem.text.strip():
-            elem.text = None
-        if elem.tail is not None and not elem.tail.strip():
-            elem.tail = None
-    ET.indent(root, space="  ")
-    return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
-
-
-def read_model_structure(fmu: Path) -> dict[str, dict]:
-    """Per variable name: ``{"unit", "causality", "dependencies": [names] | None}`` of a built FMU.
-
-    Read straight from ``modelDescription.xml`` (dependencies resolved from indices to
-    names), for tests and reports.
-    """
-    with zipfile.ZipFile(fmu) as zf:
-        root = ET.fromstring(zf.read("modelDescription.xml"))
-    svs = root.find("ModelVariables").findall("ScalarVariable")
-    info = {sv.get("name"): {"unit": next(iter(sv)).get("unit"), "type": next(iter(sv)).tag,
-                             "causality": sv.get("causality", "local"), "dependencies": None,
-                             "initial_dependencies": None}
-            for sv in svs}
-    names = [sv.get("name") for sv in svs]
-    structure = root.find("ModelStructure")
-    for section, key in (("Outputs", "dependencies"), ("InitialUnknowns", "initial_dependencies")):
-        for unknown in structure.findall(f"{section}/Unknown"):
-            deps = unknown.get("dependencies")
-            info[names[int(unknown.get("index")) - 1]][key] = (
-                None if deps is None else [names[int(i) - 1] for i in deps.split()])
-    return info
-
-
-# --------------------------------------------------------------------------- validation
-
-def _fmutool_available() -> bool:
-    return importlib.util.find_spec("fmu_manipulation_toolbox") is not None
-
-
-def validate_fmu(path: Path | str, *, require_fmutool: bool = True) -> list[str]:
-    """Problems found in the FMU at ``path`` by ``fmpy validate`` and ``fmutool -check``; [] if none.
-
-    ``fmpy validate`` checks the schema, variable names, start values, causality /
-    variability / initial combinations, units and the ModelStructure (including
-    InitialUnknowns).  ``fmutool -check`` (fmu-manipulation-toolbox) validates against
-    the FMI 2.0 XSD and checks the standard's semantic rules.  Without the toolbox
-    installed, that is itself a problem unless ``require_fmutool`` is False.
-    """
-    from fmpy.validation import validate_fmu as fmpy_validate
-
-    path = Path(path)
-    problems = [f"fmpy validate: {p}" for p in fmpy_validate(str(path))]
-    if not _fmutool_available():
-        if require_fmutool:
-            problems.append("fmutool -check: fmu-manipulation-toolbox is not installed (pip install -e '.[test]')")
-        return problems
-    cmd = [sys.executable, "-m", "fmu_manipulation_toolbox.cli.fmutool", "-input", str(path), "-check"]
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=FMUTOOL_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        return problems + [f"fmutool -check: no answer within {FMUTOOL_TIMEOUT_S:.0f} s"]
-    output = (proc.stdout + proc.stderr).splitlines()
-    errors = [line.strip() for line in output if re.match(r"^\s*(ERROR|FATAL|CRITICAL)", line)]
-    if proc.returncode != 0:
-        problems += [f"fmutool -check: {e}" for e in errors] or [
-            f"fmutool -check: exit {proc.returncode}: " + " | ".join(output[-5:])]
-    elif errors:
-        problems += [f"fmutool -check: {e}" for e in errors]
-    return problems
 
 
 # --------------------------------------------------------------------------- command line

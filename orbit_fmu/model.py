@@ -16,8 +16,9 @@ import brahe as bh
 import numpy as np
 
 from . import forces
-from .config import OrbitConfig, OrbitConfigError, parse_epoch_utc
+from .config import OrbitConfig, parse_epoch_utc
 from .elements import chaser_elements_from_roe
+from .interface import REPORT_OUTPUTS_INT, REPORT_OUTPUTS_REAL, STATE_OUTPUTS
 from .propagator import SatellitePropagator
 from .thrusters import (Burn, BurnKind, Refusal, orbital_period, plan_command_burn,
                         plan_ground_burn, spawn_streams)
@@ -25,23 +26,10 @@ from .thrusters import (Burn, BurnKind, Refusal, orbital_period, plan_command_bu
 log = logging.getLogger(__name__)
 
 WHO = ("leader", "chaser")
-STATE_OUTPUTS = tuple(
-    f"{who}_{q}_{frame}_{axis}"
-    for who in WHO for frame in ("eci", "ecef") for q in ("r", "v") for axis in "xyz")
-"""Real outputs of the truth states, in the order the model fills them."""
-
-REPORT_OUTPUTS_REAL = (
-    "chaser_cmd_exec_epoch", "chaser_cmd_exec_dv_rtn_r", "chaser_cmd_exec_dv_rtn_t",
-    "chaser_cmd_exec_dv_rtn_n",
-) + tuple(
-    f"{who}_ground_man_{q}" for who in WHO for q in (
-        "epoch", "dv_cmd_rtn_r", "dv_cmd_rtn_t", "dv_cmd_rtn_n",
-        "dv_rtn_r", "dv_rtn_t", "dv_rtn_n"))
-REPORT_OUTPUTS_INT = ("chaser_cmd_exec_id", "cmd_refused_count", "cmd_refused_id",
-                      "leader_ground_man_count", "chaser_ground_man_count")
 
 GM_EARTH = bh.GM_EARTH
-"""Earth's gravitational parameter used by brahe's point-mass term, m^3/s^2."""
+"""Earth's gravitational parameter used by brahe's point-mass term, m^3/s^2 (the interface's
+``GM_EARTH_M3_S2`` is the same number for those who do not import brahe; tested equal)."""
 
 
 @dataclass(frozen=True)
@@ -86,13 +74,6 @@ class OrbitModel:
         cfg = self.cfg
         cfg.validate()
         forces.use_bundled_data()
-        for who in WHO:
-            sc = getattr(cfg, who)
-            half = 0.5 * cfg.ground_man_dv * sc.mass / cfg.ground_thrust_n
-            if cfg.ground_man_interval > 0.0 and cfg.ground_man_dv > 0.0 and cfg.ground_man_first < half:
-                raise OrbitConfigError(
-                    f"orbit: parameter 'ground_man_first' must be >= half the ground burn "
-                    f"({half:.1f} s for {who}), got {cfg.ground_man_first}")
         self.epoch0 = brahe_epoch(cfg)
         self.earth = forces.EarthOrientation(self.epoch0)
         force_config = forces.force_model(cfg)

@@ -16,6 +16,7 @@ from enum import IntFlag
 import numpy as np
 
 from .frames import argument_of_latitude_rad, hill_frame, inclination_rad, inertial_velocity_from_ecef, mean_motion_rad_s, norm, orbit_averaged_semimajor_axis_m, relative_state_hill, semimajor_axis_m
+from .interface import INTERFACE
 from .observer import KnownManeuver, ObserverConfig, RelativeNavigationFilter
 from .safety import min_rn_separation_m
 from .state_machine import (
@@ -83,7 +84,7 @@ class AprioriManeuver:
 class ControllerConfig:
     """Limits of the controller."""
 
-    max_dv_m_s: float = 0.05
+    max_dv_m_s: float = INTERFACE["max_dv"].default
     """No command larger than this is issued (m/s)."""
     drift_estimate_gain: float = 0.3
     """Gain of the cycle-to-cycle update of the on-board Du drift estimate (see state_machine)."""

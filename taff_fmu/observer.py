@@ -15,48 +15,23 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .dynamics import maneuver_matrix, state_transition_matrix
+from .interface import INTERFACE, PROCESS_NOISE_M2_S
 from .roe import DA, DEX, DEY, DIX, DIY, DU, position_jacobian, roe_from_hill_state
-
-
-def equivalent_white_sigma_m(sigma_m: float, *, correlation_time_s: float, step_s: float, white_fraction: float) -> float:
-    """1-sigma of white noise carrying the same low-frequency power as a receiver error (m).
-
-    The receivers' solutions are themselves filtered (Sec. II.E: ~1 min), so their errors are a
-    first-order Gauss-Markov process of correlation time tau plus a white part.  Sampled every h,
-    the Gauss-Markov part has lag-one correlation rho = exp(-h/tau) and a low-frequency power
-    (1 + rho)/(1 - rho) times that of white noise of the same variance; the EKF, which averages
-    over about an orbit, must see that equivalent variance or it trusts a minute of correlated
-    error as if it were six independent samples (measured: Da errors of 10 m after a ground
-    maneuver with the plain sigma, 2.4 m with this one; docs/validation.md).
-    """
-    rho = math.exp(-step_s / correlation_time_s)
-    factor = (1.0 - white_fraction) * (1.0 + rho) / (1.0 - rho) + white_fraction
-    return sigma_m * math.sqrt(factor)
-
-
-TABLE2_GPS_SIGMA_RTN_M = (13.3, 5.6, 5.1)
-"""The paper's Table 2 'GPS navigation' 1-sigma of the relative position, R/T/N (m)."""
-RECEIVER_CORRELATION_TIME_S = 60.0
-"""Correlation time of the receivers' navigation errors (their own filter, Sec. II.E) (s)."""
-RECEIVER_WHITE_FRACTION = 0.1
-"""Share of the receivers' error variance that is white (docs/gnss.md) (1)."""
+from .tuning import MEASUREMENT_SIGMA_RTN_M
 
 
 @dataclass(frozen=True)
 class ObserverConfig:
     """Tuning of the observer (see docs/taff.md for where each number comes from)."""
 
-    measurement_sigma_rtn_m: tuple[float, float, float] = tuple(
-        round(equivalent_white_sigma_m(s, correlation_time_s=RECEIVER_CORRELATION_TIME_S, step_s=10.0, white_fraction=RECEIVER_WHITE_FRACTION), 2)
-        for s in TABLE2_GPS_SIGMA_RTN_M
-    )
+    measurement_sigma_rtn_m: tuple[float, float, float] = MEASUREMENT_SIGMA_RTN_M
     """sigma of Eq. (53) for the R, T, N relative-position components (m): Table 2's GPS row made
-    equivalent-white for a 60 s correlation time (x 3.30: 43.9, 18.5, 16.8 m)."""
-    process_noise_m2_s: tuple[float, float, float, float, float, float] = (1e-6, 1e-5, 1e-5, 1e-5, 1e-5, 1e-4)
+    equivalent-white for a 60 s correlation time (x 3.30: 43.96, 18.51, 16.86 m; taff_fmu.tuning)."""
+    process_noise_m2_s: tuple[float, float, float, float, float, float] = PROCESS_NOISE_M2_S
     """Diagonal process noise density of Eq. (51), Q = q dt, per ROE component (m^2/s)."""
     initial_sigma_m: tuple[float, float, float, float, float, float] = (50.0, 50.0, 50.0, 30.0, 30.0, 100.0)
     """1-sigma of the a-priori state from Eq. (23) (m)."""
-    gate_sigma: float = 5.0
+    gate_sigma: float = INTERFACE["gate_sigma"].default
     """A scalar innovation larger than gate_sigma * sqrt(S) is rejected."""
     max_rejected_epochs: int = 30
     """Consecutive epochs with a rejected component before the filter re-initialises (5 min)."""

@@ -4,7 +4,7 @@ Two tiers:
 - the machinery, on the probe unit ``tests/data/tbuild_probe_fmu`` (fast: the XML
   post-processing in-process, and one real pythonfmu build of the probe);
 - the three real FMUs (parametrized): built, valid for ``fmpy validate`` and
-  ``fmutool -check``, units and output dependencies exactly as their slave classes
+  ``fmutool -check``, units, output dependencies and min/max exactly as their interfaces
   declare, and the TAFF FMU self-contained.
 """
 
@@ -22,9 +22,11 @@ from xml.etree import ElementTree as ET
 
 import pytest
 
-from master import build
-from master.build import BuildError, FmuSpec, ensure_built, postprocess_model_description, validate_fmu
+from master import build, model_description
+from master.build import BuildError, FmuSpec, ensure_built
 from master.cli import main as taff_main
+from master.fmu_validation import validate_fmu
+from master.model_description import ModelDescriptionError, postprocess_model_description, read_model_structure
 
 DATA = Path(__file__).parent / "data"
 PROBE = FmuSpec("probe", "tbuild_probe_fmu", "tbuild_probe_slave", "TbuildProbe", source_root=DATA,
@@ -44,6 +46,12 @@ def probe_raw_xml(probe_class) -> bytes:
     """modelDescription.xml exactly as pythonfmu 0.7 writes it for the probe."""
     slave = probe_class(instance_name="probe", resources=str(DATA))
     return ET.tostring(slave.to_xml(), encoding="UTF-8")
+
+
+def _meta(probe_class) -> dict:
+    """What the build reads from a slave class (units, dependencies, bounds of its interface)."""
+    i = probe_class.INTERFACE
+    return {"units": i.units(), "dependencies": i.dependencies(), "bounds": i.bounds()}
 
 
 def _variables(xml: bytes) -> tuple[list[str], dict[str, ET.Element]]:
@@ -74,24 +82,27 @@ def test_raw_pythonfmu_xml_fails_fmpy_validate(probe_raw_xml, tmp_path):
 
 
 def test_postprocessed_probe_xml(probe_class, probe_raw_xml, tmp_path):
-    xml = postprocess_model_description(probe_raw_xml, units=probe_class.FMU_UNITS,
-                                        dependencies=probe_class.FMU_DEPENDENCIES)
+    meta = _meta(probe_class)
+    xml = postprocess_model_description(probe_raw_xml, **meta)
     assert _fmpy_problems(xml, tmp_path) == []
     names, svs = _variables(xml)
     # units: every Real variable carries the declared one, and only Real variables carry one
     units = {n: next(iter(sv)).get("unit") for n, sv in svs.items()}
-    assert units == {n: probe_class.FMU_UNITS.get(n) for n in names}
+    assert units == {n: meta["units"].get(n) for n in names}
+    # min/max: as the interface's ranges say (gain in [0, 10], cmd_id in [0, 100]), nothing else
+    bounds = {n: (next(iter(sv)).get("min"), next(iter(sv)).get("max")) for n, sv in svs.items()}
+    assert {n: b for n, b in bounds.items() if b != (None, None)} == {"gain": ("0.0", "10.0"), "cmd_id": ("0", "100")}
     root = ET.fromstring(xml)
     base = {u.get("name"): u.find("BaseUnit").attrib for u in root.find("UnitDefinitions")}
     assert base == {"1": {}, "m": {"m": "1"}, "m/s": {"m": "1", "s": "-1"}, "m/s2": {"m": "1", "s": "-2"},
                     "deg": {"rad": "1", "factor": repr(3.141592653589793 / 180)}}
     # Outputs: exactly the declared direct dependencies, by index (not valueReference)
     outputs = _structure(xml, "Outputs")
-    assert outputs == {k: sorted(v, key=names.index) for k, v in probe_class.FMU_DEPENDENCIES.items()}
+    assert outputs == {k: sorted(v, key=names.index) for k, v in meta["dependencies"].items()}
     # InitialUnknowns: every output (none has initial="exact"), on its inputs and all parameters
     parameters = ["gain", "offset_m", "label"]
     assert _structure(xml, "InitialUnknowns") == {
-        k: sorted(v + parameters, key=names.index) for k, v in probe_class.FMU_DEPENDENCIES.items()}
+        k: sorted(v + parameters, key=names.index) for k, v in meta["dependencies"].items()}
     # the schema order of fmiModelDescription's children is kept
     assert [c.tag for c in root] == ["CoSimulation", "UnitDefinitions", "LogCategories", "ModelVariables",
                                      "ModelStructure"]
@@ -102,8 +113,7 @@ def test_indices_not_value_references(probe_raw_xml, probe_class):
     root = ET.fromstring(probe_raw_xml)
     for sv in root.find("ModelVariables"):
         sv.set("valueReference", str(1000 - int(sv.get("valueReference"))))
-    xml = postprocess_model_description(ET.tostring(root), units=probe_class.FMU_UNITS,
-                                        dependencies=probe_class.FMU_DEPENDENCIES)
+    xml = postprocess_model_description(ET.tostring(root), **_meta(probe_class))
     assert _structure(xml, "Outputs")["y_m"] == ["u_m"]
     y = ET.fromstring(xml).find("ModelStructure/Outputs/Unknown[@index='8']")
     assert y is not None and y.get("dependencies") == "5"  # u_m is the 5th ScalarVariable
@@ -111,8 +121,7 @@ def test_indices_not_value_references(probe_raw_xml, probe_class):
 
 def test_nan_start_spelled_for_xml_schema(probe_raw_xml, probe_class, tmp_path):
     assert b'name="nav_m"' in probe_raw_xml and b'start="nan"' in probe_raw_xml  # pythonfmu's spelling
-    xml = postprocess_model_description(probe_raw_xml, units=probe_class.FMU_UNITS,
-                                        dependencies=probe_class.FMU_DEPENDENCIES)
+    xml = postprocess_model_description(probe_raw_xml, **_meta(probe_class))
     _, svs = _variables(xml)
     assert svs["nav_m"].find("Real").get("start") == "NaN"
     assert _fmpy_problems(xml, tmp_path) == []
@@ -123,30 +132,31 @@ def test_output_with_initial_exact_is_not_an_initial_unknown(probe_raw_xml, prob
     count = root.find("ModelVariables/ScalarVariable[@name='count']")
     count.set("initial", "exact")
     count.find("Integer").set("start", "0")
-    xml = postprocess_model_description(ET.tostring(root), units=probe_class.FMU_UNITS,
-                                        dependencies=probe_class.FMU_DEPENDENCIES)
+    xml = postprocess_model_description(ET.tostring(root), **_meta(probe_class))
     assert "count" not in _structure(xml, "InitialUnknowns")
     assert "count" in _structure(xml, "Outputs")
     assert _fmpy_problems(xml, tmp_path) == []
 
 
 @pytest.mark.parametrize("edit, message", [
-    (lambda u, d: u.pop("z_m"), "Real variable 'z_m' (output) has no unit"),
-    (lambda u, d: u.pop("gain"), "Real variable 'gain' (parameter) has no unit"),
-    (lambda u, d: u.update(cmd_id="1"), "'cmd_id' a unit, but it is Integer"),
-    (lambda u, d: u.update(nosuch="m"), "FMU_UNITS names 'nosuch'"),
-    (lambda u, d: u.update(y_m="furlong"), "unknown symbol 'furlong'"),
-    (lambda u, d: d.update(y_m=["u_m", "w_m"]), "FMU_DEPENDENCIES['y_m'] names unknown input 'w_m'"),
-    (lambda u, d: d.update(y_m=["gain"]), "names 'gain', which is not an input (causality=parameter)"),
-    (lambda u, d: d.pop("flag"), "output 'flag' has no entry in FMU_DEPENDENCIES"),
-    (lambda u, d: d.update(u_m=[]), "names 'u_m', which is not an output"),
+    (lambda u, d, b: u.pop("z_m"), "Real variable 'z_m' (output) has no unit"),
+    (lambda u, d, b: u.pop("gain"), "Real variable 'gain' (parameter) has no unit"),
+    (lambda u, d, b: u.update(cmd_id="1"), "'cmd_id' a unit, but it is Integer"),
+    (lambda u, d, b: u.update(nosuch="m"), "units name 'nosuch'"),
+    (lambda u, d, b: u.update(y_m="furlong"), "unknown symbol 'furlong'"),
+    (lambda u, d, b: d.update(y_m=["u_m", "w_m"]), "dependencies['y_m'] name unknown input 'w_m'"),
+    (lambda u, d, b: d.update(y_m=["gain"]), "name 'gain', which is not an input (causality=parameter)"),
+    (lambda u, d, b: d.pop("flag"), "output 'flag' has no entry in the dependencies"),
+    (lambda u, d, b: d.update(u_m=[]), "name 'u_m', which is not an output"),
+    (lambda u, d, b: b.update(label=(0.0, 1.0)), "bounds given for 'label', which is String"),
+    (lambda u, d, b: b.update(gain=(5.0, 10.0)), "variable 'gain': start 2 outside [5.0, 10.0]"),
 ])
 def test_postprocess_rejects_incomplete_metadata(probe_raw_xml, probe_class, edit, message):
-    units = dict(probe_class.FMU_UNITS)
-    deps = {k: list(v) for k, v in probe_class.FMU_DEPENDENCIES.items()}
-    edit(units, deps)
-    with pytest.raises(BuildError) as excinfo:
-        postprocess_model_description(probe_raw_xml, units=units, dependencies=deps)
+    meta = _meta(probe_class)
+    units, deps, bounds = dict(meta["units"]), {k: list(v) for k, v in meta["dependencies"].items()}, dict(meta["bounds"])
+    edit(units, deps, bounds)
+    with pytest.raises(ModelDescriptionError) as excinfo:
+        postprocess_model_description(probe_raw_xml, units=units, dependencies=deps, bounds=bounds)
     assert message in str(excinfo.value)
 
 
@@ -161,7 +171,7 @@ def test_postprocess_rejects_incomplete_metadata(probe_raw_xml, probe_class, edi
     ("1/s", ({"s": -1}, 1.0)),
 ])
 def test_parse_unit(unit, expected):
-    assert build.parse_unit(unit) == expected
+    assert model_description.parse_unit(unit) == expected
 
 
 # --------------------------------------------------------------------------- probe: a real build
@@ -191,6 +201,8 @@ def test_probe_fmu_contents(probe_fmu):
     bundled = {n for n in names if n.startswith("resources/tbuild_probe_fmu/")}
     assert bundled == {f"resources/tbuild_probe_fmu/{f}"
                        for f in ("__init__.py", "model.py", "tbuild_probe_slave.py")}
+    shared = {n[len("resources/fmu_support/"):] for n in names if n.startswith("resources/fmu_support/")}
+    assert shared == {p.name for p in build.shared_files()}
     assert not any("__pycache__" in n or n.endswith(".pyc") for n in names)
 
 
@@ -292,20 +304,24 @@ def test_fmu_validates(built_fmu, name):
 
 @pytest.mark.fmu
 @pytest.mark.parametrize("name", list(build.UNITS))
-def test_fmu_declares_units_and_dependencies(built_fmu, name):
-    info = build.read_model_structure(built_fmu(name))
-    cls = _slave_class(name)
+def test_fmu_declares_units_dependencies_and_bounds(built_fmu, name):
+    info = read_model_structure(built_fmu(name))
+    interface = _slave_class(name).INTERFACE
+    assert list(info) == [v.name for v in interface]
+    units = interface.units()
     reals = {n for n, v in info.items() if v["type"] == "Real"}
-    assert {n: v["unit"] for n, v in info.items() if n in reals} == {n: cls.FMU_UNITS[n] for n in reals}
+    assert {n: v["unit"] for n, v in info.items() if n in reals} == {n: units[n] for n in reals}
     assert all(v["unit"] is None for n, v in info.items() if n not in reals)
     outputs = {n for n, v in info.items() if v["causality"] == "output"}
     assert outputs, f"{name} has no outputs"
     assert {n: set(info[n]["dependencies"]) for n in outputs} == {
-        n: set(cls.FMU_DEPENDENCIES[n]) for n in outputs}
+        n: set(deps) for n, deps in interface.dependencies().items()}
+    bounds = {n: (v["min"], v["max"]) for n, v in info.items() if (v["min"], v["max"]) != (None, None)}
+    assert bounds == interface.bounds()
     assert all(info[n]["initial_dependencies"] is not None for n in outputs)  # exact-initial outputs aside
 
 
-_TAFF_RESOURCES = {"taff_fmu", "taff_slave.py", "pythonfmu", "slavemodule.txt", "requirements.txt"}
+_TAFF_RESOURCES = {"taff_fmu", "fmu_support", "taff_slave.py", "pythonfmu", "slavemodule.txt", "requirements.txt"}
 
 
 @pytest.mark.fmu
@@ -337,7 +353,7 @@ def test_taff_fmu_runs_without_the_project(built_fmu, tmp_path):
         sys.meta_path.insert(0, Block())
         from fmpy import simulate_fmu
         r = simulate_fmu({str(built_fmu("taff"))!r}, stop_time=20.0, output_interval=10.0)
-        print(json.dumps({{"module": sys.modules["taff_fmu"].__file__, "rows": len(r)}}))
+        print(json.dumps({{"module": sys.modules["taff_fmu"].__file__, "shared": sys.modules["fmu_support"].__file__, "rows": len(r)}}))
     """)
     proc = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True,
                           timeout=300, env={k: v for k, v in __import__("os").environ.items()
@@ -345,3 +361,4 @@ def test_taff_fmu_runs_without_the_project(built_fmu, tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     assert "/resources/taff_fmu/" in out["module"], out["module"]
+    assert "/resources/fmu_support/" in out["shared"], out["shared"]

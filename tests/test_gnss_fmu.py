@@ -317,9 +317,9 @@ def test_model_description_declares_units_and_structure(gnss_fmu_path):
     md = read_model_description(str(gnss_fmu_path))
     names = {v.name: v for v in md.modelVariables}
     reals = [n for n, v in names.items() if v.type == "Real"]
-    assert set(reals) == set(Gnss.FMU_UNITS)
+    assert set(reals) == set(Gnss.INTERFACE.units())
     outputs = {v.name for v in md.modelVariables if v.causality == "output"}
-    assert outputs == set(Gnss.FMU_DEPENDENCIES)
+    assert outputs == set(Gnss.INTERFACE.dependencies())
     inputs = {v.name for v in md.modelVariables if v.causality == "input"}
-    for deps in Gnss.FMU_DEPENDENCIES.values():
+    for deps in Gnss.INTERFACE.dependencies().values():
         assert set(deps) <= inputs

@@ -288,12 +288,12 @@ def test_slave_metadata_covers_every_variable():
     from gnss_fmu.gnss_slave import Gnss
     from pythonfmu.variables import Real
     reals = {v.name for v in s.vars.values() if isinstance(v, Real)}
-    assert reals == set(Gnss.FMU_UNITS)
-    assert set(Gnss.FMU_UNITS.values()) <= {"m", "m/s", "s", "1"}
+    assert reals == set(Gnss.INTERFACE.units())
+    assert set(Gnss.INTERFACE.units().values()) <= {"m", "m/s", "s", "1"}
     outputs = {v.name for v in s.vars.values() if v.causality.name == "output"}
     inputs = {v.name for v in s.vars.values() if v.causality.name == "input"}
-    assert outputs == set(Gnss.FMU_DEPENDENCIES)
-    for name, deps in Gnss.FMU_DEPENDENCIES.items():
+    assert outputs == set(Gnss.INTERFACE.dependencies())
+    for name, deps in Gnss.INTERFACE.dependencies().items():
         assert set(deps) <= inputs, name
         who = name.split("_")[0]
         assert {f"{who}_r_ecef_{a}" for a in "xyz"} <= set(deps) or name == "isl_range"

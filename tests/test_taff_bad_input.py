@@ -180,22 +180,26 @@ def test_fuzz_entry_point_never_raises_and_never_commands_from_garbage(converged
         assert out.new_command is None  # garbage never makes a converged-looking estimate here
 
 
+def _absolute_imports(path):
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            yield from (a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0:
+            yield node.module
+
+
 def test_flight_core_imports_only_the_standard_library_and_numpy():
-    allowed = set(sys.stdlib_module_names) | {"numpy"}
+    """The flight core: stdlib and numpy; its interface (the FMU's metadata) and the neutral
+    spec helper it uses (bundled into the FMU): stdlib only."""
+    stdlib = set(sys.stdlib_module_names)
     for path in TAFF_DIR.glob("*.py"):
         if path.name == "taff_slave.py":
-            continue  # the FMI adapter imports pythonfmu; the flight core does not
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom):
-                if node.level > 0:
-                    continue  # relative: inside taff_fmu
-                names = [node.module]
-            else:
-                continue
-            for name in names:
-                assert name.split(".")[0] in allowed, f"{path.name} imports {name}"
+            continue  # the FMI adapter imports pythonfmu and fmu_support.slave; the flight core does not
+        allowed = stdlib | ({"fmu_support.interface"} if path.name == "interface.py" else {"numpy"})
+        for name in _absolute_imports(path):
+            assert name in allowed or name.split(".")[0] in allowed, f"{path.name} imports {name}"
+    spec_helper = TAFF_DIR.parent / "fmu_support" / "interface.py"
+    assert all(name.split(".")[0] in stdlib for name in _absolute_imports(spec_helper))
 
 
 BAD_INPUT = (Flag.CHASER_MISSING | Flag.LEADER_MISSING | Flag.CHASER_INVALID_VALUES | Flag.LEADER_INVALID_VALUES | Flag.INCONSISTENT_PAIR

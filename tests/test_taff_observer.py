@@ -129,7 +129,7 @@ def test_filter_sigma_is_table2_made_equivalent_white():
     Independent check: the variance of the mean of n samples of a Gauss-Markov sequence
     (rho = exp(-10/60)) plus 10 % white equals that of n white samples of the equivalent sigma,
     for n large (here computed by the exact double sum)."""
-    from taff_fmu.observer import equivalent_white_sigma_m
+    from taff_fmu.tuning import equivalent_white_sigma_m
 
     rho, n = math.exp(-10.0 / 60.0), 4000
     k = np.arange(-(n - 1), n)

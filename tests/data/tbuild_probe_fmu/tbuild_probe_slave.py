@@ -1,8 +1,26 @@
 """pythonfmu slave of the probe unit (test data for master/build.py)."""
 
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu import Fmi2Slave
 
+from fmu_support.interface import BOOLEAN, DISCRETE, FIXED, INPUT, INTEGER, OUTPUT, PARAMETER, REAL, STRING, Interface, Range, Var
+from fmu_support.slave import register_interface
 from tbuild_probe_fmu.model import step
+
+INTERFACE = Interface("probe", (
+    Var("gain", REAL, PARAMETER, "tunable", "1", 2.0, Range(0.0, 10.0), "gain of y"),
+    Var("offset_m", REAL, PARAMETER, FIXED, "m", 1.0, None, "offset of y"),
+    Var("label", STRING, PARAMETER, FIXED, "", "probe"),
+    Var("angle_deg", REAL, "local", "continuous", "deg", 0.0),
+    Var("u_m", REAL, INPUT, "continuous", "m", 0.0),
+    Var("v_m_s", REAL, INPUT, "continuous", "m/s", 0.0),
+    Var("cmd_id", INTEGER, INPUT, DISCRETE, "", 0, Range(0, 100)),
+    Var("y_m", REAL, OUTPUT, "continuous", "m", 0.0, depends=("u_m",)),
+    Var("z_m", REAL, OUTPUT, "continuous", "m", 0.0),
+    Var("accel_m_s2", REAL, OUTPUT, "continuous", "m/s2", 0.0, depends=("v_m_s", "u_m")),
+    Var("count", INTEGER, OUTPUT, DISCRETE, "", 0),
+    Var("flag", BOOLEAN, OUTPUT, DISCRETE, "", False, depends=("cmd_id",)),
+    Var("nav_m", REAL, INPUT, "continuous", "m", float("nan")),  # "missing" as the gnss outputs say it: a NaN start value
+))
 
 
 class TbuildProbe(Fmi2Slave):
@@ -11,56 +29,11 @@ class TbuildProbe(Fmi2Slave):
     author = "taff-cosim tests"
     description = "build machinery probe"
 
-    FMU_UNITS = {
-        "gain": "1",
-        "offset_m": "m",
-        "u_m": "m",
-        "v_m_s": "m/s",
-        "y_m": "m",
-        "z_m": "m",
-        "angle_deg": "deg",
-        "accel_m_s2": "m/s2",
-        "nav_m": "m",
-    }
-    FMU_DEPENDENCIES = {
-        "y_m": ["u_m"],
-        "z_m": [],
-        "accel_m_s2": ["v_m_s", "u_m"],
-        "count": [],
-        "flag": ["cmd_id"],
-    }
+    INTERFACE = INTERFACE
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.gain = 2.0
-        self.offset_m = 1.0
-        self.label = "probe"
-        self.angle_deg = 0.0
-        self.u_m = 0.0
-        self.v_m_s = 0.0
-        self.cmd_id = 0
-        self.y_m = 0.0
-        self.z_m = 0.0
-        self.accel_m_s2 = 0.0
-        self.count = 0
-        self.flag = False
-        self.nav_m = float("nan")  # "missing" as the gnss outputs say it: a NaN start value
-        par, inp, out, loc = (Fmi2Causality.parameter, Fmi2Causality.input,
-                              Fmi2Causality.output, Fmi2Causality.local)
-        fixed, tunable, disc = Fmi2Variability.fixed, Fmi2Variability.tunable, Fmi2Variability.discrete
-        self.register_variable(Real("gain", causality=par, variability=tunable))
-        self.register_variable(Real("offset_m", causality=par, variability=fixed))
-        self.register_variable(String("label", causality=par, variability=fixed))
-        self.register_variable(Real("angle_deg", causality=loc))
-        self.register_variable(Real("u_m", causality=inp))
-        self.register_variable(Real("v_m_s", causality=inp))
-        self.register_variable(Integer("cmd_id", causality=inp, variability=disc))
-        self.register_variable(Real("y_m", causality=out))
-        self.register_variable(Real("z_m", causality=out))
-        self.register_variable(Real("accel_m_s2", causality=out))
-        self.register_variable(Integer("count", causality=out, variability=disc))
-        self.register_variable(Boolean("flag", causality=out, variability=disc))
-        self.register_variable(Real("nav_m", causality=inp))
+        register_interface(self, INTERFACE)
 
     def do_step(self, current_time, step_size):
         out = step(gain=self.gain, offset_m=self.offset_m, u_m=self.u_m, v_m_s=self.v_m_s,

@@ -1,0 +1,11 @@
+"""What the three FMU packages share, and nothing of their physics: standard library only.
+
+- :mod:`fmu_support.interface`: the declarative interface of a unit (one :class:`Var` per
+  FMU variable: name, type, causality, variability, unit, default, range, description), from
+  which the slave's registration, the modelDescription post-processing, the scenario schema,
+  the Monte Carlo defaults and clips and docs/interfaces.md are all generated;
+- :mod:`fmu_support.slave`: registering an interface on a pythonfmu slave, the guarded
+  lifecycle ("never raise through FMI") and the whole-FMU-state mixin.
+
+The build bundles this package into every FMU beside the unit's own package.
+"""
