@@ -74,6 +74,11 @@ def _run(args: argparse.Namespace) -> int:
             f"{s['maneuvers']['count']} maneuvers, {1000 * s['maneuvers']['dv_total']:.1f} mm/s; wall {s['wall_time_s']:.1f} s",
             file=sys.stderr,
         )
+    refused = s.get("telecommands_refused", {})
+    if refused.get("count"):
+        times = ", ".join(f"{t:.0f}" for t in refused["at_s"])
+        print(f"taff run: the flight software refused {refused['count']} telecommand set(s), at t = {times} s "
+              "(flag TELECOMMAND_REFUSED; the previous set stayed in force)", file=sys.stderr)
     print(f"results: {result.out_dir}/timeseries.csv, summary.json, {report.name}, fig7.png, errors.png", file=sys.stderr)
     return {"completed": 0, "interrupted": 130}.get(result.status, 1)
 
@@ -123,6 +128,7 @@ def _add_report(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _export_ssp(args: argparse.Namespace) -> int:
+    from master.plan import RunPlan
     from master.ssp import SspExportError, export_ssp
 
     scenario = _scenario_or_none("export-ssp", args.scenario)
@@ -130,7 +136,7 @@ def _export_ssp(args: argparse.Namespace) -> int:
         return 2
     out = args.out or f"{scenario.name}.ssp"
     try:
-        path = export_ssp(scenario, out)
+        path = export_ssp(RunPlan.from_scenario(scenario), out)
     except SspExportError as exc:
         print(f"taff export-ssp: {exc}", file=sys.stderr)
         return 1
@@ -145,7 +151,8 @@ def _add_export_ssp(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Write an SSP 1.0 file: SystemStructure.ssd with the components orbit, gnss, taff, their\n"
             "connectors and the connections of master/connections.py; the FMUs under resources/; the\n"
-            "scenario's parameter values and telecommands as resources/<unit>.ssv parameter bindings.\n"
+            "start values the fmpy master sets (the run plan: parameters, seeds, sensor faults, initial\n"
+            "telecommands) as resources/<unit>.ssv parameter bindings.\n"
             "Validated against the SSP 1.0 schemas shipped with fmpy; readable by fmpy.ssp.ssd.read_ssd."),
         epilog="example: taff export-ssp --out testbed.ssp          # tandemx_n3\n"
                "         taff export-ssp tandemx_n15 --out n15.ssp",
@@ -191,7 +198,7 @@ def _add_montecarlo(subparsers: argparse._SubParsersAction) -> None:
         help="run a Monte Carlo campaign of a scenario on Dask (local cluster or --scheduler), resumable",
         description=(
             "Run M runs of a scenario with seeds derived from the scenario seed and the run number, and the\n"
-            "parameter dispersions of its [montecarlo] section (master/montecarlo.py), on a Dask LocalCluster of\n"
+            "parameter dispersions of its [montecarlo] section (master/dispersion.py), on a Dask LocalCluster of\n"
             "W single-threaded worker processes or on an existing scheduler.  Each run is written to\n"
             "DIR/runs/run_XXXX/ as it finishes; a run that fails is reported with its seed and the others go on;\n"
             "the same command again resumes (runs whose summary.json says completed are not redone).  Writes\n"

@@ -1,4 +1,4 @@
-"""The connection table: the one place that says who feeds whom (DESIGN.md data flow).
+"""The connection table: the one place that says who feeds whom (docs/design.md, data flow).
 
 Each row is ``(source unit, source output, destination unit, destination input, group)``.
 The master steps orbit -> gnss -> taff (Gauss-Seidel); an input takes the value its source
@@ -6,11 +6,18 @@ produced most recently: gnss and taff see this step's orbit and gnss outputs, th
 sees the command taff produced at the end of the previous step (its epoch is always in the
 future, so there is no algebraic loop).  The ``apriori`` group carries the ground's planned
 maneuvers to TAFF (Eq. 24) and can be cut per satellite by a scenario.
+
+Every row is checked against the units' interfaces when this module is imported: the source
+an output, the destination an input, both of one type (:func:`check_table`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from typing import NamedTuple
+
+from fmu_support.interface import INPUT, OUTPUT, Interface
+from master.schema import INTERFACES
 
 UNIT_ORDER = ("orbit", "gnss", "taff")
 WHO = ("leader", "chaser")
@@ -49,7 +56,29 @@ def _table() -> tuple[Connection, ...]:
     return tuple(rows)
 
 
+class ConnectionTableError(ValueError):
+    """A row of the connection table does not fit the units' interfaces."""
+
+
+def check_table(rows: Iterable[Connection], interfaces: Mapping[str, Interface]) -> None:
+    """Raise :class:`ConnectionTableError` listing every row whose names are not an output of the
+    source unit and an input of the destination unit of the same type."""
+    problems = []
+    for c in rows:
+        src = interfaces[c.src_unit].get(c.src) if c.src_unit in interfaces else None
+        dst = interfaces[c.dst_unit].get(c.dst) if c.dst_unit in interfaces else None
+        if src is None or src.causality != OUTPUT:
+            problems.append(f"{c.src_unit}.{c.src} is not an output of {c.src_unit}")
+        if dst is None or dst.causality != INPUT:
+            problems.append(f"{c.dst_unit}.{c.dst} is not an input of {c.dst_unit}")
+        if src is not None and dst is not None and src.type != dst.type:
+            problems.append(f"{c.src_unit}.{c.src} ({src.type}) feeds {c.dst_unit}.{c.dst} ({dst.type})")
+    if problems:
+        raise ConnectionTableError("connection table: " + "; ".join(problems))
+
+
 CONNECTIONS: tuple[Connection, ...] = _table()
+check_table(CONNECTIONS, INTERFACES)
 
 
 def connections(*, announce_leader: bool = True, announce_chaser: bool = True) -> tuple[Connection, ...]:

@@ -1,38 +1,41 @@
 """The fmpy master: instantiate the three FMUs, connect them by the table, step them at
 t_k = t0 + k h (h = 10 s, orbit -> gnss -> taff), record every step, always free every instance.
 
+:class:`CoSimulation` holds the units and their wiring and advances one step at a time; what
+each unit receives comes from the run plan (:class:`master.plan.RunPlan`: start values, the
+connection table, the wire-fault hooks, called alike for every unit).  :class:`Recorder` owns
+the time series, :class:`master.checkpoint.Checkpointer` the checkpoints; :func:`run_scenario`
+puts them together.
+
 A failing unit (Discard, Error, an exception in its slave) stops the run with a message naming
 the unit, the call, the time and the variables; Ctrl-C or SIGTERM stops it cleanly.  In every
 case the rows written so far stay on disk and ``summary.json`` says where the run stopped.
-
-At the end of every completed orbit the run writes ``checkpoint/`` beside its time series: the
-serialized FMU state of each unit (fmi2GetFMUstate + fmi2SerializeFMUstate; each slave saves its
-whole internal state), the master's own state and the length of the time series then.
-``run_scenario(..., resume_from=DIR)`` (``taff run --resume DIR``) restores them and continues;
-the time series comes out byte for byte the same as an uninterrupted run's (tested).
+At the end of every completed orbit the run writes ``checkpoint/`` beside its time series
+(master/checkpoint.py); ``run_scenario(..., resume_from=DIR)`` (``taff run --resume DIR``)
+continues from it, and the time series comes out byte for byte the same as an uninterrupted
+run's (tested).
 """
 
 from __future__ import annotations
 
-import hashlib
-import os
-import pickle
-import shutil
 import signal
 import sys
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from master.build import ensure_built
-from master.connections import UNIT_ORDER, connections, inputs_of
-from master.faults import FaultInjector, start_value
+from master.checkpoint import Checkpoint, CheckpointError, Checkpointer, read_checkpoint
+from master.connections import UNIT_ORDER, inputs_of
 from master.fmi import FmuUnit, UnitError
+from master.plan import RunPlan
 from master.results import DERIVED_COLUMNS, RunInfo, TimeSeriesWriter, TruthGeometry, read_time_series, summarize, write_summary
-from master.scenario import STEP_S, Scenario
-from taff_fmu.roe import ROE_NAMES
+from master.scenario import Scenario
+from master.schema import STEP_S
 
 
 class RunStopped(Exception):
@@ -109,161 +112,159 @@ def _progress(total_steps: int, quiet: bool):
     return tqdm(total=total_steps, unit="step", desc="simulating", file=sys.stderr, mininterval=1.0, dynamic_ncols=True)
 
 
-CHECKPOINT_DIR = "checkpoint"
-CHECKPOINT_VERSION = 1
+class CoSimulation:
+    """The three units of a plan, connected by its table and stepped together.
+
+    ``setup()`` instantiates the units, sets the plan's start values and takes the initial
+    outputs; ``step(k)`` advances every unit from t_k to t_k+1 (Gauss-Seidel: orbit, gnss,
+    taff, each reading the latest outputs through the plan's wire-fault hooks);
+    ``close()`` frees every instance, whatever happened.
+    """
+
+    def __init__(self, plan: RunPlan, fmu_paths: Mapping[str, Path], *, t0_s: float = 0.0):
+        self.plan = plan
+        self.fmu_paths = dict(fmu_paths)
+        self.t0_s, self.h_s = t0_s, STEP_S
+        self.units: dict[str, FmuUnit] = {}
+        self.wiring: dict[str, _Wiring] = {}
+        self.latest: dict[str, dict[str, Any]] = {name: {} for name in UNIT_ORDER}
+        self.faults = plan.wire_faults()
+        self.unit_time_s = {name: 0.0 for name in UNIT_ORDER}
+
+    def setup(self) -> None:
+        for name in UNIT_ORDER:
+            self.units[name] = FmuUnit(name, self.fmu_paths[name])
+        t_end = self.t0_s + self.plan.steps * self.h_s
+        for name in UNIT_ORDER:
+            unit = self.units[name]
+            unit.instantiate(start_time_s=self.t0_s, stop_time_s=t_end)
+            unit.set_parameters(self.plan.start_values[name])
+            unit.exit_initialization()
+        table = self.plan.connections()
+        self.wiring = {name: _Wiring(self.units[name], table) for name in UNIT_ORDER}
+        for name in UNIT_ORDER:
+            self.wiring[name].pull(self.latest[name])
+
+    @property
+    def recorded(self) -> list[str]:
+        """Every output of every unit, in unit order: the recorded columns."""
+        return [n for name in UNIT_ORDER for n in self.wiring[name].output_names]
+
+    def step(self, k: int) -> float:
+        """Advance every unit from t_k to t_k+1; returns t_k+1 (s)."""
+        t = self.t0_s + k * self.h_s  # from the step counter, never accumulated
+        t_next = self.t0_s + (k + 1) * self.h_s
+        for name in UNIT_ORDER:
+            c0 = time.perf_counter()
+            w = self.wiring[name]
+            changes = self.faults.input_changes(name, t_next)
+            if changes:
+                w.unit.set_parameters(changes)
+            w.push(self.faults.inputs(name, self.latest))
+            w.unit.do_step(t, self.h_s)
+            w.pull(self.latest[name])
+            self.faults.outputs(name, t_next, self.latest[name])
+            self.unit_time_s[name] += time.perf_counter() - c0
+        return t_next
+
+    def row(self) -> dict[str, Any]:
+        """The latest outputs of all units, by name."""
+        return {k: v for name in UNIT_ORDER for k, v in self.latest[name].items()}
+
+    def state(self) -> tuple[dict[str, bytes], dict[str, Any]]:
+        """(each unit's serialized FMU state, the master's own state) for a checkpoint."""
+        return {name: unit.get_state_bytes() for name, unit in self.units.items()}, {"latest": self.latest, "faults": self.faults}
+
+    def restore(self, checkpoint: Checkpoint) -> None:
+        for name in UNIT_ORDER:
+            self.units[name].set_state_bytes(checkpoint.units[name])
+        self.latest, self.faults = checkpoint.master["latest"], checkpoint.master["faults"]
+
+    def close(self) -> None:
+        for unit in self.units.values():
+            unit.close()
 
 
-class CheckpointError(ValueError):
-    """A checkpoint cannot be resumed (missing, another scenario, another version)."""
+class Recorder:
+    """The time series of a run: per step the time, every unit's outputs and the truth-derived
+    columns (:class:`master.results.TruthGeometry`, whose state it carries)."""
+
+    def __init__(self, path: Path, recorded: list[str], truth: TruthGeometry):
+        self.path = Path(path)
+        self.recorded = list(recorded)
+        self.columns = ["time", *self.recorded, *DERIVED_COLUMNS]
+        self.truth = truth
+        self._writer: TimeSeriesWriter | None = None
+
+    def open(self, *, resume: Checkpoint | None = None) -> None:
+        """Start the file; on resumption, with the rows up to the checkpoint as they were."""
+        self._writer = TimeSeriesWriter(self.path, self.columns)
+        if resume is not None:
+            self.truth = resume.master["truth"]
+            self._writer.append_rows(resume.csv, rows=resume.k_next)
+
+    def write(self, t_s: float, row: Mapping[str, Any]) -> None:
+        self._writer.write([t_s, *map(row.__getitem__, self.recorded), *self.truth.derive(t_s, row)])
+
+    def flush(self) -> int:
+        """Flush to disk; returns the file's size (bytes)."""
+        self._writer.flush()
+        return self.path.stat().st_size
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
 
 
-def steps_per_orbit(scenario: Scenario) -> int:
-    """Communication steps in one Keplerian orbit of the leader (the checkpoint interval)."""
-    a_m = float(scenario.orbit.get("leader_a", 6892.0e3))
-    return max(1, int(2.0 * np.pi * np.sqrt(a_m**3 / 3.986004418e14) // STEP_S))
-
-
-def _fingerprint(scenario: Scenario) -> str:
-    """What must not change between a run and its resumption: every unit's parameters, the
-    telecommands, the ground links and the faults (the length may)."""
-    parts = [sorted(scenario.unit_parameters(n).items()) for n in UNIT_ORDER]
-    parts += [sorted(scenario.initial_telecommands().items()), sorted(scenario.ground.items()), repr(scenario.faults)]
-    return hashlib.sha256(repr(parts).encode()).hexdigest()
-
-
-def _write_checkpoint(out_dir: Path, units: dict, master: dict) -> None:
-    """Replace ``out_dir/checkpoint`` atomically (written beside it, then renamed)."""
-    tmp = out_dir / f".{CHECKPOINT_DIR}.tmp"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    for name, unit in units.items():
-        (tmp / f"{name}.fmustate").write_bytes(unit.get_state_bytes())
-    (tmp / "master.pkl").write_bytes(pickle.dumps(master))
-    final = out_dir / CHECKPOINT_DIR
-    old = out_dir / f".{CHECKPOINT_DIR}.old"
-    shutil.rmtree(old, ignore_errors=True)
-    if final.exists():
-        os.replace(final, old)
-    os.replace(tmp, final)
-    shutil.rmtree(old, ignore_errors=True)
-
-
-def read_checkpoint(run_dir: Path, scenario: Scenario) -> tuple[dict, dict[str, bytes], bytes]:
-    """(master state, unit states, time-series bytes up to the checkpoint) of ``run_dir``."""
-    where = Path(run_dir) / CHECKPOINT_DIR
-    try:
-        master = pickle.loads((where / "master.pkl").read_bytes())
-        states = {name: (where / f"{name}.fmustate").read_bytes() for name in UNIT_ORDER}
-        with open(Path(run_dir) / "timeseries.csv", "rb") as fh:
-            csv = fh.read(master["csv_bytes"])
-    except (OSError, pickle.UnpicklingError, KeyError, EOFError) as exc:
-        raise CheckpointError(f"{where}: no usable checkpoint ({type(exc).__name__}: {exc})") from None
-    if master.get("version") != CHECKPOINT_VERSION:
-        raise CheckpointError(f"{where}: checkpoint version {master.get('version')!r}, this master writes {CHECKPOINT_VERSION}")
-    if master["fingerprint"] != _fingerprint(scenario):
-        raise CheckpointError(f"{where}: written by another scenario or other parameters ({master['scenario']!r}); resume needs the same one")
-    if len(csv) != master["csv_bytes"]:
-        raise CheckpointError(f"{where}: timeseries.csv is shorter than at the checkpoint")
-    if master["k_next"] > scenario.steps:
-        raise CheckpointError(f"{where}: checkpoint at t = {master['k_next'] * STEP_S:.0f} s is beyond the scenario's end")
-    return master, states, csv
-
-
-def run_scenario(scenario: Scenario, out_dir: Path, *, quiet: bool = False, fail_at_step: int | None = None,
-                 resume_from: Path | None = None, checkpoints: bool = True) -> RunResult:
-    """Run a scenario into ``out_dir``: timeseries.csv, summary.json (and the plots, by the caller).
+def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = False, fail_at_step: int | None = None,
+                 resume_from: Path | None = None, checkpoints: bool = True,
+                 fmu_paths: Mapping[str, Path] | None = None) -> RunResult:
+    """Run a scenario (or its plan) into ``out_dir``: timeseries.csv, summary.json (the plots: the caller).
 
     ``fail_at_step`` is a test hook: raise a UnitError as if the taff unit failed at that step.
     ``resume_from``: a run directory with a checkpoint of this scenario; the run continues from it
     (``out_dir`` may be the same directory).  ``checkpoints``: write one at every completed orbit.
+    ``fmu_paths``: the FMUs to run (default: built if stale, :func:`master.build.ensure_built`).
     Raises :class:`CheckpointError` before starting when the checkpoint cannot be used.
     """
+    plan = scenario if isinstance(scenario, RunPlan) else RunPlan.from_scenario(scenario)
     out_dir = Path(out_dir)
-    resumed = read_checkpoint(resume_from, scenario) if resume_from is not None else None
+    resumed = read_checkpoint(resume_from, plan) if resume_from is not None else None
     out_dir.mkdir(parents=True, exist_ok=True)
-    orbit_steps = steps_per_orbit(scenario)
-    fingerprint = _fingerprint(scenario) if checkpoints else ""
-    paths = {name: ensure_built(name) for name in UNIT_ORDER}
-    table = connections(announce_leader=scenario.announces("leader"), announce_chaser=scenario.announces("chaser"))
-    steps = scenario.steps
-    t0, h = 0.0, STEP_S
-    t_end = t0 + steps * h
-    units: dict[str, FmuUnit] = {}
-    writer: TimeSeriesWriter | None = None
-    status, message, t_reached = "completed", "", t0
-    unit_time = {name: 0.0 for name in UNIT_ORDER}
+    paths = dict(fmu_paths) if fmu_paths is not None else {name: ensure_built(name) for name in UNIT_ORDER}
+    steps = plan.steps
+    sim = CoSimulation(plan, paths)
+    checkpointer = Checkpointer(out_dir, plan) if checkpoints else None
+    recorder: Recorder | None = None
+    status, message, t_reached = "completed", "", sim.t0_s
     wall0 = time.perf_counter()
     stop = _StopRequest()
     bar = None
     try:
-        for name in UNIT_ORDER:
-            units[name] = FmuUnit(name, paths[name])
-        for name in UNIT_ORDER:
-            unit = units[name]
-            unit.instantiate(start_time_s=t0, stop_time_s=t_end)
-            params = scenario.unit_parameters(name)
-            if name == "taff":
-                params = {**params, **scenario.initial_telecommands()}
-            unit.set_parameters(params)
-            unit.exit_initialization()
-        wiring = {name: _Wiring(units[name], table) for name in UNIT_ORDER}
-        tc_start = scenario.initial_telecommands()
-        faults = FaultInjector(scenario.faults, telecommands_before={n: tc_start.get(n, start_value(v)) for n, v in units["taff"].variables.items() if n.startswith("tc_") and v.causality == "input"})
-        latest: dict[str, dict[str, float]] = {name: {} for name in UNIT_ORDER}
-        for name in UNIT_ORDER:
-            wiring[name].pull(latest[name])
-        columns = ["time", *(n for name in UNIT_ORDER for n in wiring[name].output_names), *DERIVED_COLUMNS]
-        recorded = columns[1 : len(columns) - len(DERIVED_COLUMNS)]
-        nominal = np.array([scenario.telecommands.get(f"tc_roe_nominal_{c}", d) for c, d in zip(ROE_NAMES, (0.0, -150.0, -259.0, 0.0, 500.0, 65.0))])
-        truth = TruthGeometry(roe_nominal_m=nominal)
+        sim.setup()
+        recorder = Recorder(out_dir / "timeseries.csv", sim.recorded, TruthGeometry(roe_nominal_m=np.array(plan.roe_nominal_m)))
         k_first = 0
         if resumed is not None:
-            master_state, unit_states, csv_bytes = resumed
-            if master_state["columns"] != columns:
+            if resumed.master["columns"] != recorder.columns:
                 raise CheckpointError(f"{resume_from}: the time-series columns changed since the checkpoint (FMUs rebuilt with other variables)")
-            for name in UNIT_ORDER:
-                units[name].set_state_bytes(unit_states[name])
-            latest, truth, faults = master_state["latest"], master_state["truth"], master_state["faults"]
-            k_first = master_state["k_next"]
-            t_reached = t0 + k_first * h
-        writer = TimeSeriesWriter(out_dir / "timeseries.csv", columns)
-        if resumed is not None:  # the rows up to the checkpoint, as they were
-            header_end = csv_bytes.index(b"\n") + 1
-            writer._fh.write(csv_bytes[header_end:].decode())
-            writer.rows = master_state["k_next"]
+            sim.restore(resumed)
+            k_first = resumed.k_next
+            t_reached = sim.t0_s + k_first * sim.h_s
+        recorder.open(resume=resumed)
         bar = _progress(steps, quiet)
         if bar is not None and k_first:
             bar.update(k_first)
         for k in range(k_first, steps):
-            t = t0 + k * h  # from the step counter, never accumulated
-            t_next = t0 + (k + 1) * h
-            for name in UNIT_ORDER:
-                c0 = time.perf_counter()
-                w = wiring[name]
-                if name == "orbit" and faults.touches_commands:
-                    w.push({**latest, "taff": faults.command_view(latest["taff"])})
-                elif name == "taff" and faults.faults:
-                    changes = faults.telecommand_changes(t_next)
-                    if changes:
-                        w.unit.set_parameters(changes)
-                    w.push({**latest, "orbit": faults.apriori_view(latest["orbit"])} if faults.touches_apriori else latest)
-                else:
-                    w.push(latest)
-                w.unit.do_step(t, h)
-                if fail_at_step is not None and k == fail_at_step and name == "taff":
-                    raise UnitError("taff", "fmi2DoStep", t, "Error (injected by test)")
-                w.pull(latest[name])
-                if name == "gnss":
-                    faults.nav(t_next, latest["gnss"])
-                unit_time[name] += time.perf_counter() - c0
-            row = {**latest["orbit"], **latest["gnss"], **latest["taff"]}
-            writer.write([t_next, *map(row.__getitem__, recorded), *truth.derive(t_next, row)])
+            if fail_at_step is not None and k == fail_at_step:
+                raise UnitError("taff", "fmi2DoStep", sim.t0_s + k * sim.h_s, "Error (injected by test)")
+            t_next = sim.step(k)
+            recorder.write(t_next, sim.row())
             t_reached = t_next
-            if checkpoints and (k + 1) % orbit_steps == 0 and k + 1 < steps:
-                writer._fh.flush()
-                _write_checkpoint(out_dir, units, {
-                    "version": CHECKPOINT_VERSION, "scenario": scenario.name, "fingerprint": fingerprint, "k_next": k + 1,
-                    "latest": latest, "truth": truth, "faults": faults, "columns": columns, "csv_bytes": (out_dir / "timeseries.csv").stat().st_size})
+            if checkpointer is not None and checkpointer.due(k + 1):
+                size = recorder.flush()
+                unit_states, master = sim.state()
+                checkpointer.write(k_next=k + 1, unit_states=unit_states, csv_bytes=size,
+                                   master={**master, "truth": recorder.truth, "columns": recorder.columns})
             if stop.reason:
                 raise RunStopped(stop.reason)
             if bar is not None and (k + 1) % 360 == 0:
@@ -277,27 +278,27 @@ def run_scenario(scenario: Scenario, out_dir: Path, *, quiet: bool = False, fail
     finally:
         if bar is not None:
             bar.close()
-        for unit in units.values():
-            unit.close()
-        if writer is not None:
-            writer.close()
+        sim.close()
+        if recorder is not None:
+            recorder.close()
         stop.restore()
     wall = time.perf_counter() - wall0
-    unit_time["master"] = max(0.0, wall - sum(unit_time.values()))
+    unit_time = {**sim.unit_time_s, "master": max(0.0, wall - sum(sim.unit_time_s.values()))}
     if status != "completed":
         message = f"{message}; stopped at t = {t_reached:.0f} s (day {t_reached / 86400:.3f}); rows up to there are in {out_dir / 'timeseries.csv'}"
     info = RunInfo(
-        scenario=scenario.name,
-        days_planned=scenario.days,
-        control_period_orbits=scenario.control_period_orbits,
+        scenario=plan.name,
+        days_planned=plan.scenario.days,
+        control_period_orbits=plan.control_period_orbits,
+        orbit_s=plan.orbit_s,
         wall_time_s=wall,
         status=status,
         stopped_at_s=t_reached,
-        seed=scenario.seed,
+        seed=plan.scenario.seed,
         unit_time_s=unit_time,
         message=message,
     )
-    summary = {"scenario": scenario.name, "status": status, "message": message, "stopped_at_s": t_reached, "wall_time_s": wall}
+    summary = {"scenario": plan.name, "status": status, "message": message, "stopped_at_s": t_reached, "wall_time_s": wall}
     csv_path = out_dir / "timeseries.csv"
     if csv_path.exists():
         series = read_time_series(csv_path)
@@ -307,4 +308,4 @@ def run_scenario(scenario: Scenario, out_dir: Path, *, quiet: bool = False, fail
     return RunResult(out_dir, summary, status)
 
 
-__all__ = ["CheckpointError", "RunResult", "RunStopped", "read_checkpoint", "run_scenario", "steps_per_orbit"]
+__all__ = ["CheckpointError", "CoSimulation", "Recorder", "RunResult", "RunStopped", "run_scenario"]

@@ -27,13 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
+from master.cosim import run_scenario
 from master.faults import Fault
+from master.plan import RunPlan
+from master.results import read_time_series
 from master.scenario import SCENARIO_DIR, Scenario, load_scenario
-from taff_fmu.flight import Flag
+from taff_fmu.interface import Flag
 
 FAULT_DIR = SCENARIO_DIR / "faults"
-ORBIT_S = 5690.0
-"""One orbit of the default scenario (s)."""
 HOLD_S = 600.0
 RECOVERY_LIMITS_M = (7.5, 20.0, 20.0, 40.0)
 BAD_INPUT = (Flag.CHASER_MISSING | Flag.LEADER_MISSING | Flag.CHASER_INVALID_VALUES | Flag.LEADER_INVALID_VALUES
@@ -111,10 +112,10 @@ def _flag_counts(series, mask: np.ndarray) -> dict[str, int]:
     return {f.name: int(np.count_nonzero(flags & int(f))) for f in SHOWN_FLAGS if np.any(flags & int(f))}
 
 
-def describe(series, fault: Fault) -> str:
-    """What the unit did in the window and the orbit after it, in a few words."""
+def describe(series, fault: Fault, *, orbit_s: float) -> str:
+    """What the unit did in the window and the orbit (``orbit_s``) after it, in a few words."""
     t = series["time"]
-    span = (t >= fault.start_s) & (t < fault.end_s + ORBIT_S)
+    span = (t >= fault.start_s) & (t < fault.end_s + orbit_s)
     window = (t >= fault.start_s) & (t < fault.end_s)
     parts = [f"{name} x{n}" for name, n in _flag_counts(series, span).items()]
     conv = series["filter_converged"][window] > 0.5
@@ -152,7 +153,7 @@ def _commanded(series) -> dict[int, tuple[float, float]]:
     return out
 
 
-def check(series, fault: Fault, row: FaultRow, status: str) -> list[str]:
+def check(series, fault: Fault, row: FaultRow, status: str, *, orbit_s: float) -> list[str]:
     """The documented expectations of docs/faults.md for one fault; the failed ones."""
     failed = []
     t = series["time"]
@@ -164,7 +165,7 @@ def check(series, fault: Fault, row: FaultRow, status: str) -> list[str]:
         failed.append(f"{row.commands_invalid} command(s) from an invalid or unconverged estimate")
     if np.any(flags & int(Flag.INTERNAL_ERROR)):
         failed.append("INTERNAL_ERROR raised")
-    if not row.recover_s <= ORBIT_S:
+    if not row.recover_s <= orbit_s:
         failed.append(f"not recovered within one orbit of the end ({row.recover_s:.0f} s)")
 
     def every(flag: Flag) -> None:
@@ -231,20 +232,21 @@ def check(series, fault: Fault, row: FaultRow, status: str) -> list[str]:
     return failed
 
 
-def assess(scenario_name: str, series, fault: Fault, *, status: str, nominal=None) -> FaultRow:
-    """One table row from a fault run's time series (and the fault-free run's, when given)."""
+def assess(scenario_name: str, series, fault: Fault, *, status: str, orbit_s: float, nominal=None) -> FaultRow:
+    """One table row from a fault run's time series (and the fault-free run's, when given);
+    ``orbit_s``: one orbit of the run (its plan's), the span "after" the fault and the recovery limit."""
     t = series["time"]
     window = (t >= fault.start_s) & (t < fault.end_s)
-    after = (t >= fault.end_s) & (t < fault.end_s + ORBIT_S)
+    after = (t >= fault.end_s) & (t < fault.end_s + orbit_s)
     ctrl = _norm3(series, "ctrl_err")
     peak_nominal = math.nan
     if nominal is not None:
         tn = nominal["time"]
-        peak_nominal = _peak(_norm3(nominal, "ctrl_err"), (tn >= fault.start_s) & (tn < fault.end_s + ORBIT_S))
+        peak_nominal = _peak(_norm3(nominal, "ctrl_err"), (tn >= fault.start_s) & (tn < fault.end_s + orbit_s))
     row = FaultRow(
         scenario=scenario_name,
         fault=fault,
-        did=describe(series, fault),
+        did=describe(series, fault, orbit_s=orbit_s),
         peak_during_m=_peak(ctrl, window),
         peak_after_m=_peak(ctrl, after),
         peak_nominal_m=peak_nominal,
@@ -252,7 +254,7 @@ def assess(scenario_name: str, series, fault: Fault, *, status: str, nominal=Non
         commands_in_window=int(np.count_nonzero(new_commands(series) & window)),
         commands_invalid=int(np.count_nonzero(commands_while_invalid(series))),
     )
-    row.checks = check(series, fault, row, status)
+    row.checks = check(series, fault, row, status, orbit_s=orbit_s)
     return row
 
 
@@ -267,9 +269,6 @@ def nominal_of(scenario: Scenario) -> Scenario:
 
 def run_campaign(out_dir: Path, *, days: float | None = None, paths: list[Path] | None = None, quiet: bool = True, log=print) -> list[FaultRow]:
     """Run every fault scenario (and each distinct fault-free reference once) into ``out_dir``."""
-    from master.cosim import run_scenario
-    from master.results import read_time_series
-
     out_dir = Path(out_dir)
     rows: list[FaultRow] = []
     nominal_cache: dict[tuple, dict] = {}
@@ -277,8 +276,9 @@ def run_campaign(out_dir: Path, *, days: float | None = None, paths: list[Path] 
         scenario = load_scenario(path)
         if days is not None:
             scenario = scenario.with_days(days)
-        reference = nominal_of(scenario)
-        key = (reference.days, reference.seed, repr(reference.orbit), repr(reference.gnss), repr(reference.taff), repr(reference.telecommands), repr(reference.ground))
+        plan = RunPlan.from_scenario(scenario)
+        reference = RunPlan.from_scenario(nominal_of(scenario))
+        key = (reference.steps, reference.fingerprint())
         if key not in nominal_cache:
             w0 = time.perf_counter()
             ref_dir = out_dir / f"nominal_{len(nominal_cache)}"
@@ -286,10 +286,10 @@ def run_campaign(out_dir: Path, *, days: float | None = None, paths: list[Path] 
             nominal_cache[key] = read_time_series(ref_dir / "timeseries.csv")
             log(f"taff faults: fault-free reference {ref_dir.name} ({time.perf_counter() - w0:.1f} s)")
         w0 = time.perf_counter()
-        result = run_scenario(scenario, out_dir / path.stem, quiet=quiet)
+        result = run_scenario(plan, out_dir / path.stem, quiet=quiet)
         series = read_time_series(out_dir / path.stem / "timeseries.csv")
         for fault in scenario.faults:
-            rows.append(assess(path.stem, series, fault, status=result.status, nominal=nominal_cache[key]))
+            rows.append(assess(path.stem, series, fault, status=result.status, orbit_s=plan.orbit_s, nominal=nominal_cache[key]))
         log(f"taff faults: {path.stem}: {result.status}, {sum(not r.passed for r in rows if r.scenario == path.stem)} failed check(s) ({time.perf_counter() - w0:.1f} s)")
     return rows
 

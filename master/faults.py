@@ -14,11 +14,14 @@ of its kind.  Where each kind is injected (docs/faults.md has the expected behav
 | ``thruster_failure`` | | master, taff -> orbit: a command whose epoch is in the window never reaches the thrusters |
 | ``thruster_scale`` | ``scale`` (0..2) | master, taff -> orbit: such a command is executed at ``scale`` times its size |
 | ``unannounced_maneuver`` | ``target`` | master, orbit -> taff: the a-priori report of a ground maneuver whose epoch is in the window is never passed on |
-| ``telecommand`` | any ``tc_*`` keys | master, set on the taff inputs at ``start_s``, the previous values set back at ``end_s`` |
+| ``telecommand`` | any ``tc_*`` keys (checked for type only: a refused value is what such a fault tests) | master, set on the taff inputs at ``start_s``, the previous values set back at ``end_s`` |
 | ``exclusion_window`` | | telecommands ``tc_exclusion_start`` = ``start_s``, ``tc_exclusion_end`` = ``end_s`` from t = 0 |
 
 The faults on the wires live in the master (the units stay unaware of the test); the ones the
-sensor unit already models are its parameters.  The recorded gnss columns are what TAFF saw.
+sensor unit already models are its parameters (:func:`gnss_parameters`, used by the run plan).
+:class:`FaultInjector` offers one hook per unit (:meth:`FaultInjector.inputs`,
+:meth:`FaultInjector.input_changes`, :meth:`FaultInjector.outputs`); the co-simulation calls the
+same three for every unit.  The recorded gnss columns are what TAFF saw.
 """
 
 from __future__ import annotations
@@ -26,6 +29,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from typing import Any
+
+from master.schema import SCHEMA, ScenarioError, check_type
 
 WHO = ("leader", "chaser")
 AXES = ("x", "y", "z")
@@ -78,6 +83,23 @@ class Fault:
     def active(self, t_s: float) -> bool:
         return self.start_s <= t_s < self.end_s
 
+    def to_table(self) -> dict[str, Any]:
+        """The ``[[faults]]`` table this fault is read from (:func:`parse_fault` gives it back)."""
+        table: dict[str, Any] = {"kind": self.kind, "start_s": self.start_s, "end_s": self.end_s}
+        if self.target:
+            table["target"] = self.target
+        if self.description:
+            table["description"] = self.description
+        if self.kind == "outlier":
+            table["jump_rtn_m"] = list(self.jump_rtn_m)
+        elif self.kind == "nan_solution":
+            table["value"] = self.value
+        elif self.kind == "thruster_scale":
+            table["scale"] = self.scale
+        elif self.kind == "telecommand":
+            table.update(self.telecommands)
+        return table
+
     @property
     def label(self) -> str:
         """Short name for tables: kind, target, values."""
@@ -99,16 +121,12 @@ def _number(where: str, key: str, value: Any, lo: float, hi: float) -> float:
     return float(value)
 
 
-def _error(message: str):
-    from master.scenario import ScenarioError
-
+def _error(message: str) -> ScenarioError:
     return ScenarioError(message)
 
 
 def parse_fault(source: str, index: int, raw: Any, *, t_max_s: float = 1e8) -> Fault:
     """One ``[[faults]]`` table, validated; raises ScenarioError naming the file, entry and key."""
-    from master.scenario import SCHEMA, check_value
-
     where = f"{source}: [[faults]] #{index + 1}"
     if not isinstance(raw, dict):
         raise _error(f"{where}: must be a table (write [[faults]]), got {type(raw).__name__}")
@@ -158,7 +176,7 @@ def parse_fault(source: str, index: int, raw: Any, *, t_max_s: float = 1e8) -> F
         tcs = {k: v for k, v in raw.items() if k.startswith("tc_")}
         if not tcs:
             raise _error(f"{where} (telecommand): needs at least one tc_* key (allowed: {', '.join(sorted(SCHEMA['telecommands']))})")
-        values["telecommands"] = {k: check_value(f"{where} (telecommand)", "telecommands", k, v) for k, v in tcs.items()}
+        values["telecommands"] = {k: check_type(f"{where} (telecommand)", "telecommands", k, v) for k, v in tcs.items()}
     return Fault(kind=kind, start_s=start, end_s=end, target=target, description=description, **values)
 
 
@@ -226,9 +244,11 @@ def start_value(variable) -> Any:
 class FaultInjector:
     """The faults the master applies on the wires between the units, step by step.
 
-    ``nav`` edits the gnss outputs (in place) before TAFF reads them; ``command_view`` and
-    ``apriori_view`` give the values the orbit unit and TAFF read instead of the originals;
-    ``telecommand_changes`` says which taff inputs to set before the update at ``t``.
+    The co-simulation calls three hooks for every unit, whatever the faults:
+    :meth:`input_changes` (inputs to set before its step: telecommands on taff),
+    :meth:`inputs` (the source outputs it reads: a command the thrusters never receive or
+    receive scaled, a withheld a-priori announcement) and :meth:`outputs` (what it produced,
+    corrupted in place: NaN or frozen solutions, so the record shows what TAFF saw).
     All decisions depend only on the time and the values seen, so a resumed run repeats them.
     """
 
@@ -250,20 +270,35 @@ class FaultInjector:
         self.commands_dropped = 0
         self.commands_scaled = 0
         self.announcements_withheld = 0
+        # per unit: (source unit, view method) of the wires into it, output corruption, input changes
+        self._views = {unit: (src, view) for unit, src, view, active in (
+            ("orbit", "taff", "command_view", self._thruster), ("taff", "orbit", "apriori_view", self._unannounced)) if active}
+        self._corrupt = {"gnss": "nav"} if self._nav else {}
+        self._changes = {"taff": "telecommand_changes"} if self._tc else {}
 
-    @property
-    def touches_commands(self) -> bool:
-        return bool(self._thruster)
+    # -- the hooks, one call per unit and step -------------------------------------------------
+    def input_changes(self, unit: str, t_s: float) -> dict[str, Any]:
+        """Inputs of ``unit`` to set before its update at ``t_s`` (empty when none)."""
+        method = self._changes.get(unit)
+        return getattr(self, method)(t_s) if method else {}
 
-    @property
-    def touches_apriori(self) -> bool:
-        return bool(self._unannounced)
+    def inputs(self, unit: str, latest: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
+        """The outputs of every unit as ``unit`` reads them: ``latest``, or a view of it."""
+        hook = self._views.get(unit)
+        if hook is None:
+            return latest
+        src, view = hook
+        return {**latest, src: getattr(self, view)(latest[src])}
+
+    def outputs(self, unit: str, t_s: float, values: dict[str, float]) -> None:
+        """Corrupt the outputs ``unit`` produced for ``t_s``, in place."""
+        method = self._corrupt.get(unit)
+        if method:
+            getattr(self, method)(t_s, values)
 
     # -- gnss -> taff --------------------------------------------------------------------
     def nav(self, t_s: float, gnss: dict[str, float]) -> None:
         """Corrupt the solutions of time ``t_s`` in place (NaN/inf, held values)."""
-        if not self._nav:
-            return
         good = dict(gnss)
         for i, f in enumerate(self._nav):
             if not f.active(t_s):

@@ -6,8 +6,10 @@ import json
 import math
 from pathlib import Path
 
+from master.plan import orbit_steps
 from master.plots import plot_errors, plot_fig7
 from master.results import RTN, RunInfo, read_time_series, summarize
+from master.schema import INTERFACES, STEP_S
 
 PAPER = {
     "navigation_rms": {"da": 0.8, "de": 1.4, "di": 1.8, "du": 2.9},
@@ -16,7 +18,7 @@ PAPER = {
     "control": {3: {"r": (0.4, 1.8), "t": (1.1, 12.8)}, 15: {"r": (0.1, 4.0), "t": (30.0, 38.0)}},
     "typical_maneuver_mm_s": {3: 1.5, 15: 8.0},
 }
-"""The paper's Tables 1 and 2 and Sec. III.B (DESIGN.md)."""
+"""The paper's Tables 1 and 2 and Sec. III.B, as printed there."""
 
 
 def _ms(pair) -> str:
@@ -35,6 +37,8 @@ def write_report(run_dir: Path, *, command: str = "") -> Path:
         scenario=run_info.get("scenario", ""),
         days_planned=run_info.get("days_planned", 0.0),
         control_period_orbits=run_info.get("control_period_orbits"),
+        # a run of an earlier version says no orbit: the default leader's
+        orbit_s=run_info.get("orbit_s") or orbit_steps(INTERFACES["orbit"]["leader_a"].default) * STEP_S,
         wall_time_s=run_info.get("wall_time_s", 0.0),
         status=run_info.get("status", ""),
         stopped_at_s=run_info.get("stopped_at_s", 0.0),
@@ -73,7 +77,7 @@ def write_report(run_dir: Path, *, command: str = "") -> Path:
         value = nav.get(key)
         lines.append(f"| {label} | {PAPER['navigation_rms'][key]} m | {value:.2f} m |" if value is not None else f"| {label} | {PAPER['navigation_rms'][key]} m | n/a |")
     conv = summary.get("filter_convergence_time_s")
-    lines.append(f"| filter convergence | within 1 orbit | {conv / 5690.0:.2f} orbits ({conv:.0f} s) |" if conv is not None else "| filter convergence | within 1 orbit | never |")
+    lines.append(f"| filter convergence | within 1 orbit | {conv / summary['orbit_s']:.2f} orbits ({conv:.0f} s) |" if conv is not None else "| filter convergence | within 1 orbit | never |")
     lines += ["", "## Table 2: relative-position errors (mean ± std, m)", "", "| | paper R | run R | paper T | run T | paper N | run N |", "|---|---|---|---|---|---|---|"]
     control_paper = PAPER["control"].get(n_orbits, {})
     for key, label, paper in (("gps", "GPS navigation", PAPER["gps"]), ("filtered", "Filtered navigation", PAPER["filtered"]), ("control", f"Relative control N = {n_orbits}", control_paper)):

@@ -33,13 +33,16 @@ import brahe
 from taff_fmu.roe import ROE_NAMES, KeplerianElements, hill_state_from_roe, position_jacobian, roe_from_elements
 
 RTN = ("r", "t", "n")
-DERIVED_COLUMNS = (
-    *(f"roe_true_{c}" for c in ROE_NAMES),
-    *(f"gps_err_{c}" for c in RTN),
-    *(f"filt_err_{c}" for c in RTN),
-    *(f"ctrl_err_{c}" for c in RTN),
-    "u_true",
-)
+_AXIS = {"r": "radial", "t": "along-track", "n": "cross-track"}
+DERIVED = {
+    **{f"roe_true_{c}": ("m", f"true {c} (Eq. 4 on the osculating elements of the true states)") for c in ROE_NAMES},
+    **{f"gps_err_{c}": ("m", f"relative position of the two navigation solutions minus the true one, chaser RTN {_AXIS[c]}") for c in RTN},
+    **{f"filt_err_{c}": ("m", f"relative position of the estimated ROE (Eq. 8) minus the true one, {_AXIS[c]}") for c in RTN},
+    **{f"ctrl_err_{c}": ("m", f"true relative position minus the nominal formation's (Eq. 8), {_AXIS[c]}") for c in RTN},
+    "u_true": ("rad", "chaser's true argument of latitude"),
+}
+"""The columns of a time series the master derives from the truth: name -> (unit, meaning)."""
+DERIVED_COLUMNS = tuple(DERIVED)
 FLUSH_EVERY_ROWS = 360
 """Rows between flushes of the time series (one simulated hour)."""
 
@@ -98,6 +101,15 @@ class TimeSeriesWriter:
         self._fh.flush()
         self.rows = 0
 
+    def append_rows(self, csv_bytes: bytes, *, rows: int) -> None:
+        """Copy ``rows`` rows of an earlier file (``csv_bytes``, header included) as they were."""
+        header_end = csv_bytes.index(b"\n") + 1
+        self._fh.write(csv_bytes[header_end:].decode())
+        self.rows = rows
+
+    def flush(self) -> None:
+        self._fh.flush()
+
     def write(self, values: list) -> None:
         """One row of floats and ints (shortest round-trip repr: the values are exact on reading)."""
         self._fh.write(",".join(map(repr, values)) + "\n")
@@ -140,6 +152,8 @@ class RunInfo:
     scenario: str
     days_planned: float
     control_period_orbits: int
+    orbit_s: float
+    """One orbit of the scenario on the step grid (the run plan's), s."""
     wall_time_s: float
     status: str
     stopped_at_s: float
@@ -148,17 +162,38 @@ class RunInfo:
     message: str = ""
 
 
-def summarize(series: dict[str, np.ndarray], info: RunInfo, *, orbit_s: float = 5690.0) -> dict:
-    """summary.json from the time series: Tables 1 and 2, the maneuvers, the run (DESIGN.md keys).
+SUMMARY_KEYS = {
+    "scenario": "name of the scenario",
+    "status": "completed, failed or interrupted",
+    "message": "why the run stopped early (empty when completed)",
+    "stopped_at_s": "time of the last row, s",
+    "days": "simulated days",
+    "days_planned": "the scenario's days",
+    "control_period_orbits": "N of Eq. (31) at t = 0",
+    "orbit_s": "one orbit on the step grid (control figures after it), s",
+    "seed": "scenario seed",
+    "wall_time_s": "wall time of the run, s",
+    "unit_time_s": "wall time per unit and the master's own, s",
+    "filter_convergence_time_s": "time of the first converged update, s",
+    "navigation_rms": "Table 1: RMS of estimated minus true ROE, da / de / di / du, m",
+    "relative_position_error": "Table 2: [mean, std] per axis r/t/n of the gps, filtered and control errors, m",
+    "maneuvers": "count, dv_mean, dv_max, dv_total (m/s), dv_per_day (m/s/day), refused (by the orbit unit), ground",
+    "telecommands_refused": "count and at_s (times) of the telecommand sets the flight software refused",
+}
+"""Every key of summary.json, with its meaning (docs/interfaces.md is generated from it)."""
+
+
+def summarize(series: dict[str, np.ndarray], info: RunInfo) -> dict:
+    """summary.json from the time series: Tables 1 and 2, the maneuvers, the run (:data:`SUMMARY_KEYS`).
 
     Navigation figures are taken after the filter first converged; control figures after the
-    first orbit (the paper's runs start converged on the nominal formation).
+    first orbit (``info.orbit_s``; the paper's runs start converged on the nominal formation).
     """
     t = series["time"]
     converged = series.get("filter_converged", np.zeros_like(t)) > 0.5
     t_conv = float(t[np.argmax(converged)]) if converged.any() else math.nan
     nav = t >= (t_conv if math.isfinite(t_conv) else np.inf)
-    ctl = t >= orbit_s
+    ctl = t >= info.orbit_s
     err = {c: series[f"roe_est_{c}"] - series[f"roe_true_{c}"] for c in ROE_NAMES}
     navigation_rms = {
         "da": _rms(err["da"][nav]),
@@ -167,7 +202,7 @@ def summarize(series: dict[str, np.ndarray], info: RunInfo, *, orbit_s: float = 
         "du": _rms(err["du"][nav]),
     }
     rel = {
-        "gps": {c: _mean_std(series[f"gps_err_{c}"][nav | ~nav]) for c in RTN},
+        "gps": {c: _mean_std(series[f"gps_err_{c}"]) for c in RTN},  # every row: the sensor, not the filter
         "filtered": {c: _mean_std(series[f"filt_err_{c}"][nav]) for c in RTN},
         "control": {c: _mean_std(series[f"ctrl_err_{c}"][ctl]) for c in RTN},
     }
@@ -182,6 +217,7 @@ def summarize(series: dict[str, np.ndarray], info: RunInfo, *, orbit_s: float = 
         "days": days,
         "days_planned": info.days_planned,
         "control_period_orbits": info.control_period_orbits,
+        "orbit_s": info.orbit_s,
         "seed": info.seed,
         "wall_time_s": info.wall_time_s,
         "unit_time_s": info.unit_time_s,
@@ -197,7 +233,15 @@ def summarize(series: dict[str, np.ndarray], info: RunInfo, *, orbit_s: float = 
             "refused": int(series["cmd_refused_count"][-1]) if t.size else 0,
             "ground": int(series["leader_ground_man_count"][-1] + series["chaser_ground_man_count"][-1]) if t.size else 0,
         },
+        "telecommands_refused": telecommand_refusals(series),
     }
+
+
+def telecommand_refusals(series: dict[str, np.ndarray]) -> dict:
+    """``{"count", "at_s"}``: the telecommand sets the flight software refused and when (s)."""
+    count = series["tc_refused_count"]
+    new = np.flatnonzero(np.diff(count, prepend=0.0) > 0)
+    return {"count": int(count[-1]) if count.size else 0, "at_s": [float(series["time"][k]) for k in new]}
 
 
 def executed_maneuvers(series: dict[str, np.ndarray]) -> list[dict]:

@@ -11,10 +11,10 @@ The file is a zip holding
   annotation giving the fixed 10 s communication step;
 - ``resources/<unit>.fmu``: the three FMUs as built by :func:`master.build.ensure_built`;
 - ``resources/<unit>.ssv``: each component's parameter values, bound to it by a
-  ``ParameterBinding``: the scenario's ``[orbit]``, ``[gnss]``, ``[taff]`` values (seeds derived as
-  the master derives them, :meth:`Scenario.unit_parameters`) and, for ``taff``, the telecommands
-  that the master sets as start values of its ``tc_*`` inputs.  Names are the FMU variable names,
-  types those of the FMU, Reals written with ``repr`` so that they read back exactly.
+  ``ParameterBinding``: the run plan's start values of the unit (:attr:`RunPlan.start_values`,
+  exactly what the fmpy master sets: the scenario's values, the derived seeds, the sensor faults,
+  the initial telecommands with an exclusion-window fault's window).  Names are the FMU
+  variable names, types those of the FMU, Reals written with ``repr`` so that they read back exactly.
 
 Every XML document is validated against the SSP 1.0 schemas that fmpy ships
 (``fmpy/ssp/schema``) before the file is written, and the result reads back with
@@ -33,8 +33,10 @@ from typing import Any
 
 from lxml import etree
 
-from master.connections import UNIT_ORDER, connections
-from master.scenario import STEP_S, Scenario
+from master.build import ensure_built
+from master.connections import UNIT_ORDER
+from master.plan import RunPlan
+from master.schema import STEP_S
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -63,12 +65,6 @@ def _ssv_source(unit: str) -> str:
     return f"resources/{unit}.ssv"
 
 
-def unit_values(scenario: Scenario, unit: str) -> dict[str, Any]:
-    """The start values the fmpy master sets on ``unit`` from the scenario (master/cosim.py)."""
-    values = scenario.unit_parameters(unit)
-    if unit == "taff":
-        values = {**values, **scenario.telecommands}
-    return values
 
 
 def _format_value(kind: str, value: Any, where: str) -> str:
@@ -138,9 +134,10 @@ def _units_element(model_descriptions: dict) -> etree._Element | None:
     return el
 
 
-def system_structure(scenario: Scenario, model_descriptions: dict) -> tuple[etree._Element, dict[str, etree._Element]]:
+def system_structure(plan: RunPlan, model_descriptions: dict) -> tuple[etree._Element, dict[str, etree._Element]]:
     """The SystemStructure.ssd root and the parameter set of each unit, from the FMUs' model
-    descriptions (fmpy ``ModelDescription`` by unit name) and the scenario."""
+    descriptions (fmpy ``ModelDescription`` by unit name) and the run plan."""
+    scenario = plan.scenario
     root = etree.Element(
         _q("ssd", "SystemStructureDescription"),
         nsmap={"ssd": NS["ssd"], "ssc": NS["ssc"], "ssv": NS["ssv"], "osp": OSP_NS},
@@ -150,7 +147,7 @@ def system_structure(scenario: Scenario, model_descriptions: dict) -> tuple[etre
         generationTool=GENERATION_TOOL,
     )
     system = etree.SubElement(root, _q("ssd", "System"), name=SYSTEM_NAME,
-                              description="orbit -> gnss -> taff closed loop (DESIGN.md data flow), fixed step 10 s")
+                              description="orbit -> gnss -> taff closed loop (docs/design.md, data flow), fixed step 10 s")
     elements = etree.SubElement(system, _q("ssd", "Elements"))
     parameter_sets: dict[str, etree._Element] = {}
     for unit in UNIT_ORDER:
@@ -166,15 +163,14 @@ def system_structure(scenario: Scenario, model_descriptions: dict) -> tuple[etre
             type_el = etree.SubElement(c, _q("ssc", v.type))
             if v.type == "Real" and v.unit:
                 type_el.set("unit", v.unit)
-        values = unit_values(scenario, unit)
+        values = dict(plan.start_values[unit])
         if values:
             parameter_sets[unit] = _parameter_set(unit, values, variables)
             bindings = etree.SubElement(comp, _q("ssd", "ParameterBindings"))
             etree.SubElement(bindings, _q("ssd", "ParameterBinding"), type="application/x-ssp-parameter-set",
                              source=_ssv_source(unit))
     conns = etree.SubElement(system, _q("ssd", "Connections"))
-    table = connections(announce_leader=scenario.announces("leader"), announce_chaser=scenario.announces("chaser"))
-    for c in table:
+    for c in plan.connections():
         for unit, name in ((c.src_unit, c.src), (c.dst_unit, c.dst)):
             if name not in {v.name for v in model_descriptions[unit].modelVariables}:
                 raise SspExportError(f"{unit}: connection {c} names {name!r}, which is not a variable of {unit}.fmu")
@@ -206,19 +202,17 @@ def validate(root: etree._Element, schema_file: str, what: str) -> None:
         raise SspExportError(f"{what} does not validate against {schema_file}: {errors}")
 
 
-def export_ssp(scenario: Scenario, out: str | Path, *, fmu_paths: dict[str, Path] | None = None) -> Path:
-    """Write the testbed of ``scenario`` as the SSP file ``out``; returns its path.
+def export_ssp(plan: RunPlan, out: str | Path, *, fmu_paths: dict[str, Path] | None = None) -> Path:
+    """Write the testbed of a run plan as the SSP file ``out``; returns its path.
 
     ``fmu_paths`` maps unit names to built FMUs (default: :func:`master.build.ensure_built`).
     """
     from fmpy import read_model_description
 
     if fmu_paths is None:
-        from master.build import ensure_built
-
         fmu_paths = {unit: ensure_built(unit) for unit in UNIT_ORDER}
     model_descriptions = {unit: read_model_description(str(fmu_paths[unit])) for unit in UNIT_ORDER}
-    root, parameter_sets = system_structure(scenario, model_descriptions)
+    root, parameter_sets = system_structure(plan, model_descriptions)
     validate(root, "SystemStructureDescription.xsd", "SystemStructure.ssd")
     for unit, ps in parameter_sets.items():
         validate(ps, "SystemStructureParameterValues.xsd", _ssv_source(unit))
@@ -235,4 +229,4 @@ def export_ssp(scenario: Scenario, out: str | Path, *, fmu_paths: dict[str, Path
     return out
 
 
-__all__ = ["SspExportError", "export_ssp", "system_structure", "unit_values", "validate"]
+__all__ = ["SspExportError", "export_ssp", "system_structure", "validate"]

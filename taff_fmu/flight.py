@@ -11,12 +11,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from enum import IntFlag
 
 import numpy as np
 
 from .frames import argument_of_latitude_rad, hill_frame, inclination_rad, inertial_velocity_from_ecef, mean_motion_rad_s, norm, orbit_averaged_semimajor_axis_m, relative_state_hill, semimajor_axis_m
-from .interface import INTERFACE
+from .interface import INTERFACE, Flag
 from .observer import KnownManeuver, ObserverConfig, RelativeNavigationFilter
 from .safety import min_rn_separation_m
 from .state_machine import (
@@ -31,29 +30,6 @@ from .telecommands import Telecommands, telecommand_problems
 R_MIN_M, R_MAX_M = 6.3e6, 8.0e6
 V_MIN_M_S, V_MAX_M_S = 6.0e3, 9.0e3
 MAX_SEPARATION_M = 50_000.0
-
-
-class Flag(IntFlag):
-    """Bits of ``FlightOutput.flags`` (the FMU output ``nav_flags``) raised at one update."""
-
-    NONE = 0
-    CHASER_MISSING = 1
-    LEADER_MISSING = 2
-    CHASER_INVALID_VALUES = 4
-    LEADER_INVALID_VALUES = 8
-    INCONSISTENT_PAIR = 16
-    MEASUREMENT_REJECTED = 32
-    TIME_INVALID = 64
-    TELECOMMAND_REFUSED = 128
-    INTERNAL_ERROR = 256
-    FILTER_REINITIALIZED = 512
-    SAFETY_INHIBIT = 1024
-    EXCLUSION_POSTPONED = 2048
-    COMMAND_TOO_LARGE = 4096
-    CONTROL_ABORTED = 8192
-    APRIORI_INVALID = 16384
-    CHASER_STALE = 32768
-    LEADER_STALE = 65536
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,8 @@ The order is the FMU's.  Standard library only, like the rest of the FMU's metad
 
 from __future__ import annotations
 
+from enum import IntFlag
+
 from fmu_support.interface import BOOLEAN, CONTINUOUS, INTEGER, REAL, Interface, inport, outport, parameter
 
 from .tuning import MEASUREMENT_SIGMA_RTN_M
@@ -31,6 +33,30 @@ NOMINAL_ROE_M = (0.0, -150.0, -259.0, 0.0, 500.0, 65.0)
 """The paper's TanDEM-X formation (Da, aDex, aDey, aDix, aDiy, aDu), m: the default nominal ROE."""
 PROCESS_NOISE_M2_S = (1e-6, 1e-5, 1e-5, 1e-5, 1e-5, 1e-4)
 """Default diagonal process noise density of Eq. (51), Q = q dt (m^2/s)."""
+
+
+class Flag(IntFlag):
+    """Bits of the output ``nav_flags`` (``FlightOutput.flags``) raised at one update (docs/taff.md)."""
+
+    NONE = 0
+    CHASER_MISSING = 1
+    LEADER_MISSING = 2
+    CHASER_INVALID_VALUES = 4
+    LEADER_INVALID_VALUES = 8
+    INCONSISTENT_PAIR = 16
+    MEASUREMENT_REJECTED = 32
+    TIME_INVALID = 64
+    TELECOMMAND_REFUSED = 128
+    INTERNAL_ERROR = 256
+    FILTER_REINITIALIZED = 512
+    SAFETY_INHIBIT = 1024
+    EXCLUSION_POSTPONED = 2048
+    COMMAND_TOO_LARGE = 4096
+    CONTROL_ABORTED = 8192
+    APRIORI_INVALID = 16384
+    CHASER_STALE = 32768
+    LEADER_STALE = 65536
+
 
 _AXIS = {"r": "radial", "t": "along-track", "n": "cross-track"}
 _ROE_NAME = {"da": "Da", "dex": "aDex", "dey": "aDey", "dix": "aDix", "diy": "aDiy", "du": "aDu"}
@@ -105,12 +131,12 @@ INTERFACE = Interface(UNIT, (
     _out("fsm_inplane_state", INTEGER, "", 0, "state of the in-plane state machine (docs/taff.md)"),
     _out("fsm_outofplane_state", INTEGER, "", 0, "state of the out-of-plane state machine (docs/taff.md)"),
     _out("cmd_id", INTEGER, "", 0, "command id, incremented per new command"),
-    _out("nav_flags", INTEGER, "", 0, "bit field taff_fmu.flight.Flag of this update (docs/taff.md)"),
+    _out("nav_flags", INTEGER, "", 0, "bit field taff_fmu.interface.Flag of this update (docs/taff.md)"),
     _out("tc_refused_count", INTEGER, "", 0, "telecommand sets refused so far"),
     _out("filter_converged", BOOLEAN, "", False, "the estimate is usable for control"),
     _out("safety_alarm", BOOLEAN, "", False, "min_rn_separation below tc_safety_threshold"),
 ))
 """Every variable of fmus/taff.fmu."""
 
-__all__ = ["INTERFACE", "MAX_CONTROL_PERIOD_ORBITS", "MAX_NOMINAL_ROE_M", "NOMINAL_ROE_M", "PROCESS_NOISE_M2_S", "ROE",
+__all__ = ["Flag", "INTERFACE", "MAX_CONTROL_PERIOD_ORBITS", "MAX_NOMINAL_ROE_M", "NOMINAL_ROE_M", "PROCESS_NOISE_M2_S", "ROE",
            "TELECOMMANDS", "UNIT", "nav_names"]

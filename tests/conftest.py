@@ -8,6 +8,10 @@ fail with the build's message.
 
     def test_something(built_fmu):
         fmu = built_fmu("taff")
+
+``master_start_values(scenario, tmp_path) -> {unit: {name: value}}`` runs 9 steps of a scenario
+through the fmpy master and records what it set on each unit before initialisation (an oracle
+that does not read the run plan).
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from pathlib import Path
 import pytest
 
 from master.build import BuildError, ensure_built
+from master.fmi import FmuUnit
 
 
 @pytest.fixture(scope="session")
@@ -38,3 +43,30 @@ def built_fmu():
         return paths[name]
 
     return get
+
+
+@pytest.fixture()
+def master_start_values(built_fmu, monkeypatch):
+    """Factory ``(scenario, out_dir) -> {unit: {name: value}}``: the values the master set on each
+    unit in initialisation mode, recorded from its FMI calls in a 9-step run (the shortest a scenario may be)."""
+    from master.cosim import run_scenario
+
+    def record(scenario, out_dir):
+        seen: dict[str, dict] = {}
+        original = FmuUnit.set_parameters
+
+        def spy(self, values):
+            if not self._initialized:
+                seen.setdefault(self.name, {}).update(values)
+            return original(self, values)
+
+        monkeypatch.setattr(FmuUnit, "set_parameters", spy)
+        try:
+            paths = {name: built_fmu(name) for name in ("orbit", "gnss", "taff")}
+            result = run_scenario(scenario.with_days(1e-3), out_dir, quiet=True, checkpoints=False, fmu_paths=paths)
+        finally:
+            monkeypatch.setattr(FmuUnit, "set_parameters", original)
+        assert result.status == "completed", result.summary.get("message")
+        return seen
+
+    return record

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from master.connections import UNIT_ORDER
-from master.cosim import CheckpointError, run_scenario, steps_per_orbit
+from master.cosim import CheckpointError, run_scenario
 from master.faults import parse_faults
+from master.plan import RunPlan
 from master.results import read_time_series
 from master.scenario import load_scenario
 
@@ -33,7 +34,7 @@ def test_resume_from_the_last_completed_orbit_is_bit_for_bit(tmp_path, built):
     from the checkpoint at the end of orbit 1 (t = 5690 s: the maneuvers at ~6640 and ~9490 s,
     a stuck solution and a refused telecommand all come after it)."""
     scenario = dataclasses.replace(load_scenario("tandemx_n3").with_days(0.15), faults=FAULTS)
-    assert steps_per_orbit(scenario) == 569
+    assert RunPlan.from_scenario(scenario).orbit_steps == 569  # 2 pi sqrt(a^3 / GM) = 5693 s at a = 6892 km
     whole = run_scenario(scenario, tmp_path / "whole", quiet=True)
     assert whole.status == "completed"
     failed = run_scenario(scenario, tmp_path / "run", quiet=True, fail_at_step=1000)

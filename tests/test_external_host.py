@@ -31,6 +31,7 @@ pytest.importorskip("libcosimpy")
 from master.build import ensure_built  # noqa: E402
 from master.connections import connections, inputs_of  # noqa: E402
 from master.cosim import run_scenario  # noqa: E402
+from master.plan import RunPlan  # noqa: E402
 from master.scenario import STEP_S, load_scenario  # noqa: E402
 
 HOST = Path(__file__).with_name("libcosim_taff_host.py")
@@ -67,7 +68,7 @@ def _host_spec(scenario, csv_path: Path) -> dict:
         "csv": str(csv_path),
         "step_s": STEP_S,
         "steps": scenario.steps,
-        "initial": {**scenario.unit_parameters("taff"), **scenario.telecommands},
+        "initial": dict(RunPlan.from_scenario(scenario).start_values["taff"]),  # what the fmpy master sets
         "inputs": {c.dst: c.src for c in inputs_of("taff", table)},
         "outputs": [*ESTIMATES, *DISCRETE],
     }

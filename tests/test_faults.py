@@ -12,6 +12,7 @@ import pytest
 from master.connections import UNIT_ORDER
 from master.fault_campaign import assess, commands_while_invalid, fault_scenarios, recovery_time_s
 from master.faults import FaultInjector, parse_faults
+from master.plan import RunPlan
 from master.scenario import ScenarioError, load_scenario
 
 HEAD = textwrap.dedent("""\
@@ -99,12 +100,13 @@ def test_faults_map_to_the_gnss_parameters_and_initial_telecommands(tmp_path):
         start_s = 700.0
         end_s = 900.0
         """, "[gnss]\nisl_outages = \"10-20\"\n")
-    g = s.unit_parameters("gnss")
+    plan = RunPlan.from_scenario(s)
+    g = plan.start_values["gnss"]
     assert g["isl_outages"] == "10-20,100.0-200.0"
     assert g["chaser_rx_outages"] == "300.0-400.0" and "leader_rx_outages" not in g
     assert g["leader_outlier_windows"] == "500.0-510.0"
     assert (g["leader_outlier_rtn_r"], g["leader_outlier_rtn_t"], g["leader_outlier_rtn_n"]) == (0.0, 1000.0, -3.0)
-    tc = s.initial_telecommands()
+    tc = plan.start_values["taff"]
     assert (tc["tc_exclusion_start"], tc["tc_exclusion_end"]) == (700.0, 900.0)
     # the gnss unit accepts them
     from gnss_fmu.config import GnssConfig
@@ -242,9 +244,9 @@ def test_fault_scenario_behaves_as_documented(fault_runs, path):
     result = run_scenario(scenario, fault_runs / path.stem, quiet=True)
     series = read_time_series(fault_runs / path.stem / "timeseries.csv")
     for fault in scenario.faults:
-        row = assess(path.stem, series, fault, status=result.status)
+        row = assess(path.stem, series, fault, status=result.status, orbit_s=RunPlan.from_scenario(scenario).orbit_s)
         assert row.passed, (fault.label, row.checks, row.did)
-        assert row.commands_invalid == 0 and row.recover_s <= 5690.0
+        assert row.commands_invalid == 0 and row.recover_s <= 5690.0  # one orbit of the 514 km leader
 
 
 def test_every_kind_has_a_fault_scenario():
@@ -269,6 +271,6 @@ def test_assess_flags_a_command_from_invalid_data_as_a_failure():
     s["nav_flags"][(t >= 1000) & (t < 2000)] = 2
     s["cmd_id"][t >= 1500] = 1
     fault = SimpleNamespace(kind="isl_outage", target="", start_s=1000.0, end_s=2000.0)
-    row = assess("made_up", s, fault, status="completed")
+    row = assess("made_up", s, fault, status="completed", orbit_s=5690.0)
     assert not row.passed and row.commands_invalid == 1
     assert any("invalid" in c for c in row.checks) and any("in the window" in c for c in row.checks)

@@ -17,7 +17,9 @@ from master.cli import main as taff_main
 from master.connections import CONNECTIONS, UNIT_ORDER
 from master.cosim import run_scenario
 from master.results import read_time_series
-from master.scenario import SCHEMA, ScenarioError, load_scenario
+from master.plan import RunPlan
+from master.scenario import ScenarioError, load_scenario
+from master.schema import SCHEMA
 
 ORBIT_DAYS = 5690.0 / 86400.0
 REPO = Path(__file__).resolve().parents[1]
@@ -163,7 +165,7 @@ def test_missing_scenario_lists_the_known_ones():
 def test_shipped_scenarios_load_and_match_the_paper():
     for name, n in (("tandemx_n3", 3), ("tandemx_n15", 15)):
         s = load_scenario(name)
-        assert s.days == 10.0 and s.control_period_orbits == n
+        assert s.days == 10.0 and RunPlan.from_scenario(s).control_period_orbits == n
         assert s.orbit["leader_a"] == 6892e3 and s.orbit["leader_i_deg"] == 97.44
         b_leader = s.orbit["leader_cd"] * s.orbit["leader_drag_area"] / s.orbit["leader_mass"]
         b_chaser = s.orbit["chaser_cd"] * s.orbit["chaser_drag_area"] / s.orbit["chaser_mass"]

@@ -17,7 +17,9 @@ import numpy as np
 import pytest
 
 from master.cli import main as taff_main
-from master.montecarlo import METRICS, PERCENTILES, disperse, run_campaign, run_name, run_seed
+from master.campaign_report import METRICS, PERCENTILES, run_name
+from master.dispersion import disperse, run_seed
+from master.montecarlo import run_campaign
 from master.scenario import ScenarioError, load_scenario
 
 DAYS = 0.08

@@ -3,9 +3,10 @@
 Reference for "readable": fmpy's SSP reader ``fmpy.ssp.ssd.read_ssd``, which validates
 SystemStructure.ssd against the SSP 1.0 schema fmpy ships and every referenced .ssv against the
 SSP 1.0 parameter-values schema.  Expected values: the connection table of master/connections.py
-and the start values the fmpy master sets from the scenario (master/cosim.py: each unit's
-``Scenario.unit_parameters``, plus the telecommands on taff), compared exactly (the .ssv holds
-repr(float)).  A second, independent importer (libcosim, the Open Simulation Platform's engine)
+and the start values the fmpy master sets, recorded from its FMI calls in a short run (the
+``master_start_values`` fixture, which does not read the run plan), compared exactly (the .ssv
+holds repr(float)); for every shipped scenario, faults included, the bindings are the run plan's.
+A second, independent importer (libcosim, the Open Simulation Platform's engine)
 loads the file and must apply the parameter bindings: its orbit trajectory after 30 steps equals
 the fmpy master's bit for bit (the orbit unit sees no command in that span, so the two masters'
 stepping orders do not matter there).
@@ -28,8 +29,10 @@ from fmpy.ssp.ssd import Component, read_ssd
 from master.cli import main as taff_main
 from master.connections import UNIT_ORDER, connections
 from master.cosim import run_scenario
-from master.scenario import load_scenario
-from master.ssp import SspExportError, export_ssp
+from master.fault_campaign import fault_scenarios
+from master.plan import RunPlan
+from master.scenario import SCENARIO_DIR, load_scenario
+from master.ssp import SspExportError, export_ssp, system_structure
 
 SSP_HOST = Path(__file__).with_name("libcosim_ssp_host.py")
 
@@ -43,7 +46,7 @@ def fmu_paths(built_fmu):
 def exported(tmp_path_factory, fmu_paths):
     """(scenario, path, fmpy's reading) of the default scenario's SSP."""
     scenario = load_scenario("tandemx_n3")
-    path = export_ssp(scenario, tmp_path_factory.mktemp("ssp") / "testbed.ssp", fmu_paths=fmu_paths)
+    path = export_ssp(RunPlan.from_scenario(scenario), tmp_path_factory.mktemp("ssp") / "testbed.ssp", fmu_paths=fmu_paths)
     return scenario, path, read_ssd(str(path), validate=True)
 
 
@@ -73,12 +76,6 @@ def _bound_values(component: Component) -> dict:
             for p in parameter_set.parameters:
                 values[p.name] = (p.type, _typed(p))
     return values
-
-
-def _master_start_values(scenario, unit: str) -> dict:
-    """What master/cosim.py sets on the unit before initialisation."""
-    values = scenario.unit_parameters(unit)
-    return {**values, **scenario.telecommands} if unit == "taff" else values
 
 
 def test_three_components_with_their_fmus(exported, fmu_paths):
@@ -115,19 +112,22 @@ def test_connectors_are_the_fmus_ports(exported, fmu_paths):
         assert kinds[(c.endElement, c.endConnector)] == "input"
 
 
-def test_parameter_values_equal_the_scenario(exported, fmu_paths):
-    scenario, _, ssd = exported
+def _assert_bindings_are(ssd, want: dict, fmu_paths) -> None:
     for unit, comp in _components(ssd).items():
         md = read_model_description(str(fmu_paths[unit]))
         types = {v.name: v.type for v in md.modelVariables}
         got = _bound_values(comp)
-        want = _master_start_values(scenario, unit)
-        assert set(got) == set(want), unit
-        for name, value in want.items():
+        assert set(got) == set(want[unit]), unit
+        for name, value in want[unit].items():
             kind, bound = got[name]
             assert kind == types[name], (unit, name)
             expected = float(value) if kind == "Real" else value  # TOML may give an int for a Real
             assert bound == expected and type(bound) is type(expected), (unit, name, bound, value)
+
+
+def test_parameter_values_are_what_the_master_sets(exported, fmu_paths, master_start_values, tmp_path):
+    scenario, _, ssd = exported
+    _assert_bindings_are(ssd, master_start_values(scenario, tmp_path / "run"), fmu_paths)
     # spot checks against the scenario file itself (scenarios/tandemx_n3.toml)
     comps = _components(ssd)
     assert _bound_values(comps["orbit"])["leader_a"] == ("Real", 6892000.0)
@@ -136,10 +136,30 @@ def test_parameter_values_equal_the_scenario(exported, fmu_paths):
     assert _bound_values(comps["taff"])["tc_outofplane_enabled"] == ("Boolean", False)
 
 
+def test_an_exclusion_window_fault_is_bound_as_the_master_sets_it(tmp_path, fmu_paths, master_start_values):
+    """The defect this test was missing: the window of an exclusion_window fault is a start value of
+    taff (the master sets it at t = 0), so the SSP must bind it too."""
+    scenario = load_scenario(SCENARIO_DIR / "faults" / "exclusion_window.toml")
+    ssd = read_ssd(str(export_ssp(RunPlan.from_scenario(scenario), tmp_path / "x.ssp", fmu_paths=fmu_paths)))
+    taff = _bound_values(_components(ssd)["taff"])
+    assert (taff["tc_exclusion_start"], taff["tc_exclusion_end"]) == (("Real", 20000.0), ("Real", 22500.0))  # the file's window
+    _assert_bindings_are(ssd, master_start_values(scenario, tmp_path / "run"), fmu_paths)
+
+
+@pytest.mark.parametrize("path", [*sorted(SCENARIO_DIR.glob("*.toml")), *fault_scenarios()], ids=lambda p: p.stem)
+def test_every_shipped_scenario_binds_the_plans_start_values(path, fmu_paths):
+    plan = RunPlan.from_scenario(load_scenario(path))
+    mds = {unit: read_model_description(str(fmu_paths[unit])) for unit in UNIT_ORDER}
+    _, parameter_sets = system_structure(plan, mds)
+    for unit in UNIT_ORDER:
+        bound = {p.get("name") for p in parameter_sets[unit].iter("{*}Parameter")}
+        assert bound == set(plan.start_values[unit]), unit
+
+
 def test_other_scenario_and_cut_apriori_rows(tmp_path, fmu_paths):
     base = load_scenario("tandemx_n15")
     scenario = dataclasses.replace(base, ground={"announce_maneuvers": True, "announce_chaser": False})
-    ssd = read_ssd(str(export_ssp(scenario, tmp_path / "n15.ssp", fmu_paths=fmu_paths)))
+    ssd = read_ssd(str(export_ssp(RunPlan.from_scenario(scenario), tmp_path / "n15.ssp", fmu_paths=fmu_paths)))
     assert _bound_values(_components(ssd)["taff"])["tc_control_period_orbits"] == ("Integer", 15)
     ends = {c.endConnector for c in ssd.system.connections if c.endElement == "taff"}
     assert "apriori_leader_man_count" in ends and not any(e.startswith("apriori_chaser") for e in ends)
@@ -148,7 +168,7 @@ def test_other_scenario_and_cut_apriori_rows(tmp_path, fmu_paths):
 def test_a_value_no_fmu_has_is_refused(tmp_path, fmu_paths):
     scenario = dataclasses.replace(load_scenario("tandemx_n3"), taff={"no_such_variable": 1.0})
     with pytest.raises(SspExportError, match="taff.*no_such_variable"):
-        export_ssp(scenario, tmp_path / "bad.ssp", fmu_paths=fmu_paths)
+        export_ssp(RunPlan.from_scenario(scenario), tmp_path / "bad.ssp", fmu_paths=fmu_paths)
     assert not (tmp_path / "bad.ssp").exists()
 
 

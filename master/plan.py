@@ -1,0 +1,121 @@
+"""The run plan: what a scenario (and its faults) makes each unit receive, in one place.
+
+``RunPlan.from_scenario(scenario)`` gives
+
+- :attr:`RunPlan.start_values`: per unit, the values the master sets before initialisation
+  (the scenario's keys; the orbit and gnss seeds derived from the scenario seed unless given;
+  the sensor faults as gnss parameters; the initial telecommands, with an exclusion-window
+  fault's window, on taff).  Keys the scenario leaves out take the FMU's default and are not set;
+- :attr:`RunPlan.telecommands`: every ``tc_*`` input in force at t = 0 (defaults included),
+  from which the nominal formation and the control period are read;
+- :meth:`RunPlan.wire_faults`: the hooks of the faults on the wires, one per unit;
+- :meth:`RunPlan.fingerprint`: what a resumed run (the checkpoint) and a resumed campaign
+  must share with the original;
+- :meth:`RunPlan.to_toml`: the scenario as a file the loader reads back, faults included.
+
+The master (:mod:`master.cosim`), ``export-ssp``, the checkpoint, ``montecarlo`` and ``faults``
+all take what they give the units from here.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from master.connections import UNIT_ORDER, Connection, connections
+from master.faults import FaultInjector, gnss_parameters, initial_telecommands
+from master.scenario import Scenario
+from master.schema import INT_MAX, INTERFACES, STEP_S
+from orbit_fmu.interface import GM_EARTH_M3_S2
+
+_ROE = ("da", "dex", "dey", "dix", "diy", "du")
+
+
+def gnss_seed(scenario_seed: int) -> int:
+    """The gnss unit's seed derived from the scenario seed (the orbit unit takes the seed itself)."""
+    return (scenario_seed * 7919 + 1) % INT_MAX
+
+
+def orbit_steps(leader_a_m: float) -> int:
+    """Whole communication steps in one Keplerian orbit of semimajor axis ``leader_a_m`` (at least 1)."""
+    return max(1, int(2.0 * math.pi * math.sqrt(leader_a_m**3 / GM_EARTH_M3_S2) // STEP_S))
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """Scenario + faults -> what each unit gets (module docstring)."""
+
+    scenario: Scenario
+    start_values: Mapping[str, Mapping[str, Any]]
+    telecommands: Mapping[str, Any]
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> "RunPlan":
+        orbit = {**scenario.orbit}
+        orbit.setdefault("seed", scenario.seed)
+        gnss = {**scenario.gnss}
+        gnss.setdefault("seed", gnss_seed(scenario.seed))
+        if scenario.faults:
+            gnss = gnss_parameters(scenario.faults, gnss)
+        tcs = initial_telecommands(scenario.faults, scenario.telecommands)
+        taff = {**scenario.taff, **tcs}
+        defaults = {n: v for n, v in INTERFACES["taff"].defaults("input").items() if n.startswith("tc_")}
+        return cls(scenario=scenario, start_values={"orbit": orbit, "gnss": gnss, "taff": taff},
+                   telecommands={**defaults, **tcs})
+
+    # -- what the scenario says, through the units' defaults ---------------------------------
+    @property
+    def name(self) -> str:
+        return self.scenario.name
+
+    @property
+    def steps(self) -> int:
+        return self.scenario.steps
+
+    @property
+    def orbit_steps(self) -> int:
+        """Communication steps in one Keplerian orbit of the leader (the checkpoint interval)."""
+        return orbit_steps(self.parameter("orbit", "leader_a"))
+
+    @property
+    def orbit_s(self) -> float:
+        """One orbit on the step grid, s: control figures are taken after it, recovery within it."""
+        return self.orbit_steps * STEP_S
+
+    @property
+    def control_period_orbits(self) -> int:
+        return int(self.telecommands["tc_control_period_orbits"])
+
+    @property
+    def roe_nominal_m(self) -> tuple[float, ...]:
+        """The nominal formation in force at t = 0 (Da, aDex, aDey, aDix, aDiy, aDu), m."""
+        return tuple(float(self.telecommands[f"tc_roe_nominal_{c}"]) for c in _ROE)
+
+    def parameter(self, unit: str, name: str) -> Any:
+        """A unit's value of ``name``: the plan's start value, else the unit's default."""
+        return self.start_values[unit].get(name, INTERFACES[unit][name].default)
+
+    def connections(self) -> tuple[Connection, ...]:
+        """The connection table of this run (a satellite's a-priori rows cut when not announced)."""
+        return connections(announce_leader=self.scenario.announces("leader"), announce_chaser=self.scenario.announces("chaser"))
+
+    def wire_faults(self) -> FaultInjector:
+        """A fresh injector of this run's faults (its hooks keep state: one per run)."""
+        return FaultInjector(self.scenario.faults, telecommands_before=dict(self.telecommands))
+
+    def fingerprint(self) -> str:
+        """What must not change between a run and its resumption: every unit's start values,
+        the ground links and the faults (the length may change)."""
+        parts = [sorted(self.start_values[n].items()) for n in UNIT_ORDER]
+        parts += [sorted(self.scenario.ground.items()), [sorted(f.to_table().items()) for f in self.scenario.faults]]
+        return hashlib.sha256(repr(parts).encode()).hexdigest()
+
+    def to_toml(self, *, comment: str = "") -> str:
+        """The scenario as a TOML file the loader reads back as the same scenario (faults included)."""
+        return self.scenario.to_toml(comment=comment)
+
+
+__all__ = ["RunPlan", "gnss_seed", "orbit_steps"]
