@@ -1,0 +1,212 @@
+"""Truth-side orbital elements: nonsingular elements, their first-order J2 mean, the mean ROE.
+
+The testbed's reference for the observer (Table 1).  Independent of the flight software (no
+``taff_fmu`` import): plain numpy on the orbit unit's true states, constants from brahe (the
+truth model's own).  Every function works on one state or on arrays of states (leading axes).
+
+Elements are the nonsingular set of near-circular orbits, in this order (SI units, rad):
+``(a, ex, ey, i, raan, u)`` with ex = e cos(argp), ey = e sin(argp) and u = argp + M the *mean*
+argument of latitude, the angles of Eq. (4) of D'Amico, Ardaens, Montenbruck, "Spaceborne
+Autonomous Relative Control System for Dual Satellite Formations", JGCD 32(6), 2009.
+
+Mean elements are the osculating ones less the first-order J2 short-periodic terms of the
+Eckstein-Ustinov theory in these elements: M. C. Eckstein, H. Hechler, "A reliable derivation
+of the perturbations due to any zonal and tesseral harmonics of the geopotential for
+nearly-circular satellite orbits", ESRO SR-13, 1970; the first-order terms as printed in
+S. Spiridonova, M. Kirschner, U. Hugentobler, "Precise mean orbital elements determination for
+LEO monitoring and maintenance", 24th ISSFD, 2014, Eq. (set "Eckstein-Ustinov").  Each term was
+re-derived here (docs/validation.md, "The mean ROE truth"): zero-mean integral over u of the
+Gauss variational equations with the J2 acceleration, to first order in J2 and in e, plus the
+-3/2 n da/a term of u; the derivation and the printed first-order terms agree term by term.
+Neglected: J2^2 terms (relative 1e-6: tens of metres in the a of one satellite, but the same for
+two satellites 300 m apart to a part in 1e5) and e^2 terms (e = 0.001: 1e-6 of the corrections).
+"""
+
+from __future__ import annotations
+
+import brahe
+import numpy as np
+
+GM_EARTH_M3_S2 = brahe.GM_EARTH
+"""Earth's gravitational parameter of the truth model (brahe), m^3/s^2."""
+R_EARTH_M = brahe.R_EARTH
+"""Earth's equatorial radius of the truth model (brahe), m."""
+J2_EARTH = brahe.J2_EARTH
+"""Earth's J2 as shipped by brahe (EGM2008's C20 gives J2 1e-5 larger in relative terms: no effect here)."""
+OMEGA_EARTH_RAD_S = brahe.OMEGA_EARTH
+"""Earth's rotation rate (brahe), rad/s."""
+
+A, EX, EY, I, RAAN, U = range(6)
+ELEMENT_NAMES = ("a", "ex", "ey", "i", "raan", "u")
+
+
+def _last_axis(components) -> np.ndarray:
+    """Components (scalars or equal-shape arrays) stacked along a new last axis."""
+    out = np.array(components, dtype=float)
+    return out if out.ndim == 1 else np.moveaxis(out, 0, -1)
+
+
+def _components(x) -> np.ndarray:
+    """The components along the last axis, for unpacking: numpy scalars for one state (0-d arrays
+    would cost ten times as much per operation), arrays for many."""
+    x = np.asarray(x, dtype=float)
+    return x if x.ndim == 1 else np.moveaxis(x, -1, 0)
+
+
+def wrap_pi(x):
+    """Angle(s) wrapped to [-pi, pi)."""
+    return (x + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def inertial_state_from_ecef(r_ecef_m, v_ecef_m_s, *, omega_rad_s: float = OMEGA_EARTH_RAD_S):
+    """Position and inertial velocity in the frame of the ECEF axes frozen at the epoch (m, m/s).
+
+    v = v_EF + omega_E e_Z x r_EF (the paper's Eq. 45).  Its equator is the true equator of date,
+    the one J2 acts about (the GCRF's is 0.07 deg off in 2012), and it is the frame of the flight
+    software's arguments of latitude (Eqs. 47-48).  The node is counted from Greenwich: the
+    same offset for both satellites, so no ROE changes.
+    """
+    r = np.asarray(r_ecef_m, dtype=float)
+    v = np.array(v_ecef_m_s, dtype=float)
+    v[..., 0] -= omega_rad_s * r[..., 1]
+    v[..., 1] += omega_rad_s * r[..., 0]
+    return r, v
+
+
+def nonsingular_elements(r_m, v_m_s, *, mu: float = GM_EARTH_M3_S2) -> np.ndarray:
+    """Osculating (a, ex, ey, i, raan, u) of inertial states (m, m/s), shape (..., 6).
+
+    Two-body relations (e.g. Vallado, Fundamentals of Astrodynamics and Applications, Sec. 2.5):
+    vis-viva a; angular momentum h = r x v for i and raan; eccentricity vector
+    e = ((v^2 - mu/r) r - (r.v) v) / mu resolved on the node line (ex) and 90 deg ahead of it in
+    the orbit plane (ey); the true argument of latitude on the same axes; u = argp + M with M
+    from the eccentric anomaly (Kepler's equation).  Valid for 0 <= e < 1 and 0 < i < pi.
+    Written component by component so that one state costs scalar arithmetic, not array calls.
+    """
+    x, y, z = _components(r_m)
+    vx, vy, vz = _components(v_m_s)
+    rn = np.sqrt(x * x + y * y + z * z)
+    v2 = vx * vx + vy * vy + vz * vz
+    rv = x * vx + y * vy + z * vz
+    a = 1.0 / (2.0 / rn - v2 / mu)
+    hx, hy, hz = y * vz - z * vy, z * vx - x * vz, x * vy - y * vx
+    hn = np.sqrt(hx * hx + hy * hy + hz * hz)
+    inc = np.arctan2(np.sqrt(hx * hx + hy * hy), hz)
+    raan = np.arctan2(hx, -hy)
+    nx, ny = np.cos(raan), np.sin(raan)  # node line
+    mx, my, mz = -hz * ny / hn, hz * nx / hn, (hx * ny - hy * nx) / hn  # (h / |h|) x node: 90 deg ahead
+    c1, c2 = (v2 - mu / rn) / mu, rv / mu
+    ex = c1 * (x * nx + y * ny) - c2 * (vx * nx + vy * ny)
+    ey = c1 * (x * mx + y * my + z * mz) - c2 * (vx * mx + vy * my + vz * mz)
+    theta = np.arctan2(x * mx + y * my + z * mz, x * nx + y * ny)  # true argument of latitude
+    e = np.sqrt(ex * ex + ey * ey)
+    argp = np.arctan2(ey, ex)
+    half_nu = 0.5 * (theta - argp)
+    ecc_anomaly = 2.0 * np.arctan2(np.sqrt(1.0 - e) * np.sin(half_nu), np.sqrt(1.0 + e) * np.cos(half_nu))
+    u = argp + ecc_anomaly - e * np.sin(ecc_anomaly)
+    return _last_axis((a, ex, ey, inc, raan % (2.0 * np.pi), u % (2.0 * np.pi)))
+
+
+def j2_short_period_corrections(elements, *, j2: float = J2_EARTH, r_earth_m: float = R_EARTH_M) -> np.ndarray:
+    """First-order J2 short-periodic terms (da, dex, dey, di, draan, du) of (a, ex, ey, i, raan, u).
+
+    Eckstein-Ustinov theory in nonsingular elements (module docstring for the sources), with
+    gamma = J2 (R_E / a)^2, s = sin i, c = cos i: osculating = mean + these terms, each to first
+    order in J2 and e.  Evaluated here at the elements given (osculating or mean: the difference
+    is second order).
+    """
+    a, ex, ey, inc, _, u = _components(elements)
+    g = j2 * (r_earth_m / a) ** 2
+    s2 = np.sin(inc) ** 2
+    sc = np.sin(inc) * np.cos(inc)
+    c = np.cos(inc)
+    c1, s1 = np.cos(u), np.sin(u)
+    c2, s2u = c1 * c1 - s1 * s1, 2.0 * s1 * c1  # multiple angles by the addition theorems
+    c3, s3 = c2 * c1 - s2u * s1, s2u * c1 + c2 * s1
+    c4, s4 = c2 * c2 - s2u * s2u, 2.0 * s2u * c2
+    k = 1.5 * g
+    da = k * a * (s2 * c2 + (2 - 3.5 * s2) * ex * c1 + (2 - 2.5 * s2) * ey * s1 + 3.5 * s2 * (ex * c3 + ey * s3))
+    dex = k * ((1 - 1.25 * s2) * c1 + 7 / 12 * s2 * c3 + 0.5 * (3 - 5 * s2) * ex * c2 + (2 - 1.5 * s2) * ey * s2u
+               + 17 / 8 * s2 * (ex * c4 + ey * s4))
+    dey = k * ((1 - 1.75 * s2) * s1 + 7 / 12 * s2 * s3 + (1 - 3 * s2) * ex * s2u + (2 * s2 - 1.5) * ey * c2
+               + 17 / 8 * s2 * (ex * s4 - ey * c4))
+    di = 0.75 * g * sc * (c2 - ex * c1 + ey * s1 + 7 / 3 * (ex * c3 + ey * s3))
+    draan = -k * c * (-0.5 * s2u + 3.5 * ex * s1 - 2.5 * ey * c1 - 7 / 6 * (ex * s3 - ey * c3))
+    du = k * ((1.25 * s2 - 0.5) * s2u + (7 - 77 / 8 * s2) * ex * s1 + (55 / 8 * s2 - 6) * ey * c1
+              + (77 / 24 * s2 - 7 / 6) * (ex * s3 - ey * c3))
+    return _last_axis((da, dex, dey, di, draan, du))
+
+
+MEAN_ELEMENT_ITERATIONS = 3
+"""Fixed-point iterations of mean_elements: each one gains a factor ~J2 (1e-3); 3 reach 1e-9 of a."""
+
+
+def mean_elements(osculating, *, iterations: int = MEAN_ELEMENT_ITERATIONS, j2: float = J2_EARTH, r_earth_m: float = R_EARTH_M) -> np.ndarray:
+    """First-order J2 mean elements: solve osculating = mean + d(mean) by fixed-point iteration.
+
+    ``d`` is :func:`j2_short_period_corrections`; iterating (rather than subtracting d(osculating)
+    once) removes the first-order error of evaluating the terms at the osculating elements.
+    Angles returned in [0, 2 pi).
+    """
+    osc = np.asarray(osculating, dtype=float)
+    mean = osc
+    for _ in range(iterations):
+        mean = osc - j2_short_period_corrections(mean, j2=j2, r_earth_m=r_earth_m)
+    mean[..., RAAN:] %= 2.0 * np.pi
+    return mean
+
+
+def roe_from_nonsingular(chaser, leader) -> np.ndarray:
+    """ROE (Da, a Dex, a Dey, a Dix, a Diy, a Du) in metres, leader minus chaser, Eq. (4) of the paper.
+
+    Scaled by the chaser's a, with Diy = Draan sin(i_chaser) and Du the difference of the mean
+    arguments of latitude, as the flight software defines them.  Applied to mean elements this
+    gives the mean ROE.
+    """
+    a1, ex1, ey1, i1, raan1, u1 = _components(chaser)
+    a2, ex2, ey2, i2, raan2, u2 = _components(leader)
+    return _last_axis((
+        a2 - a1,
+        a1 * (ex2 - ex1),
+        a1 * (ey2 - ey1),
+        a1 * (i2 - i1),
+        a1 * wrap_pi(raan2 - raan1) * np.sin(i1),
+        a1 * wrap_pi(u2 - u1),
+    ))
+
+
+def mean_roe_from_ecef(*, chaser_r_ecef_m, chaser_v_ecef_m_s, leader_r_ecef_m, leader_v_ecef_m_s) -> np.ndarray:
+    """Mean ROE (m) of two true ECEF states: Eq. (4) on the first-order J2 mean elements."""
+    chaser = mean_elements(nonsingular_elements(*inertial_state_from_ecef(chaser_r_ecef_m, chaser_v_ecef_m_s)))
+    leader = mean_elements(nonsingular_elements(*inertial_state_from_ecef(leader_r_ecef_m, leader_v_ecef_m_s)))
+    return roe_from_nonsingular(chaser, leader)
+
+
+def centred_orbit_average(t_s, x, *, period_s: float) -> np.ndarray:
+    """Centred running mean of samples ``x`` (time along axis 0) over one period (box filter).
+
+    Trapezoidal over [t - T/2, t + T/2] with the two end samples weighted for the fraction of a
+    step the window covers, so that a uniform sampling with T not a multiple of the step still
+    averages whole periods: harmonics of the orbit frequency are removed to O(step^2 / T^2).
+    NaN where the window leaves the samples.  Uniform sampling is assumed.
+    """
+    t = np.asarray(t_s, dtype=float)
+    x = np.asarray(x, dtype=float)
+    dt = float(t[1] - t[0])
+    half = 0.5 * period_s / dt  # half-window in samples (fractional)
+    m = int(np.floor(half))
+    frac = half - m
+    # cumulative trapezoid integral in units of samples
+    seg = 0.5 * (x[1:] + x[:-1])
+    cum = np.concatenate((np.zeros((1,) + x.shape[1:]), np.cumsum(seg, axis=0)))
+    out = np.full(x.shape, np.nan)
+    k = np.arange(m + 1, x.shape[0] - m - 1)
+    if k.size == 0:
+        return out
+    inner = cum[k + m] - cum[k - m]
+    # the fractional ends: linear interpolation of x over the extra fraction of a step
+    def partial(k0, k1, f):  # integral from k0 over f of the way to k1
+        return f * x[k0] + 0.5 * f * f * (x[k1] - x[k0])
+    total = inner + partial(k + m, k + m + 1, frac) + partial(k - m, k - m - 1, frac)
+    out[k] = total / (2.0 * half)
+    return out
