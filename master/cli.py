@@ -68,8 +68,10 @@ def _run(args: argparse.Namespace) -> int:
         print(f"taff run: {s.get('message')}", file=sys.stderr)
     if "navigation_rms" in s:
         nav, ctl = s["navigation_rms"], s["relative_position_error"]["control"]
+        mean = s.get("navigation_rms_mean_truth", {})
+        against_mean = f" (mean truth {mean['da']:.2f} / {mean['de']:.2f} / {mean['di']:.2f} / {mean['du']:.2f} m)" if mean else ""
         print(
-            f"navigation RMS Da {nav['da']:.2f} m, a|De| {nav['de']:.2f} m, a|Di| {nav['di']:.2f} m, aDu {nav['du']:.2f} m; "
+            f"navigation RMS Da {nav['da']:.2f} m, a|De| {nav['de']:.2f} m, a|Di| {nav['di']:.2f} m, aDu {nav['du']:.2f} m{against_mean}; "
             f"control R {ctl['r'][0]:.1f} +- {ctl['r'][1]:.1f} m, T {ctl['t'][0]:.1f} +- {ctl['t'][1]:.1f} m; "
             f"{s['maneuvers']['count']} maneuvers, {1000 * s['maneuvers']['dv_total']:.1f} mm/s; wall {s['wall_time_s']:.1f} s",
             file=sys.stderr,

@@ -25,6 +25,10 @@ def _ms(pair) -> str:
     return f"{pair[0]:.1f} ± {pair[1]:.1f}"
 
 
+def _m(value) -> str:
+    return "n/a" if value is None or not math.isfinite(value) else f"{value:.2f} m"
+
+
 def write_report(run_dir: Path, *, command: str = "") -> Path:
     """Write report.md and the plots (fig7.png, errors.png) of a run directory; returns the report path."""
     run_dir = Path(run_dir)
@@ -66,14 +70,20 @@ def write_report(run_dir: Path, *, command: str = "") -> Path:
         "",
         "## Table 1: observer performance (RMS of the ROE error)",
         "",
-        "| element | paper | this run |",
-        "|---|---|---|",
+        "Against two truths: Eq. (4) on the osculating elements (`roe_true_*`, `navigation_rms`) and on the",
+        "first-order J2 mean elements (`roe_mean_true_*`, `navigation_rms_mean_truth`); the osculating ROE",
+        "themselves oscillate by about 1 m at the orbit frequency under J2 (docs/validation.md).",
+        "",
+        "| element | paper | this run, osculating truth | this run, mean truth |",
+        "|---|---|---|---|",
     ]
+    nav_mean = summary.get("navigation_rms_mean_truth", {})
     for key, label in (("da", "Δa"), ("de", "a\\|Δe\\|"), ("di", "a\\|Δi\\|"), ("du", "aΔu")):
-        value = nav.get(key)
-        lines.append(f"| {label} | {PAPER['navigation_rms'][key]} m | {value:.2f} m |" if value is not None else f"| {label} | {PAPER['navigation_rms'][key]} m | n/a |")
+        cells = [_m(nav.get(key)), _m(nav_mean.get(key))]
+        lines.append(f"| {label} | {PAPER['navigation_rms'][key]} m | " + " | ".join(cells) + " |")
     conv = summary.get("filter_convergence_time_s")
-    lines.append(f"| filter convergence | within 1 orbit | {conv / 5690.0:.2f} orbits ({conv:.0f} s) |" if conv is not None else "| filter convergence | within 1 orbit | never |")
+    conv_cell = f"{conv / 5690.0:.2f} orbits ({conv:.0f} s)" if conv is not None and math.isfinite(conv) else "never"
+    lines.append(f"| filter convergence | within 1 orbit | {conv_cell} | {conv_cell} |")
     lines += ["", "## Table 2: relative-position errors (mean ± std, m)", "", "| | paper R | run R | paper T | run T | paper N | run N |", "|---|---|---|---|---|---|---|"]
     control_paper = PAPER["control"].get(n_orbits, {})
     for key, label, paper in (("gps", "GPS navigation", PAPER["gps"]), ("filtered", "Filtered navigation", PAPER["filtered"]), ("control", f"Relative control N = {n_orbits}", control_paper)):

@@ -10,7 +10,11 @@ Eq. (23) with an orbit-averaged a.  Per row:
   Cartesian relative state was tried first and is the worse reference: over the 10-day N = 3
   run it sits 1.6 m from the filter's Da on average and carries orbit-periodic terms of ~1 m
   (the Hill frame of an eccentric, J2-perturbed chaser rotates at |r x v| / r^2, not n), see
-  docs/validation.md;
+  docs/validation.md.  Under J2 these osculating ROE oscillate at the orbit frequency by about
+  1 m themselves;
+- ``roe_mean_true_*``: Eq. (4) applied to the first-order J2 mean elements of the two true
+  states (:mod:`master.truth_elements`: Eckstein-Ustinov short-periodic terms removed, in the
+  true-of-date frame of the ECEF axes), the reference of the Table 1 error budget (m);
 - ``gps_err_{r,t,n}``: relative position of the two navigation solutions minus the true one (m);
 - ``filt_err_{r,t,n}``: relative position of the estimated ROE (Eq. 8) minus the true one (m);
 - ``ctrl_err_{r,t,n}``: true relative position minus the ideal elliptic motion of the nominal
@@ -30,6 +34,7 @@ import numpy as np
 from taff_fmu.frames import argument_of_latitude_rad, inclination_rad, mean_motion_rad_s, orbit_averaged_semimajor_axis_m, relative_state_hill, semimajor_axis_m, inertial_velocity_from_ecef
 import brahe
 
+from master.truth_elements import mean_roe_from_ecef
 from taff_fmu.roe import ROE_NAMES, KeplerianElements, hill_state_from_roe, position_jacobian, roe_from_elements
 
 RTN = ("r", "t", "n")
@@ -39,6 +44,7 @@ DERIVED_COLUMNS = (
     *(f"filt_err_{c}" for c in RTN),
     *(f"ctrl_err_{c}" for c in RTN),
     "u_true",
+    *(f"roe_mean_true_{c}" for c in ROE_NAMES),
 )
 FLUSH_EVERY_ROWS = 360
 """Rows between flushes of the time series (one simulated hour)."""
@@ -81,7 +87,8 @@ class TruthGeometry:
         filt = position_jacobian(u, inc) @ est - dr
         nominal_dr, _ = hill_state_from_roe(self.roe_nominal_m, u_rad=u, i_rad=inc, n_rad_s=n)
         ctrl = dr - nominal_dr
-        return [*roe_true.tolist(), *gps.tolist(), *filt.tolist(), *ctrl.tolist(), u]
+        roe_mean = mean_roe_from_ecef(chaser_r_ecef_m=r_c, chaser_v_ecef_m_s=v_c, leader_r_ecef_m=r_l, leader_v_ecef_m_s=v_l)
+        return [*roe_true.tolist(), *gps.tolist(), *filt.tolist(), *ctrl.tolist(), u, *roe_mean.tolist()]
 
 
 class TimeSeriesWriter:
@@ -148,6 +155,17 @@ class RunInfo:
     message: str = ""
 
 
+def table1_rms(series: dict[str, np.ndarray], rows: np.ndarray, *, truth: str) -> dict[str, float]:
+    """Table 1: RMS over ``rows`` of Da, a|De|, a|Di|, a Du of ``roe_est_*`` minus ``<truth>_*`` (m)."""
+    err = {c: series[f"roe_est_{c}"] - series[f"{truth}_{c}"] for c in ROE_NAMES}
+    return {
+        "da": _rms(err["da"][rows]),
+        "de": _rms(np.hypot(err["dex"], err["dey"])[rows]),
+        "di": _rms(np.hypot(err["dix"], err["diy"])[rows]),
+        "du": _rms(err["du"][rows]),
+    }
+
+
 def summarize(series: dict[str, np.ndarray], info: RunInfo, *, orbit_s: float = 5690.0) -> dict:
     """summary.json from the time series: Tables 1 and 2, the maneuvers, the run (DESIGN.md keys).
 
@@ -159,13 +177,8 @@ def summarize(series: dict[str, np.ndarray], info: RunInfo, *, orbit_s: float = 
     t_conv = float(t[np.argmax(converged)]) if converged.any() else math.nan
     nav = t >= (t_conv if math.isfinite(t_conv) else np.inf)
     ctl = t >= orbit_s
-    err = {c: series[f"roe_est_{c}"] - series[f"roe_true_{c}"] for c in ROE_NAMES}
-    navigation_rms = {
-        "da": _rms(err["da"][nav]),
-        "de": _rms(np.hypot(err["dex"], err["dey"])[nav]),
-        "di": _rms(np.hypot(err["dix"], err["diy"])[nav]),
-        "du": _rms(err["du"][nav]),
-    }
+    navigation_rms = table1_rms(series, nav, truth="roe_true")
+    navigation_rms_mean = table1_rms(series, nav, truth="roe_mean_true") if "roe_mean_true_da" in series else None
     rel = {
         "gps": {c: _mean_std(series[f"gps_err_{c}"][nav | ~nav]) for c in RTN},
         "filtered": {c: _mean_std(series[f"filt_err_{c}"][nav]) for c in RTN},
@@ -187,6 +200,7 @@ def summarize(series: dict[str, np.ndarray], info: RunInfo, *, orbit_s: float = 
         "unit_time_s": info.unit_time_s,
         "filter_convergence_time_s": t_conv,
         "navigation_rms": navigation_rms,
+        **({"navigation_rms_mean_truth": navigation_rms_mean} if navigation_rms_mean is not None else {}),
         "relative_position_error": rel,
         "maneuvers": {
             "count": int(dv.size),
