@@ -52,7 +52,7 @@ def test_time_series_on_the_step_grid_with_the_design_names(one_orbit):
     _, series = one_orbit
     t = series["time"]
     np.testing.assert_array_equal(t, 10.0 * np.arange(1, t.size + 1))
-    for name in ("leader_r_eci_x", "chaser_v_ecef_z", "leader_nav_r_ecef_x", "chaser_nav_valid", "isl_range", "roe_est_da", "roe_sigma_du", "fsm_inplane_state", "cmd_id", "min_rn_separation", "safety_alarm", "roe_true_du", "ctrl_err_t"):
+    for name in ("leader_r_eci_x", "chaser_v_ecef_z", "leader_nav_r_ecef_x", "chaser_nav_valid", "isl_range", "roe_est_da", "roe_sigma_du", "fsm_inplane_state", "cmd_id", "min_rn_separation", "safety_alarm", "roe_true_du", "roe_mean_true_du", "ctrl_err_t"):
         assert name in series
     # every connection of the table shows up as the same value on both sides in the same row
     for c in CONNECTIONS:

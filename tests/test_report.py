@@ -38,6 +38,8 @@ def test_report_figures_are_the_time_series_statistics(short_run):
     err = (series["roe_est_da"] - series["roe_true_da"])[series["time"] >= conv]
     line = next(ln for ln in report.splitlines() if ln.startswith("| Δa"))
     assert float(line.split("|")[3].split()[0]) == pytest.approx(np.sqrt(np.mean(err**2)), abs=0.006)
+    err_mean = (series["roe_est_da"] - series["roe_mean_true_da"])[series["time"] >= conv]  # against the mean truth
+    assert float(line.split("|")[4].split()[0]) == pytest.approx(np.sqrt(np.mean(err_mean**2)), abs=0.006)
     for name in ("fig7.png", "errors.png"):
         assert (short_run / name).stat().st_size > 10_000
 
