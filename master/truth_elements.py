@@ -7,19 +7,21 @@ truth model's own).  Every function works on one state or on arrays of states (l
 Elements are the nonsingular set of near-circular orbits, in this order (SI units, rad):
 ``(a, ex, ey, i, raan, u)`` with ex = e cos(argp), ey = e sin(argp) and u = argp + M the *mean*
 argument of latitude, the angles of Eq. (4) of D'Amico, Ardaens, Montenbruck, "Spaceborne
-Autonomous Relative Control System for Dual Satellite Formations", JGCD 32(6), 2009.
+Autonomous Relative Control System for Dual Satellite Formations", JGCD, 2009.
 
 Mean elements are the osculating ones less the first-order J2 short-periodic terms of the
 Eckstein-Ustinov theory in these elements: M. C. Eckstein, H. Hechler, "A reliable derivation
 of the perturbations due to any zonal and tesseral harmonics of the geopotential for
 nearly-circular satellite orbits", ESRO SR-13, 1970; the first-order terms as printed in
 S. Spiridonova, M. Kirschner, U. Hugentobler, "Precise mean orbital elements determination for
-LEO monitoring and maintenance", 24th ISSFD, 2014, Eq. (set "Eckstein-Ustinov").  Each term was
-re-derived here (docs/validation.md, "The mean ROE truth"): zero-mean integral over u of the
-Gauss variational equations with the J2 acceleration, to first order in J2 and in e, plus the
--3/2 n da/a term of u; the derivation and the printed first-order terms agree term by term.
-Neglected: J2^2 terms (relative 1e-6: tens of metres in the a of one satellite, but the same for
-two satellites 300 m apart to a part in 1e5) and e^2 terms (e = 0.001: 1e-6 of the corrections).
+LEO monitoring and maintenance", 24th ISSFD, 2014 (their Eckstein-Ustinov section, without its
+second-order a term and its lambda* factor).  Each term was re-derived here (docs/validation.md,
+"The mean ROE truth"): zero-mean integral over u of the Gauss variational equations with the J2
+acceleration, to first order in J2 and in e, plus the -3/2 n da/a term of u; the derivation and
+the printed first-order terms agree term by term.
+Neglected: J2^2 terms (relative 1e-6: tens of metres in the a of one satellite; for a 300 m
+formation about 1 cm in Da) and terms in e^2 (about 0.5 cm in Da at e = 0.001); measured in
+tests/test_truth_elements.py.
 """
 
 from __future__ import annotations
@@ -76,7 +78,7 @@ def inertial_state_from_ecef(r_ecef_m, v_ecef_m_s, *, omega_rad_s: float = OMEGA
 def nonsingular_elements(r_m, v_m_s, *, mu: float = GM_EARTH_M3_S2) -> np.ndarray:
     """Osculating (a, ex, ey, i, raan, u) of inertial states (m, m/s), shape (..., 6).
 
-    Two-body relations (e.g. Vallado, Fundamentals of Astrodynamics and Applications, Sec. 2.5):
+    Two-body relations (Vallado, Fundamentals of Astrodynamics and Applications, algorithm RV2COE):
     vis-viva a; angular momentum h = r x v for i and raan; eccentricity vector
     e = ((v^2 - mu/r) r - (r.v) v) / mu resolved on the node line (ex) and 90 deg ahead of it in
     the orbit plane (ey); the true argument of latitude on the same axes; u = argp + M with M
