@@ -41,16 +41,20 @@ def plot_fig7(series: dict[str, np.ndarray], path: Path, *, title: str = "") -> 
     plt = _pyplot()
     t = series["time"] / 86400.0
     fig, ax = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
-    ax[0].plot(t, series["roe_true_da"], lw=0.6, label="true")
+    ax[0].plot(t, series["roe_true_da"], lw=0.6, label="true (osculating)")
     ax[0].plot(t, series["roe_est_da"], lw=0.6, alpha=0.7, label="estimated")
+    if "roe_mean_true_da" in series:
+        ax[0].plot(t, series["roe_mean_true_da"], lw=0.6, alpha=0.8, label="true (mean)")
     ax[0].set_ylabel("Δa [m]")
     phase_true = np.degrees(np.arctan2(series["roe_true_dey"], series["roe_true_dex"]))
     phase_est = np.degrees(np.arctan2(series["roe_est_dey"], series["roe_est_dex"]))
     ax[1].plot(t, phase_true, lw=0.6, label="true")
     ax[1].plot(t, phase_est, lw=0.6, alpha=0.7, label="estimated")
     ax[1].set_ylabel("phase of Δe [deg]")
-    ax[2].plot(t, series["roe_true_du"], lw=0.6, label="true")
+    ax[2].plot(t, series["roe_true_du"], lw=0.6, label="true (osculating)")
     ax[2].plot(t, series["roe_est_du"], lw=0.6, alpha=0.7, label="estimated")
+    if "roe_mean_true_du" in series:
+        ax[2].plot(t, series["roe_mean_true_du"], lw=0.6, alpha=0.8, label="true (mean)")
     ax[2].set_ylabel("aΔu [m]")
     man = executed_maneuvers(series)
     if man:
