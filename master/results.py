@@ -10,7 +10,11 @@ Eq. (23) with an orbit-averaged a.  Per row:
   Cartesian relative state was tried first and is the worse reference: over the 10-day N = 3
   run it sits 1.6 m from the filter's Da on average and carries orbit-periodic terms of ~1 m
   (the Hill frame of an eccentric, J2-perturbed chaser rotates at |r x v| / r^2, not n), see
-  docs/validation.md;
+  docs/validation.md.  Under J2 these osculating ROE oscillate at the orbit frequency by about
+  1 m themselves;
+- ``roe_mean_true_*``: Eq. (4) applied to the first-order J2 mean elements of the two true
+  states (:mod:`master.truth_elements`: Eckstein-Ustinov short-periodic terms removed, in the
+  true-of-date frame of the ECEF axes), the reference of the Table 1 error budget (m);
 - ``gps_err_{r,t,n}``: relative position of the two navigation solutions minus the true one (m);
 - ``filt_err_{r,t,n}``: relative position of the estimated ROE (Eq. 8) minus the true one (m);
 - ``ctrl_err_{r,t,n}``: true relative position minus the ideal elliptic motion of the nominal
@@ -30,6 +34,7 @@ import numpy as np
 from taff_fmu.frames import argument_of_latitude_rad, inclination_rad, mean_motion_rad_s, orbit_averaged_semimajor_axis_m, relative_state_hill, semimajor_axis_m, inertial_velocity_from_ecef
 import brahe
 
+from master.truth_elements import mean_roe_from_ecef
 from taff_fmu.roe import ROE_NAMES, KeplerianElements, hill_state_from_roe, position_jacobian, roe_from_elements
 
 RTN = ("r", "t", "n")
@@ -40,6 +45,7 @@ DERIVED = {
     **{f"filt_err_{c}": ("m", f"relative position of the estimated ROE (Eq. 8) minus the true one, {_AXIS[c]}") for c in RTN},
     **{f"ctrl_err_{c}": ("m", f"true relative position minus the nominal formation's (Eq. 8), {_AXIS[c]}") for c in RTN},
     "u_true": ("rad", "chaser's true argument of latitude"),
+    **{f"roe_mean_true_{c}": ("m", f"true {c} (Eq. 4 on the first-order J2 mean elements of the true states, master/truth_elements.py)") for c in ROE_NAMES},
 }
 """The columns of a time series the master derives from the truth: name -> (unit, meaning)."""
 DERIVED_COLUMNS = tuple(DERIVED)
@@ -84,7 +90,8 @@ class TruthGeometry:
         filt = position_jacobian(u, inc) @ est - dr
         nominal_dr, _ = hill_state_from_roe(self.roe_nominal_m, u_rad=u, i_rad=inc, n_rad_s=n)
         ctrl = dr - nominal_dr
-        return [*roe_true.tolist(), *gps.tolist(), *filt.tolist(), *ctrl.tolist(), u]
+        roe_mean = mean_roe_from_ecef(chaser_r_ecef_m=r_c, chaser_v_ecef_m_s=v_c, leader_r_ecef_m=r_l, leader_v_ecef_m_s=v_l)
+        return [*roe_true.tolist(), *gps.tolist(), *filt.tolist(), *ctrl.tolist(), u, *roe_mean.tolist()]
 
 
 class TimeSeriesWriter:
@@ -175,12 +182,24 @@ SUMMARY_KEYS = {
     "wall_time_s": "wall time of the run, s",
     "unit_time_s": "wall time per unit and the master's own, s",
     "filter_convergence_time_s": "time of the first converged update, s",
-    "navigation_rms": "Table 1: RMS of estimated minus true ROE, da / de / di / du, m",
+    "navigation_rms": "Table 1: RMS of estimated minus true (osculating) ROE, da / de / di / du, m",
+    "navigation_rms_mean_truth": "Table 1 against the mean-ROE truth (roe_mean_true_*), m",
     "relative_position_error": "Table 2: [mean, std] per axis r/t/n of the gps, filtered and control errors, m",
     "maneuvers": "count, dv_mean, dv_max, dv_total (m/s), dv_per_day (m/s/day), refused (by the orbit unit), ground",
     "telecommands_refused": "count and at_s (times) of the telecommand sets the flight software refused",
 }
 """Every key of summary.json, with its meaning (docs/interfaces.md is generated from it)."""
+
+
+def table1_rms(series: dict[str, np.ndarray], rows: np.ndarray, *, truth: str) -> dict[str, float]:
+    """Table 1: RMS over ``rows`` of Da, a|De|, a|Di|, a Du of ``roe_est_*`` minus ``<truth>_*`` (m)."""
+    err = {c: series[f"roe_est_{c}"] - series[f"{truth}_{c}"] for c in ROE_NAMES}
+    return {
+        "da": _rms(err["da"][rows]),
+        "de": _rms(np.hypot(err["dex"], err["dey"])[rows]),
+        "di": _rms(np.hypot(err["dix"], err["diy"])[rows]),
+        "du": _rms(err["du"][rows]),
+    }
 
 
 def summarize(series: dict[str, np.ndarray], info: RunInfo) -> dict:
@@ -194,13 +213,8 @@ def summarize(series: dict[str, np.ndarray], info: RunInfo) -> dict:
     t_conv = float(t[np.argmax(converged)]) if converged.any() else math.nan
     nav = t >= (t_conv if math.isfinite(t_conv) else np.inf)
     ctl = t >= info.orbit_s
-    err = {c: series[f"roe_est_{c}"] - series[f"roe_true_{c}"] for c in ROE_NAMES}
-    navigation_rms = {
-        "da": _rms(err["da"][nav]),
-        "de": _rms(np.hypot(err["dex"], err["dey"])[nav]),
-        "di": _rms(np.hypot(err["dix"], err["diy"])[nav]),
-        "du": _rms(err["du"][nav]),
-    }
+    navigation_rms = table1_rms(series, nav, truth="roe_true")
+    navigation_rms_mean = table1_rms(series, nav, truth="roe_mean_true") if "roe_mean_true_da" in series else None
     rel = {
         "gps": {c: _mean_std(series[f"gps_err_{c}"]) for c in RTN},  # every row: the sensor, not the filter
         "filtered": {c: _mean_std(series[f"filt_err_{c}"][nav]) for c in RTN},
@@ -223,6 +237,7 @@ def summarize(series: dict[str, np.ndarray], info: RunInfo) -> dict:
         "unit_time_s": info.unit_time_s,
         "filter_convergence_time_s": t_conv,
         "navigation_rms": navigation_rms,
+        **({"navigation_rms_mean_truth": navigation_rms_mean} if navigation_rms_mean is not None else {}),
         "relative_position_error": rel,
         "maneuvers": {
             "count": int(dv.size),
