@@ -100,6 +100,13 @@ def campaign_fingerprint(plan: RunPlan) -> dict:
             "montecarlo": dict(sorted(scenario.montecarlo.items())), "plan": plan.fingerprint()}
 
 
+def replay_file(run: Scenario, *, campaign_of: str, path: Path) -> str:
+    """The text of a run's ``scenario.toml``: the dispersed scenario with its faults and without
+    ``[montecarlo]`` (one run), which ``taff run`` replays."""
+    comment = f"a run of a campaign of {campaign_of}, seed {run.seed}\nreplay: taff run {path}"
+    return RunPlan.from_scenario(dataclasses.replace(run, montecarlo={})).to_toml(comment=comment)
+
+
 def is_completed(run_dir: Path, seed: int) -> bool:
     """Whether a run directory holds a finished run of this seed (its summary says completed)."""
     s = read_json(run_dir / "summary.json")
@@ -208,9 +215,7 @@ def run_campaign(
             continue
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "summary.json").unlink(missing_ok=True)
-        one_run = RunPlan.from_scenario(dataclasses.replace(run_scn, montecarlo={}))
-        (run_dir / "scenario.toml").write_text(one_run.to_toml(
-            comment=f"{name} of a campaign of {scenario.source or scenario.name}, seed {run_scn.seed}\nreplay: taff run {run_dir / 'scenario.toml'}"))
+        (run_dir / "scenario.toml").write_text(replay_file(run_scn, campaign_of=scenario.source or scenario.name, path=run_dir / "scenario.toml"))
         specs.append(RunSpec(index=i, name=name, seed=run_scn.seed, scenario=run_scn, out_dir=str(run_dir.resolve()), dispersed=dispersed))
 
     result = CampaignResult(out_dir=out, runs=runs, status="completed", skipped=skipped)
@@ -296,4 +301,4 @@ def _record(spec: RunSpec, record: dict, index: dict, index_path: Path, result: 
 
 
 __all__ = ["CampaignError", "CampaignResult", "RunSpec", "campaign_fingerprint", "dask_client", "execute_run",
-           "is_completed", "run_campaign"]
+           "is_completed", "replay_file", "run_campaign"]

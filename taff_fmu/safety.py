@@ -23,11 +23,6 @@ def min_rn_separation_m(roe_m: np.ndarray) -> float:
     return math.sqrt(2.0) * abs(ex * ix + ey * iy) / math.sqrt(denominator)
 
 
-def safety_alarm(roe_m: np.ndarray, threshold_m: float) -> bool:
-    """True when the predicted minimum R/N separation is below the alarm threshold."""
-    return min_rn_separation_m(roe_m) < threshold_m
-
-
 def maneuver_worsens_safety(roe_before_m: np.ndarray, roe_after_m: np.ndarray) -> bool:
     """True when a maneuver would reduce the minimum R/N separation (used to inhibit it under alarm)."""
     return min_rn_separation_m(roe_after_m) < min_rn_separation_m(roe_before_m)
