@@ -31,8 +31,9 @@ FAULTS = parse_faults("test", [
 
 def test_resume_from_the_last_completed_orbit_is_bit_for_bit(tmp_path, built):
     """0.15 days with faults on every wire; the run fails at t = 10000 s, the resumed run starts
-    from the checkpoint at the end of orbit 1 (t = 5690 s: the maneuvers at ~6640 and ~9490 s,
-    a stuck solution and a refused telecommand all come after it)."""
+    from the checkpoint at the end of orbit 1 (t = 5690 s: the maneuver at ~7740 s, executed at
+    half its size, the stuck solution at 8000 s and the refused telecommand at 7000 s all come
+    after it)."""
     scenario = dataclasses.replace(load_scenario("tandemx_n3").with_days(0.15), faults=FAULTS)
     assert RunPlan.from_scenario(scenario).orbit_steps == 569  # 2 pi sqrt(a^3 / GM) = 5693 s at a = 6892 km
     whole = run_scenario(scenario, tmp_path / "whole", quiet=True)
@@ -47,9 +48,16 @@ def test_resume_from_the_last_completed_orbit_is_bit_for_bit(tmp_path, built):
     b = (tmp_path / "run" / "timeseries.csv").read_bytes()
     assert a == b
     series = read_time_series(tmp_path / "run" / "timeseries.csv")
-    # the faults were exercised after the checkpoint: a maneuver executed at half its size, a refusal
-    assert series["tc_refused_count"][-1] == 1
-    assert np.any(series["chaser_cmd_exec_id"] > 0)
+    # the faults were exercised after the checkpoint: maneuvers executed at half their size, a refusal
+    assert series["tc_refused_count"][-1] == 1 and resumed.summary["telecommands_refused"]["at_s"] == [7000.0]
+    commanded = {int(i): np.hypot.reduce([series[f"cmd_dv_rtn_{c}"][k] for c in "rtn"])
+                 for k, i in enumerate(series["cmd_id"]) if i > 0 and (k == 0 or series["cmd_id"][k - 1] != i)}
+    executed = {int(i): (series["chaser_cmd_exec_epoch"][k], np.hypot.reduce([series[f"chaser_cmd_exec_dv_rtn_{c}"][k] for c in "rtn"]))
+                for k, i in enumerate(series["chaser_cmd_exec_id"]) if i > 0 and (k == 0 or series["chaser_cmd_exec_id"][k - 1] != i)}
+    halved = [i for i, (epoch, _) in executed.items() if 5000.0 <= epoch < 12000.0]  # the thruster_scale window
+    assert halved and all(executed[i][0] > 5690.0 for i in halved), executed  # after the checkpoint
+    for i in halved:  # 0.5 x the command, within 5 sigma of the 2 % magnitude error of the orbit unit
+        assert executed[i][1] / commanded[i] == pytest.approx(0.5, abs=5 * 0.02 * 0.5), i
     assert resumed.summary["maneuvers"] == whole.summary["maneuvers"]
 
 

@@ -204,3 +204,16 @@ def test_truth_elements_conversion_matches_an_independent_one():
     assert got.e == pytest.approx(elements[1], abs=1e-12)
     for k in (2, 3, 4, 5):
         assert got[k] == pytest.approx(elements[k], abs=1e-9)
+
+
+def test_a_refused_telecommand_is_reported_in_the_summary_and_on_the_terminal(tmp_path, built_fmu, capsys):
+    """A telecommand fault setting N = 0 at 50 s: the flight software refuses the set (it stays
+    injectable on purpose), and the run says so instead of running on silently."""
+    path = tmp_path / "tc.toml"
+    path.write_text('extends = "tandemx_n3"\n[scenario]\nname = "tc"\ndays = 0.002\n'
+                    '[[faults]]\nkind = "telecommand"\nstart_s = 50.0\nend_s = 100.0\ntc_control_period_orbits = 0\n')
+    assert taff_main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert "the flight software refused 1 telecommand set(s), at t = 50 s" in err
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["telecommands_refused"] == {"count": 1, "at_s": [50.0]}
