@@ -117,7 +117,7 @@ def main(argv=None) -> int:
         f"- machine: `{' '.join(platform.uname())}`",
         f"- CPU: {cpu_name()}",
         f"- brahe {getattr(bh, '__version__', '?')}, numpy {np.__version__}, Python {platform.python_version()}",
-        f"- scenario: default (DESIGN.md), {args.days:g} simulated day(s), {n} communication steps of {H:g} s,"
+        f"- scenario: the orbit unit's defaults (the paper's Sec. III.B), {args.days:g} simulated day(s), {n} communication steps of {H:g} s,"
         f" full force model (EGM2008 {cfg.gravity_degree}x{cfg.gravity_degree}, NRLMSISE-00, SRP conical,"
         f" Sun/Moon, relativity), RKF78 abs {cfg.abs_tol:g} rel {cfg.rel_tol:g}, default ground plan",
         "- goal: unit cost at most 1.5x the bare propagation",

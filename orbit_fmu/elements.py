@@ -3,7 +3,7 @@
 Thin adapters: the conversions themselves are the flight core's (``taff_fmu.roe``,
 ``taff_fmu.frames``), so truth and flight software share one definition.
 
-Conventions (paper Sec. II.A, READING-NOTES.md): ROE are *leader minus chaser*,
+Conventions (paper Sec. II.A, Eq. 4): ROE are *leader minus chaser*,
 scaled by the *chaser's* semimajor axis; u = omega + M is the mean argument of
 latitude. Element vectors are ``[a (m), e, i, raan, argp, M]`` with angles in
 radians here (brahe's Keplerian order).

@@ -70,7 +70,7 @@ class ControllerConfig:
 
 @dataclass
 class FlightOutput:
-    """Everything the flight software reports at one update (DESIGN.md output names)."""
+    """Everything the flight software reports at one update (the FMU outputs of taff_fmu/interface.py)."""
 
     t_s: float = 0.0
     roe_est_m: np.ndarray = field(default_factory=lambda: np.full(6, math.nan))

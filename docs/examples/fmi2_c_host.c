@@ -3,10 +3,10 @@
  * nav_flags (vr 71), terminate, free.  It checks that the pythonfmu FMU loads and steps outside
  * Python; it is not a simulation.  See README.md, "Using the TAFF FMU in another simulator".
  *
- *   unzip fmus/taff.fmu -d /tmp/taff_fmu && gcc -o fmi2_c_host docs/examples/fmi2_c_host.c -ldl
- *   GUID=$(grep -o 'guid="[^"]*"' /tmp/taff_fmu/modelDescription.xml | head -1 | cut -d'"' -f2)
+ *   unzip fmus/taff.fmu -d build/taff_fmu && gcc -o fmi2_c_host docs/examples/fmi2_c_host.c -ldl
+ *   GUID=$(grep -o 'guid="[^"]*"' build/taff_fmu/modelDescription.xml | head -1 | cut -d'"' -f2)
  *   LD_PRELOAD=... PYTHONHOME=... PYTHONPATH=... PYTHONMALLOC=malloc \
- *     ./fmi2_c_host /tmp/taff_fmu "$GUID" /tmp/taff_fmu/binaries/linux64/Taff.so
+ *     ./fmi2_c_host "$PWD/build/taff_fmu" "$GUID" build/taff_fmu/binaries/linux64/Taff.so
  */
 #include <stdio.h>
 #include <stdlib.h>
