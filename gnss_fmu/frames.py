@@ -1,17 +1,26 @@
 """Frame helper of the gnss unit: Hill (RTN) frame of a satellite from its Earth-fixed state.
 
-The math lives in one place, the flight core's ``taff_fmu.frames`` (Eq. 5 for the Hill frame,
-Eq. 45 for the inertial velocity from ECEF); this module only adapts it to the receiver's use
-(columns instead of rows, and a ``ValueError`` instead of NaN for a degenerate state).
+The sensor's own geometry, independent of the flight software's (tests/test_truth_side.py
+cross-checks the two): Eq. (5) for the Hill frame, with the inertial velocity of Eq. (45)
+mapped in the Earth-fixed axes, v = v_EF + omega_E e_Z x r_EF.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from taff_fmu.frames import hill_frame, inertial_velocity_from_ecef
+__all__ = ["OMEGA_EARTH_RAD_S", "rtn_basis_ecef"]
 
-__all__ = ["rtn_basis_ecef"]
+OMEGA_EARTH_RAD_S = 7.292115146706979e-5
+"""Earth's rotation rate (IERS nominal, brahe's ``OMEGA_EARTH``; tested equal), rad/s."""
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
 
 
 def rtn_basis_ecef(r_ecef_m: np.ndarray, v_ecef_m_s: np.ndarray) -> np.ndarray:
@@ -21,9 +30,12 @@ def rtn_basis_ecef(r_ecef_m: np.ndarray, v_ecef_m_s: np.ndarray) -> np.ndarray:
     (zero position, or position parallel to the inertial velocity).
     """
     r = np.asarray(r_ecef_m, dtype=float)
-    v = np.asarray(v_ecef_m_s, dtype=float)
+    v = np.asarray(v_ecef_m_s, dtype=float) + np.array((-OMEGA_EARTH_RAD_S * float(r[1]), OMEGA_EARTH_RAD_S * float(r[0]), 0.0))
     with np.errstate(invalid="ignore", divide="ignore"):
-        m = hill_frame(r, inertial_velocity_from_ecef(r, v)).T
+        e_r = r / math.sqrt(float(r @ r))
+        h = _cross(r, v)
+        e_n = h / math.sqrt(float(h @ h))
+        m = np.array((e_r, _cross(e_n, e_r), e_n)).T
     if not np.all(np.isfinite(m)):
         raise ValueError("rtn_basis_ecef: degenerate or non-finite state")
     return m

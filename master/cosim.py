@@ -33,9 +33,10 @@ from master.checkpoint import Checkpoint, CheckpointError, Checkpointer, read_ch
 from master.connections import UNIT_ORDER, inputs_of
 from master.fmi import FmuUnit, UnitError
 from master.plan import RunPlan
-from master.results import DERIVED_COLUMNS, RunInfo, TimeSeriesWriter, TruthGeometry, read_time_series, summarize, write_summary
+from master.results import RunInfo, TimeSeriesWriter, read_time_series, summarize, write_summary
 from master.scenario import Scenario
 from master.schema import STEP_S
+from master.truth_geometry import DERIVED_COLUMNS, TruthGeometry
 
 
 class RunStopped(Exception):

@@ -7,7 +7,8 @@ keys, the connection table, the time-series columns and the summary keys.
 
 Everything comes from the units' interfaces (``<package>/interface.py``), the scenario schema
 (:mod:`master.schema`), the connection table (:mod:`master.connections`), the fault kinds
-(:mod:`master.faults`) and the derived columns and summary keys (:mod:`master.results`); a test
+(:mod:`master.faults`), the derived columns (:mod:`master.truth_geometry`) and the summary keys
+(:mod:`master.results`); a test
 fails when the file differs from what this module generates.
 """
 
@@ -22,8 +23,9 @@ from typing import Any
 from fmu_support.interface import INPUT, OUTPUT, PARAMETER, Var
 from master.connections import CONNECTIONS, UNIT_ORDER
 from master.faults import COMMON_KEYS, KINDS
-from master.results import DERIVED, SUMMARY_KEYS
+from master.results import SUMMARY_KEYS
 from master.schema import INTERFACES, SCHEMA, STEP_S
+from master.truth_geometry import DERIVED
 from taff_fmu.interface import Flag
 
 DOC_PATH = Path(__file__).resolve().parents[1] / "docs" / "interfaces.md"
@@ -116,7 +118,7 @@ def _connections() -> list[str]:
 
 def _time_series() -> list[str]:
     outputs = sum(len(INTERFACES[u].of(OUTPUT)) for u in UNIT_ORDER)
-    lines = ["## A run's time series and summary (`master/results.py`)", "",
+    lines = ["## A run's time series and summary (`master/truth_geometry.py`, `master/results.py`)", "",
              f"`timeseries.csv`: `time` (s since `epoch_utc`), then the outputs of orbit, gnss and taff in the order of"
              f" their tables above ({outputs} columns), then the columns the master derives from the truth:", ""]
     lines += _table(("column", "unit", "meaning"), [(f"`{name}`", unit, meaning) for name, (unit, meaning) in DERIVED.items()])

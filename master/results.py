@@ -1,24 +1,5 @@
-"""What a run leaves: the time series (CSV, written as it goes), the truth-derived quantities,
-and ``summary.json`` computed from the time series.
-
-The true ROE and the errors are computed from the orbit unit's truth with the flight core's own
-conventions (:mod:`taff_fmu.frames`, :mod:`taff_fmu.roe`): chaser Hill frame, Eqs. (45)-(47),
-Eq. (23) with an orbit-averaged a.  Per row:
-
-- ``roe_true_*``: Eq. (4) applied to the osculating Keplerian elements of the two true GCRF
-  states (brahe's conversion), i.e. the ROE by their definition (m).  Eq. (23) on the true
-  Cartesian relative state was tried first and is the worse reference: over the 10-day N = 3
-  run it sits 1.6 m from the filter's Da on average and carries orbit-periodic terms of ~1 m
-  (the Hill frame of an eccentric, J2-perturbed chaser rotates at |r x v| / r^2, not n), see
-  docs/validation.md.  Under J2 these osculating ROE oscillate at the orbit frequency by about
-  1 m themselves;
-- ``roe_mean_true_*``: Eq. (4) applied to the first-order J2 mean elements of the two true
-  states (:mod:`master.truth_elements`: Eckstein-Ustinov short-periodic terms removed, in the
-  true-of-date frame of the ECEF axes), the reference of the Table 1 error budget (m);
-- ``gps_err_{r,t,n}``: relative position of the two navigation solutions minus the true one (m);
-- ``filt_err_{r,t,n}``: relative position of the estimated ROE (Eq. 8) minus the true one (m);
-- ``ctrl_err_{r,t,n}``: true relative position minus the ideal elliptic motion of the nominal
-  ROE (Eq. 8) at the chaser's true argument of latitude (m).
+"""What a run leaves: the time series (CSV, written as it goes) and ``summary.json`` computed
+from it.  The truth-derived columns are :mod:`master.truth_geometry`'s.
 """
 
 from __future__ import annotations
@@ -31,67 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from taff_fmu.frames import argument_of_latitude_rad, inclination_rad, mean_motion_rad_s, orbit_averaged_semimajor_axis_m, relative_state_hill, semimajor_axis_m, inertial_velocity_from_ecef
-import brahe
-
-from master.truth_elements import mean_roe_from_ecef
-from taff_fmu.roe import ROE_NAMES, KeplerianElements, hill_state_from_roe, position_jacobian, roe_from_elements
+from master.truth_geometry import ROE_NAMES
 
 RTN = ("r", "t", "n")
-_AXIS = {"r": "radial", "t": "along-track", "n": "cross-track"}
-DERIVED = {
-    **{f"roe_true_{c}": ("m", f"true {c} (Eq. 4 on the osculating elements of the true states)") for c in ROE_NAMES},
-    **{f"gps_err_{c}": ("m", f"relative position of the two navigation solutions minus the true one, chaser RTN {_AXIS[c]}") for c in RTN},
-    **{f"filt_err_{c}": ("m", f"relative position of the estimated ROE (Eq. 8) minus the true one, {_AXIS[c]}") for c in RTN},
-    **{f"ctrl_err_{c}": ("m", f"true relative position minus the nominal formation's (Eq. 8), {_AXIS[c]}") for c in RTN},
-    "u_true": ("rad", "chaser's true argument of latitude"),
-    **{f"roe_mean_true_{c}": ("m", f"true {c} (Eq. 4 on the first-order J2 mean elements of the true states, master/truth_elements.py)") for c in ROE_NAMES},
-}
-"""The columns of a time series the master derives from the truth: name -> (unit, meaning)."""
-DERIVED_COLUMNS = tuple(DERIVED)
 FLUSH_EVERY_ROWS = 360
 """Rows between flushes of the time series (one simulated hour)."""
-
-
-def _osculating_elements(row: dict, who: str) -> KeplerianElements:
-    """Osculating Keplerian elements of a satellite's true GCRF state (brahe's conversion)."""
-    state = np.array([row[f"{who}_{q}_eci_{a}"] for q in ("r", "v") for a in ("x", "y", "z")])
-    a, e, i, raan, argp, mean_anomaly = brahe.state_eci_to_koe(state, brahe.AngleFormat.RADIANS)
-    return KeplerianElements(float(a), float(e), float(i), float(raan), float(argp), float(mean_anomaly))
-
-
-def _vec(row: dict, prefix: str) -> np.ndarray:
-    return np.array([row[f"{prefix}_x"], row[f"{prefix}_y"], row[f"{prefix}_z"]], dtype=float)
-
-
-@dataclass
-class TruthGeometry:
-    """Truth-side quantities of one row, with the orbit-averaged a carried from row to row."""
-
-    roe_nominal_m: np.ndarray
-    a_mean_m: float = math.nan
-    t_prev_s: float = -math.inf
-
-    def derive(self, t_s: float, row: dict) -> list[float]:
-        r_c, v_c = _vec(row, "chaser_r_ecef"), _vec(row, "chaser_v_ecef")
-        r_l, v_l = _vec(row, "leader_r_ecef"), _vec(row, "leader_v_ecef")
-        dr, dv, rows, _ = relative_state_hill(chaser_r_ecef_m=r_c, chaser_v_ecef_m_s=v_c, leader_r_ecef_m=r_l, leader_v_ecef_m_s=v_l)
-        self.a_mean_m = orbit_averaged_semimajor_axis_m(self.a_mean_m, semimajor_axis_m(r_c, inertial_velocity_from_ecef(r_c, v_c)), t_s - self.t_prev_s)
-        self.t_prev_s = t_s
-        n = mean_motion_rad_s(self.a_mean_m)
-        u = argument_of_latitude_rad(r_c, rows[2])
-        inc = inclination_rad(rows[2])
-        roe_true = roe_from_elements(_osculating_elements(row, "chaser"), _osculating_elements(row, "leader"))
-        if row.get("leader_nav_valid") and row.get("chaser_nav_valid"):
-            gps = rows @ (_vec(row, "leader_nav_r_ecef") - _vec(row, "chaser_nav_r_ecef")) - dr
-        else:
-            gps = np.full(3, math.nan)
-        est = np.array([row[f"roe_est_{c}"] for c in ROE_NAMES], dtype=float)
-        filt = position_jacobian(u, inc) @ est - dr
-        nominal_dr, _ = hill_state_from_roe(self.roe_nominal_m, u_rad=u, i_rad=inc, n_rad_s=n)
-        ctrl = dr - nominal_dr
-        roe_mean = mean_roe_from_ecef(chaser_r_ecef_m=r_c, chaser_v_ecef_m_s=v_c, leader_r_ecef_m=r_l, leader_v_ecef_m_s=v_l)
-        return [*roe_true.tolist(), *gps.tolist(), *filt.tolist(), *ctrl.tolist(), u, *roe_mean.tolist()]
 
 
 class TimeSeriesWriter:

@@ -1,22 +1,25 @@
-"""Relative orbit elements (paper Eq. 4) and the Hill frame (Eq. 5), in the orbit unit's arrays.
+"""Relative orbit elements (paper Eq. 4) and the Hill frame (Eq. 5), on the truth side.
 
-Thin adapters: the conversions themselves are the flight core's (``taff_fmu.roe``,
-``taff_fmu.frames``), so truth and flight software share one definition.
+The orbit unit's own conversions, independent of the flight software (a convention error in
+one would otherwise hide in the other; tests/test_truth_side.py cross-checks the two).
 
-Conventions (paper Sec. II.A, Eq. 4): ROE are *leader minus chaser*,
-scaled by the *chaser's* semimajor axis; u = omega + M is the mean argument of
-latitude. Element vectors are ``[a (m), e, i, raan, argp, M]`` with angles in
-radians here (brahe's Keplerian order).
+Conventions (paper Sec. II.A, Eq. 4): ROE are *leader minus chaser*, scaled by the *chaser's*
+semimajor axis; u = omega + M is the mean argument of latitude.  Element vectors are
+``[a (m), e, i, raan, argp, M]`` with angles in radians (brahe's Keplerian order).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from taff_fmu.frames import hill_frame
-from taff_fmu.roe import KeplerianElements
-from taff_fmu.roe import chaser_elements_from_roe as _chaser_elements_from_roe
-from taff_fmu.roe import roe_from_elements as _roe_from_elements
+TWO_PI = 2.0 * math.pi
+
+
+def _wrap_pi(x: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return (x + math.pi) % TWO_PI - math.pi
 
 
 def roe_from_elements(leader: np.ndarray, chaser: np.ndarray) -> np.ndarray:
@@ -24,17 +27,55 @@ def roe_from_elements(leader: np.ndarray, chaser: np.ndarray) -> np.ndarray:
 
     ``leader`` and ``chaser`` are ``[a, e, i, raan, argp, M]`` (m, 1, rad...).
     """
-    return _roe_from_elements(KeplerianElements(*(float(v) for v in chaser)), KeplerianElements(*(float(v) for v in leader)))
+    a_l, e_l, i_l, raan_l, w_l, m_l = (float(x) for x in leader)
+    a_c, e_c, i_c, raan_c, w_c, m_c = (float(x) for x in chaser)
+    return np.array([
+        a_l - a_c,
+        a_c * (e_l * math.cos(w_l) - e_c * math.cos(w_c)),
+        a_c * (e_l * math.sin(w_l) - e_c * math.sin(w_c)),
+        a_c * (i_l - i_c),
+        a_c * _wrap_pi(raan_l - raan_c) * math.sin(i_c),
+        a_c * _wrap_pi((w_l + m_l) - (w_c + m_c)),
+    ])
 
 
 def chaser_elements_from_roe(leader: np.ndarray, roe: np.ndarray) -> np.ndarray:
-    """Invert Eq. (4): the chaser's ``[a, e, i, raan, argp, M]`` from the leader's and the ROE (m)."""
-    return np.array(_chaser_elements_from_roe(KeplerianElements(*(float(v) for v in leader)), np.asarray(roe, dtype=float)))
+    """Invert Eq. (4): the chaser's ``[a, e, i, raan, argp, M]`` from the leader's and the ROE (m).
+
+    The chaser's a = a_leader - Da scales the others: its eccentricity vector and inclination
+    by subtraction, the node from aDiy / (a sin i_chaser), the mean argument of latitude
+    u_chaser = u_leader - aDu / a, the argument of perigee from the eccentricity vector (the
+    leader's when the chaser's orbit is circular: only u counts then).
+    """
+    a_l, e_l, i_l, raan_l, w_l, m_l = (float(x) for x in leader)
+    da, adex, adey, adix, adiy, adu = (float(x) for x in roe)
+    a = a_l - da
+    ex = e_l * math.cos(w_l) - adex / a
+    ey = e_l * math.sin(w_l) - adey / a
+    e = math.hypot(ex, ey)
+    w = math.atan2(ey, ex) if e > 0.0 else w_l
+    inc = i_l - adix / a
+    raan = raan_l - adiy / (a * math.sin(inc))
+    u = w_l + m_l - adu / a
+    return np.array([a, e, inc, raan % TWO_PI, w % TWO_PI, (u - w) % TWO_PI])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
 
 
 def rtn_basis(state_eci: np.ndarray) -> np.ndarray:
     """Eq. (5): 3x3 matrix whose *columns* are e_R, e_T, e_N of a GCRF state (m, m/s).
 
-    ``rtn_basis(x) @ v_rtn`` maps an RTN vector to GCRF; its transpose maps back.
+    e_R = r / |r|, e_N = (r x v) / |r x v|, e_T = e_N x e_R.  ``rtn_basis(x) @ v_rtn`` maps an
+    RTN vector to GCRF; its transpose maps back.
     """
-    return hill_frame(np.asarray(state_eci[:3], dtype=float), np.asarray(state_eci[3:6], dtype=float)).T
+    r = np.asarray(state_eci[:3], dtype=float)
+    v = np.asarray(state_eci[3:6], dtype=float)
+    e_r = r / math.sqrt(float(r @ r))
+    h = _cross(r, v)
+    e_n = h / math.sqrt(float(h @ h))
+    e_t = _cross(e_n, e_r)
+    return np.array((e_r, e_t, e_n)).T

@@ -9,7 +9,7 @@ master sets them), ``inputs`` {taff input: csv column} (the master's connections
 ``outputs`` [taff outputs to record].  Timing, as in the fmpy master: at step k the FMU's
 do_step(t_k, h) sees the inputs recorded in the row of time t_k + h (the row is written after the
 step, with the values every unit produced during it).  RESULT.json gets ``outputs`` {name: [value
-after step k]}, ``times`` and ``taff_fmu_file``: where the FMU's Python package was imported from.
+after step k]}, ``times`` and ``taff_fmu_file`` and ``fmu_support_file``: where the FMU's Python packages were imported from.
 
 This script imports nothing of the project (only libcosimpy and the standard library), and it
 runs in its own process because every pythonfmu FMU in a process shares that process's Python
@@ -107,8 +107,9 @@ def run(spec: dict) -> dict:
             for kind, ports in outputs_by_kind.items():
                 for (_, name), value in zip(ports, readers[kind](index, [vr for vr, _ in ports])):
                     results[name].append(value)
-    module = sys.modules.get("taff_fmu")
-    return {"outputs": results, "times": times, "taff_fmu_file": getattr(module, "__file__", None)}
+    module, shared = sys.modules.get("taff_fmu"), sys.modules.get("fmu_support")
+    return {"outputs": results, "times": times, "taff_fmu_file": getattr(module, "__file__", None),
+            "fmu_support_file": getattr(shared, "__file__", None)}
 
 
 def main(argv: list[str]) -> int:

@@ -107,6 +107,7 @@ def test_taff_fmu_alone_in_libcosim_matches_fmpy_master(recorded, tmp_path):
     result = _run_host(_host_spec(scenario, csv_path), tmp_path)
     # the FMU ran the Python package it carries, not the source tree
     assert result["taff_fmu_file"] is not None and "resources" in Path(result["taff_fmu_file"]).parts
+    assert result["fmu_support_file"] is not None and "resources" in Path(result["fmu_support_file"]).parts
     assert Path(result["taff_fmu_file"]).resolve().parents[1] != Path(__file__).resolve().parents[1]
     assert result["times"] == [float(r["time"]) for r in rows]
     diffs = {n: _max_abs_diff(result["outputs"][n], [float(r[n]) for r in rows]) for n in ESTIMATES}

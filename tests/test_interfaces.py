@@ -228,7 +228,8 @@ def test_interfaces_doc_is_generated_and_current():
     for unit in INTERFACES.values():  # every variable by its full name, none by a family pattern
         for v in unit:
             assert f"| `{v.name}` |" in text, v.name
-    from master.results import DERIVED, SUMMARY_KEYS
+    from master.results import SUMMARY_KEYS
+    from master.truth_geometry import DERIVED
 
     assert all(f"| `{name}` |" in text for name in (*DERIVED, *SUMMARY_KEYS))
 
@@ -237,7 +238,8 @@ def test_summary_keys_are_the_documented_ones(tmp_path):
     """SUMMARY_KEYS (the doc's table) lists exactly the keys summarize() writes."""
     import numpy as np
 
-    from master.results import DERIVED, SUMMARY_KEYS, RunInfo, summarize
+    from master.results import SUMMARY_KEYS, RunInfo, summarize
+    from master.truth_geometry import DERIVED
 
     t = 10.0 * np.arange(1, 11)
     series = {n: np.zeros_like(t) for u in INTERFACES.values() for n in u.names(OUTPUT)}

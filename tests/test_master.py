@@ -194,14 +194,14 @@ def test_true_roe_of_the_first_step_is_the_scenarios_initial_roe(one_orbit):
 def test_truth_elements_conversion_matches_an_independent_one():
     """brahe's state -> osculating elements (used for the truth) against tests/synthetic's elements -> state."""
     from synthetic import elements_to_state
-    from master.results import _osculating_elements
+    from master.truth_geometry import osculating_elements
 
     elements = (6892e3, 0.001, math.radians(97.44), math.radians(159.6), math.radians(90.0), 0.7)
     r, v = elements_to_state(*elements)
     row = {f"chaser_{q}_eci_{a}": float(x) for q, vec in (("r", r), ("v", v)) for a, x in zip("xyz", vec)}
-    got = _osculating_elements(row, "chaser")
-    assert got.a_m == pytest.approx(elements[0], abs=1e-3)
-    assert got.e == pytest.approx(elements[1], abs=1e-12)
+    got = osculating_elements(row, "chaser")
+    assert got[0] == pytest.approx(elements[0], abs=1e-3)
+    assert got[1] == pytest.approx(elements[1], abs=1e-12)
     for k in (2, 3, 4, 5):
         assert got[k] == pytest.approx(elements[k], abs=1e-9)
 

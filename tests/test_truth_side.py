@@ -1,0 +1,122 @@
+"""The truth does not borrow the code under test: the orbit unit, the gnss unit and the master's
+truth geometry import nothing of ``taff_fmu`` (its spec aside), and their own conversions agree
+with the flight software's, so a convention error in either would show here.
+
+The truth-side functions are written from the paper's definitions (Eqs. 4, 5, 8, 45, 47-48);
+over random near-circular formations they agree with ``taff_fmu``'s to the last bits or to
+rounding (1e-12 relative), and with an outside reference where one exists (brahe's Keplerian
+elements, its rotation rate and GM).
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from taff_fmu import frames as fsw_frames
+from taff_fmu import roe as fsw_roe
+
+REPO = Path(__file__).resolve().parents[1]
+TRUTH_FILES = [*sorted((REPO / "orbit_fmu").glob("*.py")), *sorted((REPO / "gnss_fmu").glob("*.py")),
+               REPO / "master" / "truth_geometry.py", REPO / "master" / "truth_elements.py", REPO / "master" / "results.py",
+               REPO / "master" / "cosim.py"]
+
+
+def test_the_truth_side_imports_nothing_of_the_flight_software():
+    for path in TRUTH_FILES:
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                [node.module or ""] if isinstance(node, ast.ImportFrom) and node.level == 0 else [])
+            assert not [n for n in names if n.split(".")[0] == "taff_fmu"], f"{path.relative_to(REPO)} imports {names}"
+
+
+def _formations(n: int, seed: int = 5):
+    """Random leader elements (514 km-ish, near-circular, near-polar) and ROE up to 2 km."""
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        leader = np.array([rng.uniform(6.7e6, 7.2e6), rng.uniform(0.0, 0.01), rng.uniform(0.3, 2.8),
+                           rng.uniform(0, 2 * math.pi), rng.uniform(0, 2 * math.pi), rng.uniform(0, 2 * math.pi)])
+        yield leader, rng.uniform(-2000.0, 2000.0, 6)
+
+
+def test_orbit_units_eq4_and_its_inverse_agree_with_the_flight_softwares():
+    from orbit_fmu.elements import chaser_elements_from_roe, roe_from_elements
+
+    for leader, roe in _formations(200):
+        chaser = chaser_elements_from_roe(leader, roe)
+        fsw_chaser = fsw_roe.chaser_elements_from_roe(fsw_roe.KeplerianElements(*leader), roe)
+        np.testing.assert_array_equal(chaser, np.array(fsw_chaser))
+        truth = roe_from_elements(leader, chaser)
+        fsw = fsw_roe.roe_from_elements(fsw_roe.KeplerianElements(*chaser), fsw_roe.KeplerianElements(*leader))
+        np.testing.assert_array_equal(truth, fsw)
+        np.testing.assert_allclose(truth, roe, rtol=0, atol=1e-6)  # the inverse is exact up to rounding (m)
+
+
+def _states(n: int, seed: int = 7):
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        r = rng.normal(size=3)
+        r *= rng.uniform(6.7e6, 7.2e6) / np.linalg.norm(r)
+        v = np.cross(rng.normal(size=3), r)
+        v *= 7.5e3 / np.linalg.norm(v)
+        yield r, v + rng.normal(scale=10.0, size=3)
+
+
+def test_the_units_hill_frames_agree_with_the_flight_softwares():
+    from gnss_fmu.frames import rtn_basis_ecef
+    from master.truth_geometry import hill_rows, inertial_velocity_ecef
+    from orbit_fmu.elements import rtn_basis
+
+    for r, v in _states(200):
+        fsw_rows = fsw_frames.hill_frame(r, v)
+        np.testing.assert_array_equal(rtn_basis(np.concatenate((r, v))), fsw_rows.T)
+        np.testing.assert_array_equal(hill_rows(r, v), fsw_rows)
+        np.testing.assert_array_equal(inertial_velocity_ecef(r, v), fsw_frames.inertial_velocity_from_ecef(r, v))
+        np.testing.assert_array_equal(rtn_basis_ecef(r, v), fsw_frames.hill_frame(r, fsw_frames.inertial_velocity_from_ecef(r, v)).T)
+        np.testing.assert_allclose(hill_rows(r, v) @ hill_rows(r, v).T, np.eye(3), atol=1e-15)  # orthonormal
+
+
+def test_the_masters_truth_geometry_agrees_with_the_flight_softwares():
+    from master.truth_geometry import argument_of_latitude_rad, hill_rows, hill_state_matrix
+
+    for (r, v), (_, roe) in zip(_states(100), _formations(100)):
+        e_n = hill_rows(r, v)[2]
+        u, i = argument_of_latitude_rad(r, e_n), fsw_frames.inclination_rad(e_n)
+        assert u == fsw_frames.argument_of_latitude_rad(r, e_n)
+        np.testing.assert_array_equal(hill_state_matrix(u, i), fsw_roe.hill_state_matrix(u, i))
+        np.testing.assert_array_equal(hill_state_matrix(u, i)[:3] @ roe, fsw_roe.position_jacobian(u, i) @ roe)
+
+
+def test_the_truth_sides_constants_are_brahes():
+    import brahe
+
+    from gnss_fmu.frames import OMEGA_EARTH_RAD_S
+    from master.truth_geometry import OMEGA_EARTH_RAD_S as MASTER_OMEGA
+    from orbit_fmu.interface import GM_EARTH_M3_S2
+
+    assert OMEGA_EARTH_RAD_S == MASTER_OMEGA == brahe.OMEGA_EARTH
+    assert GM_EARTH_M3_S2 == brahe.GM_EARTH
+
+
+def test_roe_true_against_an_independent_definition():
+    """Eq. (4) on brahe's osculating elements of two states built from known elements (tests/synthetic)."""
+    from synthetic import elements_to_state
+
+    from master.truth_geometry import osculating_elements
+    from orbit_fmu.elements import chaser_elements_from_roe, roe_from_elements
+
+    leader = np.array([6892e3, 0.001, math.radians(97.44), math.radians(159.6), math.radians(90.0), 0.3])
+    roe = np.array([10.0, -150.0, -259.0, 20.0, 500.0, 65.0])
+    chaser = chaser_elements_from_roe(leader, roe)
+    row = {}
+    for who, el in (("leader", leader), ("chaser", chaser)):
+        r, v = elements_to_state(*el)
+        row.update({f"{who}_{q}_eci_{a}": float(x) for q, vec in (("r", r), ("v", v)) for a, x in zip("xyz", vec)})
+    got = roe_from_elements(osculating_elements(row, "leader"), osculating_elements(row, "chaser"))
+    np.testing.assert_allclose(got, roe, rtol=0, atol=1e-3)  # 1 mm: the state round trip through brahe
+    with pytest.raises(AssertionError):
+        np.testing.assert_allclose(-got, roe, rtol=0, atol=1e-3)  # the sign convention is not symmetric
