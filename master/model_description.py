@@ -192,17 +192,14 @@ def postprocess_model_description(xml: bytes, *, units: Mapping[str, str],
         if type_elem(sv).tag == "Real":
             real = type_elem(sv)
             real.set("unit", units[sv.get("name")])
-            for attr, value in zip(("min", "max"), (bounds or {}).get(sv.get("name"), (None, None))):
-                if value is not None:
-                    real.set(attr, repr(float(value)))
             for attr in ("start", "min", "max", "nominal"):
                 if real.get(attr) is not None:
                     real.set(attr, _XS_DOUBLE_SPECIALS.get(real.get(attr).lower(), real.get(attr)))
-    for sv in svs:
-        if type_elem(sv).tag == "Integer":
-            for attr, value in zip(("min", "max"), (bounds or {}).get(sv.get("name"), (None, None))):
-                if value is not None:
-                    type_elem(sv).set(attr, str(int(value)))
+    for name, (lo, hi) in (bounds or {}).items():
+        elem = type_elem(by_name[name])
+        for attr, value in (("min", lo), ("max", hi)):
+            if value is not None:
+                elem.set(attr, repr(float(value)) if elem.tag == "Real" else str(int(value)))
     for old in root.findall("UnitDefinitions"):
         root.remove(old)
     if unit_defs:

@@ -1,8 +1,8 @@
 """The truth side of a run's time series: what the master derives from the orbit unit's states.
 
 Independent of the flight software: no ``taff_fmu`` import.  The conversions are the truth
-side's own (this module's Hill frame and Eq. 8; the orbit unit's Eq. 4,
-:func:`orbit_fmu.elements.roe_from_elements`; brahe's osculating elements; the mean elements of
+side's own (this module's Eq. 8 and argument of latitude; the orbit unit's Eq. 4 and Hill frame,
+:mod:`orbit_fmu.elements`; brahe's osculating elements; the mean elements of
 :mod:`master.truth_elements`), written in the paper's conventions so that they can be compared
 with the flight software's estimate; tests/test_truth_side.py cross-checks them against the
 flight software's, so a convention error in either shows.  Per row:
@@ -34,21 +34,11 @@ import brahe
 import numpy as np
 
 from master.truth_elements import mean_roe_from_ecef
-from orbit_fmu.elements import roe_from_elements
+from orbit_fmu.elements import cross, hill_rows, norm, roe_from_elements
 
 ROE_NAMES = ("da", "dex", "dey", "dix", "diy", "du")
 OMEGA_EARTH_RAD_S = brahe.OMEGA_EARTH
 """Earth's rotation rate of the truth model (brahe), rad/s."""
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
-    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
-
-
-def _norm(a: np.ndarray) -> float:
-    return math.sqrt(float(a @ a))
 
 
 def inertial_velocity_ecef(r_ecef_m: np.ndarray, v_ecef_m_s: np.ndarray) -> np.ndarray:
@@ -56,19 +46,11 @@ def inertial_velocity_ecef(r_ecef_m: np.ndarray, v_ecef_m_s: np.ndarray) -> np.n
     return v_ecef_m_s + np.array((-OMEGA_EARTH_RAD_S * float(r_ecef_m[1]), OMEGA_EARTH_RAD_S * float(r_ecef_m[0]), 0.0))
 
 
-def hill_rows(r_m: np.ndarray, v_m_s: np.ndarray) -> np.ndarray:
-    """Eq. (5): the rows e_R, e_T, e_N of a satellite's Hill frame, in the axes of r and v."""
-    e_r = r_m / _norm(r_m)
-    h = _cross(r_m, v_m_s)
-    e_n = h / _norm(h)
-    return np.array((e_r, _cross(e_n, e_r), e_n))
-
-
 def argument_of_latitude_rad(r_m: np.ndarray, e_n: np.ndarray) -> float:
     """u = atan2(k . r, j . r) in [0, 2 pi), j = e_Z x e_N normalised (the node), k = e_N x j (Eqs. 47-48)."""
     j = np.array((-float(e_n[1]), float(e_n[0]), 0.0))
-    j /= _norm(j)
-    k = _cross(e_n, j)
+    j /= norm(j)
+    k = cross(e_n, j)
     return math.atan2(float(k @ r_m), float(j @ r_m)) % (2.0 * math.pi)
 
 

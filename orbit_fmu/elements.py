@@ -60,10 +60,16 @@ def chaser_elements_from_roe(leader: np.ndarray, roe: np.ndarray) -> np.ndarray:
     return np.array([a, e, inc, raan % TWO_PI, w % TWO_PI, (u - w) % TWO_PI])
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two 3-vectors (in plain floats: numpy.cross costs ~35 us a call)."""
     a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
     b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
     return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
+
+
+def norm(a: np.ndarray) -> float:
+    """Euclidean norm of a 3-vector."""
+    return math.sqrt(float(a @ a))
 
 
 def rtn_basis(state_eci: np.ndarray) -> np.ndarray:
@@ -74,8 +80,13 @@ def rtn_basis(state_eci: np.ndarray) -> np.ndarray:
     """
     r = np.asarray(state_eci[:3], dtype=float)
     v = np.asarray(state_eci[3:6], dtype=float)
-    e_r = r / math.sqrt(float(r @ r))
-    h = _cross(r, v)
-    e_n = h / math.sqrt(float(h @ h))
-    e_t = _cross(e_n, e_r)
-    return np.array((e_r, e_t, e_n)).T
+    return hill_rows(r, v).T
+
+
+def hill_rows(r_m: np.ndarray, v_m_s: np.ndarray) -> np.ndarray:
+    """Eq. (5): the rows e_R, e_T, e_N of the Hill frame of inertial position and velocity, in
+    their axes (GCRF, or the Earth-fixed axes with the inertial velocity of Eq. 45)."""
+    e_r = r_m / norm(r_m)
+    h = cross(r_m, v_m_s)
+    e_n = h / norm(h)
+    return np.array((e_r, cross(e_n, e_r), e_n))
