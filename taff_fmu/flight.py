@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .drift import DriftEstimator
 from .frames import argument_of_latitude_rad, hill_frame, inclination_rad, inertial_velocity_from_ecef, mean_motion_rad_s, norm, orbit_averaged_semimajor_axis_m, relative_state_hill, semimajor_axis_m
 from .interface import INTERFACE, Flag
 from .observer import KnownManeuver, ObserverConfig, RelativeNavigationFilter
@@ -62,9 +63,9 @@ class ControllerConfig:
 
     max_dv_m_s: float = INTERFACE["max_dv"].default
     """No command larger than this is issued (m/s)."""
-    drift_estimate_gain: float = 0.3
-    """Gain of the cycle-to-cycle update of the on-board Du drift estimate (see state_machine)."""
-    drift_reference_span_orbits: float = 15.0
+    drift_estimate_gain: float = DriftEstimator.gain
+    """Gain of the cycle-to-cycle update of the on-board Da drift estimate (taff_fmu/drift.py)."""
+    drift_reference_span_orbits: float = DriftEstimator.reference_span_orbits
     """Plans spanning this many orbits or more update the drift estimate with the full gain."""
 
 
@@ -111,7 +112,8 @@ class TaffFlightSoftware:
         self.tc = telecommands or Telecommands()
         if telecommand_problems(self.tc):
             raise ValueError(f"initial telecommands refused: {telecommand_problems(self.tc)}")
-        self.inplane = InPlaneStateMachine()
+        cfg = self.controller_config
+        self.inplane = InPlaneStateMachine(drift=DriftEstimator(gain=cfg.drift_estimate_gain, reference_span_orbits=cfg.drift_reference_span_orbits))
         self.outofplane = OutOfPlaneStateMachine()
         self.out = FlightOutput()
         self._last_t_s = -math.inf
@@ -278,8 +280,6 @@ class TaffFlightSoftware:
             filt=f,
             tc=self.tc,
             safety_alarm=alarm,
-            drift_estimate_gain=self.controller_config.drift_estimate_gain,
-            drift_reference_span_orbits=self.controller_config.drift_reference_span_orbits,
             max_dv_m_s=self.controller_config.max_dv_m_s,
         )
         events = StepEvents()

@@ -33,12 +33,13 @@ Out-of-plane (Eqs. 21-22, 25):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import IntEnum
 
 import numpy as np
 
 from .control import along_track_pair_at_latitude, out_of_plane_maneuver, second_maneuver_dv_t
+from .drift import DriftEstimator
 from .guidance import CycleGuidance, plan_cycle, target_da_m
 from .observer import RelativeNavigationFilter
 from .roe import DA, DEX, DEY, DIX, DIY, DU
@@ -86,8 +87,6 @@ class ControlContext:
     tc: Telecommands
     safety_alarm: bool
     max_dv_m_s: float
-    drift_estimate_gain: float = 0.3
-    drift_reference_span_orbits: float = 15.0
 
 
 @dataclass
@@ -157,8 +156,8 @@ class InPlaneStateMachine:
     u1_rad: float = math.nan
     da_target_m: float = math.nan
     guidance: CycleGuidance | None = None
-    da_drift_rate_m_s: float = 0.0
-    """On-board estimate of the slow drift of Da (differential drag), from the Du residual of each cycle."""
+    drift: DriftEstimator = field(default_factory=DriftEstimator)
+    """On-board estimate of the slow drift of Da (differential drag), fed the Du residual of each cycle."""
     t_trim_s: float = math.nan
     trims_left: int = 0
     external_handled_s: float = -math.inf
@@ -172,6 +171,11 @@ class InPlaneStateMachine:
     @property
     def busy(self) -> bool:
         return self.state in (InPlaneState.FIRST_PENDING, InPlaneState.SECOND_PENDING, InPlaneState.COMPLETE, InPlaneState.TRIM_PENDING)
+
+    @property
+    def da_drift_rate_m_s(self) -> float:
+        """The drift estimator's Da drift rate (m/s)."""
+        return self.drift.da_rate_m_s
 
     def _guidance(self, ctx: ControlContext) -> CycleGuidance:
         f = ctx.filt
@@ -270,7 +274,9 @@ class InPlaneStateMachine:
         """State 3 -> 4: the first maneuver of the pair from the estimate predicted to t_M1, Eqs. (29), (43)."""
         f = ctx.filt
         x1 = f.predict(self.t1_s)
-        self._update_drift_estimate(ctx, x1)
+        self.drift.learn(du_now_m=float(x1[DU]), t_now_s=self.t1_s, du_target_m=self.plan_du_target_m, plan_t_start_s=self.plan_t_start_s,
+                         plan_t_end_s=self.plan_t_end_s, plan_other_m=self.plan_other_m, plan_j2_m=self.plan_j2_m, n_rad_s=f.n_rad_s,
+                         t_last_external_maneuver_s=f.t_last_external_maneuver_s)
         g = self.guidance = self._guidance(ctx)
         dde = g.ade_desired_m - np.array((x1[DEX], x1[DEY]))
         direction = np.array((math.cos(self.u1_rad), math.sin(self.u1_rad)))
@@ -296,32 +302,6 @@ class InPlaneStateMachine:
 
     def _set_plan(self, du_target_m: float, t_start_s: float, t_end_s: float, other_m: float, j2_m: float) -> None:
         self.plan_du_target_m, self.plan_t_start_s, self.plan_t_end_s, self.plan_other_m, self.plan_j2_m = du_target_m, t_start_s, t_end_s, other_m, j2_m
-
-    def _update_drift_estimate(self, ctx: ControlContext, x1: np.ndarray) -> None:
-        """Learn the Du drift of differential drag from the residual of the last plan.
-
-        At the first maneuver of a cycle Du should sit at the target of the plan in force (Eq. 43,
-        or the mid-period trim; both exact in the linear model).  The residual, plus the drift the
-        plan assumed, minus its J2 part (Eq. 35), is the observed drag drift over the plan's span
-        S; through Eq. (36), a dDu_d = -3/4 n (dDa/dt) S^2, it gives an observed Da drift rate,
-        and the estimate moves a fraction ``drift_estimate_gain`` towards it.  Plans disturbed by
-        a ground maneuver (2 % of 5 cm/s: metres of Da) or not ending at this maneuver are not used.
-
-        What is learned is the effective drift the control sees: besides drag it holds the
-        filter's lag behind a drifting Da (measured: about 1.5 times 2 f_T / n, docs/validation.md).
-        """
-        f = ctx.filt
-        if not math.isfinite(self.plan_du_target_m):
-            return
-        if abs(self.t1_s - self.plan_t_end_s) > 0.1 * TWO_PI / f.n_rad_s or f.t_last_external_maneuver_s >= self.plan_t_start_s:
-            return
-        span = self.plan_t_end_s - self.plan_t_start_s
-        residual = float(x1[DU]) - self.plan_du_target_m
-        drag_observed = residual + self.plan_other_m - self.plan_j2_m
-        rate_observed = drag_observed / (-0.75 * f.n_rad_s * span**2)
-        # the residual's noise (metres, whatever the span) weighs 1/S^2 in the rate: short spans count less
-        weight = min(1.0, (span / (ctx.drift_reference_span_orbits * TWO_PI / f.n_rad_s)) ** 2)
-        self.da_drift_rate_m_s += ctx.drift_estimate_gain * weight * (rate_observed - self.da_drift_rate_m_s)
 
     def _trim_after_ground_maneuver(self, ctx: ControlContext) -> None:
         """With the trim on, a ground maneuver inside the period brings the trim forward (or adds one)
