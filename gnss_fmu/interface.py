@@ -78,7 +78,4 @@ INTERFACE = Interface(UNIT, (
 ))
 """Every variable of fmus/gnss.fmu."""
 
-REAL_PARAMETERS = INTERFACE.names("parameter", REAL)
-"""The Real parameters, in FMU order (fields of :class:`gnss_fmu.config.GnssConfig`)."""
-
-__all__ = ["INTERFACE", "REAL_PARAMETERS", "UNIT", "WINDOW_PARAMETERS", "names"]
+__all__ = ["INTERFACE", "UNIT", "WINDOW_PARAMETERS", "names"]

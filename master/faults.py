@@ -229,18 +229,6 @@ def initial_telecommands(faults: tuple[Fault, ...], base: dict[str, Any]) -> dic
     return tcs
 
 
-def start_value(variable) -> Any:
-    """The typed start value of an fmpy model variable (its ``start`` is the XML text)."""
-    text = variable.start
-    if variable.type == "Real":
-        return float(text)
-    if variable.type == "Integer":
-        return int(text)
-    if variable.type == "Boolean":
-        return str(text).lower() in ("true", "1")
-    return text
-
-
 class FaultInjector:
     """The faults the master applies on the wires between the units, step by step.
 

@@ -108,12 +108,6 @@ def roe_matrix(u_rad: float, i_rad: float, du_since_epoch_rad: float = 0.0) -> n
     )
 
 
-def hill_state_from_roe(roe_m: np.ndarray, *, u_rad: float, i_rad: float, n_rad_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Relative position (m) and velocity (m/s) in the Hill frame from the ROE, Eq. (8) at u = u0."""
-    x = hill_state_matrix(u_rad, i_rad) @ roe_m
-    return x[:3], x[3:] * n_rad_s
-
-
 def roe_from_hill_state(dr_rtn_m: np.ndarray, dv_rtn_m_s: np.ndarray, *, u_rad: float, i_rad: float, n_rad_s: float) -> np.ndarray:
     """ROE (m) from the relative position and velocity in the Hill frame, Eq. (23) at u = u0."""
     return roe_matrix(u_rad, i_rad) @ np.concatenate((dr_rtn_m, dv_rtn_m_s / n_rad_s))
