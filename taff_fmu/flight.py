@@ -20,6 +20,7 @@ from .observer import KnownManeuver, ObserverConfig, RelativeNavigationFilter
 from .safety import min_rn_separation_m
 from .state_machine import (
     ControlContext,
+    InPlaneState,
     InPlaneStateMachine,
     ManeuverCommand,
     OutOfPlaneStateMachine,
@@ -53,6 +54,12 @@ class Flag(IntFlag):
     APRIORI_INVALID = 16384
     CHASER_STALE = 32768
     LEADER_STALE = 65536
+    SECOND_MOVED = 131072
+    """The second burn of the pair in progress was moved by whole orbits out of an exclusion window (Da^t re-aimed)."""
+    SECOND_FROM_PREDICTION = 262144
+    """The second burn was commanded without a fresh, usable estimate: Eq. (44) on the prediction to its epoch."""
+    SECOND_PLANNED = 524288
+    """The second burn was commanded as planned with the first (Eq. 29): filter lost since, or Eq. (44) too large."""
 
 
 @dataclass(frozen=True)
@@ -125,6 +132,26 @@ def _solution_plausible(nav: NavSolution) -> bool:
     return R_MIN_M <= math.hypot(*r) <= R_MAX_M and V_MIN_M_S <= math.hypot(*v) <= V_MAX_M_S
 
 
+_EVENT_FLAGS = (
+    ("inhibited_by_safety", Flag.SAFETY_INHIBIT),
+    ("postponed_by_exclusion", Flag.EXCLUSION_POSTPONED),
+    ("refused_too_large", Flag.COMMAND_TOO_LARGE),
+    ("aborted", Flag.CONTROL_ABORTED),
+    ("second_moved", Flag.SECOND_MOVED),
+    ("second_from_prediction", Flag.SECOND_FROM_PREDICTION),
+    ("second_planned", Flag.SECOND_PLANNED),
+)
+
+
+def _event_flags(events: StepEvents) -> Flag:
+    """The flags of the state machines' side results at one update."""
+    flags = Flag.NONE
+    for name, flag in _EVENT_FLAGS:
+        if getattr(events, name):
+            flags |= flag
+    return flags
+
+
 class TaffFlightSoftware:
     """The TAFF component: observer, guidance, control, state machines and safety monitor."""
 
@@ -168,7 +195,7 @@ class TaffFlightSoftware:
             flags |= self._accept_apriori(apriori)
             nav_flags, fresh = self._navigate(float(t_s), chaser, leader)
             flags |= nav_flags
-            flags |= self._control(float(t_s), fresh)
+            flags |= self._control(float(t_s), fresh, filter_reset=bool(nav_flags & Flag.FILTER_REINITIALIZED))
         except Exception as exc:  # noqa: BLE001 - flight software must never raise
             flags |= Flag.INTERNAL_ERROR
             self.out.new_command = None
@@ -281,41 +308,58 @@ class TaffFlightSoftware:
         return stale
 
     # -- control ---------------------------------------------------------------------------
-    def _control(self, t_s: float, fresh_measurement: bool) -> Flag:
+    def _control_context(self, t_s: float, *, usable: bool, fresh: bool, alarm: bool, filter_reset: bool) -> ControlContext:
+        cfg = self.controller_config
+        return ControlContext(
+            t_s=t_s,
+            estimate_usable=usable,
+            fresh_measurement=fresh,
+            filt=self.filter,
+            tc=self.tc,
+            safety_alarm=alarm,
+            drift_estimate_gain=cfg.drift_estimate_gain,
+            drift_reference_span_orbits=cfg.drift_reference_span_orbits,
+            max_dv_m_s=cfg.max_dv_m_s,
+            filter_reset=filter_reset,
+        )
+
+    def _issue(self, command: ManeuverCommand) -> None:
+        """A new command: fed back to the filter (Eq. 24, own maneuver) and put on the outputs."""
+        f, out = self.filter, self.out
+        cfg = f.config
+        f.add_maneuver(KnownManeuver(command.epoch_s, command.dv_rtn_m_s, False, cfg.maneuver_magnitude_sigma, cfg.maneuver_direction_sigma_rad, own=True))
+        out.cmd_id += 1
+        out.cmd_epoch_s = command.epoch_s
+        out.cmd_dv_rtn_m_s = command.dv_rtn_m_s
+        out.new_command = command
+
+    def _control(self, t_s: float, fresh_measurement: bool, *, filter_reset: bool = False) -> Flag:
         f = self.filter
         out = self.out
         out.t_s = t_s
         out.new_command = None
         if not f.initialized:
+            # no estimate: nothing starts, but a pair in progress is still completed (planned M2)
+            events = StepEvents()
+            if self.inplane.state == InPlaneState.SECOND_PENDING:
+                ctx = self._control_context(t_s, usable=False, fresh=False, alarm=False, filter_reset=True)
+                command = self.inplane.step(ctx, events, other_busy=self.outofplane.busy)
+                if command is not None:
+                    self._issue(command)
             out.filter_converged = False
             out.fsm_inplane_state = int(self.inplane.state)
             out.fsm_outofplane_state = int(self.outofplane.state)
-            return Flag.NONE
+            return _event_flags(events)
         usable = f.converged()
         separation = min_rn_separation_m(f.x_m)
         alarm = separation < self.tc.safety_threshold_m
-        ctx = ControlContext(
-            t_s=t_s,
-            estimate_usable=usable,
-            fresh_measurement=fresh_measurement,
-            filt=f,
-            tc=self.tc,
-            safety_alarm=alarm,
-            drift_estimate_gain=self.controller_config.drift_estimate_gain,
-            drift_reference_span_orbits=self.controller_config.drift_reference_span_orbits,
-            max_dv_m_s=self.controller_config.max_dv_m_s,
-        )
+        ctx = self._control_context(t_s, usable=usable, fresh=fresh_measurement, alarm=alarm, filter_reset=filter_reset)
         events = StepEvents()
         command = self.inplane.step(ctx, events, other_busy=self.outofplane.busy)
         if command is None:
             command = self.outofplane.step(ctx, events, other_busy=self.inplane.busy)
         if command is not None:
-            cfg = f.config
-            f.add_maneuver(KnownManeuver(command.epoch_s, command.dv_rtn_m_s, False, cfg.maneuver_magnitude_sigma, cfg.maneuver_direction_sigma_rad, own=True))
-            out.cmd_id += 1
-            out.cmd_epoch_s = command.epoch_s
-            out.cmd_dv_rtn_m_s = command.dv_rtn_m_s
-            out.new_command = command
+            self._issue(command)
         out.roe_est_m = f.x_m.copy()
         out.roe_sigma_m = f.sigma_m()
         out.filter_converged = usable
@@ -324,16 +368,7 @@ class TaffFlightSoftware:
         out.min_rn_separation_m = separation
         out.safety_alarm = alarm
         out.da_rate_m_s = self.inplane.da_drift_rate_m_s
-        flags = Flag.NONE
-        if events.inhibited_by_safety:
-            flags |= Flag.SAFETY_INHIBIT
-        if events.postponed_by_exclusion:
-            flags |= Flag.EXCLUSION_POSTPONED
-        if events.refused_too_large:
-            flags |= Flag.COMMAND_TOO_LARGE
-        if events.aborted:
-            flags |= Flag.CONTROL_ABORTED
-        return flags
+        return _event_flags(events)
 
     def snapshot(self) -> FlightOutput:
         """A copy of the last output (the live one is updated in place at every step)."""

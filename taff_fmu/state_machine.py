@@ -3,22 +3,33 @@
 The paper gives the GRAFCET chart without its text; the states, actions and transitions
 below are this implementation's definition (docs/taff.md has the same tables).  A state's
 action runs at every 10 s update while the state is active; a transition fires only from the
-active state.  Any state returns to OFF (0) when control is disabled by telecommand, and the
-states that need the estimate (PLAN, FIRST_PENDING, SECOND_PENDING / PENDING) abort to OFF
-when it is not usable (unconverged, stale or invalid) -- no maneuver is ever commanded from
-such an estimate.
+active state.
 
-In-plane (Eqs. 20-22, 29-31, 34-38, 43-44):
+A pair of along-track burns is one maneuver: the first (M1) raises Da by metres (Eq. 29) and
+only the second (M2, Eq. 44) takes it back; an M1 left alone makes Du drift by 3 pi Da per
+orbit without bound.  So "usable" (converged, fresh, no rejection) and the telecommands gate
+the *start* of a pair, never its completion: once M1 is commanded, M2 is commanded at its
+epoch whatever happens in between.  Any other state returns to OFF (0) when in-plane control
+is disabled by telecommand, and the states that need the estimate (PLAN, FIRST_PENDING,
+TRIM_PENDING, out-of-plane PENDING) abort to OFF when it is not usable -- no pair, trim or
+cross-track maneuver is ever started from such an estimate.
+
+In-plane (Eqs. 19-22, 29-31, 34-38, 43-44):
 
 | state | name           | action                                                        | transition to next                     |
 |-------|----------------|---------------------------------------------------------------|----------------------------------------|
 | 0     | OFF            | none                                                          | enabled and estimate usable -> 2       |
 | 1     | WAIT_CYCLE     | none                                                          | t >= start of next control cycle -> 2  |
-| 2     | PLAN           | guidance; u_M1 (Eq. 30) and t_M1 outside exclusion windows    | plan made -> 3                         |
-| 3     | FIRST_PENDING  | wait                                                          | t >= t_M1 - lead: command M1 -> 4      |
-| 4     | SECOND_PENDING | wait                                                          | t >= t_M2 - lead: command M2 (Eq. 44) -> 5 |
+| 2     | PLAN           | guidance; u_M1 (Eq. 30); t_M1, t_M2 moved by whole orbits until [t_M1, t_M2] meets no exclusion window and [t_M1 - lead, t_M2] holds no announced ground maneuver | plan made -> 3 |
+| 3     | FIRST_PENDING  | the same check against windows and ground maneuvers announced since | t >= t_M1 - lead, fresh usable data, both burns (M1 and the planned M2, Eq. 29) within the gate: command M1 -> 4 |
+| 4     | SECOND_PENDING | M2's slot moved by whole orbits out of an exclusion window set since (Da^t re-aimed, Eq. 19) | t >= t_M2 - lead and fresh usable data, or t >= t_M2 - lead/2 whatever the data: command M2 (Eq. 44 from the estimate predicted to t_M2; the planned Eq. 29 burn if the filter was lost or Eq. 44 exceeds the gate) -> 5 |
 | 5     | COMPLETE       | wait for M2 to be executed                                    | t > t_M2 -> 1 (-> 6 with the mid-period trim) |
 | 6     | TRIM_PENDING   | (option, beyond the paper) wait for the next trim: the rest of the period split among max(1, (T - pi/n) / 5 orbits) trims, or one orbit after a ground maneuver (from 1) | t >= t_trim - lead and fresh data: command the trim -> 6 (next trim) or 1 |
+
+SECOND_PENDING ignores "not usable" and a telecommand disabling in-plane control (the machine
+goes to OFF after M2 is commanded); under a passive-safety alarm (Eq. 56) M2 is not inhibited:
+the pair was admitted as a whole (M1 and its planned M2 together must not lower the Eq. 56
+separation) and the along-track drift an M1 alone leaves is the hazard (docs/taff.md).
 
 Out-of-plane (Eqs. 21-22, 25):
 
@@ -88,6 +99,8 @@ class ControlContext:
     max_dv_m_s: float
     drift_estimate_gain: float = 0.3
     drift_reference_span_orbits: float = 15.0
+    filter_reset: bool = False
+    """The filter was found lost and re-initialised (or marked for it) at this update."""
 
 
 @dataclass
@@ -98,6 +111,12 @@ class StepEvents:
     postponed_by_exclusion: bool = False
     refused_too_large: bool = False
     aborted: bool = False
+    second_moved: bool = False
+    """M2's slot fell in an exclusion window: moved by whole orbits, Da^t re-aimed."""
+    second_from_prediction: bool = False
+    """M2 commanded without a fresh usable estimate: Eq. (44) on the estimate predicted to t_M2."""
+    second_planned: bool = False
+    """M2 commanded as the burn planned with M1 (Eq. 29): filter lost since M1, or Eq. (44) beyond the gate."""
 
 
 def next_epoch_at_latitude_s(*, t_s: float, u_now_rad: float, u_target_rad: float, n_rad_s: float, earliest_s: float) -> float:
@@ -122,6 +141,50 @@ def in_exclusion_window(epoch_s: float, windows: tuple[tuple[float, float], ...]
     return any(start <= epoch_s <= end for start, end in windows)
 
 
+def pair_blocked(t1_s: float, t2_s: float, *, lead_s: float, windows: tuple[tuple[float, float], ...], ground_epochs_s: tuple[float, ...]) -> bool:
+    """True when a pair (M1 at t1_s, M2 at t2_s) would straddle an exclusion window or an announced ground maneuver.
+
+    No burn may be executed in a window, and none should wait across one with Da raised:
+    [t1, t2] may not meet a window.  The pair's Da^t (Eq. 43) is fixed when M1 is commanded,
+    a lead time before t1, and a ground maneuver before M2 disturbs Da (its 2 % execution
+    error) and the estimate (not usable for a third of an orbit): [t1 - lead, t2] may not hold
+    the epoch of an announced ground maneuver.
+    """
+    if any(start <= t2_s and t1_s <= end for start, end in windows):
+        return True
+    return any(t1_s - lead_s <= g <= t2_s for g in ground_epochs_s)
+
+
+def place_pair(
+    t1_s: float, t2_s: float, *, orbit_s: float, lead_s: float, windows: tuple[tuple[float, float], ...], ground_epochs_s: tuple[float, ...], max_orbits: int = 200
+) -> tuple[float, float] | None:
+    """The pair delayed by the fewest whole orbits (same orbit locations, Eq. 30) that is not blocked; None beyond max_orbits."""
+    for k in range(max_orbits + 1):
+        a, b = t1_s + k * orbit_s, t2_s + k * orbit_s
+        if not pair_blocked(a, b, lead_s=lead_s, windows=windows, ground_epochs_s=ground_epochs_s):
+            return a, b
+    return None
+
+
+def next_slot_outside_exclusions(epoch_s: float, *, orbit_s: float, windows: tuple[tuple[float, float], ...]) -> float:
+    """First epoch_s + k orbits (k >= 0, same orbit location) outside every exclusion window.
+
+    Each step jumps past the end of a window that holds the epoch, so with finite windows
+    (telecommands refuse others) a slot is always found.
+    """
+    epoch = epoch_s
+    while True:
+        ends = [end for start, end in windows if start <= epoch <= end]
+        if not ends:
+            return epoch
+        epoch += (math.floor((max(ends) - epoch) / orbit_s) + 1) * orbit_s
+
+
+def da_for_du_target_m(*, du_now_m: float, du_target_m: float, du_drift_other_m: float, n_rad_s: float, span_s: float) -> float:
+    """Da that brings a Du to its target after span_s, Eq. (19): Du(t + S) = Du + other - 3/2 n Da S (m)."""
+    return (du_now_m + du_drift_other_m - du_target_m) / (1.5 * n_rad_s * span_s)
+
+
 def shift_past_exclusions(epochs_s: tuple[float, ...], *, orbit_s: float, windows: tuple[tuple[float, float], ...], max_orbits: int = 200) -> tuple[float, ...] | None:
     """Delay a group of maneuver epochs by whole orbits (same orbit location) until none is excluded."""
     for k in range(max_orbits + 1):
@@ -131,19 +194,48 @@ def shift_past_exclusions(epochs_s: tuple[float, ...], *, orbit_s: float, window
     return None
 
 
+def within_size_limit(dv: np.ndarray, max_dv_m_s: float) -> bool:
+    """The gate's size limit: a finite dv no larger than max_dv_m_s (m/s)."""
+    return bool(np.all(np.isfinite(dv))) and float(np.linalg.norm(dv)) <= max_dv_m_s
+
+
+def burns_worsen_safety(ctx: ControlContext, burns: tuple[tuple[float, np.ndarray], ...]) -> bool:
+    """Under a safety alarm: would these burns together, (epoch s, RTN dv m/s) each, lower the Eq. (56) separation?
+
+    Compared on the estimate predicted to the first epoch, each burn mapped by Eq. (24); Eq. (56)
+    depends on De and Di only, which the map changes independently of the time after the burn.
+    """
+    if not ctx.safety_alarm:
+        return False
+    filt = ctx.filt
+    before = filt.predict(burns[0][0])
+    after = before + sum(filt.maneuver_map(epoch_s=epoch, t_eval_s=epoch) @ dv for epoch, dv in burns)
+    return maneuver_worsens_safety(before, after)
+
+
+def _command(epoch_s: float, dv: np.ndarray, source: str) -> ManeuverCommand:
+    return ManeuverCommand(epoch_s, (float(dv[0]), float(dv[1]), float(dv[2])), source)
+
+
 def _check_and_command(ctx: ControlContext, events: StepEvents, epoch_s: float, dv: np.ndarray, source: str) -> ManeuverCommand | None:
-    """Common gate of every command: size limit and the passive-safety inhibition (Eq. 56)."""
-    if not np.all(np.isfinite(dv)) or float(np.linalg.norm(dv)) > ctx.max_dv_m_s:
+    """The gate of a single burn (trim, out-of-plane): size limit and the passive-safety inhibition (Eq. 56)."""
+    if not within_size_limit(dv, ctx.max_dv_m_s):
         events.refused_too_large = True
         return None
-    if ctx.safety_alarm:
-        filt = ctx.filt
-        before = filt.predict(epoch_s)
-        after = before + filt.maneuver_map(epoch_s=epoch_s, t_eval_s=epoch_s) @ dv
-        if maneuver_worsens_safety(before, after):
-            events.inhibited_by_safety = True
-            return None
-    return ManeuverCommand(epoch_s, (float(dv[0]), float(dv[1]), float(dv[2])), source)
+    if burns_worsen_safety(ctx, ((epoch_s, dv),)):
+        events.inhibited_by_safety = True
+        return None
+    return _command(epoch_s, dv, source)
+
+
+LATEST_COMMAND_LEAD_FRACTION = 0.25
+"""A command is issued no later than this share of the lead time before its epoch (later, the
+burn, which starts half its length before the epoch, may not be executable)."""
+SECOND_LAST_CALL_LEAD_FRACTION = 0.5
+"""M2 waits for a fresh, usable estimate until this share of the lead time is left, then is
+commanded from the prediction: issued then, it reaches the thrusters one 10 s step later with
+half the lead time to spare, room for a burn as long as the lead time (600 s: 18 mm/s at 40 mN
+on 1340 kg; the pairs' burns are below 8 mm/s)."""
 
 
 @dataclass
@@ -168,6 +260,11 @@ class InPlaneStateMachine:
     plan_t_end_s: float = math.nan
     plan_other_m: float = 0.0
     plan_j2_m: float = 0.0
+    # the pair in progress (between M1 and M2)
+    dv2_planned_m_s: float = math.nan
+    """Along-track size of M2 planned with M1, Eq. (29): the fallback when Eq. (44) cannot be used (m/s)."""
+    filter_lost_since_first: bool = False
+    second_moved: bool = False
 
     @property
     def busy(self) -> bool:
@@ -186,10 +283,12 @@ class InPlaneStateMachine:
         )
 
     def step(self, ctx: ControlContext, events: StepEvents, *, other_busy: bool) -> ManeuverCommand | None:
+        if self.state == InPlaneState.SECOND_PENDING:
+            return self._complete_pair(ctx, events)  # whatever the estimate and the telecommands
         if not ctx.tc.inplane_enabled:
             self.state = InPlaneState.OFF
             return None
-        needs_estimate = self.state in (InPlaneState.PLAN, InPlaneState.FIRST_PENDING, InPlaneState.SECOND_PENDING, InPlaneState.TRIM_PENDING)
+        needs_estimate = self.state in (InPlaneState.PLAN, InPlaneState.FIRST_PENDING, InPlaneState.TRIM_PENDING)
         if needs_estimate and not ctx.estimate_usable:
             events.aborted = True
             self.state = InPlaneState.OFF
@@ -209,9 +308,9 @@ class InPlaneStateMachine:
                 self._plan(ctx, events)
             return None
         if self.state == InPlaneState.FIRST_PENDING:
+            if not self._keep_pair_clear(ctx, events):
+                return None
             return self._when_due(ctx, events, self.t1_s, self._first)
-        if self.state == InPlaneState.SECOND_PENDING:
-            return self._when_due(ctx, events, self.t2_s, self._second)
         if self.state == InPlaneState.COMPLETE:
             if ctx.t_s > self.t2_s:
                 self._finish_cycle(ctx)
@@ -222,7 +321,7 @@ class InPlaneStateMachine:
                 return None
             if ctx.fresh_measurement:
                 return self._trim(ctx, events)
-            if ctx.t_s >= self.t_trim_s - 0.25 * ctx.tc.cmd_lead_time_s:
+            if ctx.t_s >= self.t_trim_s - LATEST_COMMAND_LEAD_FRACTION * ctx.tc.cmd_lead_time_s:
                 events.aborted = True
                 self.state = InPlaneState.WAIT_CYCLE  # no trim this period; the cycle goes on
             return None
@@ -231,7 +330,7 @@ class InPlaneStateMachine:
         return None
 
     def _when_due(self, ctx: ControlContext, events: StepEvents, epoch_s: float, issue) -> ManeuverCommand | None:
-        """Issue a pending maneuver from lead time before its epoch, on an update with fresh data.
+        """Issue the first maneuver from lead time before its epoch, on an update with fresh data.
 
         If no fresh measurement came before a quarter of the lead time remains, the cycle is
         skipped (a command issued later could not be executed in time).
@@ -240,7 +339,7 @@ class InPlaneStateMachine:
             return None
         if ctx.fresh_measurement:
             return issue(ctx, events)
-        if ctx.t_s >= epoch_s - 0.25 * ctx.tc.cmd_lead_time_s:
+        if ctx.t_s >= epoch_s - LATEST_COMMAND_LEAD_FRACTION * ctx.tc.cmd_lead_time_s:
             events.aborted = True
             self._skip_cycle(ctx)
         return None
@@ -255,16 +354,27 @@ class InPlaneStateMachine:
         t1 = next_epoch_at_latitude_s(
             t_s=ctx.t_s, u_now_rad=f.u_rad, u_target_rad=self.u1_rad, n_rad_s=f.n_rad_s, earliest_s=ctx.t_s + ctx.tc.cmd_lead_time_s + 10.0
         )
-        shifted = shift_past_exclusions((t1, t1 + 0.5 * orbit), orbit_s=orbit, windows=ctx.tc.exclusion_windows_s())
-        if shifted is None:
+        self.t1_s, self.t2_s = t1, t1 + 0.5 * orbit
+        self.state = InPlaneState.FIRST_PENDING
+        self._keep_pair_clear(ctx, events)
+
+    def _keep_pair_clear(self, ctx: ControlContext, events: StepEvents) -> bool:
+        """States 2-3: move the planned pair by whole orbits off the exclusion windows and the announced
+        ground maneuvers (``pair_blocked``); both may be telecommanded or announced after the plan.
+        False (-> 1, one orbit later) when no slot is free within 200 orbits."""
+        f = ctx.filt
+        orbit = TWO_PI / f.n_rad_s
+        ground = tuple(m.epoch_s for m in f.pending if not m.own)
+        placed = place_pair(self.t1_s, self.t2_s, orbit_s=orbit, lead_s=ctx.tc.cmd_lead_time_s, windows=ctx.tc.exclusion_windows_s(), ground_epochs_s=ground)
+        if placed is None:
             events.postponed_by_exclusion = True
             self.t_next_cycle_s = ctx.t_s + orbit
             self.state = InPlaneState.WAIT_CYCLE
-            return
-        if shifted[0] != t1:
+            return False
+        if placed[0] != self.t1_s:
             events.postponed_by_exclusion = True
-        self.t1_s, self.t2_s = shifted
-        self.state = InPlaneState.FIRST_PENDING
+            self.t1_s, self.t2_s = placed
+        return True
 
     def _first(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
         """State 3 -> 4: the first maneuver of the pair from the estimate predicted to t_M1, Eqs. (29), (43)."""
@@ -283,16 +393,24 @@ class InPlaneStateMachine:
             n_orbits=ctx.tc.control_period_orbits,
             du_drift_other_m=g.du_drift_other_m,
         )
-        dv1, _, _ = along_track_pair_at_latitude(
+        dv1, dv2, _ = along_track_pair_at_latitude(
             ade_correction_m=dde, da_correction_m=self.da_target_m - float(x1[DA]), u1_rad=self.u1_rad, n_rad_s=f.n_rad_s
         )
-        command = _check_and_command(ctx, events, self.t1_s, np.array([0.0, dv1, 0.0]), "inplane-1")
-        if command is None:
+        first, second = np.array([0.0, dv1, 0.0]), np.array([0.0, dv2, 0.0])
+        # the pair is one maneuver: both burns must pass the gate before the first is commanded
+        if not (within_size_limit(first, ctx.max_dv_m_s) and within_size_limit(second, ctx.max_dv_m_s)):
+            events.refused_too_large = True
+            self._skip_cycle(ctx)
+            return None
+        if burns_worsen_safety(ctx, ((self.t1_s, first), (self.t2_s, second))):
+            events.inhibited_by_safety = True
             self._skip_cycle(ctx)
             return None
         self._set_plan(g.adu_target_m, self.t1_s, self.t1_s + g.period_s, g.du_drift_other_m, g.du_drift_j2_m)
+        self.dv2_planned_m_s = dv2
+        self.filter_lost_since_first = self.second_moved = False
         self.state = InPlaneState.SECOND_PENDING
-        return command
+        return _command(self.t1_s, first, "inplane-1")
 
     def _set_plan(self, du_target_m: float, t_start_s: float, t_end_s: float, other_m: float, j2_m: float) -> None:
         self.plan_du_target_m, self.plan_t_start_s, self.plan_t_end_s, self.plan_other_m, self.plan_j2_m = du_target_m, t_start_s, t_end_s, other_m, j2_m
@@ -352,12 +470,8 @@ class InPlaneStateMachine:
         f = ctx.filt
         x = f.predict(self.t_trim_s)
         span = self.plan_t_end_s - self.t_trim_s
-        g = self.guidance
-        j2 = g.du_drift_j2_m * span / g.period_s if g is not None else 0.0
-        other = 0.0
-        if ctx.tc.drift_compensation:
-            other = j2 - 0.75 * f.n_rad_s * self.da_drift_rate_m_s * span**2
-        da_new = (float(x[DU]) + other - self.plan_du_target_m) / (1.5 * f.n_rad_s * span)
+        other, j2 = self._du_drift_over_m(ctx, span)
+        da_new = da_for_du_target_m(du_now_m=float(x[DU]), du_target_m=self.plan_du_target_m, du_drift_other_m=other, n_rad_s=f.n_rad_s, span_s=span)
         dv_t = -0.5 * f.n_rad_s * (da_new - float(x[DA]))
         self.state = InPlaneState.WAIT_CYCLE
         self.trims_left -= 1
@@ -367,26 +481,91 @@ class InPlaneStateMachine:
         self._schedule_trim(ctx, after_s=self.t_trim_s)
         return command
 
-    def _second(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
-        """State 4 -> 5: the second maneuver recomputed from the current estimate, Eq. (44)."""
-        f = ctx.filt
-        windows = ctx.tc.exclusion_windows_s()
-        if in_exclusion_window(self.t2_s, windows):
-            shifted = shift_past_exclusions((self.t2_s,), orbit_s=TWO_PI / f.n_rad_s, windows=windows)
-            events.postponed_by_exclusion = True
-            if shifted is None:
-                self._skip_cycle(ctx)
-                return None
-            self.t2_s = shifted[0]
+    def _du_drift_over_m(self, ctx: ControlContext, span_s: float) -> tuple[float, float]:
+        """(other, J2) Du drifts over span_s for an Eq. (19) re-aim: the J2 one (Eq. 35) pro rata, and
+        what the law puts in: J2 + drag (Eq. 36) with the drift compensation, else nothing (m)."""
+        g = self.guidance
+        j2 = g.du_drift_j2_m * span_s / g.period_s if g is not None else 0.0
+        if not ctx.tc.drift_compensation:
+            return 0.0, j2
+        return j2 - 0.75 * ctx.filt.n_rad_s * self.da_drift_rate_m_s * span_s**2, j2
+
+    def _complete_pair(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
+        """State 4 -> 5: once M1 is commanded, M2 is commanded at its epoch, whatever the estimate and the telecommands.
+
+        It waits for an update with fresh data and a usable estimate from a lead time before
+        t_M2; when none has come with half the lead time left it is commanded anyway, from the
+        estimate predicted to t_M2 (``second_from_prediction``).  An exclusion window set over
+        its slot since M1 moves it by whole orbits (``_second_slot``).
+        """
+        if ctx.filter_reset or not ctx.filt.initialized:
+            self.filter_lost_since_first = True
+        self._second_slot(ctx, events)
+        lead = ctx.tc.cmd_lead_time_s
+        if ctx.t_s < self.t2_s - lead:
             return None
-        x2 = f.predict(self.t2_s)
-        dv_t = second_maneuver_dv_t(da_target_m=self.da_target_m, da_now_m=float(x2[DA]), n_rad_s=f.n_rad_s)
-        command = _check_and_command(ctx, events, self.t2_s, np.array([0.0, dv_t, 0.0]), "inplane-2")
-        if command is None:
-            self._skip_cycle(ctx)
+        good = ctx.fresh_measurement and ctx.estimate_usable
+        if not good and ctx.t_s < self.t2_s - SECOND_LAST_CALL_LEAD_FRACTION * lead:
             return None
         self.state = InPlaneState.COMPLETE
-        return command
+        return self._second(ctx, events, from_prediction=not good)
+
+    def _second_slot(self, ctx: ControlContext, events: StepEvents) -> None:
+        """Move M2 by whole orbits (u_M1 + pi stays, so the De correction of the pair too) while its slot
+        is in an exclusion window or too close to be executed (updates missed past its last call)."""
+        f = ctx.filt
+        orbit = TWO_PI / f.n_rad_s
+        windows = ctx.tc.exclusion_windows_s()
+        t2 = self.t2_s
+        late = ctx.t_s - (t2 - LATEST_COMMAND_LEAD_FRACTION * ctx.tc.cmd_lead_time_s)
+        if late > 0.0:
+            t2 += math.ceil(late / orbit) * orbit
+        t2 = next_slot_outside_exclusions(t2, orbit_s=orbit, windows=windows)
+        if t2 != self.t2_s:
+            self.t2_s = t2
+            self.second_moved = events.second_moved = True
+
+    def _second(self, ctx: ControlContext, events: StepEvents, *, from_prediction: bool) -> ManeuverCommand:
+        """The second maneuver: Eq. (44) on the estimate predicted to t_M2, else the burn planned with M1 (Eq. 29).
+
+        The planned burn is used when the filter was lost (re-initialised since M1 and not usable
+        again: the raw pair it restarted from knows less than the plan) or when Eq. (44) exceeds
+        the size limit; both burns passed the gate when M1 was commanded.  A moved M2 re-aims
+        Da^t with Eq. (19) so that Du still reaches its target at the end of the period (if at
+        least an orbit of it is left).  Not subject to the safety inhibition (module docstring).
+        """
+        f = ctx.filt
+        lost = not f.initialized or (self.filter_lost_since_first and not ctx.estimate_usable)
+        dv = np.array([0.0, math.nan, 0.0])
+        if not lost:
+            x2 = f.predict(self.t2_s)
+            dv[1] = second_maneuver_dv_t(da_target_m=self._second_da_target_m(ctx, x2), da_now_m=float(x2[DA]), n_rad_s=f.n_rad_s)
+            if not within_size_limit(dv, ctx.max_dv_m_s):
+                events.refused_too_large = True
+                lost = True
+        if lost:
+            # the planned burn reaches the pair's Da^t; aiming at 0 instead moves Da by -Da^t (Eq. 24)
+            aim = 0.0 if not ctx.tc.inplane_enabled else self.da_target_m
+            dv[1] = self.dv2_planned_m_s - 0.5 * f.n_rad_s * (aim - self.da_target_m)
+            events.second_planned = True
+        else:
+            events.second_from_prediction = from_prediction
+        return _command(self.t2_s, dv, "inplane-2")
+
+    def _second_da_target_m(self, ctx: ControlContext, x2: np.ndarray) -> float:
+        """Da^t for M2: the pair's (Eq. 43); for a moved M2 the Da that brings Du from its value
+        predicted at the new t_M2 to the plan's target at the end of the period (Eq. 19); and 0
+        when in-plane control was disabled since M1: no next pair will stop the Du drift that a
+        Da^t sweeps through the window, so the pair leaves the formation without one."""
+        if not ctx.tc.inplane_enabled:
+            return 0.0
+        f = ctx.filt
+        span = self.plan_t_end_s - self.t2_s
+        if not self.second_moved or span < TWO_PI / f.n_rad_s:
+            return self.da_target_m
+        other, j2 = self._du_drift_over_m(ctx, span)
+        self._set_plan(self.plan_du_target_m, self.t2_s, self.plan_t_end_s, other, j2)
+        return da_for_du_target_m(du_now_m=float(x2[DU]), du_target_m=self.plan_du_target_m, du_drift_other_m=other, n_rad_s=f.n_rad_s, span_s=span)
 
     def _finish_cycle(self, ctx: ControlContext) -> None:
         """State 5 -> 1: the next cycle is planned so that its first maneuver falls one period after this one."""
@@ -471,7 +650,7 @@ class OutOfPlaneStateMachine:
             if ctx.t_s < self.t_m_s - ctx.tc.cmd_lead_time_s:
                 return None
             if not ctx.fresh_measurement:
-                if ctx.t_s >= self.t_m_s - 0.25 * ctx.tc.cmd_lead_time_s:
+                if ctx.t_s >= self.t_m_s - LATEST_COMMAND_LEAD_FRACTION * ctx.tc.cmd_lead_time_s:
                     events.aborted = True
                     self.state = OutOfPlaneState.MONITOR
                 return None

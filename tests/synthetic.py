@@ -148,6 +148,96 @@ class TwoSatelliteTruth:
         return eci_to_ecef(self.r[sat], self.v[sat], self.t)
 
 
+def state_to_elements(r, v):
+    """Keplerian elements (a, e, i, raan, argp, mean anomaly; m, rad) of an inertial state (m, m/s)."""
+    r, v = np.asarray(r, dtype=float), np.asarray(v, dtype=float)
+    rn, v2 = np.linalg.norm(r), float(v @ v)
+    h = np.cross(r, v)
+    node = np.cross([0.0, 0.0, 1.0], h)
+    e_vec = ((v2 - GM_EARTH_M3_S2 / rn) * r - float(r @ v) * v) / GM_EARTH_M3_S2
+    e = float(np.linalg.norm(e_vec))
+    a = 1.0 / (2.0 / rn - v2 / GM_EARTH_M3_S2)
+    i = math.acos(h[2] / np.linalg.norm(h))
+    raan = math.atan2(node[1], node[0]) % (2 * math.pi)
+    # argument of latitude and of perigee measured in the orbit plane from the node
+    n_hat = node / np.linalg.norm(node)
+    m_hat = np.cross(h / np.linalg.norm(h), n_hat)
+    u = math.atan2(float(r @ m_hat), float(r @ n_hat))
+    argp = math.atan2(float(e_vec @ m_hat), float(e_vec @ n_hat))
+    nu = u - argp
+    ecc = 2.0 * math.atan2(math.sqrt(1 - e) * math.sin(nu / 2), math.sqrt(1 + e) * math.cos(nu / 2))
+    return a, e, i, raan, argp % (2 * math.pi), (ecc - e * math.sin(ecc)) % (2 * math.pi)
+
+
+def secular_j2_rates_rad_s(a, e, i):
+    """First-order secular J2 rates of (raan, argp, mean anomaly) of mean elements (rad/s),
+    the textbook expressions, written here independently of taff_fmu.dynamics."""
+    n = math.sqrt(GM_EARTH_M3_S2 / a**3)
+    k = 0.75 * n * J2 * (R_EARTH_M / (a * (1 - e * e))) ** 2
+    c2 = math.cos(i) ** 2
+    return -2.0 * k * math.cos(i), k * (5 * c2 - 1), n + k * math.sqrt(1 - e * e) * (3 * c2 - 1)
+
+
+class SecularJ2Truth:
+    """Leader (0) and chaser (1) on Keplerian orbits whose node, perigee and mean anomaly turn at
+    the secular J2 rates, with impulsive maneuvers (each resets the elements of that satellite).
+
+    The elements are mean elements by construction, so the ROE of Eq. (4) computed from them
+    (``roe_m``) are exactly the mean ROE the flight software's model describes: no J2
+    short-periodic oscillation (~1-3 m in Da and Du of the Eq. (23) ROE of the osculating
+    truth) hides a control error of a metre.  Same interface as TwoSatelliteTruth.
+    """
+
+    def __init__(self, leader_elements, chaser_elements):
+        self.t = 0.0
+        self.elements = [tuple(leader_elements), tuple(chaser_elements)]
+        self.t_ref = [0.0, 0.0]
+        self.pending = []  # (epoch, sat index, dv_rtn)
+
+    def _elements_at(self, sat, t):
+        a, e, i, raan, argp, m = self.elements[sat]
+        raan_dot, argp_dot, m_dot = secular_j2_rates_rad_s(a, e, i)
+        dt = t - self.t_ref[sat]
+        return a, e, i, raan + raan_dot * dt, argp + argp_dot * dt, m + m_dot * dt
+
+    def state(self, sat, t=None):
+        """Inertial position (m) and velocity (m/s) of a satellite at t (default: now)."""
+        return elements_to_state(*self._elements_at(sat, self.t if t is None else t))
+
+    def impulse(self, epoch_s, sat, dv_rtn):
+        self.pending.append((float(epoch_s), sat, np.asarray(dv_rtn, dtype=float)))
+        self.pending.sort(key=lambda p: p[0])
+
+    def step_to(self, t_end):
+        while self.pending and self.pending[0][0] <= t_end:
+            epoch, sat, dv = self.pending.pop(0)
+            r, v = self.state(sat, epoch)
+            self.elements[sat] = state_to_elements(r, v + rtn_rows(r, v).T @ dv)
+            self.t_ref[sat] = epoch
+        self.t = t_end
+
+    def ecef(self, sat):
+        return eci_to_ecef(*self.state(sat), self.t)
+
+    def roe_m(self):
+        """ROE of Eq. (4) from the mean elements now (m)."""
+        from taff_fmu.roe import KeplerianElements, roe_from_elements
+
+        leader, chaser = (KeplerianElements(*self._elements_at(k, self.t)) for k in (0, 1))
+        return roe_from_elements(chaser, leader)
+
+
+def secular_formation(roe0_m=(0.0, -150.0, -259.0, 0.0, 500.0, 65.0), mean_anomaly_rad=0.0, leader_e=None):
+    """Leader on the paper's orbit (eccentricity ``leader_e`` if given) and a chaser at the given
+    mean ROE (Eq. 4 inverted), as a SecularJ2Truth."""
+    from taff_fmu.roe import KeplerianElements, chaser_elements_from_roe
+
+    L = LEADER_DEFAULT
+    e = L["e"] if leader_e is None else leader_e
+    lk = KeplerianElements(L["a"], e, L["i"], L["raan"], L["argp"], mean_anomaly_rad)
+    return SecularJ2Truth(lk, chaser_elements_from_roe(lk, np.asarray(roe0_m, dtype=float)))
+
+
 TABLE2_GPS_SIGMA_RTN_M = np.array([13.3, 5.6, 5.1])
 """The paper's Table 2 'GPS navigation' 1-sigma of the relative position (R, T, N), m."""
 
@@ -165,7 +255,10 @@ def default_formation(roe0_m=(0.0, -150.0, -259.0, 0.0, 500.0, 65.0), mean_anoma
 
 
 def true_roe(truth):
-    """ROE of the truth by Eq. (23) from the exact relative state (the flight core's own convention)."""
+    """ROE of the truth: by Eq. (23) from the exact relative state (the flight core's own convention),
+    or, for a SecularJ2Truth, by Eq. (4) from its mean elements."""
+    if isinstance(truth, SecularJ2Truth):
+        return truth.roe_m()
     from taff_fmu.frames import argument_of_latitude_rad, inclination_rad, relative_state_hill
     from taff_fmu.roe import roe_from_hill_state
 

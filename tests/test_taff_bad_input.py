@@ -202,6 +202,16 @@ BAD_INPUT = (Flag.CHASER_MISSING | Flag.LEADER_MISSING | Flag.CHASER_INVALID_VAL
              | Flag.MEASUREMENT_REJECTED | Flag.TIME_INVALID | Flag.INTERNAL_ERROR | Flag.CHASER_STALE | Flag.LEADER_STALE)
 
 
+def commanded_from_good_data(out) -> bool:
+    """A command comes from a converged estimate at an update whose input was entirely good -- or it
+    is the second burn of a pair in progress, which is always commanded and then says how
+    (``SECOND_FROM_PREDICTION`` / ``SECOND_PLANNED``, docs/taff.md)."""
+    c = out.new_command
+    if c is None or (out.filter_converged and not out.flags & BAD_INPUT):
+        return True
+    return c.source == "inplane-2" and bool(out.flags & (Flag.SECOND_FROM_PREDICTION | Flag.SECOND_PLANNED))
+
+
 @pytest.mark.parametrize("frozen", ["both", "chaser", "leader"])
 def test_frozen_solution_is_flagged_stale_used_as_missing_and_control_resumes(converged_state, frozen):
     """Issue 7, stuck receiver: a pair frozen in ECEF keeps a constant relative position and a constant
@@ -226,7 +236,7 @@ def test_frozen_solution_is_flagged_stale_used_as_missing_and_control_resumes(co
     assert not any(o.new_command for o in window)
     assert not any(o.filter_converged for t, o, _ in records if 10.0 * start + 700.0 < t < 10.0 * end)
     for t, o, _ in records:
-        assert o.new_command is None or (o.filter_converged and not o.flags & BAD_INPUT)
+        assert commanded_from_good_data(o), (t, Flag(o.flags))
     assert records[-1][1].filter_converged and any(o.new_command for t, o, _ in records if t > 10.0 * end)
 
 
@@ -235,7 +245,7 @@ def test_frozen_solution_is_flagged_stale_used_as_missing_and_control_resumes(co
 def test_fuzz_plausible_but_wrong_inputs_never_command_from_invalid_data(converged_state, faults):
     """Realistic solutions with faults mixed in (frozen, 1 km-class jumps, swapped satellites, NaN,
     flagged invalid, far apart, time repeated): never raises, and a command comes only from a
-    converged estimate at an update whose input was entirely good."""
+    converged estimate at an update whose input was entirely good, or is a flagged second burn."""
     fsw, truth, tc = _fresh(converged_state)
     k0 = ORBIT_STEPS + 1
     last = {}
@@ -271,5 +281,4 @@ def test_fuzz_plausible_but_wrong_inputs_never_command_from_invalid_data(converg
         t_in = t - 10.0 if faults[(k - k0) % len(faults)][0] == "time" else t
         out = fsw.step(t_in, chaser=chaser, leader=leader, tc=tc)
         assert not out.flags & Flag.INTERNAL_ERROR
-        if out.new_command is not None:
-            assert out.filter_converged and not out.flags & BAD_INPUT, (t, Flag(out.flags))
+        assert commanded_from_good_data(out), (t, Flag(out.flags))
