@@ -92,12 +92,18 @@ def promised_window_m(fsw: TaffFlightSoftware) -> float:
     return abs(g.adu_target_m - tc.roe_nominal_m[DU])
 
 
-def start_at_first_burn(n_orbits: int, *, mean_anomaly_rad: float = 0.3, max_orbits: float = 4.0) -> PairRun:
-    """Run the loop from a steady state until the first M1 is commanded; return it there."""
-    tc = Telecommands(inplane_enabled=True, control_period_orbits=n_orbits, roe_nominal_m=NOMINAL_ROE_M)
+def start_at_first_burn(
+    n_orbits: int, *, nominal_roe_m=NOMINAL_ROE_M, mean_anomaly_rad: float = 0.3, max_orbits: float = 6.0, apriori=(), ground_impulse_s: float | None = None
+) -> PairRun:
+    """Run the loop from a steady state until the first M1 is commanded; return it there.
+
+    ``apriori`` is announced from the start; ``ground_impulse_s`` executes the paper's ground
+    maneuver (exactly, both satellites) at that epoch.
+    """
+    tc = Telecommands(inplane_enabled=True, control_period_orbits=n_orbits, roe_nominal_m=tuple(nominal_roe_m))
     a, i = LEADER_DEFAULT["a"], LEADER_DEFAULT["i"]
     n = math.sqrt(GM_EARTH_M3_S2 / a**3)
-    nominal = np.asarray(NOMINAL_ROE_M)
+    nominal = np.asarray(nominal_roe_m, dtype=float)
     g = plan_cycle(roe_nominal_m=nominal, n_orbits=n_orbits, n_rad_s=n, a_m=a, i_rad=i)
     # De at the end of its window (De^t = R(dphi_T / 2) De^n, Eq. 22) when M1 comes, so that the
     # first pair corrects the full chord of the steady state
@@ -106,11 +112,14 @@ def start_at_first_burn(n_orbits: int, *, mean_anomaly_rad: float = 0.3, max_orb
     de0 = rotation_2d(0.5 * dphi - phi_dot * FIRST_BURN_EXPECTED_ORBITS * 2.0 * math.pi / n) @ nominal[1:3]
     roe0 = (0.0, *de0, *nominal[3:5], g.adu_target_m)
     truth = secular_formation(roe0_m=roe0, mean_anomaly_rad=mean_anomaly_rad, leader_e=LEADER_E)
+    if ground_impulse_s is not None:
+        for sat in (0, 1):
+            truth.impulse(ground_impulse_s, sat, (0.0, GROUND_DV_M_S, 0.0))
     fsw = TaffFlightSoftware(telecommands=tc)
     rng = np.random.default_rng(11)
     records = []
     for k in range(1, int(max_orbits * 569)):
-        records += run_flight(fsw, truth, steps=1, rng=rng, sigma_rtn_m=np.zeros(3), tc=tc, start_step=k)
+        records += run_flight(fsw, truth, steps=1, rng=rng, sigma_rtn_m=np.zeros(3), tc=tc, start_step=k, apriori=apriori)
         c = records[-1][1].new_command
         if c is not None and c.source == "inplane-1":
             return PairRun(n_orbits, fsw, truth, rng, k + 1, c.epoch_s, fsw.inplane.t2_s, tc, records)
