@@ -64,8 +64,8 @@ def telecommand_problems(tc: Telecommands) -> list[str]:
     start, end = tc.exclusion_start_s, tc.exclusion_end_s
     if math.isnan(start) != math.isnan(end):
         problems.append("exclusion window: start and end both set or both NaN")
-    elif not math.isnan(start) and not end >= start:
-        problems.append(f"exclusion window: end >= start required, got [{start}, {end}]")
+    elif not math.isnan(start) and not (math.isfinite(start) and math.isfinite(end) and end >= start):
+        problems.append(f"exclusion window: finite, end >= start required, got [{start}, {end}]")
     if not (math.isfinite(tc.cmd_lead_time_s) and 30.0 <= tc.cmd_lead_time_s <= 3000.0):
         problems.append(f"cmd_lead_time_s: in [30, 3000] s, got {tc.cmd_lead_time_s}")
     if not (math.isfinite(tc.oop_tolerance_m) and tc.oop_tolerance_m > 0.0):

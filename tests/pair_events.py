@@ -45,7 +45,7 @@ EXCLUSION_HALF_WIDTH_S = 300.0
 LEADER_E = 0.0
 """A circular leader: the flight software's model (Eqs. 8, 50) is first order in e, and with the
 paper's e = 0.001 its Da estimate moves by ~3 cm while the covariance is inflated after a
-ground maneuver -- 4 m of Du at the end of an N = 15 period (137 m of Du per m of Da), a filter
+ground maneuver -- 5 m of Du at the end of an N = 15 period (137 m of Du per m of Da), a filter
 effect that would hide the state machine's (docs/taff.md has both figures)."""
 FIRST_BURN_EXPECTED_ORBITS = 1.6
 """M1 comes about this long after the start (convergence, then the wait for u_M1)."""

@@ -124,6 +124,7 @@ def test_time_not_increasing_or_not_a_number_is_flagged_and_nothing_changes(conv
         (dict(roe_nominal_m=(math.nan,) * 6), "roe_nominal_m"),
         (dict(exclusion_start_s=100.0), "exclusion"),
         (dict(exclusion_start_s=100.0, exclusion_end_s=50.0), "exclusion"),
+        (dict(exclusion_start_s=100.0, exclusion_end_s=math.inf), "exclusion"),  # M2 could never be placed
         (dict(cmd_lead_time_s=0.0), "cmd_lead_time_s"),
         (dict(safety_threshold_m=math.nan), "safety_threshold_m"),
     ],
