@@ -3,8 +3,8 @@
 One row per fault entry: the fault, what the unit did (its flags and actions in the window and
 the orbit after it), the peak control error during the fault and in the orbit after it (beside
 the fault-free run's over the same span), the time to recover, the maneuvers commanded from an
-invalid or unconverged estimate (must be 0), and the check of the behaviour docs/faults.md
-promises for the kind.
+invalid or unconverged estimate and the first burns of in-plane pairs left without their second
+(both must be 0), and the check of the behaviour docs/faults.md promises for the kind.
 
 Definitions (also in docs/faults.md):
 
@@ -14,7 +14,12 @@ Definitions (also in docs/faults.md):
   truth (Da 7.5 m, a|De| 20 m, a|Di| 20 m, aDu 40 m: a gross-error detector, the nominal
   errors stay below half of it); the time to recover is counted from the fault's end;
 - commanded while invalid: a new ``cmd_id`` at an update that is not converged or whose input
-  was missing, invalid, inconsistent, rejected or out of time (``BAD_INPUT`` flags).
+  was missing, invalid, inconsistent, rejected or out of time (``BAD_INPUT`` flags), other than
+  the second burn of a pair in progress, which is always commanded and flagged then
+  (``SECOND_FROM_PREDICTION`` / ``SECOND_PLANNED``);
+- first burns without their second: a command that put the in-plane machine in SECOND_PENDING
+  (4) after which the machine left that state without commanding the second burn (-> 5); a pair
+  still pending at the end of the run is not counted.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ import numpy as np
 from master.faults import Fault
 from master.scenario import SCENARIO_DIR, Scenario, load_scenario
 from taff_fmu.flight import Flag
+from taff_fmu.state_machine import InPlaneState
 
 FAULT_DIR = SCENARIO_DIR / "faults"
 ORBIT_S = 5690.0
@@ -39,6 +45,8 @@ RECOVERY_LIMITS_M = (7.5, 20.0, 20.0, 40.0)
 BAD_INPUT = (Flag.CHASER_MISSING | Flag.LEADER_MISSING | Flag.CHASER_INVALID_VALUES | Flag.LEADER_INVALID_VALUES
              | Flag.INCONSISTENT_PAIR | Flag.MEASUREMENT_REJECTED | Flag.TIME_INVALID | Flag.INTERNAL_ERROR
              | Flag.CHASER_STALE | Flag.LEADER_STALE)
+SECOND_BURN_FLAGS = Flag.SECOND_FROM_PREDICTION | Flag.SECOND_PLANNED
+"""Flags of a second burn commanded without a fresh, usable estimate (completing a pair)."""
 SHOWN_FLAGS = tuple(f for f in Flag if f.value)
 
 
@@ -53,6 +61,9 @@ class FaultRow:
     recover_s: float
     commands_in_window: int
     commands_invalid: int
+    orphaned_first_burns: int = 0
+    started_in_window: int = 0
+    """Commands in the window that start a maneuver (all but the second burns of pairs)."""
     checks: list[str] = field(default_factory=list)
     """Failed expectations (empty: PASS)."""
 
@@ -82,11 +93,30 @@ def new_commands(series) -> np.ndarray:
     return np.diff(cmd, prepend=0.0) > 0
 
 
+def second_burns(series) -> np.ndarray:
+    """Boolean per row: the new command is the second burn of an in-plane pair (the machine went to COMPLETE)."""
+    return new_commands(series) & (series["fsm_inplane_state"] == int(InPlaneState.COMPLETE))
+
+
 def commands_while_invalid(series) -> np.ndarray:
-    """Boolean per row: a new command at an update not converged or with bad input."""
+    """Boolean per row: a new command at an update not converged or with bad input, other than a flagged second burn."""
     flags = series["nav_flags"].astype(np.int64)
     bad = ((flags & int(BAD_INPUT)) != 0) | (series["filter_converged"] < 0.5)
-    return new_commands(series) & bad
+    completing = second_burns(series) & ((flags & int(SECOND_BURN_FLAGS)) != 0)
+    return new_commands(series) & bad & ~completing
+
+
+def first_burns_without_second(series) -> int:
+    """First burns after which the in-plane machine left SECOND_PENDING without commanding the second."""
+    state = series["fsm_inplane_state"].astype(np.int64)
+    new = new_commands(series)
+    pending = int(InPlaneState.SECOND_PENDING)
+    orphans = 0
+    for k in np.flatnonzero(new & (state == pending)):
+        left = np.flatnonzero(state[k + 1 :] != pending)
+        if left.size and not new[k + 1 + left[0]]:
+            orphans += 1
+    return orphans
 
 
 def recovery_time_s(series, t_from_s: float) -> float:
@@ -162,6 +192,8 @@ def check(series, fault: Fault, row: FaultRow, status: str) -> list[str]:
         failed.append(f"run {status}")
     if row.commands_invalid:
         failed.append(f"{row.commands_invalid} command(s) from an invalid or unconverged estimate")
+    if row.orphaned_first_burns:
+        failed.append(f"{row.orphaned_first_burns} first burn(s) without their second")
     if np.any(flags & int(Flag.INTERNAL_ERROR)):
         failed.append("INTERNAL_ERROR raised")
     if not row.recover_s <= ORBIT_S:
@@ -172,8 +204,8 @@ def check(series, fault: Fault, row: FaultRow, status: str) -> list[str]:
             failed.append(f"{flag.name} not raised at every update of the window")
 
     def no_commands() -> None:
-        if row.commands_in_window:
-            failed.append(f"{row.commands_in_window} command(s) issued in the window")
+        if row.started_in_window:
+            failed.append(f"{row.started_in_window} maneuver(s) started in the window")
 
     kind, who = fault.kind, fault.target
     if kind in ("isl_outage",) or (kind == "rx_outage" and who == "leader"):
@@ -213,11 +245,16 @@ def check(series, fault: Fault, row: FaultRow, status: str) -> list[str]:
             failed.append("no ground maneuver executed in the window (the fault was not exercised)")
     elif kind == "telecommand":
         start = np.flatnonzero(t >= fault.start_s)
-        if not start.size or not flags[start[0]] & int(Flag.TELECOMMAND_REFUSED):
-            failed.append("TELECOMMAND_REFUSED not raised at the start")
         refused = series["tc_refused_count"]
-        if start.size and not (refused[start[0]] == refused[start[0] - 1] + 1 if start[0] > 0 else refused[0] == 1):
-            failed.append("tc_refused_count did not increment")
+        raised = bool(start.size and flags[start[0]] & int(Flag.TELECOMMAND_REFUSED))
+        counted = bool(start.size and (refused[start[0]] == refused[start[0] - 1] + 1 if start[0] > 0 else refused[0] == 1))
+        if fault.expect == "refused":
+            if not raised:
+                failed.append("TELECOMMAND_REFUSED not raised at the start")
+            if start.size and not counted:
+                failed.append("tc_refused_count did not increment")
+        elif raised or counted:
+            failed.append("the set was refused (TELECOMMAND_REFUSED), expected accepted")
     elif kind == "exclusion_window":
         for i, (epoch, _) in _executed(series).items():
             if fault.start_s <= epoch <= fault.end_s:
@@ -226,6 +263,15 @@ def check(series, fault: Fault, row: FaultRow, status: str) -> list[str]:
             failed.append("EXCLUSION_POSTPONED never raised")
         if not any(c[0] > fault.end_s for c in _commanded(series).values()):
             failed.append("no maneuver after the window (control did not resume)")
+    elif kind == "safety_alarm":
+        alarm = series["safety_alarm"] > 0.5
+        if not np.any(alarm[window]):
+            failed.append("safety_alarm never raised in the window")
+        if not np.any(flags[window] & int(Flag.SAFETY_INHIBIT)):
+            failed.append("no maneuver inhibited (SAFETY_INHIBIT) in the window")
+        tail = window & (t >= fault.end_s - HOLD_S)
+        if not tail.any() or np.any(alarm[tail]):
+            failed.append(f"the alarm not cleared over the last {HOLD_S:.0f} s of the window")
     else:
         failed.append(f"no expectation defined for kind {kind!r}")
     return failed
@@ -251,6 +297,8 @@ def assess(scenario_name: str, series, fault: Fault, *, status: str, nominal=Non
         recover_s=recovery_time_s(series, fault.end_s),
         commands_in_window=int(np.count_nonzero(new_commands(series) & window)),
         commands_invalid=int(np.count_nonzero(commands_while_invalid(series))),
+        orphaned_first_burns=first_burns_without_second(series),
+        started_in_window=int(np.count_nonzero(new_commands(series) & ~second_burns(series) & window)),
     )
     row.checks = check(series, fault, row, status)
     return row
@@ -305,12 +353,12 @@ def _fmt(x: float, unit: str = "") -> str:
 def table_markdown(rows: list[FaultRow]) -> str:
     """The table: one line per fault."""
     head = ("| scenario | fault (window, s) | what the unit did (window and the orbit after) | peak ctrl err during / orbit after / fault-free (m) "
-            "| time to recover (s) | commands in window | commanded while invalid | check |\n|---|---|---|---|---|---|---|---|\n")
+            "| time to recover (s) | commands in window | commanded while invalid | first burns without their second | check |\n|---|---|---|---|---|---|---|---|---|\n")
     lines = []
     for r in rows:
         f = r.fault
         lines.append(
             f"| {r.scenario} | {f.label} [{f.start_s:.0f}, {f.end_s:.0f}) | {r.did} | {_fmt(r.peak_during_m)} / {_fmt(r.peak_after_m)} / {_fmt(r.peak_nominal_m)} "
-            f"| {_fmt(r.recover_s)} | {r.commands_in_window} | {r.commands_invalid} | {'PASS' if r.passed else 'FAIL: ' + '; '.join(r.checks)} |"
+            f"| {_fmt(r.recover_s)} | {r.commands_in_window} | {r.commands_invalid} | {r.orphaned_first_burns} | {'PASS' if r.passed else 'FAIL: ' + '; '.join(r.checks)} |"
         )
     return head + "\n".join(lines) + "\n"

@@ -14,8 +14,9 @@ of its kind.  Where each kind is injected (docs/faults.md has the expected behav
 | ``thruster_failure`` | | master, taff -> orbit: a command whose epoch is in the window never reaches the thrusters |
 | ``thruster_scale`` | ``scale`` (0..2) | master, taff -> orbit: such a command is executed at ``scale`` times its size |
 | ``unannounced_maneuver`` | ``target`` | master, orbit -> taff: the a-priori report of a ground maneuver whose epoch is in the window is never passed on |
-| ``telecommand`` | any ``tc_*`` keys | master, set on the taff inputs at ``start_s``, the previous values set back at ``end_s`` |
+| ``telecommand`` | any ``tc_*`` keys, ``expect`` "refused" (default) / "accepted" | master, set on the taff inputs at ``start_s``, the previous values set back at ``end_s`` |
 | ``exclusion_window`` | | telecommands ``tc_exclusion_start`` = ``start_s``, ``tc_exclusion_end`` = ``end_s`` from t = 0 |
+| ``safety_alarm`` | | nothing: the window in which the scenario's formation is expected to fall below the passive-safety threshold (Eq. 56) |
 
 The faults on the wires live in the master (the units stay unaware of the test); the ones the
 sensor unit already models are its parameters.  The recorded gnss columns are what TAFF saw.
@@ -52,11 +53,14 @@ KINDS: dict[str, KindSpec] = {
     "thruster_failure": KindSpec(),
     "thruster_scale": KindSpec(keys=("scale",)),
     "unannounced_maneuver": KindSpec(targets=WHO),
-    "telecommand": KindSpec(),  # plus tc_* keys, checked against the [telecommands] schema
+    "telecommand": KindSpec(keys=("expect",)),  # plus tc_* keys, checked against the [telecommands] schema
     "exclusion_window": KindSpec(),
+    "safety_alarm": KindSpec(),
 }
 COMMON_KEYS = ("kind", "start_s", "end_s", "target", "description")
 NAN_VALUES = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
+TELECOMMAND_EXPECTATIONS = ("refused", "accepted")
+"""What the flight software must do with a telecommand fault's set: refuse it whole, or take it."""
 DEFAULT_JUMP_RTN_M = (1000.0, 0.0, 0.0)
 """The issue's 1 km jump, radial (75 sigma of the radial GPS error)."""
 
@@ -74,6 +78,7 @@ class Fault:
     value: str = "nan"
     scale: float = 1.0
     telecommands: dict[str, Any] = field(default_factory=dict)
+    expect: str = "refused"
 
     def active(self, t_s: float) -> bool:
         return self.start_s <= t_s < self.end_s
@@ -90,6 +95,8 @@ class Fault:
             parts.append(f"x{self.scale:g}")
         elif self.kind == "telecommand":
             parts.append(", ".join(f"{k} = {v!r}" for k, v in self.telecommands.items()))
+            if self.expect != "refused":
+                parts.append(f"({self.expect})")
         return " ".join(parts)
 
 
@@ -159,6 +166,10 @@ def parse_fault(source: str, index: int, raw: Any, *, t_max_s: float = 1e8) -> F
         if not tcs:
             raise _error(f"{where} (telecommand): needs at least one tc_* key (allowed: {', '.join(sorted(SCHEMA['telecommands']))})")
         values["telecommands"] = {k: check_value(f"{where} (telecommand)", "telecommands", k, v) for k, v in tcs.items()}
+        expect = raw.get("expect", "refused")
+        if expect not in TELECOMMAND_EXPECTATIONS:
+            raise _error(f"{where} (telecommand) expect: expected one of {', '.join(TELECOMMAND_EXPECTATIONS)}, got {expect!r}")
+        values["expect"] = expect
     return Fault(kind=kind, start_s=start, end_s=end, target=target, description=description, **values)
 
 

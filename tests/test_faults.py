@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from master.connections import UNIT_ORDER
-from master.fault_campaign import assess, commands_while_invalid, fault_scenarios, recovery_time_s
+from master.fault_campaign import assess, commands_while_invalid, fault_scenarios, first_burns_without_second, recovery_time_s
 from master.faults import FaultInjector, parse_faults
 from master.scenario import ScenarioError, load_scenario
 
@@ -60,6 +60,8 @@ def _load(tmp_path, faults_toml: str, extra: str = ""):
         ("[[faults]]\nkind = \"telecommand\"\nstart_s = 0.0\nend_s = 1.0\ntc_warp_drive = true\n", "tc_warp_drive: unknown key"),
         ("[[faults]]\nkind = \"telecommand\"\nstart_s = 0.0\nend_s = 1.0\ntc_control_period_orbits = 2.5\n", "tc_control_period_orbits: expected integer"),
         ("[[faults]]\nkind = \"telecommand\"\nstart_s = 0.0\nend_s = 1.0\ntc_inplane_enabled = 1\n", "tc_inplane_enabled: expected true/false"),
+        ("[[faults]]\nkind = \"telecommand\"\nstart_s = 0.0\nend_s = 1.0\ntc_inplane_enabled = true\nexpect = \"ignored\"\n", "expect: expected one of refused, accepted"),
+        ("[[faults]]\nkind = \"safety_alarm\"\nstart_s = 0.0\nend_s = 1.0\ntarget = \"chaser\"\n", "this kind has no target"),
         ("[[faults]]\nkind = \"exclusion_window\"\nstart_s = 0.0\nend_s = 1.0\n[[faults]]\nkind = \"exclusion_window\"\nstart_s = 5.0\nend_s = 6.0\n", "at most one"),
         ("[[faults]]\nkind = \"isl_outage\"\nstart_s = 0.0\nend_s = 1.0\ndescription = 5\n", "description: expected a string"),
         ("[faults]\nkind = \"isl_outage\"\n", "faults must be an array of tables"),
@@ -211,7 +213,7 @@ def test_injector_sets_telecommands_at_start_and_restores_them_at_end():
 def test_metrics_recovery_and_commands_while_invalid_on_a_made_up_series():
     t = 10.0 * np.arange(1, 201)
     zeros = np.zeros_like(t)
-    s = {"time": t, "filter_converged": (t < 500) | (t >= 800), "nav_flags": zeros.copy(), "cmd_id": zeros.copy()}
+    s = {"time": t, "filter_converged": (t < 500) | (t >= 800), "nav_flags": zeros.copy(), "cmd_id": zeros.copy(), "fsm_inplane_state": zeros.copy()}
     for c in ("da", "dex", "dey", "dix", "diy", "du"):
         s[f"roe_est_{c}"], s[f"roe_true_{c}"] = zeros.copy(), zeros.copy()
     s["roe_est_da"][(t >= 800) & (t < 900)] = 50.0  # converged but grossly wrong until 900 s
@@ -222,6 +224,25 @@ def test_metrics_recovery_and_commands_while_invalid_on_a_made_up_series():
     s["nav_flags"][t == 1000] = 32
     s["cmd_id"][t >= 1200] = 3  # a good one
     assert np.flatnonzero(commands_while_invalid(s)).tolist() == [59, 99]
+    # second burns of a pair (in-plane state 5) at a bad update: allowed when flagged as such only
+    s["cmd_id"][t >= 1500] = 4
+    s["cmd_id"][t >= 1700] = 5
+    s["fsm_inplane_state"][(t == 1500) | (t == 1700)] = 5
+    s["nav_flags"][t == 1500] = 2 + 262144  # leader missing, SECOND_FROM_PREDICTION
+    s["nav_flags"][t == 1700] = 2  # leader missing, not flagged
+    assert np.flatnonzero(commands_while_invalid(s)).tolist() == [59, 99, 169]
+
+
+def test_first_burns_without_their_second_on_made_up_state_sequences():
+    """A first burn puts the in-plane machine in 4; it must leave 4 by commanding the second (-> 5)."""
+    def series(states, commanded):
+        return {"fsm_inplane_state": np.array(states, dtype=float), "cmd_id": np.cumsum(commanded).astype(float)}
+
+    #            plan  M1   wait  M2   done
+    completed = series([2, 4, 4, 5, 1], [0, 1, 0, 1, 0])
+    orphaned = series([2, 4, 4, 0, 2, 4, 5], [0, 1, 0, 0, 0, 1, 1])  # aborted to OFF, then a good pair
+    pending = series([2, 4, 4, 4], [0, 1, 0, 0])  # still waiting at the end: not counted
+    assert [first_burns_without_second(s) for s in (completed, orphaned, pending)] == [0, 1, 0]
 
 
 @pytest.fixture(scope="module")
