@@ -4,7 +4,9 @@
 ISL), the telecommands and any a-priori ground maneuvers, and returns the estimate, the
 state machines, the safety monitor and at most one new maneuver command.  It never raises:
 bad input is flagged in ``FlightOutput.flags``, the filter propagates through it, and no
-maneuver is commanded from an unconverged or invalid estimate.
+maneuver is started from an unconverged or invalid estimate.  The second burn of an in-plane
+pair completes a maneuver already started and is always commanded at its epoch, flagged when
+it had to do without a fresh, usable estimate (``SECOND_FROM_PREDICTION``, ``SECOND_PLANNED``).
 """
 
 from __future__ import annotations
@@ -141,6 +143,7 @@ _EVENT_FLAGS = (
     ("second_from_prediction", Flag.SECOND_FROM_PREDICTION),
     ("second_planned", Flag.SECOND_PLANNED),
 )
+"""The flag of each side result of the state machines (``StepEvents`` field)."""
 
 
 def _event_flags(events: StepEvents) -> Flag:

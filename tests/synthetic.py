@@ -98,7 +98,23 @@ def _accel_many(r, j2_on=True):
     return acc
 
 
-class TwoSatelliteTruth:
+class ImpulseQueue:
+    """Impulsive maneuvers waiting for their epoch: (epoch s, satellite index, RTN dv m/s)."""
+
+    def __init__(self):
+        self.pending = []
+
+    def impulse(self, epoch_s, sat, dv_rtn):
+        self.pending.append((float(epoch_s), sat, np.asarray(dv_rtn, dtype=float)))
+        self.pending.sort(key=lambda p: p[0])
+
+    def due(self, t_end):
+        """The impulses with epoch <= t_end, in order, removed from the queue."""
+        while self.pending and self.pending[0][0] <= t_end:
+            yield self.pending.pop(0)
+
+
+class TwoSatelliteTruth(ImpulseQueue):
     """Leader (0) and chaser (1) under J2 by fixed-step RK4 (5 s), with impulsive chaser maneuvers.
 
     Accurate to well below a metre per day in the *relative* state (the integration errors of the
@@ -106,13 +122,13 @@ class TwoSatelliteTruth:
     """
 
     def __init__(self, leader_r, leader_v, chaser_r, chaser_v, *, j2_on=True, substep_s=5.0, leader_along_track_accel_m_s2=0.0):
+        super().__init__()
         self.leader_along_track_accel = leader_along_track_accel_m_s2  # e.g. differential drag
         self.r = np.array([leader_r, chaser_r], dtype=float)
         self.v = np.array([leader_v, chaser_v], dtype=float)
         self.t = 0.0
         self.j2_on = j2_on
         self.substep = substep_s
-        self.pending = []  # (epoch, sat index, dv_rtn)
 
     def _rk4(self, h):
         def f(r, v):
@@ -133,13 +149,8 @@ class TwoSatelliteTruth:
         while self.t < t_end - 1e-9:
             self._rk4(min(self.substep, t_end - self.t))
 
-    def impulse(self, epoch_s, sat, dv_rtn):
-        self.pending.append((float(epoch_s), sat, np.asarray(dv_rtn, dtype=float)))
-        self.pending.sort(key=lambda p: p[0])
-
     def step_to(self, t_end):
-        while self.pending and self.pending[0][0] <= t_end:
-            epoch, sat, dv = self.pending.pop(0)
+        for epoch, sat, dv in self.due(t_end):
             self._advance(max(epoch, self.t))
             self.v[sat] = self.v[sat] + rtn_rows(self.r[sat], self.v[sat]).T @ dv
         self._advance(t_end)
@@ -178,7 +189,7 @@ def secular_j2_rates_rad_s(a, e, i):
     return -2.0 * k * math.cos(i), k * (5 * c2 - 1), n + k * math.sqrt(1 - e * e) * (3 * c2 - 1)
 
 
-class SecularJ2Truth:
+class SecularJ2Truth(ImpulseQueue):
     """Leader (0) and chaser (1) on Keplerian orbits whose node, perigee and mean anomaly turn at
     the secular J2 rates, with impulsive maneuvers (each resets the elements of that satellite).
 
@@ -189,10 +200,10 @@ class SecularJ2Truth:
     """
 
     def __init__(self, leader_elements, chaser_elements):
+        super().__init__()
         self.t = 0.0
         self.elements = [tuple(leader_elements), tuple(chaser_elements)]
         self.t_ref = [0.0, 0.0]
-        self.pending = []  # (epoch, sat index, dv_rtn)
 
     def _elements_at(self, sat, t):
         a, e, i, raan, argp, m = self.elements[sat]
@@ -204,13 +215,8 @@ class SecularJ2Truth:
         """Inertial position (m) and velocity (m/s) of a satellite at t (default: now)."""
         return elements_to_state(*self._elements_at(sat, self.t if t is None else t))
 
-    def impulse(self, epoch_s, sat, dv_rtn):
-        self.pending.append((float(epoch_s), sat, np.asarray(dv_rtn, dtype=float)))
-        self.pending.sort(key=lambda p: p[0])
-
     def step_to(self, t_end):
-        while self.pending and self.pending[0][0] <= t_end:
-            epoch, sat, dv = self.pending.pop(0)
+        for epoch, sat, dv in self.due(t_end):
             r, v = self.state(sat, epoch)
             self.elements[sat] = state_to_elements(r, v + rtn_rows(r, v).T @ dv)
             self.t_ref[sat] = epoch
