@@ -233,9 +233,9 @@ LATEST_COMMAND_LEAD_FRACTION = 0.25
 burn, which starts half its length before the epoch, may not be executable)."""
 SECOND_LAST_CALL_LEAD_FRACTION = 0.5
 """M2 waits for a fresh, usable estimate until this share of the lead time is left, then is
-commanded from the prediction: issued then, it reaches the thrusters one 10 s step later with
-half the lead time to spare, room for a burn as long as the lead time (600 s: 18 mm/s at 40 mN
-on 1340 kg; the pairs' burns are below 8 mm/s)."""
+commanded from the prediction: issued then, it reaches the thrusters one 10 s step later, half
+the lead time less 10 s before its epoch, room for a burn (centred on the epoch) of the lead
+time less 20 s (580 s for 600 s: 17 mm/s at 40 mN on 1340 kg; the pairs' burns stay below 8 mm/s)."""
 
 
 @dataclass
