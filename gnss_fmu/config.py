@@ -20,6 +20,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
+from gnss_fmu.measurement_config import MODELS, MeasurementConfig
+
 __all__ = ["GnssConfigError", "Window", "parse_windows", "GnssConfig"]
 
 
@@ -90,6 +92,11 @@ class GnssConfig:
 
     seed: int = 1
     """Seed of the random streams (Integer); same seed and inputs give the same bits."""
+    model: str = "statistical"
+    """Receiver model (String): "statistical" (the error generator below) or "measurement"
+    (constellation, pseudoranges and a least-squares fix per receiver; :attr:`measurement`)."""
+    measurement: MeasurementConfig = field(default_factory=MeasurementConfig)
+    """Parameters of the measurement model (gnss_fmu.measurement_config); unused by the statistical one."""
     pos_sigma_rel_rtn_r: float = 13.3
     """1-sigma relative-position error, radial, m (Table 2, GPS navigation)."""
     pos_sigma_rel_rtn_t: float = 5.6
@@ -152,6 +159,10 @@ class GnssConfig:
                     raise GnssConfigError(f"gnss: parameter {f.name!r} must be a real number, got {value!r}")
                 if not math.isfinite(value):
                     raise GnssConfigError(f"gnss: parameter {f.name!r} must be finite, got {value!r}")
+        if self.model not in MODELS:
+            raise GnssConfigError(f"gnss: parameter 'model' must be one of {', '.join(MODELS)}, got {self.model!r}")
+        if not isinstance(self.measurement, MeasurementConfig):
+            raise GnssConfigError(f"gnss: 'measurement' must be a MeasurementConfig, got {type(self.measurement).__name__}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise GnssConfigError(f"gnss: parameter 'seed' must be a non-negative integer, got {self.seed!r}")
         for name in ("pos_sigma_rel_rtn_r", "pos_sigma_rel_rtn_t", "pos_sigma_rel_rtn_n",

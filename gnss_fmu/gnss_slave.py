@@ -25,8 +25,9 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 from pythonfmu.enums import Fmi2Status
 
 from gnss_fmu.config import GnssConfig
-from taff_fmu.fmu_state import PickledInternalState
+from gnss_fmu.measurement_config import MeasurementConfig, measurement_parameters
 from gnss_fmu.model import GnssModel, TruthEcef
+from taff_fmu.fmu_state import PickledInternalState
 
 _WHO = ("leader", "chaser")
 _AXES = ("x", "y", "z")
@@ -43,6 +44,21 @@ _REAL_PARAMETERS = MappingProxyType({
 _STRING_PARAMETERS = ("isl_outages", "leader_rx_outages", "chaser_rx_outages",
                       "leader_outlier_windows", "chaser_outlier_windows")
 
+# ---- measurement-level receiver model (issue 15): its parameters and outputs, all in this block.
+# The parameters come from gnss_fmu.measurement_config (name, type, unit, range, meaning).
+_MEASUREMENT_PARAMETERS = measurement_parameters()
+_MODEL_PARAMETER = "model"                  # String: "statistical" (default) | "measurement"
+_MEASUREMENT_INTEGER_OUTPUTS = ("leader_sats_used", "chaser_sats_used", "shared_sats")
+_MEASUREMENT_REAL_OUTPUTS = {"leader_pdop": "1", "chaser_pdop": "1"}
+_MEASUREMENT_OUTPUT_DOC = {
+    "leader_sats_used": "satellites tracked for the leader receiver's fix (0 in an outage)",
+    "chaser_sats_used": "satellites tracked for the chaser receiver's fix (0 in an outage)",
+    "shared_sats": "satellites used by both valid fixes",
+    "leader_pdop": "PDOP of the leader receiver's satellites (NaN below 4)",
+    "chaser_pdop": "PDOP of the chaser receiver's satellites (NaN below 4)",
+}
+# ----
+
 
 def _names(who: str, quantity: str) -> tuple[str, str, str]:
     return tuple(f"{who}_{quantity}_ecef_{a}" for a in _AXES)
@@ -54,6 +70,8 @@ def _units() -> dict[str, str]:
         for q, u in (("r", "m"), ("v", "m/s"), ("nav_r", "m"), ("nav_v", "m/s")):
             units.update({n: u for n in _names(who, q)})
     units["isl_range"] = "m"
+    units.update({p.name: p.unit for p in _MEASUREMENT_PARAMETERS if p.kind is float})
+    units.update(_MEASUREMENT_REAL_OUTPUTS)
     return units
 
 
@@ -67,6 +85,10 @@ def _dependencies() -> dict[str, list[str]]:
     for n in _names("chaser", "nav_r") + _names("chaser", "nav_v") + ("chaser_nav_valid",):
         deps[n] = list(own["chaser"])
     deps["isl_range"] = list(_names("leader", "r")) + chaser_r
+    for who in _WHO:
+        deps[f"{who}_sats_used"] = list(own[who])
+        deps[f"{who}_pdop"] = list(own[who])
+    deps["shared_sats"] = own["leader"] + own["chaser"]
     return deps
 
 
@@ -74,8 +96,9 @@ class Gnss(PickledInternalState, Fmi2Slave):
     """GNSS receivers of leader (TSX) and chaser (TDX) and the ISL: ECEF truth in, navigation solutions out."""
 
     author = "TAFF co-simulation project"
-    description = ("GNSS navigation solutions (Gauss-Markov + white errors in RTN, tuned to the "
-                   "paper's Table 2 GPS row) of leader and chaser; the leader's through the ISL")
+    description = ("GNSS navigation solutions of leader and chaser (statistical: Gauss-Markov + white "
+                   "errors tuned to the paper's Table 2 GPS row; or measurement level: GPS constellation, "
+                   "pseudoranges, least-squares fixes); the leader's through the ISL")
 
     FMU_UNITS = _units()
     FMU_DEPENDENCIES = _dependencies()
@@ -113,9 +136,34 @@ class Gnss(PickledInternalState, Fmi2Slave):
         self.register_variable(Real("isl_range", causality=Fmi2Causality.output,
                                     variability=Fmi2Variability.continuous,
                                     description="true leader-chaser separation"))
+        self._register_measurement_model(defaults)
         self._model = None
         self._start_time = 0.0
         self._init_error = ""
+
+    def _register_measurement_model(self, defaults: GnssConfig) -> None:
+        """The parameters and outputs of the measurement-level receiver model (issue 15)."""
+        setattr(self, _MODEL_PARAMETER, defaults.model)
+        self.register_variable(String(_MODEL_PARAMETER, causality=Fmi2Causality.parameter,
+                                      variability=Fmi2Variability.fixed,
+                                      description="receiver model: statistical or measurement"))
+        kinds = {float: Real, int: Integer, str: String}
+        for p in _MEASUREMENT_PARAMETERS:
+            setattr(self, p.name, p.default)
+            self.register_variable(kinds[p.kind](p.name, causality=Fmi2Causality.parameter,
+                                                 variability=Fmi2Variability.fixed, description=p.doc))
+        for name in _MEASUREMENT_INTEGER_OUTPUTS:
+            setattr(self, name, 0)
+            self.register_variable(Integer(name, causality=Fmi2Causality.output, variability=Fmi2Variability.discrete,
+                                           description=_MEASUREMENT_OUTPUT_DOC[name]))
+        for name in _MEASUREMENT_REAL_OUTPUTS:
+            setattr(self, name, math.nan)
+            self.register_variable(Real(name, causality=Fmi2Causality.output, variability=Fmi2Variability.discrete,
+                                        description=_MEASUREMENT_OUTPUT_DOC[name]))
+
+    def _measurement_config(self) -> MeasurementConfig:
+        cast = {float: float, int: int, str: str}
+        return MeasurementConfig(**{p.name: cast[p.kind](getattr(self, p.name)) for p in _MEASUREMENT_PARAMETERS})
 
     # ------------------------------------------------------------------ lifecycle
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
@@ -125,7 +173,8 @@ class Gnss(PickledInternalState, Fmi2Slave):
         try:
             params = {name: getattr(self, name) for name in _REAL_PARAMETERS}
             params.update({name: getattr(self, name) for name in _STRING_PARAMETERS})
-            self._model = GnssModel(GnssConfig(seed=int(self.seed), **params))
+            self._model = GnssModel(GnssConfig(seed=int(self.seed), model=str(getattr(self, _MODEL_PARAMETER)),
+                                               measurement=self._measurement_config(), **params))
             self._compute(self._start_time)
         except Exception as exc:  # never raise through FMI (see module docstring)
             self._model = None
@@ -169,6 +218,11 @@ class Gnss(PickledInternalState, Fmi2Slave):
         self.leader_nav_valid = bool(out.leader_nav_valid)
         self.chaser_nav_valid = bool(out.chaser_nav_valid)
         self.isl_range = float(out.isl_range_m)
+        self.leader_sats_used = int(out.leader_sats_used)
+        self.chaser_sats_used = int(out.chaser_sats_used)
+        self.shared_sats = int(out.shared_sats)
+        self.leader_pdop = float(out.leader_pdop)
+        self.chaser_pdop = float(out.chaser_pdop)
 
     # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate): the model behind the variables
     # (filter, state machines, random generators, ...) is pickled with them (taff_fmu.fmu_state).

@@ -4,7 +4,12 @@ Plain Python, no FMI.  :class:`GnssModel` is configured once from a validated
 :class:`~gnss_fmu.config.GnssConfig` and then called with :meth:`GnssModel.update` at each
 solution time with the orbit unit's ECEF truth; it returns a :class:`GnssOutput`.
 
-Error model (per receiver, per RTN axis, docs/gnss.md):
+Two receiver models, chosen by ``GnssConfig.model``: "measurement" forms pseudoranges and
+range rates to a GPS constellation and solves them (:mod:`gnss_fmu.measurement_model`);
+"statistical" (the default) adds a generated error to the truth, below.  Outages, outliers
+and the ISL act the same way on both.
+
+Statistical error model (per receiver, per RTN axis, docs/gnss.md):
     e = GM(sigma_gm, tau) + white(sigma_w) [+ bias, leader only] [+ outlier in its windows]
     sigma_gm^2 = (1 - f) s^2,  sigma_w^2 = f s^2,  s = sigma_rel / sqrt(2 (1 - rho))
 so that the relative-position error e_leader - e_chaser has per-axis standard deviation
@@ -23,7 +28,9 @@ import numpy as np
 
 from gnss_fmu.config import GnssConfig, Window
 from gnss_fmu.error_models import ConstantBias, GaussMarkov1, WhiteNoise
+from gnss_fmu.frames import rtn_basis_ecef
 from gnss_fmu.isl import IslLink, separation_m
+from gnss_fmu.measurement_model import MeasurementReceivers, PairFix
 from gnss_fmu.receiver import CorrelatedPairNormals, Receiver
 
 __all__ = ["TruthEcef", "GnssOutput", "GnssModel"]
@@ -61,6 +68,18 @@ class GnssOutput:
     chaser_err_pos_rtn_m: np.ndarray
     leader_err_vel_rtn_m_s: np.ndarray
     chaser_err_vel_rtn_m_s: np.ndarray
+    leader_sats_used: int = 0
+    """Satellites in the leader receiver's solution (measurement model; 0 without a solution and in the statistical model)."""
+    chaser_sats_used: int = 0
+    """Satellites in the chaser receiver's solution (as above)."""
+    leader_pdop: float = math.nan
+    """PDOP of the leader receiver's satellites (measurement model; NaN with fewer than 4 and in the statistical model)."""
+    chaser_pdop: float = math.nan
+    """PDOP of the chaser receiver's satellites (as above)."""
+    shared_sats: int = 0
+    """Satellites used by both solutions (0 unless both receivers delivered one)."""
+    fixes: PairFix | None = None
+    """The measurement model's fixes (diagnostics for tests and plots; None in the statistical model)."""
 
 
 def _in_any(windows: tuple[Window, ...], t_s: float) -> bool:
@@ -96,6 +115,8 @@ class GnssModel:
         self._outlier_windows = {who: config.windows(f"{who}_outlier_windows") for who in ("leader", "chaser")}
         self._outlier_rtn = {who: np.array(config.outlier_rtn(who)) for who in ("leader", "chaser")}
         self._t_last_s: float | None = None
+        self._measured = (MeasurementReceivers(config.measurement, seed=config.seed)
+                          if config.model == "measurement" else None)
 
     @property
     def config(self) -> GnssConfig:
@@ -130,13 +151,49 @@ class GnssModel:
             return _NAN3.copy(), _NAN3.copy(), False, _NAN3.copy(), _NAN3.copy()
         return s.r_ecef_m, s.v_ecef_m_s, True, s.err_pos_rtn_m, s.err_vel_rtn_m_s
 
+    def _solve_measured(self, who: str, fixes: PairFix, t_s: float, r, v):
+        """(r_nav, v_nav, valid, err_pos, err_vel, n_used, pdop) of one measurement-level receiver."""
+        fix = fixes.of(who)
+        if fix is None or _in_any(self._rx_outages[who], t_s):
+            return _NAN3.copy(), _NAN3.copy(), False, _NAN3.copy(), _NAN3.copy(), 0, math.nan
+        if not fix.valid:
+            return _NAN3.copy(), _NAN3.copy(), False, _NAN3.copy(), _NAN3.copy(), fix.n_used, fix.pdop
+        try:
+            m = rtn_basis_ecef(r, v)
+        except ValueError:
+            return _NAN3.copy(), _NAN3.copy(), False, _NAN3.copy(), _NAN3.copy(), 0, math.nan
+        r_nav = fix.r_ecef_m
+        if _in_any(self._outlier_windows[who], t_s):
+            r_nav = r_nav + m @ self._outlier_rtn[who]
+        err_pos = m.T @ (r_nav - np.asarray(r, dtype=float))
+        err_vel = m.T @ (fix.v_ecef_m_s - np.asarray(v, dtype=float))
+        return r_nav, fix.v_ecef_m_s.copy(), True, err_pos, err_vel, fix.n_used, fix.pdop
+
     def update(self, t_s: float, truth: TruthEcef) -> GnssOutput:
         """Navigation solutions of both receivers at ``t_s`` (s since epoch) from the truth at ``t_s``."""
+        if self._measured is not None:
+            return self._update_measured(float(t_s), truth)
         self._advance_errors(float(t_s))
         l_r, l_v, l_ok, l_ep, l_ev = self._solve("leader", self._leader, t_s,
                                                  truth.leader_r_ecef_m, truth.leader_v_ecef_m_s)
         c_r, c_v, c_ok, c_ep, c_ev = self._solve("chaser", self._chaser, t_s,
                                                  truth.chaser_r_ecef_m, truth.chaser_v_ecef_m_s)
+        return self._deliver(t_s, truth, (l_r, l_v, l_ok, l_ep, l_ev), (c_r, c_v, c_ok, c_ep, c_ev))
+
+    def _update_measured(self, t_s: float, truth: TruthEcef) -> GnssOutput:
+        fixes = self._measured.update(t_s, {"leader": (truth.leader_r_ecef_m, truth.leader_v_ecef_m_s),
+                                            "chaser": (truth.chaser_r_ecef_m, truth.chaser_v_ecef_m_s)})
+        *leader, l_n, l_pdop = self._solve_measured("leader", fixes, t_s, truth.leader_r_ecef_m, truth.leader_v_ecef_m_s)
+        *chaser, c_n, c_pdop = self._solve_measured("chaser", fixes, t_s, truth.chaser_r_ecef_m, truth.chaser_v_ecef_m_s)
+        shared = fixes.shared if (leader[2] and chaser[2]) else 0
+        return self._deliver(t_s, truth, tuple(leader), tuple(chaser), sats=(l_n, c_n), pdop=(l_pdop, c_pdop),
+                             shared=shared, fixes=fixes)
+
+    def _deliver(self, t_s: float, truth: TruthEcef, leader: tuple, chaser: tuple, *, sats=(0, 0),
+                 pdop=(math.nan, math.nan), shared: int = 0, fixes: PairFix | None = None) -> GnssOutput:
+        """The output with the ISL applied to the leader's solution."""
+        l_r, l_v, l_ok, l_ep, l_ev = leader
+        c_r, c_v, c_ok, c_ep, c_ev = chaser
         rng = separation_m(truth.leader_r_ecef_m, truth.chaser_r_ecef_m)
         if l_ok and not self._isl.is_up(t_s, rng):
             l_r, l_v, l_ok = _NAN3.copy(), _NAN3.copy(), False
@@ -146,4 +203,6 @@ class GnssModel:
             isl_range_m=rng,
             leader_err_pos_rtn_m=l_ep, chaser_err_pos_rtn_m=c_ep,
             leader_err_vel_rtn_m_s=l_ev, chaser_err_vel_rtn_m_s=c_ev,
+            leader_sats_used=int(sats[0]), chaser_sats_used=int(sats[1]),
+            leader_pdop=float(pdop[0]), chaser_pdop=float(pdop[1]), shared_sats=int(shared), fixes=fixes,
         )

@@ -34,14 +34,17 @@ class ScenarioError(ValueError):
 
 @dataclass(frozen=True)
 class Key:
-    """Allowed type and closed range of one scenario key."""
+    """Allowed type and closed range (or, for a string, allowed values) of one scenario key."""
 
     kind: type
     lo: float | None = None
     hi: float | None = None
+    choices: tuple[str, ...] = ()
 
     def describe(self) -> str:
         name = {float: "number", int: "integer", bool: "true/false", str: "string"}[self.kind]
+        if self.choices:
+            return f"{name}, one of {', '.join(repr(c) for c in self.choices)}"
         if self.lo is None and self.hi is None:
             return name
         return f"{name} in [{self.lo:g}, {self.hi:g}]"
@@ -49,6 +52,20 @@ class Key:
 
 def _keys(names, kind, lo=None, hi=None):
     return {n: Key(kind, lo, hi) for n in names}
+
+
+def _measurement_model_keys() -> dict[str, Key]:
+    """[gnss] keys of the measurement-level receiver model (issue 15), from gnss_fmu.measurement_config.
+
+    ``epoch_utc`` is not among them: the gnss unit gets the [orbit] epoch (Scenario.unit_parameters).
+    """
+    from gnss_fmu.measurement_config import MODELS, measurement_parameters
+
+    keys = {"model": Key(str, choices=MODELS)}
+    for p in measurement_parameters():
+        if p.name != "epoch_utc":
+            keys[p.name] = Key(p.kind, p.lo, p.hi, p.choices)
+    return keys
 
 
 _WHO = ("leader", "chaser")
@@ -97,6 +114,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "isl_max_range": Key(float, 0.0, 1e7),
         **_keys(["isl_outages", "leader_rx_outages", "chaser_rx_outages", "leader_outlier_windows", "chaser_outlier_windows"], str),
         **_keys([f"{w}_outlier_rtn_{c}" for w in _WHO for c in _RTN], float, -1e6, 1e6),
+        **_measurement_model_keys(),
     },
     "taff": {
         **_keys([f"meas_sigma_{c}" for c in _RTN], float, 1e-3, 1e3),
@@ -172,6 +190,8 @@ class Scenario:
             params.setdefault("seed", self.seed)
         if unit == "gnss":
             params.setdefault("seed", (self.seed * 7919 + 1) % INT_MAX)
+            if "epoch_utc" in self.orbit:  # the measurement model's constellation and Sun need the epoch
+                params.setdefault("epoch_utc", self.orbit["epoch_utc"])
             if self.faults:
                 from master.faults import gnss_parameters
 
@@ -203,6 +223,8 @@ def check_value(source: str, section: str, key: str, value: Any) -> Any:
         value, ok_type = float(value), True
     if not ok_type:
         raise ScenarioError(f"{where}: expected {spec.describe()}, got {type(value).__name__} {value!r}")
+    if spec.choices and value not in spec.choices:
+        raise ScenarioError(f"{where}: {value!r} not allowed, expected {spec.describe()}")
     if spec.kind in (int, float):
         if not math.isfinite(value) or (spec.lo is not None and value < spec.lo) or (spec.hi is not None and value > spec.hi):
             raise ScenarioError(f"{where}: {value!r} out of range, expected {spec.describe()}")

@@ -289,14 +289,17 @@ def test_slave_metadata_covers_every_variable():
     from pythonfmu.variables import Real
     reals = {v.name for v in s.vars.values() if isinstance(v, Real)}
     assert reals == set(Gnss.FMU_UNITS)
-    assert set(Gnss.FMU_UNITS.values()) <= {"m", "m/s", "s", "1"}
+    assert set(Gnss.FMU_UNITS.values()) <= {"m", "m/s", "s", "1", "deg", "Hz", "1/m2"}
     outputs = {v.name for v in s.vars.values() if v.causality.name == "output"}
     inputs = {v.name for v in s.vars.values() if v.causality.name == "input"}
     assert outputs == set(Gnss.FMU_DEPENDENCIES)
     for name, deps in Gnss.FMU_DEPENDENCIES.items():
         assert set(deps) <= inputs, name
         who = name.split("_")[0]
-        assert {f"{who}_r_ecef_{a}" for a in "xyz"} <= set(deps) or name == "isl_range"
+        if name in ("isl_range", "shared_sats"):  # both satellites' positions
+            assert {f"{w}_r_ecef_{a}" for w in ("leader", "chaser") for a in "xyz"} <= set(deps), name
+        else:
+            assert {f"{who}_r_ecef_{a}" for a in "xyz"} <= set(deps), name
 
 
 def test_relative_bias_is_carried_by_the_leader():
