@@ -17,7 +17,7 @@ Propagation (circular orbits, docs/gnss.md):
 The second line is the repeat-ground-track condition the constellation is maintained on
 (the Performance Standard holds each slot's ground-track equatorial crossing to +-2 deg), so
 the Earth-fixed geometry repeats every ``2 pi / (omega_E - Omega_dot)`` (one sidereal day
-plus ~9 s) and the phase of any date follows from the slot table without accumulating the
+less ~9 s: 86 155 s, the GPS geometry's known return ~245 s earlier each solar day) and the phase of any date follows from the slot table without accumulating the
 error of a Keplerian mean motion over decades.  Positions and velocities are in the
 Earth-fixed frame of the orbit unit's ECEF truth (the z axis the Earth's rotation axis);
 the velocity is the exact time derivative of the position.

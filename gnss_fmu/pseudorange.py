@@ -190,6 +190,7 @@ class MeasurementReceiver:
         self._uniforms = np.zeros((N_UNIFORMS_PER_SAT, n_sats))
         self._t_last_s: float | None = None
         self._last_fix: tuple[float, np.ndarray, np.ndarray, float, float] | None = None
+        self._guess: tuple[float, np.ndarray | None, float] | None = None
         self._obliquity: ObliquityTable | None = None
         self.last_elevation_rad = np.full(n_sats, np.nan)
 
@@ -244,7 +245,9 @@ class MeasurementReceiver:
                + sat_clock_error_m[used])
         rhodot = (np.einsum("ij,ij->i", los_u, sat_v_m_s[used] - v_m_s) + drift
                   + cfg.range_rate_sigma * self._normals[2, used])
-        r0, b0 = self._initial_guess(t_s)
+        if self._guess is None or self._guess[0] != t_s:  # the same instant again: the same iteration
+            self._guess = (t_s, *self._initial_guess(t_s))
+        _, r0, b0 = self._guess
         try:
             sol = solve_position(sat_r_broadcast_m[used], rho, r0_m=r0, clock0_m=b0)
             v_sol, drift_sol = solve_velocity(sat_v_m_s[used], rhodot, sol)

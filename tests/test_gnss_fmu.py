@@ -323,3 +323,69 @@ def test_model_description_declares_units_and_structure(gnss_fmu_path):
     inputs = {v.name for v in md.modelVariables if v.causality == "input"}
     for deps in Gnss.FMU_DEPENDENCIES.values():
         assert set(deps) <= inputs
+
+
+# ----------------------------------------------------------------------------- measurement model
+MEASUREMENT_COUNTS = ("leader_sats_used", "chaser_sats_used", "shared_sats")
+
+
+def run_measurement_fmu(fmu_path, truth, *, seed, strings=None):
+    """The FMU with model = "measurement": (nav outputs, flags, satellite counts (N, 3), PDOPs (N, 2))."""
+    run = GnssRun(fmu_path, integers={"seed": seed}, strings={"model": "measurement", **(strings or {})})
+    counts = [run.vr[n] for n in MEASUREMENT_COUNTS]
+    pdops = [run.vr["leader_pdop"], run.vr["chaser_pdop"]]
+    try:
+        run.initialize(truth[0])
+        n = len(truth) - 1
+        y, flags = np.empty((n, len(run.outs))), np.empty((n, 2), dtype=bool)
+        c, p = np.empty((n, 3), dtype=int), np.empty((n, 2))
+        for k in range(n):
+            run.fmu.setReal(run.ins, truth[k + 1].tolist())
+            run.fmu.doStep(currentCommunicationPoint=k * H_S, communicationStepSize=H_S)
+            y[k], flags[k] = run.fmu.getReal(run.outs), run.fmu.getBoolean(run.flags)
+            c[k], p[k] = run.fmu.getInteger(counts), run.fmu.getReal(pdops)
+        return y, flags, c, p
+    finally:
+        run.close()
+
+
+@pytest.fixture(scope="module")
+def one_day_measured(gnss_fmu_path):
+    n = 8640
+    t, lr, lv, cr, cv, truth = truth_matrix(n)
+    y, flags, counts, pdop = run_measurement_fmu(gnss_fmu_path, truth, seed=7)
+    return dict(t=t[1:], lr=lr[1:], lv=lv[1:], cr=cr[1:], cv=cv[1:], y=y, flags=flags, counts=counts, pdop=pdop)
+
+
+def test_measurement_model_relative_error_is_at_table2_level(one_day_measured):
+    """Default measurement model over one day of the Keplerian formation: the relative error's
+    standard deviation within 15 % of Table 2 (the issue's target; its 10-day figure is in
+    docs/gnss.md). One day of this process (1-minute correlation) has ~700 independent samples:
+    the standard deviation's sampling 1-sigma is ~3 %."""
+    d = one_day_measured
+    ok = d["flags"].all(axis=1)
+    assert ok.mean() > 0.99, "valid except for the rare PDOP above the limit"
+    err = relative_error_rtn({k: v[ok] for k, v in d.items()})
+    std = err.std(axis=0)
+    print(f"measurement model, relative-position error RTN over 1 day: mean {err.mean(axis=0).round(3)}, std {std.round(3)} m")
+    np.testing.assert_array_less(np.abs(std / TABLE2_GPS_STD_M - 1.0), 0.15)
+    # radial worst: the zenith antenna sees one hemisphere (VDOP > HDOP), as in Table 2
+    assert std[0] > 2.0 * std[1] and std[0] > 2.0 * std[2]
+
+
+def test_measurement_outputs_count_the_satellites(one_day_measured):
+    d = one_day_measured
+    lead, chase, shared = d["counts"].T
+    assert lead.max() <= 8 and chase.max() <= 8, "eight channels"
+    assert np.all(shared <= np.minimum(lead, chase))
+    ok = d["flags"].all(axis=1)
+    assert lead[ok].min() >= 4 and np.all(np.isfinite(d["pdop"][ok])) and np.all(d["pdop"][ok] <= 6.0)
+    assert np.any(shared[ok] < np.maximum(lead[ok], chase[ok])), "the receivers do not always share their sets"
+
+
+def test_measurement_model_same_seed_same_bits(gnss_fmu_path):
+    _, _, _, _, _, truth = truth_matrix(200)
+    a = run_measurement_fmu(gnss_fmu_path, truth, seed=11)
+    b = run_measurement_fmu(gnss_fmu_path, truth, seed=11)
+    for x, y in zip(a, b):
+        assert x.tobytes() == y.tobytes()
