@@ -135,8 +135,10 @@ class Channels:
         key = -elev[idx] if self.rule == "elevation" else u_pick[idx]
         return idx[np.argsort(key, kind="stable")[:n]]
 
-    def update(self, t_s: float, visible: np.ndarray, elev: np.ndarray, uniforms: np.ndarray) -> np.ndarray:
-        """Advance to ``t_s``; returns the satellites whose measurements are usable now (bool mask)."""
+    def update(self, t_s: float, visible: np.ndarray, elev: np.ndarray, *, uniforms: np.ndarray) -> np.ndarray:
+        """Advance to ``t_s`` with the satellites ``visible`` at elevations ``elev`` (rad); returns the
+        satellites whose measurements are usable now (bool mask).  ``uniforms`` (3, n_sats): the
+        acquisition times, the waits for subframe 1 and the pick order, as fractions in [0, 1)."""
         u_acq, u_frame, u_pick = uniforms
         if not self.started:  # steady state at the first solution: tracking, ephemerides in memory
             chosen = self._pick(visible, elev, u_pick, self.n_channels)
@@ -170,8 +172,11 @@ class ReceiverFix:
     """PDOP of the satellites used (NaN with fewer than 4)."""
     solution: PointSolution | None
 
-
-_NAN3 = np.full(3, np.nan)
+    @classmethod
+    def rejected(cls, used: np.ndarray, *, pdop: float = math.nan, solution: PointSolution | None = None) -> "ReceiverFix":
+        """No valid fix from the satellites ``used``: NaN values, ``valid`` false."""
+        nan3 = np.full(3, np.nan)
+        return cls(False, nan3, nan3.copy(), math.nan, used, int(np.count_nonzero(used)), pdop, solution)
 
 
 class MeasurementReceiver:
@@ -192,7 +197,6 @@ class MeasurementReceiver:
         self._last_fix: tuple[float, np.ndarray, np.ndarray, float, float] | None = None
         self._guess: tuple[float, np.ndarray | None, float] | None = None
         self._obliquity: ObliquityTable | None = None
-        self.last_elevation_rad = np.full(n_sats, np.nan)
 
     def advance(self, t_s: float) -> None:
         """Draw this time's random numbers and propagate the noise processes and the clock to ``t_s``."""
@@ -223,12 +227,11 @@ class MeasurementReceiver:
         r_norm = math.sqrt(float(r_m @ r_m))
         sin_e = los @ (r_m / r_norm)
         elev = np.arcsin(np.clip(sin_e, -1.0, 1.0))
-        self.last_elevation_rad = elev
         visible = elev >= math.radians(cfg.mask_deg)
-        used = self.channels.update(t_s, visible, elev, self._uniforms)
+        used = self.channels.update(t_s, visible, elev, uniforms=self._uniforms)
         n_used = int(np.count_nonzero(used))
         if n_used < 4:
-            return ReceiverFix(False, _NAN3.copy(), _NAN3.copy(), math.nan, used, n_used, math.nan, None)
+            return ReceiverFix.rejected(used)
         if self._obliquity is None:
             self._obliquity = ObliquityTable(r_rx_m=r_norm, topside_scale_height_m=cfg.iono_topside_scale_height,
                                              plasmasphere_scale_height_m=cfg.iono_plasmasphere_scale_height,
@@ -252,13 +255,13 @@ class MeasurementReceiver:
             sol = solve_position(sat_r_broadcast_m[used], rho, r0_m=r0, clock0_m=b0)
             v_sol, drift_sol = solve_velocity(sat_v_m_s[used], rhodot, sol)
         except np.linalg.LinAlgError:
-            return ReceiverFix(False, _NAN3.copy(), _NAN3.copy(), math.nan, used, n_used, math.nan, None)
+            return ReceiverFix.rejected(used)
         pdop = sol.pdop
         ok = sol.converged and pdop <= cfg.pdop_max and bool(np.all(np.isfinite(sol.r_ecef_m)))
         if sol.converged:
             self._last_fix = (t_s, sol.r_ecef_m, v_sol, sol.clock_m, drift_sol)
         if not ok:
-            return ReceiverFix(False, _NAN3.copy(), _NAN3.copy(), math.nan, used, n_used, pdop, sol)
+            return ReceiverFix.rejected(used, pdop=pdop, solution=sol)
         return ReceiverFix(True, sol.r_ecef_m, v_sol, sol.clock_m, used, n_used, pdop, sol)
 
     def _initial_guess(self, t_s: float) -> tuple[np.ndarray | None, float]:
