@@ -361,3 +361,29 @@ def test_scenario_chooses_the_model_and_passes_the_epoch(tmp_path):
     bad.write_text('[scenario]\nname = "x"\ndays = 1.0\n[gnss]\nchannels = 2\n')
     with pytest.raises(ScenarioError, match=r"\[gnss\] channels: 2 out of range"):
         load_scenario(bad)
+
+
+@pytest.mark.closedloop
+def test_closed_loop_through_the_master_with_the_measurement_model(tmp_path, built_fmu):
+    """The scenario reaches the FMU (model, epoch), the new outputs are recorded, TAFF gets fixes."""
+    from master.connections import UNIT_ORDER
+    from master.cosim import run_scenario
+    from master.results import read_time_series
+    from master.scenario import load_scenario
+
+    for name in UNIT_ORDER:
+        built_fmu(name)
+    result = run_scenario(load_scenario("tandemx_n3_gnss_measurement").with_days(0.05), tmp_path, quiet=True,
+                          checkpoints=False)
+    assert result.status == "completed"
+    s = read_time_series(tmp_path / "timeseries.csv")
+    for who in ("leader", "chaser"):
+        assert np.all((s[f"{who}_sats_used"] >= 4) & (s[f"{who}_sats_used"] <= 8))
+        # valid exactly when the geometry passes the PDOP limit (6); it does almost always
+        np.testing.assert_array_equal(s[f"{who}_nav_valid"] == 1.0, s[f"{who}_pdop"] <= 6.0)
+        assert np.mean(s[f"{who}_nav_valid"]) > 0.95 and np.all(s[f"{who}_pdop"] > 1.0)
+    assert np.all(s["shared_sats"] <= np.minimum(s["leader_sats_used"], s["chaser_sats_used"]))
+    # GPS relative errors of a single-frequency pair: metres to tens of metres, never kilometres
+    both = (s["leader_nav_valid"] == 1.0) & (s["chaser_nav_valid"] == 1.0)
+    gps = np.column_stack([s[f"gps_err_{c}"] for c in "rtn"])[both]
+    assert np.all(np.isfinite(gps)) and np.abs(gps).max() < 200.0 and gps[:, 0].std() > 3.0
