@@ -387,3 +387,44 @@ def test_closed_loop_through_the_master_with_the_measurement_model(tmp_path, bui
     both = (s["leader_nav_valid"] == 1.0) & (s["chaser_nav_valid"] == 1.0)
     gps = np.column_stack([s[f"gps_err_{c}"] for c in "rtn"])[both]
     assert np.all(np.isfinite(gps)) and np.abs(gps).max() < 200.0 and gps[:, 0].std() > 3.0
+
+
+def test_fmu_state_round_trip_of_the_measurement_model_is_bit_for_bit():
+    """Issue 7's rule for the new model: get state, step, set state, step again -> the same bits
+    (channels, noise processes, guesses and generators are all in the pickled GnssModel)."""
+    from gnss_fmu.gnss_slave import Gnss
+
+    slave = Gnss(instance_name="test")
+    slave.model = "measurement"
+
+    def set_truth(t):
+        tr = circular_truth(t)
+        for who in ("leader", "chaser"):
+            for q, vec in (("r", getattr(tr, f"{who}_r_ecef_m")), ("v", getattr(tr, f"{who}_v_ecef_m_s"))):
+                for a, x in zip("xyz", vec):
+                    setattr(slave, f"{who}_{q}_ecef_{a}", float(x))
+
+    def outputs():
+        return [slave.leader_nav_r_ecef_x, slave.chaser_nav_r_ecef_y, slave.chaser_nav_v_ecef_z,
+                slave.leader_sats_used, slave.shared_sats, slave.chaser_pdop]
+
+    slave.setup_experiment(0.0)
+    set_truth(0.0)
+    slave.exit_initialization_mode()
+    assert slave.init_error == ""
+    for k in range(30):
+        set_truth((k + 1) * H_S)
+        assert slave.do_step(k * H_S, H_S)
+    state = slave._fmu_state_from_bytes(slave._fmu_state_to_bytes(slave._get_fmu_state()))
+
+    def run_on():
+        rows = []
+        for k in range(30, 90):  # long enough for satellites to rise and set
+            set_truth((k + 1) * H_S)
+            assert slave.do_step(k * H_S, H_S)
+            rows.append(outputs())
+        return rows
+
+    first = run_on()
+    slave._set_fmu_state(state)
+    assert run_on() == first
