@@ -3,8 +3,7 @@ propagated analytically in the Earth-fixed frame, with slowly varying broadcast 
 clock errors common to every user.
 
 Slots: GPS SPS Performance Standard (3rd ed., Oct. 2001, Table 3-1 "Reference Orbit Slot
-Assignments as of the Defined Epoch"; the 4th ed., Sep. 2008, Sec. 3.1 keeps the same 24
-baseline slots): six planes A-F, right ascension of the ascending node RAAN and argument of
+Assignments as of the Defined Epoch"): six planes A-F, right ascension of the ascending node RAAN and argument of
 latitude u of each slot at the epoch 1993-07-01 00:00 UTC, when the Greenwich hour angle was
 18 h 36 min 14.4 s; semi-major axis 26 559.7 km, inclination 55 deg, eccentricity 0.
 
