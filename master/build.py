@@ -12,6 +12,8 @@ Each unit package holds one pythonfmu slave class; this module turns it into
    every Real variable, and rewrite ``ModelStructure`` per FMI 2.0 sec. 2.2.8:
    ``Outputs`` with ``dependencies`` (1-based ``ScalarVariable`` indices of the
    inputs each output depends on directly) and ``InitialUnknowns``.
+   Then the FMU's ``binaries/linux64/<modelIdentifier>.so`` becomes the project's native loader
+   (``master/native_loader.py``), with pythonfmu's binary packed unchanged beside it.
 3. **validate** with ``fmpy validate`` and ``fmutool -check``.
 4. **install** into ``fmus/`` beside a stamp ``fmus/.build-<name>.json`` holding a
    content hash of the sources, so :func:`ensure_built` rebuilds only when stale.
@@ -47,6 +49,8 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
+
+from master import native_loader
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 """The repository root: parent of the unit packages and of ``fmus/``."""
@@ -144,6 +148,7 @@ def sources_hash(spec: FmuSpec) -> str:
         h.update(path.relative_to(spec.package_dir).as_posix().encode() + b"\0")
         h.update(hashlib.sha256(path.read_bytes()).digest())
     h.update(b"build.py\0" + hashlib.sha256(Path(__file__).read_bytes()).digest())
+    h.update(b"native_loader\0" + native_loader.hash_inputs())  # issue 12: the loader's source, its build
     return h.hexdigest()
 
 
@@ -177,7 +182,7 @@ def stale_reason(spec: FmuSpec, fmu_dir: Path = FMU_DIR) -> str | None:
     if recorded.get("fmu_sha256") != _file_sha256(fmu):
         return f"{fmu} was changed after it was built"
     if recorded.get("sources_sha256") != sources_hash(spec):
-        return f"sources of {spec.package} (or master/build.py) changed"
+        return f"sources of {spec.package} (or master/build.py, the native loader) changed"
     return None
 
 
@@ -234,6 +239,13 @@ def build_fmu(spec: FmuSpec, *, fmu_dir: Path = FMU_DIR, log=None) -> Path:
                              f"class {spec.slave_class}): {e}") from None
         final_tmp = tmp / f"{spec.name}.fmu"
         _rewrite_zip(built, final_tmp, {"modelDescription.xml": new_xml})
+        # --- issue 12: the native loader (master/native_loader.py) becomes binaries/linux64/<id>.so
+        try:
+            loader_info = native_loader.install(final_tmp, package_dir=spec.package_dir, package=spec.package,
+                                                work_dir=tmp)
+        except native_loader.LoaderBuildError as e:
+            raise BuildError(f"{spec.name}: native loader: {e}") from None
+        # ---
         fmutool_ok = _fmutool_available()
         problems = validate_fmu(final_tmp, require_fmutool=False)
         if problems:
@@ -255,6 +267,7 @@ def build_fmu(spec: FmuSpec, *, fmu_dir: Path = FMU_DIR, log=None) -> Path:
         "fmu_sha256": _file_sha256(target),
         "pythonfmu": _pythonfmu_version(),
         "fmutool_checked": fmutool_ok,
+        "native_loader": loader_info,
         "built_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }, indent=2) + "\n")
     if log:
