@@ -8,10 +8,17 @@ fail with the build's message.
 
     def test_something(built_fmu):
         fmu = built_fmu("taff")
+
+``recorded_taff_run -> (scenario, csv_path, rows)``: a short fmpy-master run (tandemx_n3, 0.1 day,
+864 steps, with a ground maneuver and an ISL outage pulled into it so that the a-priori inputs
+and the invalid-leader path are exercised) and its time series, the reference that the external
+hosts replay into taff.fmu (tests/test_external_host.py, tests/test_native_hosts.py).
 """
 
 from __future__ import annotations
 
+import csv
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -38,3 +45,28 @@ def built_fmu():
         return paths[name]
 
     return get
+
+
+RECORDED_GROUND_MAN_S = 3000.0  # a ground maneuver inside the short run: a-priori inputs change mid-run
+RECORDED_ISL_OUTAGE = "4000-4300"  # leader's solution missing: NaN inputs, leader_nav_valid false
+
+
+@pytest.fixture(scope="session")
+def recorded_taff_run(tmp_path_factory):
+    """(scenario, timeseries.csv path, its rows) of a short fmpy-master run (module docstring)."""
+    from master.cosim import run_scenario
+    from master.scenario import load_scenario
+
+    base = load_scenario("tandemx_n3").with_days(0.1)
+    scenario = dataclasses.replace(
+        base,
+        orbit={**base.orbit, "ground_man_first": RECORDED_GROUND_MAN_S},
+        gnss={**base.gnss, "isl_outages": RECORDED_ISL_OUTAGE},
+    )
+    out = tmp_path_factory.mktemp("fmpy_run")
+    result = run_scenario(scenario, out, quiet=True)
+    assert result.status == "completed", result.summary.get("message")
+    with open(out / "timeseries.csv", newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == scenario.steps
+    return scenario, out / "timeseries.csv", rows

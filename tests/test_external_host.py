@@ -2,10 +2,11 @@
 estimates of the fmpy master, fed with the navigation time series that master recorded.
 
 A short closed loop (tandemx_n3, 0.1 day, with a ground maneuver and an ISL outage pulled into
-it so that the a-priori inputs and the invalid-leader path are exercised) runs through the fmpy
-master; its timeseries.csv (written with repr(float), so every value round-trips exactly) feeds
-taff.fmu in libcosimpy step by step at 10 s.  The inputs are the ones the master connects into
-taff (master/connections.py), the initial values the ones the master sets from the scenario.
+it so that the a-priori inputs and the invalid-leader path are exercised; ``recorded_taff_run`` of
+tests/conftest.py) runs through the fmpy master; its timeseries.csv (written with repr(float), so
+every value round-trips exactly) feeds taff.fmu in libcosimpy step by step at 10 s.  The inputs
+are the ones the master connects into taff (master/connections.py), the initial values the ones
+the master sets from the scenario.
 The libcosim run is a separate process (tests/libcosim_taff_host.py): pythonfmu FMUs share the
 interpreter of the process that loads them, and in this process ``taff_fmu`` is already imported
 from the source tree, so an in-process run would not exercise the code the FMU carries.
@@ -16,8 +17,6 @@ the run is deterministic so equality is expected.
 
 from __future__ import annotations
 
-import csv
-import dataclasses
 import json
 import math
 import subprocess
@@ -30,34 +29,19 @@ pytest.importorskip("libcosimpy")
 
 from master.build import ensure_built  # noqa: E402
 from master.connections import connections, inputs_of  # noqa: E402
-from master.cosim import run_scenario  # noqa: E402
-from master.scenario import STEP_S, load_scenario  # noqa: E402
+from master.scenario import STEP_S  # noqa: E402
 
 HOST = Path(__file__).with_name("libcosim_taff_host.py")
 ROE = ("da", "dex", "dey", "dix", "diy", "du")
 ESTIMATES = tuple(f"roe_est_{c}" for c in ROE)
 DISCRETE = ("cmd_id", "fsm_inplane_state", "fsm_outofplane_state", "filter_converged", "nav_flags")
 TOL_M = 1e-9
-GROUND_MAN_S = 3000.0  # a ground maneuver inside the short run: a-priori inputs change mid-run
-ISL_OUTAGE = "4000-4300"  # leader's solution missing: NaN inputs, leader_nav_valid false
 
 
 @pytest.fixture(scope="module")
-def recorded(tmp_path_factory):
-    """The scenario and the time series of its fmpy-master run."""
-    base = load_scenario("tandemx_n3").with_days(0.1)
-    scenario = dataclasses.replace(
-        base,
-        orbit={**base.orbit, "ground_man_first": GROUND_MAN_S},
-        gnss={**base.gnss, "isl_outages": ISL_OUTAGE},
-    )
-    out = tmp_path_factory.mktemp("fmpy_run")
-    result = run_scenario(scenario, out, quiet=True)
-    assert result.status == "completed", result.summary.get("message")
-    with open(out / "timeseries.csv", newline="", encoding="utf-8") as f:
-        rows = list(csv.DictReader(f))
-    assert len(rows) == scenario.steps
-    return scenario, out / "timeseries.csv", rows
+def recorded(recorded_taff_run):
+    """The scenario and the time series of its fmpy-master run (tests/conftest.py)."""
+    return recorded_taff_run
 
 
 def _host_spec(scenario, csv_path: Path) -> dict:

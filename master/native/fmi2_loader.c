@@ -414,7 +414,9 @@ static int start_python(message *m) {
         return 0;
     }
     if (r.n_missing) {
-        say(m, "%s (Python %s; %s) cannot import", py.path, r.version, py.why);
+        int other = r.executable && strcmp(r.executable, py.path);
+        say(m, "%s (Python %s%s%s; %s) cannot import", py.path, r.version, other ? " at " : "", other ? r.executable : "",
+            py.why);
         for (int i = 0; i < r.n_missing; i++) say(m, "%s %s", i ? "," : "", r.missing[i]);
         say(m, ", which this FMU's Python code needs. Install %s into that Python (%s -m pip install %s", r.n_missing > 1 ? "them" : "it",
             py.path, r.missing[0]);
