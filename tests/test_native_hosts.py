@@ -6,7 +6,7 @@ time, else ``python3`` on PATH.  Here:
 
 - the C example host (docs/examples/fmi2_c_host.c, compiled by the test) replays into
   ``fmus/taff.fmu`` the navigation time series of a short fmpy-master run (``recorded_taff_run``,
-  tests/conftest.py) under ``env -i PATH=/usr/bin:/bin``, several times, with stderr piped or
+  tests/conftest.py; plan and comparison: master/native_replay.py) under ``env -i PATH=/usr/bin:/bin``, several times, with stderr piped or
   discarded: every run exits 0 and gives the master's ``roe_est_*`` exactly and its discrete
   outputs identically (expected values: the fmpy master's own outputs of the same run, written
   with repr(float); the run is deterministic, so equality is required);
@@ -34,10 +34,10 @@ import pytest
 from fmpy import read_model_description
 
 from master import native_loader
-from master.connections import UNIT_ORDER, connections, inputs_of
+from master.connections import UNIT_ORDER
+from master.native_replay import OUTPUTS, compare, same_float, write_replay
 from master.scenario import STEP_S
 from master.ssp import export_ssp
-from taff_fmu.roe import ROE_NAMES
 
 REPO = Path(__file__).resolve().parents[1]
 C_HOST_SOURCE = REPO / "docs" / "examples" / "fmi2_c_host.c"
@@ -46,8 +46,6 @@ PY_SSP_HOST = Path(__file__).with_name("libcosim_ssp_host.py")
 EMPTY_ENV = {"PATH": "/usr/bin:/bin"}  # env -i PATH=/usr/bin:/bin
 REPLAY_RUNS = 3
 SSP_STEPS = 100  # 1000 s of the closed loop; a longer run is recorded by hand in docs/build.md
-ESTIMATES = tuple(f"roe_est_{n}" for n in ROE_NAMES)
-DISCRETE = ("cmd_id", "fsm_inplane_state", "fsm_outofplane_state", "filter_converged", "nav_flags")
 HOST_TIMEOUT_S = 300
 
 
@@ -84,68 +82,44 @@ def no_numpy_python(tmp_path_factory) -> Path:
     return python
 
 
-def _plan(fmu_dir: Path, scenario, steps: int) -> tuple[str, list[tuple[str, str, str]], list[tuple[str, str]]]:
-    """The C host's PLAN text, the inputs [(type, csv column, name)] and outputs [(type, name)]."""
-    md = read_model_description(str(fmu_dir))
-    variables = {v.name: v for v in md.modelVariables}
-    lines = [f"fmu {fmu_dir} {md.coSimulation.modelIdentifier} {md.guid}", f"step {STEP_S!r} {steps}"]
-    for name, value in {**scenario.unit_parameters("taff"), **scenario.telecommands}.items():
-        v = variables[name]
-        text = repr(float(value)) if v.type == "Real" else str(value) if v.type == "String" else str(int(value))
-        lines.append(f"set {v.type.lower()} {v.valueReference} {text}")
-    table = connections(announce_leader=scenario.announces("leader"), announce_chaser=scenario.announces("chaser"))
-    inputs = [(variables[c.dst].type.lower(), c.src, c.dst) for c in inputs_of("taff", table)]
-    lines += [f"input {kind} {variables[dst].valueReference}" for kind, _, dst in inputs]
-    outputs = [(variables[n].type.lower(), n) for n in (*ESTIMATES, *DISCRETE)]
-    lines += [f"output {kind} {variables[n].valueReference}" for kind, n in outputs]
-    return "\n".join(lines) + "\n", inputs, outputs
-
-
-def _write_replay(tmp: Path, fmu_dir: Path, scenario, rows: list[dict], steps: int):
-    """PLAN and INPUTS files of a replay of the first ``steps`` recorded rows; returns (plan, inputs, outputs)."""
-    text, inputs, outputs = _plan(fmu_dir, scenario, steps)
-    plan, feed = tmp / "plan.txt", tmp / "inputs.txt"
-    plan.write_text(text, encoding="utf-8")
-    with open(feed, "w", encoding="utf-8") as f:
-        for row in rows[:steps]:  # row k: the values the master fed taff for the step from t_k
-            f.write(" ".join(row[column] for _, column, _ in inputs) + "\n")
-    return plan, feed, outputs
-
-
 def _run(cmd: list, *, env: dict, stderr=subprocess.PIPE) -> subprocess.CompletedProcess:
     return subprocess.run([str(c) for c in cmd], env=env, stdout=subprocess.PIPE, stderr=stderr, text=True,
                           timeout=HOST_TIMEOUT_S)
 
 
-def _same_float(a: float, b: float) -> bool:
-    return a == b or (math.isnan(a) and math.isnan(b))
-
-
 def test_c_host_replays_the_fmpy_master_exactly_in_an_empty_environment(c_host, taff_dir, recorded_taff_run,
                                                                          tmp_path):
     scenario, _, rows = recorded_taff_run
-    plan, feed, outputs = _write_replay(tmp_path, taff_dir, scenario, rows, len(rows))
+    replay = write_replay(tmp_path, taff_dir, scenario, rows)
     results = []
     for run in range(REPLAY_RUNS):
         out = tmp_path / f"outputs{run}.txt"
         piped = run % 2 == 0  # stderr piped, then discarded: the heap layout must not decide the exit
-        proc = _run([c_host, plan, feed, out], env=EMPTY_ENV, stderr=subprocess.PIPE if piped else subprocess.DEVNULL)
+        proc = _run([c_host, replay.plan, replay.inputs, out], env=EMPTY_ENV,
+                    stderr=subprocess.PIPE if piped else subprocess.DEVNULL)
         assert proc.returncode == 0, f"run {run}: exit {proc.returncode}\n{(proc.stderr or '')[-3000:]}"
         results.append(out.read_text(encoding="utf-8"))
+        assert compare(out, rows, replay.output_kinds) == [], f"run {run}"
     assert all(r == results[0] for r in results), "the runs differ"
-    table = [line.split() for line in results[0].splitlines()]
-    assert len(table) == len(rows)
-    assert [float(t[0]) for t in table] == [float(r["time"]) for r in rows]
-    for j, (kind, name) in enumerate(outputs, start=1):
-        got = [t[j] for t in table]
-        if kind == "real":
-            bad = [k for k, (g, r) in enumerate(zip(got, rows)) if not _same_float(float(g), float(r[name]))]
-            assert not bad, f"{name} differs from the fmpy master at steps {bad[:5]}"
-        else:
-            assert [int(g) for g in got] == [int(r[name]) for r in rows], name
-    # the replay is not trivial: the filter ran, a command and the outage are inside it
-    assert any(not math.isnan(float(r["roe_est_da"])) for r in rows)
+    # the replay is not trivial: the filter converged, a command or a mode change is inside it
+    assert any(r["filter_converged"] == "1" for r in rows)
     assert len({r["cmd_id"] for r in rows}) > 1 or len({r["fsm_inplane_state"] for r in rows}) > 1
+
+
+def test_comparison_detects_a_changed_estimate(recorded_taff_run, tmp_path):
+    """compare() is not blind: one last-digit change in one estimate of one step is reported."""
+    _, _, rows = recorded_taff_run
+    out = tmp_path / "outputs.txt"
+    lines = [" ".join([r["time"], *(r[n] for n in OUTPUTS)]) for r in rows]
+    out.write_text("\n".join(lines) + "\n")
+    assert compare(out, rows) == []
+    k = next(k for k, r in enumerate(rows) if not math.isnan(float(r["roe_est_du"])))
+    changed = dict(rows[k], roe_est_du=repr(math.nextafter(float(rows[k]["roe_est_du"]), math.inf)))
+    lines[k] = " ".join([changed["time"], *(changed[n] for n in OUTPUTS)])
+    out.write_text("\n".join(lines) + "\n")
+    problems = compare(out, rows)
+    assert len(problems) == 1 and problems[0].startswith("roe_est_du differs at 1 steps"), problems
+    assert compare(out, rows[:-1])[0].startswith(f"{len(rows)} output rows for {len(rows) - 1}")
 
 
 def _expect_clean_failure(proc: subprocess.CompletedProcess, *fragments: str) -> None:
@@ -157,17 +131,18 @@ def _expect_clean_failure(proc: subprocess.CompletedProcess, *fragments: str) ->
 
 def test_taff_python_naming_no_file_fails_cleanly(c_host, taff_dir, recorded_taff_run, tmp_path):
     scenario, _, rows = recorded_taff_run
-    plan, feed, _ = _write_replay(tmp_path, taff_dir, scenario, rows, 3)
+    replay = write_replay(tmp_path, taff_dir, scenario, rows, 3)
     missing = tmp_path / "no" / "such" / "python3"
-    proc = _run([c_host, plan, feed, tmp_path / "out.txt"], env={**EMPTY_ENV, "TAFF_PYTHON": str(missing)})
+    proc = _run([c_host, replay.plan, replay.inputs, tmp_path / "out.txt"], env={**EMPTY_ENV, "TAFF_PYTHON": str(missing)})
     _expect_clean_failure(proc, f"TAFF_PYTHON={missing} is not an executable file (no such file)", "Set TAFF_PYTHON")
     assert (tmp_path / "out.txt").read_text() == ""
 
 
 def test_taff_python_without_numpy_fails_cleanly(c_host, taff_dir, recorded_taff_run, no_numpy_python, tmp_path):
     scenario, _, rows = recorded_taff_run
-    plan, feed, _ = _write_replay(tmp_path, taff_dir, scenario, rows, 3)
-    proc = _run([c_host, plan, feed, tmp_path / "out.txt"], env={**EMPTY_ENV, "TAFF_PYTHON": str(no_numpy_python)})
+    replay = write_replay(tmp_path, taff_dir, scenario, rows, 3)
+    proc = _run([c_host, replay.plan, replay.inputs, tmp_path / "out.txt"],
+                env={**EMPTY_ENV, "TAFF_PYTHON": str(no_numpy_python)})
     _expect_clean_failure(proc, f"{no_numpy_python} (Python", "cannot import numpy", "-m pip install numpy")
 
 
@@ -190,20 +165,17 @@ def test_without_variable_and_record_python3_on_path_decides(c_host, taff_dir, r
     native_loader.compile_loader(moved / "binaries" / "linux64" / "Taff.so", model_identifier="Taff",
                                  required_modules=("numpy",), recorded=gone)
     steps = 20
-    plan, feed, outputs = _write_replay(tmp_path, moved, scenario, rows, steps)
+    replay = write_replay(tmp_path, moved, scenario, rows, steps)
 
     bad = _wrapper(tmp_path / "bin_without_numpy", no_numpy_python)
-    proc = _run([c_host, plan, feed, tmp_path / "out.txt"], env={"PATH": f"{bad.parent}:/usr/bin:/bin"})
+    proc = _run([c_host, replay.plan, replay.inputs, tmp_path / "out.txt"], env={"PATH": f"{bad.parent}:/usr/bin:/bin"})
     _expect_clean_failure(proc, f"{bad} (Python", f"at {no_numpy_python}; python3 on PATH", f"({gone}) does not exist",
                           "cannot import numpy")
 
     good = _wrapper(tmp_path / "bin_with_numpy", Path(sys.executable))
-    proc = _run([c_host, plan, feed, tmp_path / "out.txt"], env={"PATH": f"{good.parent}:/usr/bin:/bin"})
+    proc = _run([c_host, replay.plan, replay.inputs, tmp_path / "out.txt"], env={"PATH": f"{good.parent}:/usr/bin:/bin"})
     assert proc.returncode == 0, proc.stderr[-3000:]
-    table = [line.split() for line in (tmp_path / "out.txt").read_text().splitlines()]
-    assert len(table) == steps
-    for j, (_, name) in enumerate(outputs, start=1):
-        assert all(_same_float(float(t[j]), float(r[name])) for t, r in zip(table, rows)), name
+    assert compare(tmp_path / "out.txt", rows[:steps], replay.output_kinds) == []
 
 
 # --------------------------------------------------------------------------- the whole testbed in libcosimc
@@ -246,7 +218,7 @@ def test_libcosimc_runs_the_exported_testbed_as_libcosimpy_does(ssp_host, built_
     assert got["time_s"] == want["time_s"] == SSP_STEPS * STEP_S
     assert set(got["values"]) == set(want["values"]) == set(wanted)
     differ = [k for k in wanted if not (got["values"][k] == want["values"][k] or (
-        isinstance(got["values"][k], float) and _same_float(got["values"][k], want["values"][k])))]
+        isinstance(got["values"][k], float) and same_float(got["values"][k], want["values"][k])))]
     assert not differ, {k: (got["values"][k], want["values"][k]) for k in differ[:10]}
     # the closed loop ran: the taff unit estimated, the sensors delivered
     assert not math.isnan(got["values"]["taff:roe_est_da"])
