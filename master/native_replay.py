@@ -99,13 +99,13 @@ def compare(outputs_file: Path, rows: list[dict], kinds: tuple[str, ...] | None 
     return problems
 
 
-def _prepare(run_dir: Path, out_dir: Path, fmu: Path) -> int:
+def _prepare(run_dir: Path, out_dir: Path, fmu: Path, steps: int | None) -> int:
     summary = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))
     scenario = load_scenario(summary["scenario"])
     fmu_dir = out_dir / "taff_fmu"
     with zipfile.ZipFile(fmu) as zf:
         zf.extractall(fmu_dir)
-    replay = write_replay(out_dir, fmu_dir, scenario, read_rows(run_dir))
+    replay = write_replay(out_dir, fmu_dir, scenario, read_rows(run_dir), steps)
     print(f"{replay.plan}\n{replay.inputs}")
     return 0
 
@@ -117,15 +117,17 @@ def main(argv: list[str] | None = None) -> int:
     prepare.add_argument("run_dir", type=Path)
     prepare.add_argument("--out", type=Path, required=True)
     prepare.add_argument("--fmu", type=Path, default=None, help="default: fmus/taff.fmu (built if stale)")
+    prepare.add_argument("--steps", type=int, default=None, help="replay only the first STEPS steps (default: all)")
     check = sub.add_parser("check", help="compare the host's OUTPUTS with the run's time series")
     check.add_argument("run_dir", type=Path)
     check.add_argument("outputs", type=Path)
+    check.add_argument("--steps", type=int, default=None, help="the replay had only the first STEPS steps")
     args = parser.parse_args(argv)
     if args.command == "prepare":
         from master.build import ensure_built
 
-        return _prepare(args.run_dir, args.out, args.fmu or ensure_built("taff"))
-    rows = read_rows(args.run_dir)
+        return _prepare(args.run_dir, args.out, args.fmu or ensure_built("taff"), args.steps)
+    rows = read_rows(args.run_dir)[:args.steps]
     problems = compare(args.outputs, rows)
     if problems:
         print("\n".join(problems), file=sys.stderr)
