@@ -45,7 +45,7 @@ SSP_HOST_SOURCE = Path(__file__).with_name("native") / "libcosim_ssp_host.c"
 PY_SSP_HOST = Path(__file__).with_name("libcosim_ssp_host.py")
 EMPTY_ENV = {"PATH": "/usr/bin:/bin"}  # env -i PATH=/usr/bin:/bin
 REPLAY_RUNS = 3
-SSP_STEPS = 100  # 1000 s of the closed loop; a longer run is recorded by hand in docs/build.md
+SSP_STEPS = int(os.environ.get("TAFF_TEST_SSP_STEPS", "100"))  # 1000 s in CI; longer by hand (docs/build.md)
 HOST_TIMEOUT_S = 300
 
 
