@@ -18,7 +18,8 @@
  *    site-packages and whether it can import the modules this FMU needs (LOADER_REQUIRED_MODULES);
  *    its libpython is loaded RTLD_GLOBAL, initialised with that prefix and program name (no
  *    signal handlers), and its site-packages added.  When something is missing, fmi2Instantiate
- *    logs what and how to fix it, and returns NULL; the host process is left as it was.
+ *    logs what and how to fix it, and returns NULL; the host process is left as it was.  (A
+ *    started CPython sets the host's LC_CTYPE locale from the environment, as Py_Initialize does.)
  *
  * Clean exit in every host: after pythonfmu's first fmi2Instantiate (which creates its static
  * PyState) the loader registers an atexit handler.  exit() runs atexit handlers and C++ static
