@@ -202,7 +202,7 @@ static int python3_on_path(char *out, size_t size) {
     return 0;
 }
 
-/* The directory of this loader (binaries/linux64 of the extracted FMU). */
+/* The path of this loader's own file (in binaries/linux64 of the extracted FMU). */
 static int own_path(char *out, size_t size) {
     Dl_info info;
     if (!dladdr((void *)&own_path, &info) || !info.dli_fname) return 0;
