@@ -180,6 +180,7 @@ def install(fmu: Path, *, package_dir: Path, package: str, work_dir: Path) -> di
     return {
         "source": LOADER_SOURCE.relative_to(LOADER_SOURCE.parents[2]).as_posix(),
         "source_sha256": hashlib.sha256(LOADER_SOURCE.read_bytes()).hexdigest(),
+        "source_text": LOADER_SOURCE.read_text(),
         "compiler": compiler_version(cc),
         "recorded_python": recorded_python(),
         "python_variable": PYTHON_VARIABLE,

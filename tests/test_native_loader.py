@@ -51,6 +51,7 @@ def test_stamp_records_the_loader(built_fmu):
     stamp = json.loads(build.stamp_path("taff").read_text())["native_loader"]
     assert stamp["source"] == "master/native/fmi2_loader.c"
     assert stamp["source_sha256"] == hashlib.sha256(native_loader.LOADER_SOURCE.read_bytes()).hexdigest()
+    assert stamp["source_text"] == native_loader.LOADER_SOURCE.read_text()  # the issue: its source in the stamp
     assert stamp["recorded_python"] == native_loader.recorded_python()
     assert stamp["python_variable"] == "TAFF_PYTHON"
     assert stamp["required_modules"] == ["numpy"]  # taff_fmu: standard library and numpy only
