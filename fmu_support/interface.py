@@ -19,6 +19,7 @@ Standard library only: the package is bundled into every FMU.
 
 from __future__ import annotations
 
+import datetime as _dt
 import math
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
@@ -111,6 +112,8 @@ class Var:
     section: str = ""
     check: Callable[[Any], str | None] | None = field(default=None, compare=False)
     depends: tuple[str, ...] = ()
+    choices: tuple[str, ...] = ()
+    """For a String: the values allowed (empty: any)."""
 
     @property
     def py_type(self) -> type:
@@ -119,6 +122,8 @@ class Var:
     def describe(self) -> str:
         """What the value must be, for messages and docs: ``"number in [0, 1)"``."""
         text = _KIND_NAME[self.type]
+        if self.choices:
+            return f"{text}, one of {', '.join(repr(c) for c in self.choices)}"
         bounds = self.range.describe() if self.range is not None else ""
         return f"{text} {bounds}" if bounds else text
 
@@ -142,6 +147,8 @@ class Var:
                 return f"must be a finite {self.describe()}, got {value!r}"
             if self.range is not None and not self.range.contains(value):
                 return f"must be {self.range.describe()}, got {value!r}"
+        if self.choices and value not in self.choices:
+            return f"must be one of {', '.join(repr(c) for c in self.choices)}, got {value!r}"
         if self.check is not None:
             return self.check(value)
         return None
@@ -164,9 +171,42 @@ def _range(r: Range | str | None) -> Range | None:
 
 
 def parameter(name: str, type: str, unit: str, default: Any, range: Range | str | None, description: str, *,
-              section: str = "", check: Callable[[Any], str | None] | None = None) -> Var:
+              section: str = "", check: Callable[[Any], str | None] | None = None, choices: tuple[str, ...] = ()) -> Var:
     """A fixed parameter (set before initialisation)."""
-    return Var(name, type, PARAMETER, FIXED, unit if type == REAL else "", default, _range(range), description, section, check)
+    return Var(name, type, PARAMETER, FIXED, unit if type == REAL else "", default, _range(range), description, section, check,
+               choices=tuple(choices))
+
+
+def utc_epoch(text: str) -> _dt.datetime:
+    """Parse an ISO 8601 UTC string ('2012-06-01T00:00:00' or with 'Z' / '+00:00').
+
+    Returns a timezone-aware UTC datetime; raises ValueError on anything else (a non-UTC
+    offset included).
+
+    >>> utc_epoch("2012-06-01T00:00:00Z").isoformat()
+    '2012-06-01T00:00:00+00:00'
+    """
+    s = str(text).strip()
+    if s.endswith(("Z", "z")):
+        s = s[:-1] + "+00:00"
+    try:
+        t = _dt.datetime.fromisoformat(s)
+    except ValueError:
+        raise ValueError(f"must be an ISO 8601 UTC time, got {text!r}") from None
+    if t.tzinfo is None:
+        t = t.replace(tzinfo=_dt.timezone.utc)
+    if t.utcoffset() != _dt.timedelta(0):
+        raise ValueError(f"must be UTC (offset 0), got {text!r}")
+    return t
+
+
+def epoch_problem(text: str) -> str | None:
+    """Why ``text`` is not an ISO 8601 UTC time (:func:`utc_epoch`), or None: a :attr:`Var.check`."""
+    try:
+        utc_epoch(text)
+    except ValueError as exc:
+        return str(exc)
+    return None
 
 
 def inport(name: str, type: str, unit: str, default: Any, description: str, *, variability: str = DISCRETE,
@@ -279,4 +319,4 @@ class Interface:
 
 
 __all__ = ["BOOLEAN", "CONTINUOUS", "DISCRETE", "FIXED", "INPUT", "INTEGER", "OUTPUT", "PARAMETER", "REAL", "STRING",
-           "Interface", "InterfaceError", "Range", "Var", "inport", "outport", "parameter"]
+           "Interface", "InterfaceError", "Range", "Var", "epoch_problem", "inport", "outport", "parameter", "utc_epoch"]

@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any
 
-from .interface import INTERFACE, WINDOW_PARAMETERS
+from .interface import INTERFACE, MEASUREMENT_PARAMETERS, WINDOW_PARAMETERS
+from .measurement_config import MeasurementConfig
 from .windows import GnssConfigError, Window, parse_windows
 
 __all__ = ["GnssConfigError", "Window", "parse_windows", "GnssConfig", "parameter_problems"]
@@ -34,6 +35,11 @@ class GnssConfig:
     """
 
     seed: int = _D["seed"]
+    model: str = _D["model"]
+    """Receiver model: "statistical" (the error generator of the fields below) or "measurement"
+    (constellation, pseudoranges and a least-squares fix per receiver; :attr:`measurement`)."""
+    measurement: MeasurementConfig = field(default_factory=MeasurementConfig)
+    """Parameters of the measurement model (its own FMU parameters); unused by the statistical one."""
     pos_sigma_rel_rtn_r: float = _D["pos_sigma_rel_rtn_r"]
     pos_sigma_rel_rtn_t: float = _D["pos_sigma_rel_rtn_t"]
     pos_sigma_rel_rtn_n: float = _D["pos_sigma_rel_rtn_n"]
@@ -63,9 +69,24 @@ class GnssConfig:
         self.validate()
 
     # ----------------------------------------------------------------- validation
+    @classmethod
+    def from_fmu_values(cls, values: Mapping[str, Any]) -> "GnssConfig":
+        """The config of FMU parameter values by name (missing ones take their defaults)."""
+        meas = {v.name: values[v.name] for v in MEASUREMENT_PARAMETERS if v.name in values}
+        rest = {k: v for k, v in values.items() if k not in meas}
+        return cls(**rest, measurement=MeasurementConfig(**meas))
+
+    def fmu_values(self) -> dict[str, Any]:
+        """The FMU parameter values of this config, by name (inverse of :meth:`from_fmu_values`)."""
+        return {v.name: getattr(self.measurement if v in MEASUREMENT_PARAMETERS else self, v.name) for v in INTERFACE.of("parameter")}
+
     def validate(self) -> None:
         """Raise :class:`GnssConfigError` naming the first field its interface range refuses."""
+        if not isinstance(self.measurement, MeasurementConfig):
+            raise GnssConfigError(f"gnss: 'measurement' must be a MeasurementConfig, got {type(self.measurement).__name__}")
         for f in fields(self):
+            if f.name == "measurement":
+                continue
             why = INTERFACE[f.name].problem(getattr(self, f.name))
             if why:
                 raise GnssConfigError(why if f.name in WINDOW_PARAMETERS else f"gnss: parameter {f.name!r} {why}")
@@ -112,4 +133,10 @@ def parameter_problems(values: Mapping[str, Any]) -> list[tuple[str, str]]:
         why = "is not a parameter of the gnss unit" if var is None or var.causality != "parameter" else var.problem(value)
         if why:
             out.append((name, why))
+    if not out:
+        try:
+            GnssConfig.from_fmu_values(values)
+        except GnssConfigError as exc:  # what a range cannot say (the night's electron content above the day's)
+            name = next((k for k in values if f"'{k}'" in str(exc)), next(iter(values)))
+            out.append((name, str(exc)))
     return out

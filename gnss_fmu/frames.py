@@ -11,10 +11,9 @@ import math
 
 import numpy as np
 
-__all__ = ["OMEGA_EARTH_RAD_S", "rtn_basis_ecef"]
+from gnss_fmu.constants import OMEGA_EARTH_RAD_S
 
-OMEGA_EARTH_RAD_S = 7.292115146706979e-5
-"""Earth's rotation rate (IERS nominal, brahe's ``OMEGA_EARTH``; tested equal), rad/s."""
+__all__ = ["OMEGA_EARTH_RAD_S", "rtn_basis_ecef"]
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

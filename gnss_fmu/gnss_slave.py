@@ -28,8 +28,9 @@ class Gnss(GuardedLifecycle, PickledInternalState, Fmi2Slave):
     """GNSS receivers of leader (TSX) and chaser (TDX) and the ISL: ECEF truth in, navigation solutions out."""
 
     author = "TAFF co-simulation project"
-    description = ("GNSS navigation solutions (Gauss-Markov + white errors in RTN, tuned to the "
-                   "paper's Table 2 GPS row) of leader and chaser; the leader's through the ISL")
+    description = ("GNSS navigation solutions of leader and chaser (statistical: Gauss-Markov + white "
+                   "errors tuned to the paper's Table 2 GPS row; or measurement level: GPS constellation, "
+                   "pseudoranges, least-squares fixes); the leader's through the ISL")
 
     INTERFACE = INTERFACE
 
@@ -45,7 +46,7 @@ class Gnss(GuardedLifecycle, PickledInternalState, Fmi2Slave):
         self._start_time = float(start_time)
 
     def _build(self) -> GnssModel:
-        self._model = GnssModel(GnssConfig(**self.parameter_values()))
+        self._model = GnssModel(GnssConfig.from_fmu_values(self.parameter_values()))
         self._compute(self._start_time)
         return self._model
 
@@ -71,6 +72,11 @@ class Gnss(GuardedLifecycle, PickledInternalState, Fmi2Slave):
         self.leader_nav_valid = bool(out.leader_nav_valid)
         self.chaser_nav_valid = bool(out.chaser_nav_valid)
         self.isl_range = float(out.isl_range_m)
+        self.leader_sats_used = int(out.leader_sats_used)
+        self.chaser_sats_used = int(out.chaser_sats_used)
+        self.shared_sats = int(out.shared_sats)
+        self.leader_pdop = float(out.leader_pdop)
+        self.chaser_pdop = float(out.chaser_pdop)
 
     # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate): the model behind the variables
     # (error processes, random generators, ...) is pickled with them (fmu_support.slave).

@@ -8,7 +8,9 @@ Each unit package holds one pythonfmu slave class with its interface (``INTERFAC
    slave class's interface: units, output dependencies and min/max of every variable.
    The unit's package and the neutral package ``fmu_support`` are bundled.
 2. **post-process** ``modelDescription.xml`` (:mod:`master.model_description`, pure): units,
-   ``min``/``max``, ``ModelStructure`` per FMI 2.0 sec. 2.2.8.
+   ``min``/``max``, ``ModelStructure`` per FMI 2.0 sec. 2.2.8.  Then the FMU's
+   ``binaries/linux64/<modelIdentifier>.so`` becomes the project's native loader
+   (``master/native_loader.py``), with pythonfmu's binary packed unchanged beside it.
 3. **validate** with ``fmpy validate`` and ``fmutool -check`` (:mod:`master.fmu_validation`).
 4. **install** into ``fmus/`` beside a stamp ``fmus/.build-<name>.json`` holding a
    content hash of what determines the FMU (the bundled packages, the post-processor, the
@@ -47,6 +49,7 @@ from pathlib import Path
 
 from master import model_description
 from master.fmu_validation import fmutool_available, validate_fmu
+from master import native_loader
 from master.model_description import ModelDescriptionError, postprocess_model_description
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -160,6 +163,7 @@ def sources_hash(spec: FmuSpec) -> str:
             h.update(f"{root.name}/{path.relative_to(root).as_posix()}".encode() + b"\0")
             h.update(hashlib.sha256(path.read_bytes()).digest())
     h.update(b"model_description.py\0" + hashlib.sha256(Path(model_description.__file__).read_bytes()).digest())
+    h.update(b"native_loader\0" + native_loader.hash_inputs())  # the loader's source and its build
     return h.hexdigest()
 
 
@@ -193,7 +197,7 @@ def stale_reason(spec: FmuSpec, fmu_dir: Path = FMU_DIR) -> str | None:
     if recorded.get("fmu_sha256") != _file_sha256(fmu):
         return f"{fmu} was changed after it was built"
     if recorded.get("sources_sha256") != sources_hash(spec):
-        return f"sources of {spec.package} (or {SHARED_PACKAGE}, or master/model_description.py) changed"
+        return f"sources of {spec.package} (or {SHARED_PACKAGE}, master/model_description.py, the native loader) changed"
     return None
 
 
@@ -251,6 +255,12 @@ def build_fmu(spec: FmuSpec, *, fmu_dir: Path = FMU_DIR, log=None) -> Path:
                              f"class {spec.slave_class}): {e}") from None
         final_tmp = tmp / f"{spec.name}.fmu"
         _rewrite_zip(built, final_tmp, {"modelDescription.xml": new_xml})
+        # the native loader (master/native_loader.py) becomes binaries/linux64/<id>.so
+        try:
+            loader_info = native_loader.install(final_tmp, package_dir=spec.package_dir, package=spec.package,
+                                                work_dir=tmp, bundled=(SHARED_PACKAGE,))
+        except native_loader.LoaderBuildError as e:
+            raise BuildError(f"{spec.name}: native loader: {e}") from None
         fmutool_ok = fmutool_available()
         problems = validate_fmu(final_tmp, require_fmutool=False)
         if problems:
@@ -272,6 +282,7 @@ def build_fmu(spec: FmuSpec, *, fmu_dir: Path = FMU_DIR, log=None) -> Path:
         "fmu_sha256": _file_sha256(target),
         "pythonfmu": _pythonfmu_version(),
         "fmutool_checked": fmutool_ok,
+        "native_loader": loader_info,
         "built_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }, indent=2) + "\n")
     if log:

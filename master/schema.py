@@ -115,6 +115,8 @@ def check_value(source: str, section: str, key: str, value: Any) -> Any:
     spec = SCHEMA[section][key]
     if spec.type in (REAL, INTEGER) and spec.range is not None and not spec.range.contains(value):
         raise ScenarioError(f"{_where(source, section, key)}: {value!r} out of range, expected {spec.describe()}")
+    if spec.choices and value not in spec.choices:
+        raise ScenarioError(f"{_where(source, section, key)}: {value!r} not allowed, expected {spec.describe()}")
     if spec.check is not None:
         why = spec.check(value)
         if why:

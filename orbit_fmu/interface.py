@@ -9,9 +9,7 @@ Standard library only.
 
 from __future__ import annotations
 
-import datetime as _dt
-
-from fmu_support.interface import BOOLEAN, CONTINUOUS, INTEGER, REAL, STRING, Interface, inport, outport, parameter
+from fmu_support.interface import BOOLEAN, CONTINUOUS, INTEGER, REAL, STRING, Interface, epoch_problem, inport, outport, parameter
 
 UNIT = "orbit"
 WHO = ("leader", "chaser")
@@ -25,37 +23,6 @@ GM_EARTH_M3_S2 = 3.986004415e14
 The master derives the orbit period of a scenario from it (tested equal to brahe's)."""
 MAX_GRAVITY_DEGREE = 120
 """Highest degree/order of the EGM2008 field shipped inside brahe (EGM2008_120)."""
-
-
-def utc_epoch(text: str) -> _dt.datetime:
-    """Parse an ISO 8601 UTC string ('2012-06-01T00:00:00' or with 'Z' / '+00:00').
-
-    Returns a timezone-aware UTC datetime; raises ValueError on anything else (a non-UTC
-    offset included).
-
-    >>> utc_epoch("2012-06-01T00:00:00Z").isoformat()
-    '2012-06-01T00:00:00+00:00'
-    """
-    s = str(text).strip()
-    if s.endswith(("Z", "z")):
-        s = s[:-1] + "+00:00"
-    try:
-        t = _dt.datetime.fromisoformat(s)
-    except ValueError:
-        raise ValueError(f"must be an ISO 8601 UTC time, got {text!r}") from None
-    if t.tzinfo is None:
-        t = t.replace(tzinfo=_dt.timezone.utc)
-    if t.utcoffset() != _dt.timedelta(0):
-        raise ValueError(f"must be UTC (offset 0), got {text!r}")
-    return t
-
-
-def _epoch_problem(text: str) -> str | None:
-    try:
-        utc_epoch(text)
-    except ValueError as exc:
-        return str(exc)
-    return None
 
 
 def _p(name, type_, unit, default, range_, description, **kw):
@@ -78,7 +45,7 @@ STATE_OUTPUTS = tuple(f"{who}_{q}_{frame}_{axis}" for who in WHO for frame in ("
 _FRAME = {"eci": "GCRF", "ecef": "ITRF"}
 
 INTERFACE = Interface(UNIT, (
-    _p("epoch_utc", STRING, "", "2012-06-01T00:00:00Z", None, "scenario epoch t0, ISO 8601 UTC; time is seconds since it", check=_epoch_problem),
+    _p("epoch_utc", STRING, "", "2012-06-01T00:00:00Z", None, "scenario epoch t0, ISO 8601 UTC; time is seconds since it", check=epoch_problem),
     _p("leader_a", REAL, "m", 6892.0e3, "[6.5e6, 8e6]", "leader osculating semimajor axis (GCRF)"),
     _p("leader_e", REAL, "1", 0.001, "[0, 0.05]", "leader osculating eccentricity"),
     _p("leader_i_deg", REAL, "deg", 97.44, "(0, 180)", "leader osculating inclination"),
@@ -134,4 +101,4 @@ REPORT_OUTPUTS_INT = INTERFACE.names("output", INTEGER)
 """Integer outputs reporting executed and refused maneuvers, in FMU order."""
 
 __all__ = ["GM_EARTH_M3_S2", "INTERFACE", "MAX_GRAVITY_DEGREE", "REPORT_OUTPUTS_INT", "REPORT_OUTPUTS_REAL",
-           "SPACECRAFT_FIELDS", "STATE_OUTPUTS", "UNIT", "utc_epoch"]
+           "SPACECRAFT_FIELDS", "STATE_OUTPUTS", "UNIT"]

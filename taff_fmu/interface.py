@@ -12,7 +12,7 @@ The order is the FMU's.  Standard library only, like the rest of the FMU's metad
 
 from __future__ import annotations
 
-from enum import IntFlag
+from enum import IntEnum, IntFlag
 
 from fmu_support.interface import BOOLEAN, CONTINUOUS, INTEGER, REAL, Interface, inport, outport, parameter
 
@@ -56,6 +56,33 @@ class Flag(IntFlag):
     APRIORI_INVALID = 16384
     CHASER_STALE = 32768
     LEADER_STALE = 65536
+    SECOND_MOVED = 131072
+    """The second burn of the pair in progress was moved by whole orbits out of an exclusion window (Da^t re-aimed)."""
+    SECOND_FROM_PREDICTION = 262144
+    """The second burn was commanded without a fresh, usable estimate: Eq. (44) on the prediction to its epoch."""
+    SECOND_PLANNED = 524288
+    """The second burn was commanded as planned with the first (Eq. 29): filter lost since, or Eq. (44) too large."""
+
+
+class InPlaneState(IntEnum):
+    """States of the in-plane machine, the output ``fsm_inplane_state`` (Fig. 5; docs/taff.md)."""
+
+    OFF = 0
+    WAIT_CYCLE = 1
+    PLAN = 2
+    FIRST_PENDING = 3
+    SECOND_PENDING = 4
+    COMPLETE = 5
+    TRIM_PENDING = 6
+
+
+class OutOfPlaneState(IntEnum):
+    """States of the out-of-plane machine, the output ``fsm_outofplane_state`` (Fig. 5; docs/taff.md)."""
+
+    OFF = 0
+    MONITOR = 1
+    PENDING = 2
+    COMPLETE = 3
 
 
 _AXIS = {"r": "radial", "t": "along-track", "n": "cross-track"}
@@ -138,5 +165,5 @@ INTERFACE = Interface(UNIT, (
 ))
 """Every variable of fmus/taff.fmu."""
 
-__all__ = ["Flag", "INTERFACE", "MAX_CONTROL_PERIOD_ORBITS", "MAX_NOMINAL_ROE_M", "NOMINAL_ROE_M", "PROCESS_NOISE_M2_S", "ROE",
+__all__ = ["Flag", "INTERFACE", "InPlaneState", "OutOfPlaneState", "MAX_CONTROL_PERIOD_ORBITS", "MAX_NOMINAL_ROE_M", "NOMINAL_ROE_M", "PROCESS_NOISE_M2_S", "ROE",
            "TELECOMMANDS", "UNIT", "nav_names"]

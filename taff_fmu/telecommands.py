@@ -104,8 +104,8 @@ def telecommand_problems(tc: Telecommands) -> list[str]:
     start, end = tc.exclusion_start_s, tc.exclusion_end_s
     if math.isnan(start) != math.isnan(end):
         problems.append("exclusion window: start and end both set or both NaN")
-    elif not math.isnan(start) and not end >= start:
-        problems.append(f"exclusion window: end >= start required, got [{start}, {end}]")
+    elif not math.isnan(start) and not (math.isfinite(start) and math.isfinite(end) and end >= start):
+        problems.append(f"exclusion window: finite, end >= start required, got [{start}, {end}]")
     field_of = {name: f for f, name in _SCALAR_INPUTS.items()} | {f"tc_roe_nominal_{c}": "roe_nominal_m" for c in ROE}
     for name, why in INTERFACE.problems({k: v for k, v in tc.to_inputs().items() if k in field_of}):
         problems.append(f"{field_of[name]} ({name}): {why}")

@@ -58,7 +58,7 @@ def test_config_defaults_are_the_interface_defaults():
     from taff_fmu.telecommands import Telecommands
 
     assert OrbitConfig().fmu_values() == INTERFACES["orbit"].defaults(PARAMETER)
-    assert {f: getattr(GnssConfig(), f) for f in INTERFACES["gnss"].names(PARAMETER)} == INTERFACES["gnss"].defaults(PARAMETER)
+    assert GnssConfig().fmu_values() == INTERFACES["gnss"].defaults(PARAMETER)
     taff = INTERFACES["taff"].defaults()
     obs = ObserverConfig()
     assert obs.measurement_sigma_rtn_m == tuple(taff[f"meas_sigma_{c}"] for c in "rtn")
@@ -93,7 +93,7 @@ def _unit_accepts(section: str, key: str, value) -> bool:
         from gnss_fmu.config import GnssConfig, GnssConfigError
 
         try:
-            GnssConfig(**{key: value})
+            GnssConfig.from_fmu_values({key: value})
         except GnssConfigError:
             return False
         return True
@@ -155,7 +155,7 @@ def test_loader_and_unit_agree_at_both_ends_of_every_range(tmp_path, section, ke
     ("[gnss]\nisl_outages = \"100-50\"\n", "[gnss] isl_outages: gnss: parameter 'isl_outages': window '100-50' needs t0 < t1"),
     ("[telecommands]\ntc_control_period_orbits = -4\n", "[telecommands] tc_control_period_orbits: -4 out of range, expected integer in [1, 50]"),
     ("[telecommands]\ntc_cmd_lead_time = 5.0\n", "[telecommands] tc_cmd_lead_time: 5.0 out of range"),
-    ("[telecommands]\ntc_exclusion_start = 500.0\ntc_exclusion_end = 100.0\n", "[telecommands] tc_exclusion_start: exclusion window: end >= start required"),
+    ("[telecommands]\ntc_exclusion_start = 500.0\ntc_exclusion_end = 100.0\n", "[telecommands] tc_exclusion_start: exclusion window: finite, end >= start required"),
     ("[telecommands]\ntc_roe_nominal_dex = 0.0\ntc_roe_nominal_dey = 0.0\n", "[telecommands] tc_roe_nominal_dex: roe_nominal_m: violates passive safety"),
 ])
 def test_what_a_unit_would_refuse_stops_the_load_exit_2_no_fmu_started(tmp_path, capsys, body, message):

@@ -156,16 +156,20 @@ def test_extends_refuses_a_circle_and_a_missing_base(tmp_path):
         load_scenario(tmp_path / "c.toml")
 
 
-def test_fault_scenarios_hold_only_their_name_and_faults():
-    """Everything else comes from tandemx_n3 (one override: the ground burn moved into the half day)."""
+def test_fault_scenarios_hold_only_their_name_faults_and_what_they_change():
+    """Every fault scenario extends tandemx_n3 and repeats none of its keys: beside its name and
+    its faults, a file holds only the values it changes (a ground burn moved into the run, the
+    formation of the passive-safety case)."""
     import tomllib
 
+    base = tomllib.loads((SCENARIO_DIR / "tandemx_n3.toml").read_text())
     for path in fault_scenarios():
         raw = tomllib.loads(path.read_text())
-        assert raw.pop("extends") == "tandemx_n3"
+        assert raw.pop("extends") == "tandemx_n3", path.stem
         assert set(raw.pop("scenario")) <= {"name", "description", "days", "seed"}
         assert raw.pop("faults")
-        assert raw in ({}, {"orbit": {"ground_man_first": 15000.0}}), path.stem
+        for section, body in raw.items():
+            assert {k: v for k, v in body.items() if base.get(section, {}).get(k) == v} == {}, (path.stem, section)
 
 
 # ---------------------------------------------------------------- no import circle
