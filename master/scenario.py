@@ -105,7 +105,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "max_dv": Key(float, 1e-4, 1.0),
     },
     "telecommands": {
-        **_keys(["tc_inplane_enabled", "tc_outofplane_enabled", "tc_drift_compensation", "tc_midcycle_trim"], bool),
+        **_keys(["tc_inplane_enabled", "tc_outofplane_enabled", "tc_drift_compensation", "tc_midcycle_trim", "tc_paper_du_law"], bool),
         **_keys([f"tc_roe_nominal_{c}" for c in _ROE], float, -1e9, 1e9),
         "tc_control_period_orbits": Key(int, -1000, 1000),
         "tc_exclusion_start": Key(float, -1.0, 1e8),

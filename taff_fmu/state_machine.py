@@ -183,6 +183,7 @@ class InPlaneStateMachine:
             i_rad=f.i_rad,
             da_rate_m_s=self.da_drift_rate_m_s,
             compensate_drift=ctx.tc.drift_compensation,
+            paper_du_law=ctx.tc.paper_du_law,
         )
 
     def step(self, ctx: ControlContext, events: StepEvents, *, other_busy: bool) -> ManeuverCommand | None:
@@ -345,8 +346,8 @@ class InPlaneStateMachine:
 
         With t_e the end of the period (the next first maneuver) and S = t_e - t_trim, Eq. (19)
         gives Du(t_e) = Du + other - 3/2 n Da' S, so Da' = (Du + other - Du^t) / (3/2 n S) and
-        dv_T = -(n/2)(Da' - Da) (Eq. 24); ``other`` is the J2 and drag drift over S when the
-        drift compensation is on.  It halves the lever arm of the Da error of the pair (3/2 n T
+        dv_T = -(n/2)(Da' - Da) (Eq. 24); ``other`` is the drift over S that the law of the
+        cycle puts into Eq. (43) (J2, and drag when compensating; none with the paper's law).  It halves the lever arm of the Da error of the pair (3/2 n T
         per metre) and removes a ground maneuver's error within the period.
         """
         f = ctx.filt
@@ -354,9 +355,7 @@ class InPlaneStateMachine:
         span = self.plan_t_end_s - self.t_trim_s
         g = self.guidance
         j2 = g.du_drift_j2_m * span / g.period_s if g is not None else 0.0
-        other = 0.0
-        if ctx.tc.drift_compensation:
-            other = j2 - 0.75 * f.n_rad_s * self.da_drift_rate_m_s * span**2
+        other = g.du_drift_other_over_m(span, da_rate_m_s=self.da_drift_rate_m_s, n_rad_s=f.n_rad_s) if g is not None else 0.0
         da_new = (float(x[DU]) + other - self.plan_du_target_m) / (1.5 * f.n_rad_s * span)
         dv_t = -0.5 * f.n_rad_s * (da_new - float(x[DA]))
         self.state = InPlaneState.WAIT_CYCLE

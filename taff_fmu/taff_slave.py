@@ -45,7 +45,7 @@ _TC_REAL = {
     "tc_oop_tolerance": "m",
     "tc_safety_threshold": "m",
 }
-_TC_BOOL = ("tc_inplane_enabled", "tc_outofplane_enabled", "tc_drift_compensation", "tc_midcycle_trim")
+_TC_BOOL = ("tc_inplane_enabled", "tc_outofplane_enabled", "tc_drift_compensation", "tc_midcycle_trim", "tc_paper_du_law")
 _TC_INT = ("tc_control_period_orbits",)
 _APRIORI_REAL = {f"apriori_{who}_man_{q}": u for who in _WHO for q, u in (("epoch", "s"), *((f"dv_rtn_{c}", "m/s") for c in _RTN))}
 _APRIORI_INT = tuple(f"apriori_{who}_man_count" for who in _WHO)
@@ -203,6 +203,7 @@ class Taff(PickledInternalState, Fmi2Slave):
             safety_threshold_m=float(self.tc_safety_threshold),
             drift_compensation=bool(self.tc_drift_compensation),
             midcycle_trim=bool(self.tc_midcycle_trim),
+            paper_du_law=bool(self.tc_paper_du_law),
         )
 
     def _apriori(self) -> tuple[AprioriManeuver, ...]:

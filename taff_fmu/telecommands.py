@@ -38,9 +38,13 @@ class Telecommands:
     safety_threshold_m: float = 100.0
     """Passive-safety alarm: predicted minimum R/N separation of Eq. (56) below this (m)."""
     drift_compensation: bool = False
-    """Put the J2 and differential-drag drifts of Du (Eqs. 35-36) into the control law (off in the paper)."""
+    """Put the differential-drag drift of Du (Eq. 36, estimated on board) into the control law (off in the paper)."""
     midcycle_trim: bool = False
     """Beyond the paper: one along-track trim burn in the middle of each period re-aims Du at its target."""
+    paper_du_law: bool = False
+    """The paper's Du guidance: Eq. (34) as printed and, unless compensating, the J2 drift of Du in the
+    window (Eq. 38) instead of in the control law (Eq. 43).  Default: J2 in Eq. (43), the window centred
+    on the stationary excursion of the pair (docs/taff.md)."""
 
     def exclusion_windows_s(self) -> tuple[tuple[float, float], ...]:
         """The active exclusion windows as (start, end) pairs (s)."""

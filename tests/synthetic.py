@@ -66,22 +66,27 @@ def propagate(states0, times_s, *, j2_on=True, rtol=1e-11, atol=1e-6):
     return out
 
 
+def cross3(a, b):
+    """Cross product of two 3-vectors (np.cross's general machinery dominates the closed-loop tests' time)."""
+    return np.array((a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]))
+
+
 def eci_to_ecef(r_eci, v_eci, t_s):
     """ECI -> ECEF for a rotation about z at omega_E starting aligned at t = 0 (m, m/s)."""
     theta = OMEGA_EARTH_RAD_S * t_s
     c, s = math.cos(theta), math.sin(theta)
     rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
     r = rot @ r_eci
-    v = rot @ v_eci - np.cross([0.0, 0.0, OMEGA_EARTH_RAD_S], r)
+    v = rot @ v_eci - cross3((0.0, 0.0, OMEGA_EARTH_RAD_S), r)
     return r, v
 
 
 def rtn_rows(r, v):
     """Hill frame rows (R, T, N) of an inertial state, written independently of taff_fmu.frames."""
     er = r / np.linalg.norm(r)
-    en = np.cross(r, v)
+    en = cross3(r, v)
     en /= np.linalg.norm(en)
-    return np.vstack((er, np.cross(en, er), en))
+    return np.vstack((er, cross3(en, er), en))
 
 
 LEADER_DEFAULT = dict(a=6892e3, e=0.001, i=math.radians(97.44), raan=math.radians(60.0), argp=math.radians(90.0), mean_anomaly=0.0)
@@ -189,7 +194,7 @@ def run_flight(fsw, truth, *, steps, rng, sigma_rtn_m=TABLE2_GPS_SIGMA_RTN_M, tc
         t = 10.0 * k
         truth.step_to(t)
         (rl, vl), (rc, vc) = truth.ecef(0), truth.ecef(1)
-        rows = rtn_rows(rc, vc + np.cross([0.0, 0.0, OMEGA_EARTH_RAD_S], rc))
+        rows = rtn_rows(rc, vc + cross3((0.0, 0.0, OMEGA_EARTH_RAD_S), rc))
         noise = rows.T @ (rng.standard_normal(3) * sigma_rtn_m)
         chaser = NavSolution(tuple(rc), tuple(vc), True)
         leader = NavSolution(tuple(rl + noise), tuple(vl), True)
