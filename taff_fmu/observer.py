@@ -4,7 +4,8 @@ State: the ROE vector (m) of :mod:`taff_fmu.roe`.  Initialisation from the first
 of navigation solutions through Eq. (23); time update with the J2 state transition matrix
 (Eqs. 49-51) and the maneuvers of either satellite (Eq. 24); scalar measurement updates of
 the three components of the relative position in the chaser's Hill frame (Eqs. 52-55) with
-innovation gating.  The covariance is kept symmetric and positive.
+innovation gating.  The covariance is carried as a square root S, P = S S^T: symmetric and
+positive semi-definite by construction, whatever the rounding (no repair, no fallback).
 """
 
 from __future__ import annotations
@@ -32,6 +33,22 @@ def equivalent_white_sigma_m(sigma_m: float, *, correlation_time_s: float, step_
     rho = math.exp(-step_s / correlation_time_s)
     factor = (1.0 - white_fraction) * (1.0 + rho) / (1.0 - rho) + white_fraction
     return sigma_m * math.sqrt(factor)
+
+
+def root_of_sum(root: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """Lower-triangular square root S of R R^T + O O^T, R and O with 6 rows (m).
+
+    Used for the time update (Eq. 51: R = Phi S, O = sqrt(Q dt)) and for the execution
+    covariance of a maneuver (Eq. 24).  The Cholesky factor of the formed sum; when rounding
+    leaves the formed sum indefinite (possible only along a direction with neither process
+    noise nor prior uncertainty), the R factor of the QR decomposition of [R, O]^T, which
+    never forms the sum: R^T R = R R^T + O O^T.  Both are exact roots of a positive
+    semi-definite matrix; the second cannot fail.
+    """
+    try:
+        return np.linalg.cholesky(root @ root.T + other @ other.T)
+    except np.linalg.LinAlgError:
+        return np.linalg.qr(np.hstack((root, other)).T, mode="r").T
 
 
 TABLE2_GPS_SIGMA_RTN_M = (13.3, 5.6, 5.1)
@@ -103,7 +120,8 @@ class RelativeNavigationFilter:
     initialized: bool = False
     t_s: float = 0.0
     x_m: np.ndarray = field(default_factory=lambda: np.zeros(6))
-    p_m2: np.ndarray = field(default_factory=lambda: np.eye(6))
+    sqrt_p_m: np.ndarray = field(default_factory=lambda: np.eye(6))
+    """A square root S of the covariance, P = S S^T (m)."""
     u_rad: float = 0.0
     i_rad: float = 0.0
     n_rad_s: float = 0.0
@@ -118,7 +136,7 @@ class RelativeNavigationFilter:
     def initialize(self, *, t_s: float, dr_rtn_m: np.ndarray, dv_rtn_m_s: np.ndarray, u_rad: float, i_rad: float, n_rad_s: float, a_m: float) -> None:
         """A-priori state from Eq. (23) and the configured a-priori covariance."""
         self.x_m = roe_from_hill_state(dr_rtn_m, dv_rtn_m_s, u_rad=u_rad, i_rad=i_rad, n_rad_s=n_rad_s)
-        self.p_m2 = np.diag(np.square(self.config.initial_sigma_m))
+        self.sqrt_p_m = np.diag(np.asarray(self.config.initial_sigma_m, dtype=float))
         self.t_s, self.u_rad, self.i_rad, self.n_rad_s, self.a_m = t_s, u_rad, i_rad, n_rad_s, a_m
         self.initialized = True
         self.t_last_update_s = t_s
@@ -141,7 +159,8 @@ class RelativeNavigationFilter:
         if dt > 0.0:
             stm = state_transition_matrix(dt_s=dt, n_rad_s=self.n_rad_s, a_m=self.a_m, i_rad=self.i_rad)
             self.x_m = stm @ self.x_m
-            self.p_m2 = stm @ self.p_m2 @ stm.T + np.diag(np.asarray(self.config.process_noise_m2_s) * dt)
+            # Phi P Phi^T + Q dt (Eq. 51) as the triangular root of [Phi S, sqrt(Q dt)]
+            self.sqrt_p_m = root_of_sum(stm @ self.sqrt_p_m, np.diag(np.sqrt(np.asarray(self.config.process_noise_m2_s) * dt)))
         u_now = (self.u_rad + self.n_rad_s * dt) % (2.0 * math.pi) if u_rad is None else u_rad
         self.t_s = t_s
         self.u_rad = u_now
@@ -156,7 +175,6 @@ class RelativeNavigationFilter:
             self.pending = [m for m in self.pending if m.epoch_s > t_s]
             for m in due:
                 self._apply_maneuver(m)
-        self.symmetrize()
 
     def _apply_maneuver(self, m: KnownManeuver) -> None:
         """Eq. (24) at the current time for an impulse at m.epoch_s, with its execution covariance."""
@@ -169,12 +187,17 @@ class RelativeNavigationFilter:
         if size > 0.0:
             unit = dv / size
             along = np.outer(unit, unit)
-            cov_dv = (m.magnitude_sigma * size) ** 2 * along + (m.direction_sigma_rad * size) ** 2 * (np.eye(3) - along)
-            self.p_m2 = self.p_m2 + b @ cov_dv @ b.T
+            # the execution covariance (sigma_m s)^2 u u^T + (sigma_d s)^2 (I - u u^T) and its symmetric root
+            root_dv = m.magnitude_sigma * size * along + m.direction_sigma_rad * size * (np.eye(3) - along)
+            self.sqrt_p_m = root_of_sum(self.sqrt_p_m, b @ root_dv)
 
     def measurement_update(self, dr_rtn_m: np.ndarray, *, u_rad: float, i_rad: float) -> tuple[int, int]:
         """Scalar updates with the three relative-position components, Eqs. (52)-(55).
 
+        Eq. (53) in square-root form (Potter): with f = S^T g and alpha = f.f + sigma^2 (the
+        innovation variance, >= sigma^2 > 0), K = S f / alpha and S' = S - gamma K f^T,
+        gamma = 1 / (1 + sqrt(sigma^2 / alpha)), so that S' S'^T = P - K g^T P exactly: the same
+        update as Eq. (53), and S' S'^T is positive semi-definite for any rounding of S'.
         Returns ``(accepted, rejected)`` component counts; a component whose innovation exceeds
         the gate is rejected.  While the latest epoch had a rejection the estimate is suspect
         (not converged); ``max_rejected_epochs`` such epochs in a row mark the filter for
@@ -184,19 +207,21 @@ class RelativeNavigationFilter:
         accepted = rejected = 0
         sigmas = self.config.measurement_sigma_rtn_m
         gate2 = self.config.gate_sigma**2
+        root = self.sqrt_p_m
         for k in range(3):
             g = g_all[k]
-            pg = self.p_m2 @ g
-            s = float(g @ pg) + sigmas[k] ** 2
+            f = g @ root
+            var_meas = sigmas[k] ** 2
+            alpha = float(f @ f) + var_meas
             innovation = float(dr_rtn_m[k] - g @ self.x_m)
-            if innovation * innovation > gate2 * s:
+            if innovation * innovation > gate2 * alpha:
                 rejected += 1
                 continue
-            gain = pg / s
-            self.x_m = self.x_m + gain * innovation
-            self.p_m2 = self.p_m2 - np.outer(gain, pg)
+            pg = root @ f
+            self.x_m = self.x_m + pg * (innovation / alpha)
+            root = root - (1.0 / (alpha + math.sqrt(var_meas * alpha))) * np.outer(pg, f)
             accepted += 1
-        self.symmetrize()
+        self.sqrt_p_m = root
         if accepted:
             self.t_last_update_s = self.t_s
             self.updates_since_init += 1
@@ -205,13 +230,14 @@ class RelativeNavigationFilter:
         self.rejected_epochs = self.rejected_epochs + 1 if rejected else 0
         return accepted, rejected
 
-    def symmetrize(self) -> None:
-        """Keep P symmetric and positive: average with its transpose, floor its diagonal."""
-        p = 0.5 * (self.p_m2 + self.p_m2.T)
-        diag = np.diagonal(p)
-        if not (diag.min() > 0.0 and math.isfinite(p.sum())):
-            p = np.diag(np.maximum(np.abs(np.nan_to_num(diag, nan=1.0, posinf=1e12)), 1e-6))
-        self.p_m2 = p
+    @property
+    def p_m2(self) -> np.ndarray:
+        """The covariance P = S S^T (m^2)."""
+        return self.sqrt_p_m @ self.sqrt_p_m.T
+
+    def variances_m2(self) -> np.ndarray:
+        """The diagonal of P, each a sum of squares of a row of S (m^2)."""
+        return np.einsum("ij,ij->i", self.sqrt_p_m, self.sqrt_p_m)
 
     @property
     def needs_reinitialization(self) -> bool:
@@ -220,11 +246,11 @@ class RelativeNavigationFilter:
 
     def sigma_m(self) -> np.ndarray:
         """1-sigma of each ROE component (m)."""
-        return np.sqrt(np.diagonal(self.p_m2))
+        return np.sqrt(self.variances_m2())
 
     def group_sigma_m(self) -> tuple[float, float, float, float]:
         """1-sigma of Da, a|De|, a|Di|, aDu (the vector ones as root-sum-square of components) (m)."""
-        s2 = np.diagonal(self.p_m2).tolist()
+        s2 = self.variances_m2().tolist()
         return (
             math.sqrt(s2[DA]),
             math.sqrt(s2[DEX] + s2[DEY]),

@@ -44,15 +44,126 @@ def test_converges_within_one_orbit_with_table2_noise(j2_on, bounds_m):
     assert np.all(rms < np.array(bounds_m)), rms
 
 
-def test_covariance_stays_symmetric_and_positive_over_a_day():
+def test_covariance_stays_positive_definite_over_a_day():
+    """A day of closed loop (8640 updates): at every sampled epoch the covariance S S^T is positive
+    definite (Cholesky succeeds) and its diagonal matches the reported sigmas."""
     truth = default_formation(mean_anomaly_rad=1.0)
     fsw = TaffFlightSoftware()
-    worst = math.inf
-    for t, o, _ in run_flight(fsw, truth, steps=8640, rng=np.random.default_rng(3))[::60]:
+    rng = np.random.default_rng(3)
+    for start in range(1, 8641, 60):
+        _, o, _ = run_flight(fsw, truth, steps=60, rng=rng, start_step=start)[-1]
         p = fsw.filter.p_m2
-        assert np.array_equal(p, p.T)
-    worst = min(worst, float(np.linalg.eigvalsh(fsw.filter.p_m2).min()))
-    assert worst > 0.0
+        np.linalg.cholesky(p)
+        np.testing.assert_allclose(np.sqrt(np.diagonal(p)), o.roe_sigma_m, rtol=1e-12)
+
+
+def hostile_sequence(filt, rng, *, epochs, references):
+    """Drive ``filt`` and P-form reference updates through the same hostile sequence.
+
+    Gaps of 10 s or 5.8 h, a-priori maneuvers of up to 9 m/s (the largest the flight software
+    accepts) with 2 % execution error, 1 km innovations, and whatever sigma and process noise the
+    filter's config has.  ``references`` maps a name to a scalar P-form update
+    ``(P, K, g, pg, sigma2) -> P``; each reference covariance is propagated with the same Phi, Q and
+    maneuver covariance.  Yields after every epoch with the reference covariances.
+    """
+    from taff_fmu.dynamics import state_transition_matrix
+    from taff_fmu.observer import KnownManeuver
+    from taff_fmu.roe import position_jacobian
+
+    cfg = filt.config
+    refs = {name: filt.p_m2.copy() for name in references}
+    t = filt.t_s
+    for _ in range(epochs):
+        dt = 21000.0 if rng.random() < 0.05 else 10.0
+        stm = state_transition_matrix(dt_s=dt, n_rad_s=filt.n_rad_s, a_m=filt.a_m, i_rad=filt.i_rad)
+        q = np.diag(np.asarray(cfg.process_noise_m2_s) * dt)
+        refs = {name: stm @ p @ stm.T + q for name, p in refs.items()}
+        if rng.random() < 0.05:
+            m = KnownManeuver(t + dt - 1.0, tuple(rng.uniform(-9.0, 9.0, 3)), bool(rng.random() < 0.5), 0.02, 0.0)
+            filt.add_maneuver(m)
+            b = filt.maneuver_map(epoch_s=m.epoch_s, t_eval_s=t + dt, by_leader=m.by_leader)
+            dv = np.asarray(m.dv_rtn_m_s)
+            cov = (0.02 * np.linalg.norm(dv)) ** 2 * np.outer(dv, dv) / (dv @ dv)
+            refs = {name: p + b @ cov @ b.T for name, p in refs.items()}
+        t += dt
+        filt.time_update(t)
+        for g, sigma in zip(position_jacobian(filt.u_rad, filt.i_rad), cfg.measurement_sigma_rtn_m):
+            for name, update in references.items():
+                p = refs[name]
+                pg = p @ g
+                p = update(p, pg / (g @ pg + sigma**2), g, pg, sigma**2)
+                refs[name] = 0.5 * (p + p.T)  # what the former symmetrize did before its fallback
+        filt.measurement_update(rng.normal(0.0, 1e3, 3), u_rad=filt.u_rad, i_rad=filt.i_rad)
+        yield refs
+
+
+P_FORM_UPDATES = {
+    "conventional": lambda p, k, g, pg, s2: p - np.outer(k, pg),
+    "Joseph": lambda p, k, g, pg, s2: (np.eye(6) - np.outer(k, g)) @ p @ (np.eye(6) - np.outer(k, g)).T + s2 * np.outer(k, k),
+}
+
+
+def test_covariance_root_stays_full_rank_under_hostile_updates_where_p_form_updates_fail():
+    """Hostile but accepted configuration: 10 um measurement sigma, no process noise, 10 km a-priori
+    sigma; 300 epochs of hostile_sequence.  The filter's square root stays finite and of full rank
+    (smallest singular value 4e-10 of the largest, where double precision resolves 1e-16: P
+    positive definite), every variance positive.  The same sequence drives the conventional
+    P - K g^T P and the Joseph form (each followed by symmetrisation, as before issue 11) to
+    indefinite covariances: measured at 139 and 85 of the 300 epochs."""
+    cfg = ObserverConfig(measurement_sigma_rtn_m=(1e-5,) * 3, process_noise_m2_s=(0.0,) * 6, initial_sigma_m=(1e4,) * 6, gate_sigma=1e9)
+    filt = RelativeNavigationFilter(cfg)
+    filt.initialize(t_s=0.0, dr_rtn_m=np.zeros(3), dv_rtn_m_s=np.zeros(3), u_rad=0.0, i_rad=1.7, n_rad_s=0.0011, a_m=6.89e6)
+    lost = dict.fromkeys(P_FORM_UPDATES, 0)
+    for refs in hostile_sequence(filt, np.random.default_rng(0), epochs=300, references=P_FORM_UPDATES):
+        s = filt.sqrt_p_m
+        assert np.all(np.isfinite(s))
+        singular = np.linalg.svd(s, compute_uv=False)
+        assert singular.min() > 1e-14 * singular.max()
+        assert np.all(filt.sigma_m() > 0.0)
+        for name, p in refs.items():
+            lost[name] += np.linalg.eigvalsh(p).min() <= 0.0
+    assert lost["conventional"] > 30 and lost["Joseph"] > 30, lost
+
+
+def test_square_root_update_equals_eq53_in_benign_conditions():
+    """The Potter update and the time update through root_of_sum give the covariance and state of the
+    conventional P-form Kalman filter (Eqs. 51, 53) to rounding, on the paper's noise and tuning."""
+    filt = RelativeNavigationFilter(ObserverConfig())
+    filt.initialize(t_s=0.0, dr_rtn_m=np.zeros(3), dv_rtn_m_s=np.zeros(3), u_rad=0.0, i_rad=1.7, n_rad_s=0.0011, a_m=6.89e6)
+    x_ref, p_ref = filt.x_m.copy(), filt.p_m2.copy()
+    rng = np.random.default_rng(4)
+    from taff_fmu.dynamics import state_transition_matrix
+    from taff_fmu.roe import position_jacobian
+
+    for _ in range(50):
+        stm = state_transition_matrix(dt_s=10.0, n_rad_s=filt.n_rad_s, a_m=filt.a_m, i_rad=filt.i_rad)
+        x_ref = stm @ x_ref
+        p_ref = stm @ p_ref @ stm.T + np.diag(np.asarray(filt.config.process_noise_m2_s) * 10.0)
+        filt.time_update(filt.t_s + 10.0)
+        z = rng.normal(0.0, 20.0, 3)
+        for k, (g, sigma) in enumerate(zip(position_jacobian(filt.u_rad, filt.i_rad), filt.config.measurement_sigma_rtn_m)):
+            pg = p_ref @ g
+            gain = pg / (g @ pg + sigma**2)
+            x_ref = x_ref + gain * (z[k] - g @ x_ref)
+            p_ref = p_ref - np.outer(gain, pg)
+        assert filt.measurement_update(z, u_rad=filt.u_rad, i_rad=filt.i_rad) == (3, 0)
+        np.testing.assert_allclose(filt.x_m, x_ref, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(filt.p_m2, p_ref, rtol=1e-9, atol=1e-9)
+
+
+def test_root_of_sum_is_a_root_of_the_sum_and_survives_a_singular_one():
+    from taff_fmu.observer import root_of_sum
+
+    rng = np.random.default_rng(5)
+    r, o = rng.normal(size=(6, 6)), rng.normal(size=(6, 3))
+    s = root_of_sum(r, o)
+    np.testing.assert_allclose(s @ s.T, r @ r.T + o @ o.T, rtol=1e-12, atol=1e-12)
+    assert np.allclose(s, np.tril(s))
+    # a rank-deficient sum (no noise along two directions): Cholesky fails, the QR root does not
+    r[:, 4:] = 0.0
+    o = np.zeros((6, 6))
+    s = root_of_sum(r, o)
+    np.testing.assert_allclose(s @ s.T, r @ r.T, rtol=1e-12, atol=1e-12)
 
 
 def test_a_priori_ground_maneuvers_of_both_satellites_are_applied_by_eq24():
@@ -106,7 +217,7 @@ def test_gating_rejects_a_one_kilometre_outlier():
     x0 = np.array([0.0, -150.0, -259.0, 0.0, 500.0, 65.0])
     filt.initialize(t_s=0.0, dr_rtn_m=np.zeros(3), dv_rtn_m_s=np.zeros(3), u_rad=0.0, i_rad=1.7, n_rad_s=0.0011, a_m=6.89e6)
     filt.x_m = x0.copy()
-    filt.p_m2 = np.diag(np.square([1.0, 1.0, 1.0, 1.0, 1.0, 2.0]))
+    filt.sqrt_p_m = np.diag([1.0, 1.0, 1.0, 1.0, 1.0, 2.0])
     h = filt.x_m.copy()
     from taff_fmu.roe import position_jacobian
 
