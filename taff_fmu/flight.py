@@ -53,6 +53,7 @@ class Flag(IntFlag):
     APRIORI_INVALID = 16384
     CHASER_STALE = 32768
     LEADER_STALE = 65536
+    REINIT_UNCONFIRMED = 131072
 
 
 @dataclass(frozen=True)
@@ -248,7 +249,7 @@ class TaffFlightSoftware:
             geometry = (argument_of_latitude_rad(r_c, e_n), inclination_rad(e_n), mean_motion_rad_s(self._a_mean_m), self._a_mean_m)
 
         f = self.filter
-        if f.initialized and (f.needs_reinitialization or t_s - f.t_s > f.config.max_propagation_s):
+        if f.initialized and t_s - f.t_s > f.config.max_propagation_s:
             f.initialized = False
             flags |= Flag.FILTER_REINITIALIZED
         if not f.initialized:
@@ -267,7 +268,21 @@ class TaffFlightSoftware:
             fresh = accepted == 3
             if rejected:
                 flags |= Flag.MEASUREMENT_REJECTED
+                f.offer_raw_solution(relative[0], relative[1])
+        if f.needs_reinitialization:  # (this epoch had no accepted full measurement: fresh is False)
+            flags |= self._reinitialize_if_confirmed()
         return flags, fresh
+
+    def _reinitialize_if_confirmed(self) -> Flag:
+        """After ``max_rejected_epochs`` epochs with rejections: restart from the raw solutions only
+        when ``reinit_confirmation_epochs`` consecutive ones agree under the dynamics
+        (``RelativeNavigationFilter.offer_raw_solution``); until then keep the propagated state, flag
+        ``REINIT_UNCONFIRMED`` and command nothing (the estimate is not usable while rejecting)."""
+        f = self.filter
+        if f.confirmation.count >= f.config.reinit_confirmation_epochs:
+            f.reinitialize_from_confirmation()
+            return Flag.FILTER_REINITIALIZED
+        return Flag.REINIT_UNCONFIRMED
 
     def _stale(self, who: str, nav: NavSolution) -> bool:
         """A plausible solution bit-identical to the previous plausible one of the same receiver.

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .dynamics import maneuver_matrix, state_transition_matrix
-from .roe import DA, DEX, DEY, DIX, DIY, DU, position_jacobian, roe_from_hill_state
+from .roe import DA, DEX, DEY, DIX, DIY, DU, position_jacobian, roe_from_hill_state, roe_matrix
 
 
 def equivalent_white_sigma_m(sigma_m: float, *, correlation_time_s: float, step_s: float, white_fraction: float) -> float:
@@ -76,7 +76,16 @@ class ObserverConfig:
     gate_sigma: float = 5.0
     """A scalar innovation larger than gate_sigma * sqrt(S) is rejected."""
     max_rejected_epochs: int = 30
-    """Consecutive epochs with a rejected component before the filter re-initialises (5 min)."""
+    """Consecutive epochs with a rejected component before the filter may re-initialise (5 min)."""
+    reinit_confirmation_epochs: int = 120
+    """A re-initialisation needs this many consecutive raw solutions (Eq. 23, counted from the first
+    rejected epoch) that agree with each other under the dynamics (Eq. 50): 20 min, a fifth of an
+    orbit, over which the ROE signature of a bias fixed in the Hill frame turns by 75 deg (docs/taff.md)."""
+    raw_position_sigma_rtn_m: tuple[float, float, float] = TABLE2_GPS_SIGMA_RTN_M
+    """1-sigma of one relative-position sample, R/T/N, for the consistency of raw solutions (m):
+    Table 2's GPS row (the per-sample error, not the equivalent-white one of Eq. 53)."""
+    raw_velocity_sigma_m_s: float = 0.014
+    """1-sigma of one relative-velocity sample per axis (m/s): two receivers of 0.01 m/s (docs/gnss.md)."""
     converged_sigma_m: tuple[float, float, float, float] = (1.5, 4.0, 4.0, 8.0)
     """Convergence: 1-sigma of Da, a|De|, a|Di|, aDu all below these (m)."""
     max_update_gap_s: float = 600.0
@@ -89,7 +98,7 @@ class ObserverConfig:
     """1-sigma pointing error of a maneuver, added to the covariance (Eq. 24) (rad)."""
 
     def __post_init__(self) -> None:
-        for name in ("measurement_sigma_rtn_m", "process_noise_m2_s", "initial_sigma_m", "converged_sigma_m"):
+        for name in ("measurement_sigma_rtn_m", "process_noise_m2_s", "initial_sigma_m", "converged_sigma_m", "raw_position_sigma_rtn_m"):
             values = getattr(self, name)
             if not all(math.isfinite(v) and v >= 0.0 for v in values):
                 raise ValueError(f"ObserverConfig.{name} must be finite and >= 0, got {values}")
@@ -97,6 +106,25 @@ class ObserverConfig:
             raise ValueError("ObserverConfig.measurement_sigma_rtn_m must be > 0")
         if not self.gate_sigma > 0.0:
             raise ValueError(f"ObserverConfig.gate_sigma must be > 0, got {self.gate_sigma}")
+        if not (min(self.raw_position_sigma_rtn_m) > 0.0 and self.raw_velocity_sigma_m_s > 0.0):
+            raise ValueError("ObserverConfig.raw_position_sigma_rtn_m and raw_velocity_sigma_m_s must be > 0")
+        if not (isinstance(self.reinit_confirmation_epochs, int) and self.reinit_confirmation_epochs >= 1):
+            raise ValueError(f"ObserverConfig.reinit_confirmation_epochs must be an integer >= 1, got {self.reinit_confirmation_epochs}")
+
+
+@dataclass
+class RawSolutionRun:
+    """Consecutive raw solutions (Eq. 23) that agree with the first of them under the dynamics (Eq. 50)."""
+
+    count: int = 0
+    t0_s: float = math.nan
+    """Epoch of the first solution of the run (s)."""
+    t_last_s: float = math.nan
+    anchor_m: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    """The first solution of the run (m)."""
+    anchor_cov_m2: np.ndarray = field(default_factory=lambda: np.zeros((6, 6)))
+    sum_m: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    """Sum of the run's solutions, each propagated to t_last_s (m)."""
 
 
 @dataclass(frozen=True)
@@ -132,10 +160,18 @@ class RelativeNavigationFilter:
     pending: list[KnownManeuver] = field(default_factory=list)
     t_last_external_maneuver_s: float = -math.inf
     """Epoch of the last ground (not own) maneuver applied: its 2 % error disturbs Da for a while (s)."""
+    confirmation: RawSolutionRun = field(default_factory=lambda: RawSolutionRun())
+    """The raw solutions collected while measurements are rejected: the candidate for a re-initialisation."""
 
     def initialize(self, *, t_s: float, dr_rtn_m: np.ndarray, dv_rtn_m_s: np.ndarray, u_rad: float, i_rad: float, n_rad_s: float, a_m: float) -> None:
         """A-priori state from Eq. (23) and the configured a-priori covariance."""
-        self.x_m = roe_from_hill_state(dr_rtn_m, dv_rtn_m_s, u_rad=u_rad, i_rad=i_rad, n_rad_s=n_rad_s)
+        x = roe_from_hill_state(dr_rtn_m, dv_rtn_m_s, u_rad=u_rad, i_rad=i_rad, n_rad_s=n_rad_s)
+        self._start(t_s=t_s, x_m=x, u_rad=u_rad, i_rad=i_rad, n_rad_s=n_rad_s, a_m=a_m)
+
+    def _start(self, *, t_s: float, x_m: np.ndarray, u_rad: float, i_rad: float, n_rad_s: float, a_m: float) -> None:
+        """The filter (re)started from the state x_m at t_s with the configured a-priori covariance."""
+        self.x_m = x_m
+        self.confirmation = RawSolutionRun()
         self.sqrt_p_m = np.diag(np.asarray(self.config.initial_sigma_m, dtype=float))
         self.t_s, self.u_rad, self.i_rad, self.n_rad_s, self.a_m = t_s, u_rad, i_rad, n_rad_s, a_m
         self.initialized = True
@@ -227,7 +263,11 @@ class RelativeNavigationFilter:
             self.updates_since_init += 1
         # a state that keeps disagreeing with any measured component is suspect (a partial
         # acceptance would otherwise let it diverge behind the gate)
-        self.rejected_epochs = self.rejected_epochs + 1 if rejected else 0
+        if rejected:
+            self.rejected_epochs += 1
+        else:
+            self.rejected_epochs = 0
+            self.confirmation.count = 0  # the state agrees again: no candidate for a re-initialisation
         return accepted, rejected
 
     @property
@@ -241,8 +281,44 @@ class RelativeNavigationFilter:
 
     @property
     def needs_reinitialization(self) -> bool:
-        """Too many consecutive epochs with every measurement rejected: the state is lost."""
+        """Too many consecutive epochs with a rejected measurement: the state may be lost."""
         return self.rejected_epochs >= self.config.max_rejected_epochs
+
+    def raw_solution_covariance_m2(self) -> np.ndarray:
+        """Covariance of one raw solution of Eq. (23) at the current u, i, n (m^2): M diag(sigma_r^2, (sigma_v / n)^2) M^T."""
+        m = roe_matrix(self.u_rad, self.i_rad)
+        sv = self.config.raw_velocity_sigma_m_s / self.n_rad_s
+        return (m * np.square((*self.config.raw_position_sigma_rtn_m, sv, sv, sv))) @ m.T
+
+    def offer_raw_solution(self, dr_rtn_m: np.ndarray, dv_rtn_m_s: np.ndarray) -> int:
+        """Add the raw solution of this epoch (Eq. 23, t = t_s) to the confirmation run; returns its length.
+
+        The run is a sequence of consecutive raw solutions each within the gate of the first one
+        propagated to its epoch (Eq. 50, the covariance of both); one outside starts a new run.
+        A persistent bias of a solution is not a relative orbit: seen in the ROE of Eq. (23) it
+        turns at the orbit rate (a radial or cross-track bias, one fixed in ECEF) or drifts against
+        the Du it implies (a radial one), and breaks the run within a few epochs.
+        """
+        z = roe_from_hill_state(dr_rtn_m, dv_rtn_m_s, u_rad=self.u_rad, i_rad=self.i_rad, n_rad_s=self.n_rad_s)
+        run = self.confirmation
+        cov = self.raw_solution_covariance_m2()
+        if run.count:
+            from_anchor = state_transition_matrix(dt_s=self.t_s - run.t0_s, n_rad_s=self.n_rad_s, a_m=self.a_m, i_rad=self.i_rad)
+            d = z - from_anchor @ run.anchor_m
+            d_var = np.einsum("ij,jk,ik->i", from_anchor, run.anchor_cov_m2, from_anchor) + np.diagonal(cov)
+            if np.all(d * d <= self.config.gate_sigma**2 * d_var):
+                since_last = state_transition_matrix(dt_s=self.t_s - run.t_last_s, n_rad_s=self.n_rad_s, a_m=self.a_m, i_rad=self.i_rad)
+                run.sum_m = since_last @ run.sum_m + z
+                run.count += 1
+                run.t_last_s = self.t_s
+                return run.count
+        self.confirmation = RawSolutionRun(count=1, t0_s=self.t_s, t_last_s=self.t_s, anchor_m=z, anchor_cov_m2=cov, sum_m=z.copy())
+        return 1
+
+    def reinitialize_from_confirmation(self) -> None:
+        """Restart from the mean of the confirmed raw solutions (propagated to now) with the a-priori covariance."""
+        run = self.confirmation
+        self._start(t_s=self.t_s, x_m=run.sum_m / run.count, u_rad=self.u_rad, i_rad=self.i_rad, n_rad_s=self.n_rad_s, a_m=self.a_m)
 
     def sigma_m(self) -> np.ndarray:
         """1-sigma of each ROE component (m)."""

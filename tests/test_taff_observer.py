@@ -206,10 +206,34 @@ def test_unannounced_maneuver_is_rejected_by_the_gate_then_the_filter_recovers()
     assert any(o.flags & Flag.MEASUREMENT_REJECTED for _, o, _ in records)
     t_reinit = next(t for t, o, _ in records if o.flags & Flag.FILTER_REINITIALIZED)
     assert t_reinit < 10.0 * ORBIT_STEPS + ORBIT_S / 2
+    # the raw solutions of a real jump agree with each other: taken once the confirmation run
+    # (reinit_confirmation_epochs, counted from the first rejection) is complete (measured: 1330 s)
+    t_first_rejection = next(t for t, o, _ in records if o.flags & Flag.MEASUREMENT_REJECTED)
+    confirmation_s = 10.0 * ObserverConfig().reinit_confirmation_epochs
+    assert confirmation_s <= t_reinit - t_first_rejection + 10.0 <= confirmation_s + 300.0
     after = [(t, o, x) for t, o, x in records if t > t_reinit + ORBIT_S]
     assert all(o.filter_converged for _, o, _ in after)
     rms = np.sqrt(np.mean(group_errors(after) ** 2, axis=0))
     assert np.all(rms < np.array(J2_TRUTH_BOUNDS_M)), rms
+
+
+@pytest.mark.parametrize("axis,size_m", [("R", 500.0), ("T", 500.0), ("N", 200.0), ("ECEF", 500.0)])
+def test_a_persistently_biased_solution_does_not_become_the_state(axis, size_m):
+    """One orbit of the leader's position biased (in the chaser's Hill frame, or fixed in ECEF) from a
+    converged state: the measurements are rejected, and after 30 epochs the filter would have
+    re-initialised from the biased pair before issue 11.  Now the raw solutions must agree with
+    each other over reinit_confirmation_epochs (20 min); a bias is not a relative orbit (its Eq. 23
+    signature turns at the orbit rate), so they never do: no re-initialisation, the propagated
+    state is kept (errors of a few metres, the osculating truth's own; bound 25 m, twenty times
+    below the bias's), REINIT_UNCONFIRMED at every epoch from the 30th rejection, and the filter
+    converged again as soon as the bias ends.  tests/reinit_bias.py measures more sizes (docs/taff.md)."""
+    from reinit_bias import biased_leader_run
+
+    outcome = biased_leader_run(axis, size_m)
+    assert outcome.reinit_times_s == ()
+    assert outcome.unconfirmed_epochs >= ORBIT_STEPS - ObserverConfig().max_rejected_epochs - 10
+    assert np.all(outcome.max_error_m < 25.0), outcome.max_error_m
+    assert outcome.converged_again_s <= 60.0
 
 
 def test_gating_rejects_a_one_kilometre_outlier():
