@@ -277,7 +277,7 @@ class RelativeNavigationFilter:
 
     def variances_m2(self) -> np.ndarray:
         """The diagonal of P, each a sum of squares of a row of S (m^2)."""
-        return np.einsum("ij,ij->i", self.sqrt_p_m, self.sqrt_p_m)
+        return np.add.reduce(self.sqrt_p_m * self.sqrt_p_m, axis=1)
 
     @property
     def needs_reinitialization(self) -> bool:
