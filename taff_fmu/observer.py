@@ -38,17 +38,18 @@ def equivalent_white_sigma_m(sigma_m: float, *, correlation_time_s: float, step_
 def root_of_sum(root: np.ndarray, other: np.ndarray) -> np.ndarray:
     """Lower-triangular square root S of R R^T + O O^T, R and O with 6 rows (m).
 
-    Used for the time update (Eq. 51: R = Phi S, O = sqrt(Q dt)) and for the execution
-    covariance of a maneuver (Eq. 24).  The Cholesky factor of the formed sum; when rounding
-    leaves the formed sum indefinite (possible only along a direction with neither process
-    noise nor prior uncertainty), the R factor of the QR decomposition of [R, O]^T, which
-    never forms the sum: R^T R = R R^T + O O^T.  Both are exact roots of a positive
-    semi-definite matrix; the second cannot fail.
+    ``other`` is O, or a vector of variances d (m^2) for O = diag(sqrt(d)).  Used for the time
+    update (Eq. 51: R = Phi S, d = q dt) and for the execution covariance of a maneuver (Eq. 24).
+    The Cholesky factor of the formed sum; when rounding leaves the formed sum indefinite
+    (possible only along a direction with neither process noise nor prior uncertainty), the R
+    factor of the QR decomposition of [R, O]^T, which never forms the sum: R^T R = R R^T + O O^T.
+    Both are exact roots of a positive semi-definite matrix; the second cannot fail.
     """
+    diagonal = other.ndim == 1
     try:
-        return np.linalg.cholesky(root @ root.T + other @ other.T)
+        return np.linalg.cholesky(root @ root.T + (np.diag(other) if diagonal else other @ other.T))
     except np.linalg.LinAlgError:
-        return np.linalg.qr(np.hstack((root, other)).T, mode="r").T
+        return np.linalg.qr(np.hstack((root, np.diag(np.sqrt(other)) if diagonal else other)).T, mode="r").T
 
 
 TABLE2_GPS_SIGMA_RTN_M = (13.3, 5.6, 5.1)
@@ -196,7 +197,7 @@ class RelativeNavigationFilter:
             stm = state_transition_matrix(dt_s=dt, n_rad_s=self.n_rad_s, a_m=self.a_m, i_rad=self.i_rad)
             self.x_m = stm @ self.x_m
             # Phi P Phi^T + Q dt (Eq. 51) as the triangular root of [Phi S, sqrt(Q dt)]
-            self.sqrt_p_m = root_of_sum(stm @ self.sqrt_p_m, np.diag(np.sqrt(np.asarray(self.config.process_noise_m2_s) * dt)))
+            self.sqrt_p_m = root_of_sum(stm @ self.sqrt_p_m, np.asarray(self.config.process_noise_m2_s) * dt)
         u_now = (self.u_rad + self.n_rad_s * dt) % (2.0 * math.pi) if u_rad is None else u_rad
         self.t_s = t_s
         self.u_rad = u_now
