@@ -162,8 +162,8 @@ def test_root_of_sum_is_a_root_of_the_sum_and_survives_a_singular_one():
     d = rng.uniform(0.0, 2.0, 6)  # the diagonal form of the time update
     s = root_of_sum(r, d)
     np.testing.assert_allclose(s @ s.T, r @ r.T + np.diag(d), rtol=1e-12, atol=1e-12)
-    # a rank-deficient sum (no noise along two directions): Cholesky fails, the QR root does not
-    r[:, 4:] = 0.0
+    # two components with neither prior uncertainty nor noise: Cholesky fails, the QR root does not
+    r[4:, :] = 0.0
     with pytest.raises(np.linalg.LinAlgError):
         np.linalg.cholesky(r @ r.T)
     for other in (np.zeros((6, 6)), np.zeros(6)):
