@@ -347,8 +347,9 @@ class InPlaneStateMachine:
         With t_e the end of the period (the next first maneuver) and S = t_e - t_trim, Eq. (19)
         gives Du(t_e) = Du + other - 3/2 n Da' S, so Da' = (Du + other - Du^t) / (3/2 n S) and
         dv_T = -(n/2)(Da' - Da) (Eq. 24); ``other`` is the drift over S that the law of the
-        cycle puts into Eq. (43) (J2, and drag when compensating; none with the paper's law).  It halves the lever arm of the Da error of the pair (3/2 n T
-        per metre) and removes a ground maneuver's error within the period.
+        cycle puts into Eq. (43) (J2, and drag when compensating; none with the paper's law).
+        It halves the lever arm of the Da error of the pair (3/2 n T per metre) and removes a
+        ground maneuver's error within the period.
         """
         f = ctx.filt
         x = f.predict(self.t_trim_s)
