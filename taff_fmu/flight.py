@@ -306,7 +306,8 @@ class TaffFlightSoftware:
             out.fsm_inplane_state = int(self.inplane.state)
             out.fsm_outofplane_state = int(self.outofplane.state)
             return Flag.NONE
-        usable = f.converged()
+        variances = f.variances_m2()
+        usable = f.converged(variances)
         separation = min_rn_separation_m(f.x_m)
         alarm = separation < self.tc.safety_threshold_m
         ctx = ControlContext(
@@ -332,7 +333,7 @@ class TaffFlightSoftware:
             out.cmd_dv_rtn_m_s = command.dv_rtn_m_s
             out.new_command = command
         out.roe_est_m = f.x_m.copy()
-        out.roe_sigma_m = f.sigma_m()
+        out.roe_sigma_m = np.sqrt(variances)
         out.filter_converged = usable
         out.fsm_inplane_state = int(self.inplane.state)
         out.fsm_outofplane_state = int(self.outofplane.state)

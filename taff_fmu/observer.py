@@ -325,9 +325,12 @@ class RelativeNavigationFilter:
         """1-sigma of each ROE component (m)."""
         return np.sqrt(self.variances_m2())
 
-    def group_sigma_m(self) -> tuple[float, float, float, float]:
-        """1-sigma of Da, a|De|, a|Di|, aDu (the vector ones as root-sum-square of components) (m)."""
-        s2 = self.variances_m2().tolist()
+    def group_sigma_m(self, variances_m2: np.ndarray | None = None) -> tuple[float, float, float, float]:
+        """1-sigma of Da, a|De|, a|Di|, aDu (the vector ones as root-sum-square of components) (m).
+
+        ``variances_m2``: the diagonal of P when the caller has it already (:meth:`variances_m2`).
+        """
+        s2 = (self.variances_m2() if variances_m2 is None else variances_m2).tolist()
         return (
             math.sqrt(s2[DA]),
             math.sqrt(s2[DEX] + s2[DEY]),
@@ -335,11 +338,11 @@ class RelativeNavigationFilter:
             math.sqrt(s2[DU]),
         )
 
-    def converged(self) -> bool:
+    def converged(self, variances_m2: np.ndarray | None = None) -> bool:
         """Estimate usable for control: every group 1-sigma under its threshold, a recent update, no rejection."""
         if not self.initialized or self.rejected_epochs or self.t_s - self.t_last_update_s > self.config.max_update_gap_s:
             return False
-        return all(s < limit for s, limit in zip(self.group_sigma_m(), self.config.converged_sigma_m))
+        return all(s < limit for s, limit in zip(self.group_sigma_m(variances_m2), self.config.converged_sigma_m))
 
     def predict(self, t_s: float) -> np.ndarray:
         """State predicted to t_s >= t with the J2 model and the pending known maneuvers (no covariance)."""
