@@ -62,6 +62,8 @@ class Flag(IntFlag):
     """The second burn was commanded without a fresh, usable estimate: Eq. (44) on the prediction to its epoch."""
     SECOND_PLANNED = 524288
     """The second burn was commanded as planned with the first (Eq. 29): filter lost since, or Eq. (44) too large."""
+    REINIT_UNCONFIRMED = 1048576
+    """Measurements rejected for 30 epochs or more, but the raw solutions do not yet agree under the dynamics: the filter keeps its propagated state."""
 
 
 @dataclass(frozen=True)
@@ -278,7 +280,7 @@ class TaffFlightSoftware:
             geometry = (argument_of_latitude_rad(r_c, e_n), inclination_rad(e_n), mean_motion_rad_s(self._a_mean_m), self._a_mean_m)
 
         f = self.filter
-        if f.initialized and (f.needs_reinitialization or t_s - f.t_s > f.config.max_propagation_s):
+        if f.initialized and t_s - f.t_s > f.config.max_propagation_s:
             f.initialized = False
             flags |= Flag.FILTER_REINITIALIZED
         if not f.initialized:
@@ -297,7 +299,21 @@ class TaffFlightSoftware:
             fresh = accepted == 3
             if rejected:
                 flags |= Flag.MEASUREMENT_REJECTED
+                f.offer_raw_solution(relative[0], relative[1])
+        if f.needs_reinitialization:  # (this epoch had no accepted full measurement: fresh is False)
+            flags |= self._reinitialize_if_confirmed()
         return flags, fresh
+
+    def _reinitialize_if_confirmed(self) -> Flag:
+        """After ``max_rejected_epochs`` epochs with rejections: restart from the raw solutions only
+        when ``reinit_confirmation_epochs`` consecutive ones agree under the dynamics
+        (``RelativeNavigationFilter.offer_raw_solution``); until then keep the propagated state, flag
+        ``REINIT_UNCONFIRMED`` and command nothing (the estimate is not usable while rejecting)."""
+        f = self.filter
+        if f.confirmation.count >= f.config.reinit_confirmation_epochs:
+            f.reinitialize_from_confirmation()
+            return Flag.FILTER_REINITIALIZED
+        return Flag.REINIT_UNCONFIRMED
 
     def _stale(self, who: str, nav: NavSolution) -> bool:
         """A plausible solution bit-identical to the previous plausible one of the same receiver.
@@ -353,7 +369,8 @@ class TaffFlightSoftware:
             out.fsm_inplane_state = int(self.inplane.state)
             out.fsm_outofplane_state = int(self.outofplane.state)
             return _event_flags(events)
-        usable = f.converged()
+        variances = f.variances_m2()
+        usable = f.converged(variances)
         separation = min_rn_separation_m(f.x_m)
         alarm = separation < self.tc.safety_threshold_m
         ctx = self._control_context(t_s, usable=usable, fresh=fresh_measurement, alarm=alarm, filter_reset=filter_reset)
@@ -364,7 +381,7 @@ class TaffFlightSoftware:
         if command is not None:
             self._issue(command)
         out.roe_est_m = f.x_m.copy()
-        out.roe_sigma_m = f.sigma_m()
+        out.roe_sigma_m = np.sqrt(variances)
         out.filter_converged = usable
         out.fsm_inplane_state = int(self.inplane.state)
         out.fsm_outofplane_state = int(self.outofplane.state)

@@ -280,6 +280,7 @@ class InPlaneStateMachine:
             i_rad=f.i_rad,
             da_rate_m_s=self.da_drift_rate_m_s,
             compensate_drift=ctx.tc.drift_compensation,
+            paper_du_law=ctx.tc.paper_du_law,
         )
 
     def step(self, ctx: ControlContext, events: StepEvents, *, other_busy: bool) -> ManeuverCommand | None:
@@ -463,9 +464,10 @@ class InPlaneStateMachine:
 
         With t_e the end of the period (the next first maneuver) and S = t_e - t_trim, Eq. (19)
         gives Du(t_e) = Du + other - 3/2 n Da' S, so Da' = (Du + other - Du^t) / (3/2 n S) and
-        dv_T = -(n/2)(Da' - Da) (Eq. 24); ``other`` is the J2 and drag drift over S when the
-        drift compensation is on.  It halves the lever arm of the Da error of the pair (3/2 n T
-        per metre) and removes a ground maneuver's error within the period.
+        dv_T = -(n/2)(Da' - Da) (Eq. 24); ``other`` is the drift over S that the law of the
+        cycle puts into Eq. (43) (J2, and drag when compensating; none with the paper's law).
+        It halves the lever arm of the Da error of the pair (3/2 n T per metre) and removes a
+        ground maneuver's error within the period.
         """
         f = ctx.filt
         x = f.predict(self.t_trim_s)
@@ -483,12 +485,12 @@ class InPlaneStateMachine:
 
     def _du_drift_over_m(self, ctx: ControlContext, span_s: float) -> tuple[float, float]:
         """(other, J2) Du drifts over span_s for an Eq. (19) re-aim: the J2 one (Eq. 35) pro rata, and
-        what the law puts in: J2 + drag (Eq. 36) with the drift compensation, else nothing (m)."""
+        what the guidance's law puts into Eq. (43) (:meth:`CycleGuidance.du_drift_other_over_m`) (m)."""
         g = self.guidance
-        j2 = g.du_drift_j2_m * span_s / g.period_s if g is not None else 0.0
-        if not ctx.tc.drift_compensation:
-            return 0.0, j2
-        return j2 - 0.75 * ctx.filt.n_rad_s * self.da_drift_rate_m_s * span_s**2, j2
+        if g is None:
+            return 0.0, 0.0
+        j2 = g.du_drift_j2_m * span_s / g.period_s
+        return g.du_drift_other_over_m(span_s, da_rate_m_s=self.da_drift_rate_m_s, n_rad_s=ctx.filt.n_rad_s), j2
 
     def _complete_pair(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
         """State 4 -> 5: once M1 is commanded, M2 is commanded at its epoch, whatever the estimate and the telecommands.
