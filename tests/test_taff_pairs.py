@@ -40,8 +40,9 @@ def second_burn(run):
 
 
 def test_reference_pair_keeps_the_promised_window(base):
-    """Without an event the loop keeps the window the guidance promises (the bound is not loose:
-    measured 4.22 m against 4.23 m promised at N = 3, 21.08 m against 21.17 m at N = 15)."""
+    """Without an event the loop keeps the window the guidance promises + 1 m + 5 % (measured 4.20 m
+    against 3.53 m promised at N = 3, 21.09 m against 20.46 m at N = 15: the first pair starts from
+    Da = 0, where the excursion is the printed Eq. (34), 1/(1 - 1/(2N)) times the stationary one)."""
     run = play(base, "none")
     assert orphaned_first_burns(run) == 0
     assert peak_du_error_m(run) <= bound_m(base)
