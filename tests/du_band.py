@@ -9,7 +9,7 @@ white Table 2 noise of ``synthetic.run_flight``:
     python tests/du_band.py            # the law in force (default telecommands)
     python tests/du_band.py --paper    # the paper's Du law (telecommand tc_paper_du_law)
 
-The truth is ``secular_truth.SecularJ2Truth`` (secular J2, exact impulses; its ROE are mean
+The truth is ``synthetic.SecularJ2Truth`` (secular J2, exact impulses; its ROE are mean
 ROE, without the +-3 m orbit-frequency oscillation of the osculating ROE of ``synthetic.py``).
 The band is taken over one steady period: from the second first maneuver of the run to the
 third (the first period starts from the initial formation, not from the stationary cycle).
@@ -26,7 +26,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from secular_truth import secular_formation  # noqa: E402
+from synthetic import secular_formation  # noqa: E402
 from synthetic import TABLE2_GPS_SIGMA_RTN_M, run_flight  # noqa: E402
 from taff_fmu.flight import TaffFlightSoftware  # noqa: E402
 from taff_fmu.guidance import plan_cycle  # noqa: E402
@@ -70,7 +70,7 @@ def measure_du_band(*, adix_m: float, n_orbits: int = 5, compensate: bool = Fals
     fsw = TaffFlightSoftware(telecommands=tc)
     steps = int((1.5 + 2 * n_orbits + 0.3) * ORBIT_S / 10.0)
     records = run_flight(
-        fsw, truth, steps=steps, rng=np.random.default_rng(seed), tc=tc, roe_of=lambda tr: tr.roe(), sigma_rtn_m=noise_scale * TABLE2_GPS_SIGMA_RTN_M
+        fsw, truth, steps=steps, rng=np.random.default_rng(seed), tc=tc, sigma_rtn_m=noise_scale * TABLE2_GPS_SIGMA_RTN_M
     )
     firsts = [c.epoch_s for _, o, _ in records if (c := o.new_command) is not None and c.source == "inplane-1"]
     if len(firsts) < 3:

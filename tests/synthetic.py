@@ -278,13 +278,13 @@ def true_roe(truth):
     return roe_from_hill_state(dr, dv, u_rad=argument_of_latitude_rad(rc, rows[2]), i_rad=inclination_rad(rows[2]), n_rad_s=n)
 
 
-def run_flight(fsw, truth, *, steps, rng, sigma_rtn_m=TABLE2_GPS_SIGMA_RTN_M, tc=None, corrupt=None, execute=True, start_step=1, apriori=(), roe_of=true_roe):
+def run_flight(fsw, truth, *, steps, rng, sigma_rtn_m=TABLE2_GPS_SIGMA_RTN_M, tc=None, corrupt=None, execute=True, start_step=1, apriori=()):
     """Close the loop between the flight software and the truth for ``steps`` 10 s updates.
 
     White noise of ``sigma_rtn_m`` (chaser RTN) is put on the leader's solution, so the relative
     position has that noise.  ``corrupt(k, chaser, leader) -> (chaser, leader)`` may replace the
     solutions.  Commands are executed as impulses on the chaser when ``execute``.
-    Returns a list of (t, output copy, true ROE), the true ROE from ``roe_of(truth)``.
+    Returns a list of (t, output copy, true ROE), the true ROE from ``true_roe(truth)``.
     """
     from taff_fmu.flight import NavSolution
 
@@ -302,5 +302,5 @@ def run_flight(fsw, truth, *, steps, rng, sigma_rtn_m=TABLE2_GPS_SIGMA_RTN_M, tc
         out = fsw.step(t, chaser=chaser, leader=leader, tc=tc, apriori=apriori)
         if out.new_command is not None and execute:
             truth.impulse(out.new_command.epoch_s, 1, out.new_command.dv_rtn_m_s)
-        records.append((t, fsw.snapshot(), roe_of(truth)))
+        records.append((t, fsw.snapshot(), true_roe(truth)))
     return records

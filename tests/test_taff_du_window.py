@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from du_band import NOMINAL_M, measure_du_band
-from secular_truth import secular_j2_rates_rad_s
+from synthetic import secular_j2_rates_rad_s
 from synthetic import LEADER_DEFAULT
 from taff_fmu import guidance
 from taff_fmu.constants import GM_EARTH_M3_S2
@@ -31,7 +31,7 @@ def simulate_law_du(*, adix_m: float, n_orbits: int, paper_du_law: bool, cycles:
 
     Written independently of ``taff_fmu.dynamics``: Da constant between impulses, a Du drifting at
     -3/2 n Da (Eq. 19) plus the J2 rate of a differential inclination, d(u_dot)/di x a Dix with the
-    secular rates of ``secular_truth`` (numerical derivative); De turning at the perigee rate; an
+    secular rates of ``synthetic.secular_j2_rates_rad_s`` (numerical derivative); De turning at the perigee rate; an
     along-track impulse dv at u changing Da by -2 dv / n and a De by -(2 dv / n)(cos u, sin u)
     (Gauss, near-circular orbit).  The law under test: ``plan_cycle``, Eq. (43) ``target_da_m``,
     Eq. (29) at the location of Eq. (30), Eq. (44) for the second burn.  No noise, perfect knowledge.
@@ -156,7 +156,7 @@ def within_promise(band) -> bool:
 @pytest.mark.parametrize("compensate", [False, True])
 @pytest.mark.parametrize("adix_m", [120.0, -120.0])
 def test_closed_loop_du_band_keeps_its_promised_window_with_a_differential_inclination(adix_m, compensate):
-    """Closed loop on the mean-element J2 truth (tests/secular_truth.py), N = 5, noise-free measurements
+    """Closed loop on the mean-element J2 truth (tests/synthetic.py, SecularJ2Truth), N = 5, noise-free measurements
     (the law alone; with Table 2 noise the Da error at the second burn, ~0.02 m, adds ~1 m a period:
     docs/taff.md).  The band of a steady period stays within the promise + 1 m + 5 % and is centred on
     Du^n within 1 m (measured: [-5.9, +6.7] m against 6.35 m, whichever sign and compensation; the
