@@ -62,6 +62,8 @@ class Flag(IntFlag):
     """The second burn was commanded without a fresh, usable estimate: Eq. (44) on the prediction to its epoch."""
     SECOND_PLANNED = 524288
     """The second burn was commanded as planned with the first (Eq. 29): filter lost since, or Eq. (44) too large."""
+    REINIT_UNCONFIRMED = 1048576
+    """Measurements rejected for 30 epochs or more, but the raw solutions do not yet agree under the dynamics: the filter keeps its propagated state."""
 
 
 class InPlaneState(IntEnum):
@@ -125,8 +127,9 @@ TELECOMMANDS = (
     _tc("tc_safety_threshold", REAL, "m", 100.0, "[0, inf)", "passive-safety alarm: Eq. (56) minimum R/N separation below this"),
     _tc("tc_inplane_enabled", BOOLEAN, "", False, None, "in-plane control on"),
     _tc("tc_outofplane_enabled", BOOLEAN, "", False, None, "out-of-plane control on"),
-    _tc("tc_drift_compensation", BOOLEAN, "", False, None, "J2 and differential-drag drifts of Du (Eqs. 35-36) in the control law (off in the paper)"),
+    _tc("tc_drift_compensation", BOOLEAN, "", False, None, "differential-drag drift of Du (Eq. 36, estimated on board) in the control law (off in the paper)"),
     _tc("tc_midcycle_trim", BOOLEAN, "", False, None, "beyond the paper: along-track trim burns within each period re-aim Du at its target"),
+    _tc("tc_paper_du_law", BOOLEAN, "", False, None, "the paper's Du guidance: Eq. (34) as printed, the J2 drift of Du in the window (Eq. 38) instead of Eq. (43)"),
     _tc("tc_control_period_orbits", INTEGER, "", 3, f"[1, {MAX_CONTROL_PERIOD_ORBITS}]", "control period N of Eq. (31), orbits"),
 )
 """The telecommand inputs (scenario section ``[telecommands]``)."""

@@ -40,8 +40,9 @@ def second_burn(run):
 
 
 def test_reference_pair_keeps_the_promised_window(base):
-    """Without an event the loop keeps the window the guidance promises (the bound is not loose:
-    measured 4.22 m against 4.23 m promised at N = 3, 21.08 m against 21.17 m at N = 15)."""
+    """Without an event the loop keeps the window the guidance promises + 1 m + 5 % (measured 4.20 m
+    against 3.53 m promised at N = 3, 21.09 m against 20.46 m at N = 15: the first pair starts from
+    Da = 0, where the excursion is the printed Eq. (34), 1/(1 - 1/(2N)) times the stationary one)."""
     run = play(base, "none")
     assert orphaned_first_burns(run) == 0
     assert peak_du_error_m(run) <= bound_m(base)
@@ -102,22 +103,18 @@ def test_exclusion_window_over_the_second_burn_moves_it_by_whole_orbits(base):
 
 
 def test_filter_lost_between_the_burns_commands_the_planned_second_burn(base):
-    """Five minutes of 1 km outliers after M1 make the filter re-initialise from a raw pair (sigma_Da
-    50 m): Eq. (44) from it would be meaningless, so M2 is the burn planned with M1 (Eq. 29), flagged;
-    the noise-free loop executes M1 exactly, so the planned burn lands Da on its target."""
+    """An unannounced 30 cm/s radial impulse of the leader a minute after M1 (a|De| jumps by dv/n,
+    about 270 m; Da is unchanged to first order) makes the measurements 5-sigma outliers within about
+    10 min: after 30 rejected epochs and 120 raw solutions that agree under the dynamics, the filter
+    re-initialises from a raw pair (sigma_Da 50 m) about 30 min after M1, before M2 is due. Eq. (44)
+    from it would be meaningless, so M2 is the burn planned with M1 (Eq. 29), flagged; the noise-free
+    loop executes M1 exactly, so the planned burn lands Da on its target."""
     run = fork(base)
-    k_from = math.ceil((run.t1_s + 0.1 * run.orbit_s) / 10.0)
-
-    def outliers(k, chaser, leader):
-        if not k_from <= k < k_from + 32:
-            return chaser, leader
-        r = np.asarray(leader.r_ecef_m)
-        return chaser, NavSolution(tuple(r + 1000.0 * r / np.linalg.norm(r)), leader.v_ecef_m_s, True)
-
+    run.truth.impulse(run.t1_s + 60.0, 0, (0.3, 0.0, 0.0))  # 0: the leader
     planned = run.fsw.inplane.dv2_planned_m_s
-    advance(run, run.t2_s + 600.0, corrupt=outliers)
-    assert any(o.flags & Flag.FILTER_REINITIALIZED for t, o, _ in run.records if t > run.t1_s)
+    advance(run, run.t2_s + 600.0)
     t_issue, out = second_burn(run)
+    assert any(o.flags & Flag.FILTER_REINITIALIZED for t, o, _ in run.records if run.t1_s < t < t_issue)
     assert out.flags & Flag.SECOND_PLANNED and not out.filter_converged
     assert out.new_command.epoch_s == pytest.approx(base.t2_s) and out.new_command.dv_rtn_m_s == (0.0, planned, 0.0)
     x_after = next(x for t, _, x in run.records if t > base.t2_s)
