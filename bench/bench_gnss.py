@@ -31,7 +31,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 from bench_orbit import cpu_name  # noqa: E402
 from gnss_fmu.config import GnssConfig  # noqa: E402
 from gnss_fmu.model import GnssModel, TruthEcef  # noqa: E402
-from taff_fmu.constants import GM_EARTH_M3_S2, OMEGA_EARTH_RAD_S  # noqa: E402
+from gnss_fmu.constants import GM_EARTH_M3_S2, OMEGA_EARTH_RAD_S  # noqa: E402
 
 H = 10.0
 A_M = 6892e3

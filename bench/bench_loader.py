@@ -76,9 +76,10 @@ def main(argv=None) -> int:
         return 0
 
     from bench_orbit import cpu_name
-    from master.build import build_all
+    from master.build import UNITS, ensure_built
 
-    build_all()
+    for name in UNITS:
+        ensure_built(name)
     runs: list[dict] = []
     load_before = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="bench-loader-runs-") as tmp:

@@ -268,7 +268,7 @@ def test_fault_scenario_behaves_as_documented(fault_runs, path):
         row = assess(path.stem, series, fault, status=result.status, orbit_s=RunPlan.from_scenario(scenario).orbit_s)
         assert row.passed, (fault.label, row.checks, row.did)
         assert row.commands_invalid == 0 and row.recover_s <= 5690.0  # one orbit of the 514 km leader
-    refused = [f.start_s for f in scenario.faults if f.kind == "telecommand"]  # every such fault here is refused
+    refused = [f.start_s for f in scenario.faults if f.kind == "telecommand" and f.expect == "refused"]
     assert result.summary["telecommands_refused"] == {"count": len(refused), "at_s": refused}
 
 

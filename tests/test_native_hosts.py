@@ -37,6 +37,7 @@ from master import native_loader
 from master.connections import UNIT_ORDER
 from master.native_replay import OUTPUTS, compare, same_float, write_replay
 from master.scenario import STEP_S
+from master.plan import RunPlan
 from master.ssp import export_ssp
 
 REPO = Path(__file__).resolve().parents[1]
@@ -204,7 +205,7 @@ def test_libcosimc_runs_the_exported_testbed_as_libcosimpy_does(ssp_host, built_
 
     scenario = load_scenario("tandemx_n3")
     fmus = {unit: built_fmu(unit) for unit in UNIT_ORDER}
-    ssp = export_ssp(scenario, tmp_path / "testbed.ssp", fmu_paths=fmus)
+    ssp = export_ssp(RunPlan.from_scenario(scenario), tmp_path / "testbed.ssp", fmu_paths=fmus)
     wanted = [f"{unit}:{v.name}" for unit in UNIT_ORDER for v in read_model_description(str(fmus[unit])).modelVariables
               if v.causality == "output" and v.type != "String"]
     native = _run([ssp_host, ssp, SSP_STEPS, *wanted], env=EMPTY_ENV)

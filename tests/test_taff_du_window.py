@@ -177,11 +177,12 @@ def test_closed_loop_with_the_papers_law_breaks_its_promise():
 
 
 def test_the_paper_law_telecommand_reaches_the_flight_software_through_the_fmu():
-    from taff_fmu.taff_slave import _TC_BOOL, Taff
+    from taff_fmu.interface import BOOLEAN, TELECOMMANDS
+    from taff_fmu.taff_slave import Taff
 
     slave = Taff(instance_name="taff")
     assert slave.tc_paper_du_law is False and Telecommands().paper_du_law is False
-    for name in _TC_BOOL:
+    for name in (v.name for v in TELECOMMANDS if v.type == BOOLEAN):
         slave._last_tc_inputs = None
         before = getattr(slave._telecommands(), name[3:])
         setattr(slave, name, not before)
