@@ -79,24 +79,24 @@ def test_schema_unit_sections_are_the_interfaces():
 
 # ---------------------------------------------------------------- the loader accepts what the unit accepts
 
+def _raises_nothing(build, error: type) -> bool:
+    try:
+        build()
+    except error:
+        return False
+    return True
+
+
 def _unit_accepts(section: str, key: str, value) -> bool:
     """The unit's own verdict, by the code the unit runs at initialisation."""
     if section == "orbit":
         from orbit_fmu.config import OrbitConfig, OrbitConfigError
 
-        try:
-            OrbitConfig.from_fmu_values({key: value})
-        except OrbitConfigError:
-            return False
-        return True
+        return _raises_nothing(lambda: OrbitConfig.from_fmu_values({key: value}), OrbitConfigError)
     if section == "gnss":
         from gnss_fmu.config import GnssConfig, GnssConfigError
 
-        try:
-            GnssConfig.from_fmu_values({key: value})
-        except GnssConfigError:
-            return False
-        return True
+        return _raises_nothing(lambda: GnssConfig.from_fmu_values({key: value}), GnssConfigError)
     if section == "taff":
         slave = _slave("taff")
         setattr(slave, key, value)
