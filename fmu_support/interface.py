@@ -36,8 +36,10 @@ _PY_TYPE = {REAL: float, INTEGER: int, BOOLEAN: bool, STRING: str}
 _KIND_NAME = {REAL: "number", INTEGER: "integer", BOOLEAN: "true/false", STRING: "string"}
 
 
-def _g(x: float) -> str:
-    return "inf" if x == math.inf else ("-inf" if x == -math.inf else f"{x:g}")
+def _g(x: float, integer: bool = False) -> str:
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return str(int(x)) if integer else f"{x:g}"
 
 
 @dataclass(frozen=True)
@@ -70,16 +72,18 @@ class Range:
         below = x < self.hi if self.hi_open else x <= self.hi
         return bool(above and below)
 
-    def describe(self) -> str:
-        """``"in [0, 1)"``, ``"> 0"``, ``">= 0"``, ``"<= 5"`` (with the number format of messages)."""
+    def describe(self, *, integer: bool = False) -> str:
+        """``"in [0, 1)"``, ``"> 0"``, ``">= 0"``, ``"<= 5"`` (with the number format of messages;
+        ``integer``: the ends written in full)."""
         lo_inf, hi_inf = self.lo == -math.inf, self.hi == math.inf
+        lo, hi = _g(self.lo, integer), _g(self.hi, integer)
         if lo_inf and hi_inf:
             return ""
         if hi_inf:
-            return f"{'>' if self.lo_open else '>='} {_g(self.lo)}"
+            return f"{'>' if self.lo_open else '>='} {lo}"
         if lo_inf:
-            return f"{'<' if self.hi_open else '<='} {_g(self.hi)}"
-        return f"in {'(' if self.lo_open else '['}{_g(self.lo)}, {_g(self.hi)}{')' if self.hi_open else ']'}"
+            return f"{'<' if self.hi_open else '<='} {hi}"
+        return f"in {'(' if self.lo_open else '['}{lo}, {hi}{')' if self.hi_open else ']'}"
 
     def clip(self, x: float) -> float:
         """``x`` moved into the interval (to a closed end, or just inside an open one)."""
@@ -124,7 +128,7 @@ class Var:
         text = _KIND_NAME[self.type]
         if self.choices:
             return f"{text}, one of {', '.join(repr(c) for c in self.choices)}"
-        bounds = self.range.describe() if self.range is not None else ""
+        bounds = self.range.describe(integer=self.type == INTEGER) if self.range is not None else ""
         return f"{text} {bounds}" if bounds else text
 
     def accepts_type(self, value: Any) -> bool:
@@ -146,7 +150,7 @@ class Var:
             if not math.isfinite(value):
                 return f"must be a finite {self.describe()}, got {value!r}"
             if self.range is not None and not self.range.contains(value):
-                return f"must be {self.range.describe()}, got {value!r}"
+                return f"must be {self.range.describe(integer=self.type == INTEGER)}, got {value!r}"
         if self.choices and value not in self.choices:
             return f"must be one of {', '.join(repr(c) for c in self.choices)}, got {value!r}"
         if self.check is not None:

@@ -48,7 +48,9 @@ def _cell(text: str) -> str:
 
 
 def _range(v: Var) -> str:
-    return v.range.describe() if v.range is not None else ("any finite" if v.type in ("Real", "Integer") else "")
+    if v.choices:
+        return "one of " + ", ".join(f'"{c}"' for c in v.choices)
+    return v.range.describe(integer=v.type == "Integer") if v.range is not None else ("any finite" if v.type in ("Real", "Integer") else "")
 
 
 def _table(head: tuple[str, ...], rows: list[tuple[str, ...]]) -> list[str]:
