@@ -34,7 +34,7 @@ from datetime import datetime, timezone
 
 import numpy as np
 
-from taff_fmu.constants import GM_EARTH_M3_S2, J2, OMEGA_EARTH_RAD_S, R_EARTH_M
+from gnss_fmu.constants import GM_EARTH_M3_S2, J2, OMEGA_EARTH_RAD_S, R_EARTH_M
 
 __all__ = [
     "SPS_SLOTS", "SPS_EPOCH_UTC", "SPS_GHA_RAD", "GPS_SEMI_MAJOR_AXIS_M", "GPS_INCLINATION_RAD",

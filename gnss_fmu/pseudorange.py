@@ -51,7 +51,7 @@ from gnss_fmu.constellation import GPS_SEMI_MAJOR_AXIS_M
 from gnss_fmu.ionosphere import K_L1_M3, ObliquityTable
 from gnss_fmu.measurement_config import MeasurementConfig
 from gnss_fmu.point_solution import PointSolution, solve_position, solve_velocity
-from taff_fmu.constants import GM_EARTH_M3_S2
+from gnss_fmu.constants import GM_EARTH_M3_S2
 
 __all__ = [
     "SPEED_OF_LIGHT_M_S", "CA_CHIP_M", "EPHEMERIS_DECODE_S", "SUBFRAME1_PERIOD_S",

@@ -115,9 +115,10 @@ def compile_loader(out: Path, *, model_identifier: str, required_modules: Iterab
     return Path(out)
 
 
-def required_modules(package_dir: Path, package: str) -> tuple[str, ...]:
+def required_modules(package_dir: Path, package: str, *, bundled: Iterable[str] = ()) -> tuple[str, ...]:
     """Top-level modules imported anywhere in ``package`` that are neither the standard library, the
-    package itself nor pythonfmu (the FMU carries those): what the loader checks the interpreter has."""
+    package itself, the other packages ``bundled`` with it nor pythonfmu (the FMU carries those): what
+    the loader checks the interpreter has."""
     found = set()
     for path in sorted(Path(package_dir).rglob("*.py")):
         for node in ast.walk(ast.parse(path.read_bytes(), filename=str(path))):
@@ -125,7 +126,7 @@ def required_modules(package_dir: Path, package: str) -> tuple[str, ...]:
                 found.update(alias.name.split(".")[0] for alias in node.names)
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
                 found.add(node.module.split(".")[0])
-    return tuple(sorted(found - set(sys.stdlib_module_names) - {package, "pythonfmu"}))
+    return tuple(sorted(found - set(sys.stdlib_module_names) - {package, "pythonfmu", *bundled}))
 
 
 def model_identifier(fmu: Path) -> str:
@@ -170,11 +171,12 @@ def unpack(fmu: Path, out: Path) -> Path:
     return Path(out)
 
 
-def install(fmu: Path, *, package_dir: Path, package: str, work_dir: Path) -> dict:
-    """Compile the loader for ``fmu`` (built from ``package``) and pack it; return the stamp entry."""
+def install(fmu: Path, *, package_dir: Path, package: str, work_dir: Path, bundled: Iterable[str] = ()) -> dict:
+    """Compile the loader for ``fmu`` (built from ``package``, with the packages ``bundled``) and pack
+    it; return the stamp entry."""
     cc = find_c_compiler()
     ident = model_identifier(fmu)
-    modules = required_modules(package_dir, package)
+    modules = required_modules(package_dir, package, bundled=bundled)
     loader = compile_loader(Path(work_dir) / f"{ident}.so", model_identifier=ident, required_modules=modules, cc=cc)
     pack(fmu, loader)
     return {

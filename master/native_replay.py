@@ -6,8 +6,8 @@
     env -i PATH=/usr/bin:/bin ./fmi2_c_host replay/plan.txt replay/inputs.txt replay/outputs.txt
     python -m master.native_replay check runs/day replay/outputs.txt     # exit 0: identical to the master
 
-The plan sets taff's start values as the master does (``Scenario.unit_parameters("taff")`` and the
-initial telecommands, in initialization mode), feeds at step k the inputs the master connected
+The plan sets taff's start values as the master does (the run plan's, ``RunPlan.start_values``,
+in initialization mode), feeds at step k the inputs the master connected
 into taff (master/connections.py) as row k of ``timeseries.csv`` recorded them (the row of time
 t_k + h, written after the step with the values every unit produced during it), and reads the
 estimates and the discrete outputs after every step.  ``timeseries.csv`` holds repr(float), so
@@ -26,11 +26,12 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from master.connections import connections, inputs_of
+from master.connections import inputs_of
+from master.plan import RunPlan
 from master.scenario import STEP_S, Scenario, load_scenario
-from taff_fmu.roe import ROE_NAMES
+from taff_fmu.interface import ROE
 
-ESTIMATES = tuple(f"roe_est_{n}" for n in ROE_NAMES)
+ESTIMATES = tuple(f"roe_est_{n}" for n in ROE)
 DISCRETE = ("cmd_id", "fsm_inplane_state", "fsm_outofplane_state", "filter_converged", "nav_flags")
 OUTPUTS = (*ESTIMATES, *DISCRETE)
 """What the host reads after every step, in this order (after the time)."""
@@ -56,12 +57,12 @@ def write_replay(out_dir: Path, fmu_dir: Path, scenario: Scenario, rows: list[di
     md = read_model_description(str(fmu_dir))
     variables = {v.name: v for v in md.modelVariables}
     lines = [f"fmu {Path(fmu_dir).resolve()} {md.coSimulation.modelIdentifier} {md.guid}", f"step {STEP_S!r} {steps}"]
-    for name, value in {**scenario.unit_parameters("taff"), **scenario.initial_telecommands()}.items():
+    run_plan = RunPlan.from_scenario(scenario)
+    for name, value in run_plan.start_values["taff"].items():
         v = variables[name]
         text = repr(float(value)) if v.type == "Real" else str(value) if v.type == "String" else str(int(value))
         lines.append(f"set {v.type.lower()} {v.valueReference} {text}")
-    table = connections(announce_leader=scenario.announces("leader"), announce_chaser=scenario.announces("chaser"))
-    feeds = inputs_of("taff", table)
+    feeds = inputs_of("taff", run_plan.connections())
     lines += [f"input {variables[c.dst].type.lower()} {variables[c.dst].valueReference}" for c in feeds]
     kinds = tuple(variables[n].type.lower() for n in OUTPUTS)
     lines += [f"output {kind} {variables[n].valueReference}" for kind, n in zip(kinds, OUTPUTS)]

@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from enum import IntFlag
 
 import numpy as np
 
+from .drift import DriftEstimator
 from .frames import argument_of_latitude_rad, hill_frame, inclination_rad, inertial_velocity_from_ecef, mean_motion_rad_s, norm, orbit_averaged_semimajor_axis_m, relative_state_hill, semimajor_axis_m
+from .interface import INTERFACE, Flag
 from .observer import KnownManeuver, ObserverConfig, RelativeNavigationFilter
 from .safety import min_rn_separation_m
 from .state_machine import (
@@ -33,37 +34,6 @@ from .telecommands import Telecommands, telecommand_problems
 R_MIN_M, R_MAX_M = 6.3e6, 8.0e6
 V_MIN_M_S, V_MAX_M_S = 6.0e3, 9.0e3
 MAX_SEPARATION_M = 50_000.0
-
-
-class Flag(IntFlag):
-    """Bits of ``FlightOutput.flags`` (the FMU output ``nav_flags``) raised at one update."""
-
-    NONE = 0
-    CHASER_MISSING = 1
-    LEADER_MISSING = 2
-    CHASER_INVALID_VALUES = 4
-    LEADER_INVALID_VALUES = 8
-    INCONSISTENT_PAIR = 16
-    MEASUREMENT_REJECTED = 32
-    TIME_INVALID = 64
-    TELECOMMAND_REFUSED = 128
-    INTERNAL_ERROR = 256
-    FILTER_REINITIALIZED = 512
-    SAFETY_INHIBIT = 1024
-    EXCLUSION_POSTPONED = 2048
-    COMMAND_TOO_LARGE = 4096
-    CONTROL_ABORTED = 8192
-    APRIORI_INVALID = 16384
-    CHASER_STALE = 32768
-    LEADER_STALE = 65536
-    SECOND_MOVED = 131072
-    """The second burn of the pair in progress was moved by whole orbits out of an exclusion window (Da^t re-aimed)."""
-    SECOND_FROM_PREDICTION = 262144
-    """The second burn was commanded without a fresh, usable estimate: Eq. (44) on the prediction to its epoch."""
-    SECOND_PLANNED = 524288
-    """The second burn was commanded as planned with the first (Eq. 29): filter lost since, or Eq. (44) too large."""
-    REINIT_UNCONFIRMED = 1048576
-    """Measurements rejected for 30 epochs or more, but the raw solutions do not yet agree under the dynamics: the filter keeps its propagated state."""
 
 
 @dataclass(frozen=True)
@@ -94,17 +64,17 @@ class AprioriManeuver:
 class ControllerConfig:
     """Limits of the controller."""
 
-    max_dv_m_s: float = 0.05
+    max_dv_m_s: float = INTERFACE["max_dv"].default
     """No command larger than this is issued (m/s)."""
-    drift_estimate_gain: float = 0.3
-    """Gain of the cycle-to-cycle update of the on-board Du drift estimate (see state_machine)."""
-    drift_reference_span_orbits: float = 15.0
+    drift_estimate_gain: float = DriftEstimator.gain
+    """Gain of the cycle-to-cycle update of the on-board Da drift estimate (taff_fmu/drift.py)."""
+    drift_reference_span_orbits: float = DriftEstimator.reference_span_orbits
     """Plans spanning this many orbits or more update the drift estimate with the full gain."""
 
 
 @dataclass
 class FlightOutput:
-    """Everything the flight software reports at one update (DESIGN.md output names)."""
+    """Everything the flight software reports at one update (the FMU outputs of taff_fmu/interface.py)."""
 
     t_s: float = 0.0
     roe_est_m: np.ndarray = field(default_factory=lambda: np.full(6, math.nan))
@@ -166,7 +136,8 @@ class TaffFlightSoftware:
         self.tc = telecommands or Telecommands()
         if telecommand_problems(self.tc):
             raise ValueError(f"initial telecommands refused: {telecommand_problems(self.tc)}")
-        self.inplane = InPlaneStateMachine()
+        cfg = self.controller_config
+        self.inplane = InPlaneStateMachine(drift=DriftEstimator(gain=cfg.drift_estimate_gain, reference_span_orbits=cfg.drift_reference_span_orbits))
         self.outofplane = OutOfPlaneStateMachine()
         self.out = FlightOutput()
         self._last_t_s = -math.inf
@@ -336,8 +307,6 @@ class TaffFlightSoftware:
             filt=self.filter,
             tc=self.tc,
             safety_alarm=alarm,
-            drift_estimate_gain=cfg.drift_estimate_gain,
-            drift_reference_span_orbits=cfg.drift_reference_span_orbits,
             max_dv_m_s=cfg.max_dv_m_s,
             filter_reset=filter_reset,
         )

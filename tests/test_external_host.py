@@ -29,6 +29,7 @@ pytest.importorskip("libcosimpy")
 
 from master.build import ensure_built  # noqa: E402
 from master.connections import connections, inputs_of  # noqa: E402
+from master.plan import RunPlan  # noqa: E402
 from master.scenario import STEP_S  # noqa: E402
 
 HOST = Path(__file__).with_name("libcosim_taff_host.py")
@@ -51,7 +52,7 @@ def _host_spec(scenario, csv_path: Path) -> dict:
         "csv": str(csv_path),
         "step_s": STEP_S,
         "steps": scenario.steps,
-        "initial": {**scenario.unit_parameters("taff"), **scenario.telecommands},
+        "initial": dict(RunPlan.from_scenario(scenario).start_values["taff"]),  # what the fmpy master sets
         "inputs": {c.dst: c.src for c in inputs_of("taff", table)},
         "outputs": [*ESTIMATES, *DISCRETE],
     }
@@ -90,6 +91,7 @@ def test_taff_fmu_alone_in_libcosim_matches_fmpy_master(recorded, tmp_path):
     result = _run_host(_host_spec(scenario, csv_path), tmp_path)
     # the FMU ran the Python package it carries, not the source tree
     assert result["taff_fmu_file"] is not None and "resources" in Path(result["taff_fmu_file"]).parts
+    assert result["fmu_support_file"] is not None and "resources" in Path(result["fmu_support_file"]).parts
     assert Path(result["taff_fmu_file"]).resolve().parents[1] != Path(__file__).resolve().parents[1]
     assert result["times"] == [float(r["time"]) for r in rows]
     diffs = {n: _max_abs_diff(result["outputs"][n], [float(r[n]) for r in rows]) for n in ESTIMATES}

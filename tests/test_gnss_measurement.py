@@ -341,19 +341,21 @@ def test_unknown_model_is_refused():
 
 def test_every_parameter_has_a_unit_a_range_and_a_meaning():
     for p in measurement_parameters():
-        assert p.doc, p.name
-        if p.kind is float:
-            assert p.unit and p.lo is not None and p.hi is not None and p.lo <= p.default <= p.hi, p.name
+        assert p.description, p.name
+        if p.type == "Real":
+            lo, hi = p.range.lo, p.range.hi
+            assert p.unit and math.isfinite(lo) and math.isfinite(hi) and lo <= p.default <= hi, p.name
 
 
 # ----------------------------------------------------------------------------- scenario
 def test_scenario_chooses_the_model_and_passes_the_epoch(tmp_path):
+    from master.plan import RunPlan
     from master.scenario import ScenarioError, load_scenario
 
     s = load_scenario("tandemx_n3_gnss_measurement")
-    g = s.unit_parameters("gnss")
+    g = RunPlan.from_scenario(s).start_values["gnss"]
     assert g["model"] == "measurement" and g["epoch_utc"] == s.orbit["epoch_utc"]
-    assert "model" not in load_scenario("tandemx_n3").unit_parameters("gnss"), "statistical stays the default"
+    assert "model" not in RunPlan.from_scenario(load_scenario("tandemx_n3")).start_values["gnss"], "statistical stays the default"
     bad = tmp_path / "bad.toml"
     bad.write_text('[scenario]\nname = "x"\ndays = 1.0\n[gnss]\nmodel = "physics"\n')
     with pytest.raises(ScenarioError, match=r"\[gnss\] model: 'physics' not allowed.*'statistical', 'measurement'"):

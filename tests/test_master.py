@@ -17,7 +17,9 @@ from master.cli import main as taff_main
 from master.connections import CONNECTIONS, UNIT_ORDER
 from master.cosim import run_scenario
 from master.results import read_time_series
-from master.scenario import SCHEMA, ScenarioError, load_scenario
+from master.plan import RunPlan
+from master.scenario import ScenarioError, load_scenario
+from master.schema import SCHEMA
 
 ORBIT_DAYS = 5690.0 / 86400.0
 REPO = Path(__file__).resolve().parents[1]
@@ -163,7 +165,7 @@ def test_missing_scenario_lists_the_known_ones():
 def test_shipped_scenarios_load_and_match_the_paper():
     for name, n in (("tandemx_n3", 3), ("tandemx_n15", 15)):
         s = load_scenario(name)
-        assert s.days == 10.0 and s.control_period_orbits == n
+        assert s.days == 10.0 and RunPlan.from_scenario(s).control_period_orbits == n
         assert s.orbit["leader_a"] == 6892e3 and s.orbit["leader_i_deg"] == 97.44
         b_leader = s.orbit["leader_cd"] * s.orbit["leader_drag_area"] / s.orbit["leader_mass"]
         b_chaser = s.orbit["chaser_cd"] * s.orbit["chaser_drag_area"] / s.orbit["chaser_mass"]
@@ -192,13 +194,26 @@ def test_true_roe_of_the_first_step_is_the_scenarios_initial_roe(one_orbit):
 def test_truth_elements_conversion_matches_an_independent_one():
     """brahe's state -> osculating elements (used for the truth) against tests/synthetic's elements -> state."""
     from synthetic import elements_to_state
-    from master.results import _osculating_elements
+    from master.truth_geometry import osculating_elements
 
     elements = (6892e3, 0.001, math.radians(97.44), math.radians(159.6), math.radians(90.0), 0.7)
     r, v = elements_to_state(*elements)
     row = {f"chaser_{q}_eci_{a}": float(x) for q, vec in (("r", r), ("v", v)) for a, x in zip("xyz", vec)}
-    got = _osculating_elements(row, "chaser")
-    assert got.a_m == pytest.approx(elements[0], abs=1e-3)
-    assert got.e == pytest.approx(elements[1], abs=1e-12)
+    got = osculating_elements(row, "chaser")
+    assert got[0] == pytest.approx(elements[0], abs=1e-3)
+    assert got[1] == pytest.approx(elements[1], abs=1e-12)
     for k in (2, 3, 4, 5):
         assert got[k] == pytest.approx(elements[k], abs=1e-9)
+
+
+def test_a_refused_telecommand_is_reported_in_the_summary_and_on_the_terminal(tmp_path, built_fmu, capsys):
+    """A telecommand fault setting N = 0 at 50 s: the flight software refuses the set (it stays
+    injectable on purpose), and the run says so instead of running on silently."""
+    path = tmp_path / "tc.toml"
+    path.write_text('extends = "tandemx_n3"\n[scenario]\nname = "tc"\ndays = 0.002\n'
+                    '[[faults]]\nkind = "telecommand"\nstart_s = 50.0\nend_s = 100.0\ntc_control_period_orbits = 0\n')
+    assert taff_main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert "the flight software refused 1 telecommand set(s), at t = 50 s" in err
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["telecommands_refused"] == {"count": 1, "at_s": [50.0]}

@@ -42,11 +42,12 @@ sys.path.insert(0, str(REPO / "bench"))
 
 from bench_orbit import cpu_name  # noqa: E402
 from gnss_fmu.config import GnssConfig  # noqa: E402
-from gnss_fmu.measurement_config import MeasurementConfig, measurement_parameters  # noqa: E402
 from gnss_fmu.model import GnssModel, TruthEcef  # noqa: E402
 from master.results import read_time_series  # noqa: E402
+from master.plan import RunPlan  # noqa: E402
 from master.scenario import load_scenario  # noqa: E402
-from taff_fmu.frames import hill_frame, inertial_velocity_from_ecef  # noqa: E402
+from master.truth_geometry import inertial_velocity_ecef  # noqa: E402
+from orbit_fmu.elements import hill_rows  # noqa: E402
 
 TABLE2_GPS_STD_M = np.array([13.3, 5.6, 5.1])
 """The paper's Table 2 'GPS navigation' standard deviations of the relative position (R, T, N), m."""
@@ -85,11 +86,9 @@ def load_truth(run_dir: Path) -> dict[str, np.ndarray]:
 
 def gnss_config(scenario_name: str, **changes) -> GnssConfig:
     """The scenario's [gnss] parameters as the FMU gets them, with model = "measurement" and ``changes``."""
-    params = load_scenario(scenario_name).unit_parameters("gnss")
-    meas_names = {p.name for p in measurement_parameters()}
-    meas = {k: v for k, v in params.items() if k in meas_names}
-    rest = {k: v for k, v in params.items() if k not in meas_names and k != "model"}
-    return GnssConfig(**rest, model="measurement", measurement=replace(MeasurementConfig(**meas), **changes))
+    params = dict(RunPlan.from_scenario(load_scenario(scenario_name)).start_values["gnss"])
+    config = GnssConfig.from_fmu_values({**params, "model": "measurement"})
+    return replace(config, measurement=replace(config.measurement, **changes))
 
 
 def drive(truth: dict[str, np.ndarray], config: GnssConfig, n_steps: int | None = None) -> dict[str, np.ndarray]:
@@ -115,7 +114,7 @@ def drive(truth: dict[str, np.ndarray], config: GnssConfig, n_steps: int | None 
                 used[k, i] = fix.used
         own[k, 0], own[k, 1] = out.leader_err_pos_rtn_m, out.chaser_err_pos_rtn_m
         if out.leader_nav_valid and out.chaser_nav_valid:
-            rows = hill_frame(tr.chaser_r_ecef_m, inertial_velocity_from_ecef(tr.chaser_r_ecef_m, tr.chaser_v_ecef_m_s))
+            rows = hill_rows(tr.chaser_r_ecef_m, inertial_velocity_ecef(tr.chaser_r_ecef_m, tr.chaser_v_ecef_m_s))
             rel[k] = rows @ ((out.leader_nav_r_ecef_m - out.chaser_nav_r_ecef_m) - (tr.leader_r_ecef_m - tr.chaser_r_ecef_m))
     return dict(t=t[:n], rel=rel, own=own, used=used, counts=counts, pdop=pdop, wall_s=wall)
 
