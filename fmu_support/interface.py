@@ -98,6 +98,11 @@ class Var:
     wired inputs, seeds derived from the scenario seed).  ``check``: a further test of the
     value (e.g. the syntax of a String), returning the reason to refuse it or None.
     ``depends``: for an output, the inputs it depends on directly within a step.
+    ``required``: whether an FMU run in this unit's place must have it (``taff check-fmu``,
+    :mod:`master.fmu_check`).  Every output is required (the testbed records and wires them);
+    an input that is not is simply not fed by the testbed when a foreign FMU lacks it (an aid
+    such as the a-priori maneuvers, or a telecommand); a parameter never is (a scenario that sets
+    one the FMU lacks is refused instead).
     """
 
     name: str
@@ -111,6 +116,7 @@ class Var:
     section: str = ""
     check: Callable[[Any], str | None] | None = field(default=None, compare=False)
     depends: tuple[str, ...] = ()
+    required: bool = True
 
     @property
     def py_type(self) -> type:
@@ -166,13 +172,16 @@ def _range(r: Range | str | None) -> Range | None:
 def parameter(name: str, type: str, unit: str, default: Any, range: Range | str | None, description: str, *,
               section: str = "", check: Callable[[Any], str | None] | None = None) -> Var:
     """A fixed parameter (set before initialisation)."""
-    return Var(name, type, PARAMETER, FIXED, unit if type == REAL else "", default, _range(range), description, section, check)
+    return Var(name, type, PARAMETER, FIXED, unit if type == REAL else "", default, _range(range), description, section, check,
+               required=False)
 
 
 def inport(name: str, type: str, unit: str, default: Any, description: str, *, variability: str = DISCRETE,
-          range: Range | str | None = None, section: str = "") -> Var:
-    """An input (wired from another unit, or a telecommand set by the master when ``section``)."""
-    return Var(name, type, INPUT, variability, unit if type == REAL else "", default, _range(range), description, section)
+          range: Range | str | None = None, section: str = "", required: bool = True) -> Var:
+    """An input (wired from another unit, or a telecommand set by the master when ``section``);
+    ``required=False``: a foreign FMU may lack it (:attr:`Var.required`)."""
+    return Var(name, type, INPUT, variability, unit if type == REAL else "", default, _range(range), description, section,
+               required=required)
 
 
 def outport(name: str, type: str, unit: str, default: Any, description: str, *, variability: str = DISCRETE,

@@ -10,6 +10,7 @@ Import heavy modules inside the handler, so that ``taff --help`` stays instant.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -34,31 +35,73 @@ def _add_build(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=build.run_from_args)
 
 
-def _scenario_or_none(command: str, name: str | None, days: float | None = None):
-    """The validated scenario (with ``days`` if given), or None after printing the one-line reason."""
+def _scenario_or_none(command: str, name: str | None, days: float | None = None, fmus: Sequence[str] = ()):
+    """The validated scenario (with ``days`` and the ``--fmu UNIT=FILE`` given), or None after
+    printing the one-line reason."""
     from master.scenario import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(name)
-        return scenario if days is None else scenario.with_days(days)
+        scenario = scenario if days is None else scenario.with_days(days)
+        units = {}
+        for item in fmus:
+            unit, sep, path = item.partition("=")
+            if not sep or not unit or not path:
+                raise ScenarioError(f"--fmu {item}: expected UNIT=FILE.fmu (units: orbit, gnss, taff)")
+            units[unit] = path
+        return scenario.with_units(units) if units else scenario
     except ScenarioError as exc:
         print(f"taff {command}: {exc}", file=sys.stderr)
         return None
+
+
+def _plan_or_none(command: str, scenario):
+    """The run plan of a scenario, or None after printing one line per problem of an FMU given
+    for a unit (nothing is instantiated)."""
+    from master.fmu_check import UnitRefused
+    from master.plan import RunPlan
+
+    try:
+        plan = RunPlan.from_scenario(scenario)
+    except UnitRefused as exc:
+        for line in exc.problems:
+            print(f"taff {command}: {line}", file=sys.stderr)
+        print(f"taff {command}: {len(exc.problems)} problem(s): nothing was started (taff check-fmu UNIT FILE.fmu shows the whole table)",
+              file=sys.stderr)
+        return None
+    for unit, check in plan.foreign.items():
+        not_fed = f"; inputs not fed (it has none of that name): {', '.join(check.not_fed)}" if check.not_fed else ""
+        defaults = f"; set to the interface's default: {', '.join(check.defaults_set)}" if check.defaults_set else ""
+        print(f"taff {command}: {unit} unit: {check.path} ({check.model_name}, GUID {check.guid}, sha256 {check.sha256[:16]}...) "
+              f"in place of fmus/{unit}.fmu{not_fed}{defaults}", file=sys.stderr)
+    return plan
+
+
+def _add_fmu_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--fmu", action="append", default=[], metavar="UNIT=FILE.fmu",
+                        help="run FILE.fmu in the place of UNIT (orbit, gnss or taff) instead of the project's build, "
+                             "after checking it against the unit's interface (taff check-fmu); repeatable; "
+                             "overrides the scenario's [units]")
 
 
 def _run(args: argparse.Namespace) -> int:
     from master.cosim import run_scenario
     from master.report import write_report
 
-    scenario = _scenario_or_none("run", args.scenario, args.days)
+    scenario = _scenario_or_none("run", args.scenario, args.days, args.fmu)
     if scenario is None:
+        return 2
+    plan = _plan_or_none("run", scenario)
+    if plan is None:
         return 2
     out = args.out or f"runs/{scenario.name}"
     print(f"taff run: {scenario.name}, {scenario.days:g} days ({scenario.steps} steps of 10 s) -> {out}", file=sys.stderr)
+    if plan.checkpoint_blocker():
+        print(f"taff run: checkpoints off: {plan.checkpoint_blocker()}", file=sys.stderr)
     from master.cosim import CheckpointError
 
     try:
-        result = run_scenario(scenario, out, quiet=args.quiet, resume_from=args.resume)
+        result = run_scenario(plan, out, quiet=args.quiet, resume_from=args.resume)
     except CheckpointError as exc:
         print(f"taff run: cannot resume: {exc}", file=sys.stderr)
         return 2
@@ -95,7 +138,8 @@ def _add_run(subparsers: argparse._SubParsersAction) -> None:
             "simulated hour, kept when the run stops early); summary.json; report.md; fig7.png, errors.png."),
         epilog="example: taff run                               # tandemx_n3, 10 days, into runs/tandemx_n3\n"
                "         taff run tandemx_n15 --out runs/n15 --days 2\n"
-               "         taff run --out runs/tandemx_n3 --resume runs/tandemx_n3   # after a crash or Ctrl-C",
+               "         taff run --out runs/tandemx_n3 --resume runs/tandemx_n3   # after a crash or Ctrl-C\n"
+               "         taff run --days 0.5 --fmu taff=my_flight_software.fmu --out runs/mine",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("scenario", nargs="?", default=None, help="scenario name in scenarios/ or a .toml path (default: tandemx_n3)")
@@ -104,6 +148,7 @@ def _add_run(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--resume", metavar="DIR", default=None,
                         help="continue the run in DIR from its checkpoint (written at every completed orbit; same scenario; --out may be DIR)")
+    _add_fmu_option(parser)
     parser.set_defaults(handler=_run)
 
 
@@ -130,15 +175,17 @@ def _add_report(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _export_ssp(args: argparse.Namespace) -> int:
-    from master.plan import RunPlan
     from master.ssp import SspExportError, export_ssp
 
-    scenario = _scenario_or_none("export-ssp", args.scenario)
+    scenario = _scenario_or_none("export-ssp", args.scenario, fmus=args.fmu)
     if scenario is None:
+        return 2
+    plan = _plan_or_none("export-ssp", scenario)
+    if plan is None:
         return 2
     out = args.out or f"{scenario.name}.ssp"
     try:
-        path = export_ssp(RunPlan.from_scenario(scenario), out)
+        path = export_ssp(plan, out)
     except SspExportError as exc:
         print(f"taff export-ssp: {exc}", file=sys.stderr)
         return 1
@@ -162,14 +209,67 @@ def _add_export_ssp(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("scenario", nargs="?", default=None, help="scenario name in scenarios/ or a .toml path (default: tandemx_n3)")
     parser.add_argument("--out", default=None, metavar="FILE.ssp", help="output file (default: <scenario name>.ssp)")
+    _add_fmu_option(parser)
     parser.set_defaults(handler=_export_ssp)
+
+
+def _check_fmu(args: argparse.Namespace) -> int:
+    from master.fmu_check import check_fmu
+    from master.schema import INTERFACES
+
+    if args.unit not in INTERFACES:
+        print(f"taff check-fmu: unknown unit {args.unit!r} (units: {', '.join(INTERFACES)})", file=sys.stderr)
+        return 2
+    start_values = {}
+    if args.scenario is not None:
+        from master.plan import RunPlan
+
+        scenario = _scenario_or_none("check-fmu", args.scenario)
+        if scenario is None:
+            return 2
+        start_values = RunPlan.from_scenario(dataclasses.replace(scenario, units={})).start_values[args.unit]
+    check = check_fmu(args.unit, args.file, start_values=start_values)
+    print(check.table())
+    against = f" with scenario {args.scenario}" if args.scenario is not None else ""
+    if check.ok:
+        state = "" if check.can_checkpoint else f" ({check.checkpoint_blocker()})"
+        print(f"taff check-fmu: {args.file} can run in the {args.unit} unit's place{against}{state}", file=sys.stderr)
+        return 0
+    for line in check.problems:
+        print(f"taff check-fmu: {args.file}: {line}", file=sys.stderr)
+    print(f"taff check-fmu: {args.file} cannot run in the {args.unit} unit's place{against}: {len(check.problems)} problem(s)", file=sys.stderr)
+    return 2
+
+
+def _add_check_fmu(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "check-fmu",
+        help="check an FMU against a unit's interface: can it run in the testbed in that unit's place?",
+        description=(
+            "Read FILE.fmu's modelDescription.xml (nothing is instantiated) and compare it with the interface of\n"
+            "UNIT (orbit, gnss or taff; docs/interfaces.md): every output and every required input present with\n"
+            "the interface's type, causality, a usable variability and the unit; the inputs it lacks that the\n"
+            "testbed can do without (not fed), the parameters it lacks or the testbed does not know; the\n"
+            "co-simulation capabilities the master relies on (FMI 2.0 Co-Simulation, a binary for this platform,\n"
+            "a fixed 10 s step; state get/set and serialization for the checkpoints, optional).  Prints the\n"
+            "table; exit 0 when it can run in the testbed, 2 otherwise, one line per problem.\n"
+            "With --scenario, also checks that the scenario's values for UNIT can be set on it."),
+        epilog="example: taff check-fmu taff my_flight_software.fmu\n"
+               "         taff check-fmu orbit my_propagator.fmu --scenario tandemx_n15\n"
+               "then:    taff run --fmu taff=my_flight_software.fmu --out runs/mine",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("unit", metavar="UNIT", help="orbit, gnss or taff")
+    parser.add_argument("file", metavar="FILE.fmu", help="the FMU to check")
+    parser.add_argument("--scenario", default=None, help="also check the values this scenario sets on UNIT (name in scenarios/ or a .toml path)")
+    parser.set_defaults(handler=_check_fmu)
 
 
 def _montecarlo(args: argparse.Namespace) -> int:
     from master.montecarlo import CampaignError, run_campaign
 
     scenario = _scenario_or_none("montecarlo", args.scenario, args.days)
-    if scenario is None:
+    if scenario is None or _plan_or_none("montecarlo", scenario) is None:  # its [units] checked before any worker starts
         return 2
     where = f"scheduler {args.scheduler}" if args.scheduler else f"local cluster of {args.workers} worker processes"
     print(f"taff montecarlo: {scenario.name}, {args.runs} runs of {scenario.days:g} days on a {where} -> {args.out}", file=sys.stderr)
@@ -267,6 +367,7 @@ SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_run,
     _add_report,
     _add_export_ssp,
+    _add_check_fmu,
     _add_faults,
     _add_montecarlo,
 )

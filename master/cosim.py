@@ -28,14 +28,14 @@ from typing import Any
 
 import numpy as np
 
-from master.build import ensure_built
 from master.checkpoint import Checkpoint, CheckpointError, Checkpointer, read_checkpoint
 from master.connections import UNIT_ORDER, inputs_of
 from master.fmi import FmuUnit, UnitError
+from master.fmu_check import fmu_identity
 from master.plan import RunPlan
 from master.results import RunInfo, TimeSeriesWriter, read_time_series, summarize, write_summary
 from master.scenario import Scenario
-from master.schema import STEP_S
+from master.schema import INTERFACES, STEP_S
 from master.truth_geometry import DERIVED_COLUMNS, TruthGeometry
 
 
@@ -76,7 +76,9 @@ class _StopRequest:
 
 
 def _outputs(unit: FmuUnit) -> list[str]:
-    return [v.name for v in unit.md.modelVariables if v.causality == "output"]
+    """The unit's outputs of its interface, in the FMU's order (a foreign FMU's own are not recorded)."""
+    interface = INTERFACES[unit.name]
+    return [v.name for v in unit.md.modelVariables if v.causality == "output" and v.name in interface]
 
 
 class _Wiring:
@@ -159,8 +161,8 @@ class CoSimulation:
             c0 = time.perf_counter()
             w = self.wiring[name]
             changes = self.faults.input_changes(name, t_next)
-            if changes:
-                w.unit.set_parameters(changes)
+            if changes:  # a telecommand input a foreign FMU lacks is not fed (RunPlan.foreign)
+                w.unit.set_parameters({k: v for k, v in changes.items() if k in w.unit.variables})
             w.push(self.faults.inputs(name, self.latest))
             w.unit.do_step(t, self.h_s)
             w.pull(self.latest[name])
@@ -217,6 +219,15 @@ class Recorder:
             self._writer.close()
 
 
+def _unit_record(plan: RunPlan, name: str, path: Path) -> dict[str, Any]:
+    """summary.json's ``units`` entry: which FMU ran, and for a foreign one what it was not given."""
+    check = plan.foreign.get(name)
+    if check is None or Path(path) != check.path:
+        return {**fmu_identity(Path(path)), "foreign": False}
+    return {**check.identity(), "foreign": True, "inputs_not_fed": list(check.not_fed), "parameters_not_set": list(check.not_set),
+            "defaults_set": dict(check.defaults_set)}
+
+
 def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = False, fail_at_step: int | None = None,
                  resume_from: Path | None = None, checkpoints: bool = True,
                  fmu_paths: Mapping[str, Path] | None = None) -> RunResult:
@@ -225,17 +236,25 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
     ``fail_at_step`` is a test hook: raise a UnitError as if the taff unit failed at that step.
     ``resume_from``: a run directory with a checkpoint of this scenario; the run continues from it
     (``out_dir`` may be the same directory).  ``checkpoints``: write one at every completed orbit.
-    ``fmu_paths``: the FMUs to run (default: built if stale, :func:`master.build.ensure_built`).
-    Raises :class:`CheckpointError` before starting when the checkpoint cannot be used.
+    ``fmu_paths``: the FMUs to run (default: the plan's, :meth:`RunPlan.fmu_paths`: a foreign FMU of
+    the scenario's ``[units]``, else the project's, built if stale).  No checkpoint is written
+    when a foreign FMU cannot get and set its state (:meth:`RunPlan.checkpoint_blocker`, said in
+    summary.json).  Raises :class:`CheckpointError` before starting when the checkpoint cannot be
+    used, :class:`master.fmu_check.UnitRefused` when a foreign FMU cannot run.
     """
     plan = scenario if isinstance(scenario, RunPlan) else RunPlan.from_scenario(scenario)
     out_dir = Path(out_dir)
+    blocker = plan.checkpoint_blocker()
+    if resume_from is not None and blocker:
+        raise CheckpointError(f"{resume_from}: {blocker}")
     resumed = read_checkpoint(resume_from, plan) if resume_from is not None else None
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = dict(fmu_paths) if fmu_paths is not None else {name: ensure_built(name) for name in UNIT_ORDER}
+    paths = dict(fmu_paths) if fmu_paths is not None else plan.fmu_paths()
+    units = {name: _unit_record(plan, name, paths[name]) for name in UNIT_ORDER}
     steps = plan.steps
     sim = CoSimulation(plan, paths)
-    checkpointer = Checkpointer(out_dir, plan) if checkpoints else None
+    checkpointer = Checkpointer(out_dir, plan) if checkpoints and not blocker else None
+    checkpoint_note = (f"off: {blocker}" if blocker else "at every completed orbit") if checkpoints else "not asked for"
     recorder: Recorder | None = None
     status, message, t_reached = "completed", "", sim.t0_s
     wall0 = time.perf_counter()
@@ -298,8 +317,11 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
         seed=plan.scenario.seed,
         unit_time_s=unit_time,
         message=message,
+        units=units,
+        checkpoints=checkpoint_note,
     )
-    summary = {"scenario": plan.name, "status": status, "message": message, "stopped_at_s": t_reached, "wall_time_s": wall}
+    summary = {"scenario": plan.name, "status": status, "message": message, "stopped_at_s": t_reached, "wall_time_s": wall,
+               "units": units, "checkpoints": checkpoint_note}
     csv_path = out_dir / "timeseries.csv"
     if csv_path.exists():
         series = read_time_series(csv_path)

@@ -12,6 +12,12 @@
 - :meth:`RunPlan.fingerprint`: what a resumed run (the checkpoint) and a resumed campaign
   must share with the original;
 - :meth:`RunPlan.to_toml`: the scenario as a file the loader reads back, faults included.
+- :attr:`RunPlan.foreign`: the FMUs a scenario's ``[units]`` (``taff run --fmu``) puts in the
+  units' places, each checked against its unit's interface (:func:`master.fmu_check.check_fmu`,
+  :class:`~master.fmu_check.UnitRefused` when one cannot run); for such a unit the start values
+  hold only what the FMU has, plus the interface defaults its own start values differ from, the
+  connection table loses the inputs it lacks (not fed), and :meth:`RunPlan.fmu_paths` gives its
+  file instead of the project's build.
 
 The master (:mod:`master.cosim`), ``export-ssp``, the checkpoint, ``montecarlo`` and ``faults``
 all take what they give the units from here.
@@ -22,11 +28,14 @@ from __future__ import annotations
 import hashlib
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
+from master.build import ensure_built
 from master.connections import UNIT_ORDER, Connection, connections
 from master.faults import FaultInjector, gnss_parameters, initial_telecommands
+from master.fmu_check import FmuCheck, UnitRefused, check_fmu
 from master.scenario import Scenario
 from master.schema import INT_MAX, INTERFACES, STEP_S
 from orbit_fmu.interface import GM_EARTH_M3_S2
@@ -51,9 +60,13 @@ class RunPlan:
     scenario: Scenario
     start_values: Mapping[str, Mapping[str, Any]]
     telecommands: Mapping[str, Any]
+    foreign: Mapping[str, FmuCheck] = field(default_factory=dict)
+    """The checks of the FMUs run in a unit's place (the scenario's ``[units]``), by unit."""
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> "RunPlan":
+        """The plan of a scenario; raises :class:`~master.fmu_check.UnitRefused` (one line per
+        problem) when an FMU of its ``[units]`` cannot run in the testbed."""
         orbit = {**scenario.orbit}
         orbit.setdefault("seed", scenario.seed)
         gnss = {**scenario.gnss}
@@ -63,8 +76,14 @@ class RunPlan:
         tcs = initial_telecommands(scenario.faults, scenario.telecommands)
         taff = {**scenario.taff, **tcs}
         defaults = {n: v for n, v in INTERFACES["taff"].defaults("input").items() if n.startswith("tc_")}
-        return cls(scenario=scenario, start_values={"orbit": orbit, "gnss": gnss, "taff": taff},
-                   telecommands={**defaults, **tcs})
+        start_values = {"orbit": orbit, "gnss": gnss, "taff": taff}
+        foreign = {unit: check_fmu(unit, path, start_values=start_values[unit]) for unit, path in scenario.units.items()}
+        refused = [f"{unit} unit, {check.path}: {problem}" for unit, check in foreign.items() for problem in check.problems]
+        if refused:
+            raise UnitRefused(refused)
+        for unit, check in foreign.items():
+            start_values[unit] = {**check.defaults_set, **{k: v for k, v in start_values[unit].items() if k in check.variables}}
+        return cls(scenario=scenario, start_values=start_values, telecommands={**defaults, **tcs}, foreign=foreign)
 
     # -- what the scenario says, through the units' defaults ---------------------------------
     @property
@@ -99,8 +118,18 @@ class RunPlan:
         return self.start_values[unit].get(name, INTERFACES[unit][name].default)
 
     def connections(self) -> tuple[Connection, ...]:
-        """The connection table of this run (a satellite's a-priori rows cut when not announced)."""
-        return connections(announce_leader=self.scenario.announces("leader"), announce_chaser=self.scenario.announces("chaser"))
+        """The connection table of this run (a satellite's a-priori rows cut when not announced;
+        the rows into an input a foreign FMU lacks cut: not fed)."""
+        table = connections(announce_leader=self.scenario.announces("leader"), announce_chaser=self.scenario.announces("chaser"))
+        return tuple(c for c in table if c.dst_unit not in self.foreign or c.dst in self.foreign[c.dst_unit].variables)
+
+    def fmu_paths(self) -> dict[str, Path]:
+        """The FMU of each unit: the foreign one, else the project's (built if stale)."""
+        return {unit: self.foreign[unit].path if unit in self.foreign else ensure_built(unit) for unit in UNIT_ORDER}
+
+    def checkpoint_blocker(self) -> str:
+        """Why this run can write no checkpoint ("" when it can): a foreign FMU without state get/set."""
+        return "; ".join(b for b in (c.checkpoint_blocker() for c in self.foreign.values()) if b)
 
     def wire_faults(self) -> FaultInjector:
         """A fresh injector of this run's faults (its hooks keep state: one per run)."""
@@ -108,9 +137,11 @@ class RunPlan:
 
     def fingerprint(self) -> str:
         """What must not change between a run and its resumption: every unit's start values,
-        the ground links and the faults (the length may change)."""
+        the ground links, the faults and the foreign FMUs (the length may change)."""
         parts = [sorted(self.start_values[n].items()) for n in UNIT_ORDER]
         parts += [sorted(self.scenario.ground.items()), [sorted(f.to_table().items()) for f in self.scenario.faults]]
+        if self.foreign:  # another FMU, another run (absent for the project's own: older checkpoints stay valid)
+            parts.append(sorted((unit, check.sha256) for unit, check in self.foreign.items()))
         return hashlib.sha256(repr(parts).encode()).hexdigest()
 
     def to_toml(self, *, comment: str = "") -> str:

@@ -31,6 +31,28 @@ def _m(value) -> str:
     return "n/a" if value is None or not math.isfinite(value) else f"{value:.2f} m"
 
 
+def _units_section(units: dict, checkpoints: str) -> list[str]:
+    """Which FMU ran for each unit (summary.json ``units``), what a foreign one was not given."""
+    if not units:
+        return []
+    lines = ["", "## Units", "", "| unit | FMU | GUID | sha256 | |", "|---|---|---|---|---|"]
+    notes = []
+    for name, u in units.items():
+        kind = "**foreign** (in the unit's place)" if u.get("foreign") else "the project's"
+        lines.append(f"| {name} | `{u.get('fmu', '')}` ({u.get('model_name', '')}) | `{u.get('guid', '')}` | `{u.get('sha256', '')}` | {kind} |")
+        if u.get("inputs_not_fed"):
+            notes.append(f"- {name}: inputs not fed (the FMU has none of that name): " + ", ".join(f"`{n}`" for n in u["inputs_not_fed"]))
+        if u.get("parameters_not_set"):
+            notes.append(f"- {name}: master-derived parameters not set (the FMU has none of that name): "
+                         + ", ".join(f"`{n}`" for n in u["parameters_not_set"]))
+        if u.get("defaults_set"):
+            notes.append(f"- {name}: set to the interface's default (the FMU's start value differs): "
+                         + ", ".join(f"`{k}` = {v!r}" for k, v in u["defaults_set"].items()))
+    if checkpoints:
+        notes.append(f"- checkpoints: {checkpoints}")
+    return lines + ([""] + notes if notes else [])
+
+
 def write_report(run_dir: Path, *, command: str = "") -> Path:
     """Write report.md and the plots (fig7.png, errors.png) of a run directory; returns the report path."""
     run_dir = Path(run_dir)
@@ -49,6 +71,8 @@ def write_report(run_dir: Path, *, command: str = "") -> Path:
         seed=run_info.get("seed", 0),
         unit_time_s=run_info.get("unit_time_s", {}),
         message=run_info.get("message", ""),
+        units=run_info.get("units", {}),
+        checkpoints=run_info.get("checkpoints", ""),
     ))
     title = f"{summary.get('scenario', '')} (N = {summary.get('control_period_orbits')})"
     plot_fig7(series, run_dir / "fig7.png", title=title)
@@ -67,6 +91,7 @@ def write_report(run_dir: Path, *, command: str = "") -> Path:
         lines += ["", f"> {summary['message']}"]
     if command:
         lines += ["", f"Command: `{command}`"]
+    lines += _units_section(summary.get("units", {}), summary.get("checkpoints", ""))
     lines += [
         "",
         "All figures below are computed from `timeseries.csv` by `taff report` (navigation after the filter's",

@@ -92,6 +92,9 @@ class RunInfo:
     seed: int
     unit_time_s: dict[str, float] = field(default_factory=dict)
     message: str = ""
+    units: dict[str, dict] = field(default_factory=dict)
+    """Per unit, which FMU ran (``units`` of summary.json)."""
+    checkpoints: str = ""
 
 
 SUMMARY_KEYS = {
@@ -112,6 +115,10 @@ SUMMARY_KEYS = {
     "relative_position_error": "Table 2: [mean, std] per axis r/t/n of the gps, filtered and control errors, m",
     "maneuvers": "count, dv_mean, dv_max, dv_total (m/s), dv_per_day (m/s/day), refused (by the orbit unit), ground",
     "telecommands_refused": "count and at_s (times) of the telecommand sets the flight software refused",
+    "units": "per unit, the FMU that ran: fmu (path), guid, sha256, model_name, generation_tool, foreign (run in the unit's place, "
+             "--fmu or [units]); for a foreign one inputs_not_fed, parameters_not_set (master-derived) and defaults_set "
+             "(interface defaults its start values differ from)",
+    "checkpoints": "whether checkpoints were written (at every completed orbit; off, and why, when a foreign FMU cannot get and set its state)",
 }
 """Every key of summary.json, with its meaning (docs/interfaces.md is generated from it)."""
 
@@ -174,6 +181,8 @@ def summarize(series: dict[str, np.ndarray], info: RunInfo) -> dict:
             "ground": int(series["leader_ground_man_count"][-1] + series["chaser_ground_man_count"][-1]) if t.size else 0,
         },
         "telecommands_refused": telecommand_refusals(series),
+        "units": info.units,
+        "checkpoints": info.checkpoints,
     }
 
 

@@ -4,7 +4,9 @@ A scenario has the sections ``[scenario]`` (name, length, seed), ``[orbit]``, ``
 ``[taff]`` (parameters of the three FMUs, by their FMU variable names), ``[telecommands]``
 (the ``tc_*`` inputs of the TAFF FMU, set at the start), ``[ground]`` (how the ground's
 a-priori maneuver information reaches TAFF), optionally ``[montecarlo]`` (the dispersions
-of a campaign, ``taff montecarlo``) and ``[[faults]]`` (master/faults.py).  Every key is
+of a campaign, ``taff montecarlo``), ``[units]`` (an FMU to run in a unit's place, by unit name:
+a path relative to the file, checked to exist here and as an FMU by master/fmu_check.py when
+the run is planned) and ``[[faults]]`` (master/faults.py).  Every key is
 checked against :data:`master.schema.SCHEMA` and each unit section as a whole by the unit's own
 acceptance: an unknown key, a wrong type, a value out of range or a combination the unit would
 refuse stops the load with one line naming the key and what is allowed (:class:`ScenarioError`).
@@ -63,6 +65,8 @@ class Scenario:
     """The validated ``[[faults]]`` entries (:class:`master.faults.Fault`)."""
     montecarlo: dict[str, float] = field(default_factory=dict)
     """Dispersions of a Monte Carlo campaign (``[montecarlo]``, master/dispersion.py); unused by one run."""
+    units: dict[str, str] = field(default_factory=dict)
+    """Per unit, the path of an FMU to run in its place (``[units]``, ``taff run --fmu``), absolute."""
 
     @property
     def steps(self) -> int:
@@ -77,13 +81,19 @@ class Scenario:
         check_value(self.source, "scenario", "days", days)
         return dataclasses.replace(self, days=float(days))
 
+    def with_units(self, units: dict[str, str], *, source: str = "--fmu") -> "Scenario":
+        """The scenario with these FMUs in the units' places (added to, or replacing, its ``[units]``);
+        relative paths are taken from the working directory."""
+        checked = _units(source, {unit: str(Path(path).resolve()) for unit, path in units.items()})
+        return dataclasses.replace(self, units={**self.units, **checked})
+
     def to_toml(self, *, comment: str = "") -> str:
         """The scenario as a TOML file :func:`load_scenario` reads back as this scenario
         (every section, ``[[faults]]`` included; ``comment`` as leading ``#`` lines)."""
         lines = [f"# {line}" for line in comment.splitlines()] + ["[scenario]"]
         lines += [f"name = {_toml_value(self.name)}", f"description = {_toml_value(self.description)}",
                   f"days = {_toml_value(float(self.days))}", f"seed = {self.seed}"]
-        for section in (*UNIT_SECTIONS, "ground", "montecarlo"):
+        for section in (*UNIT_SECTIONS, "ground", "montecarlo", "units"):
             body = getattr(self, section)
             if body:
                 lines += ["", f"[{section}]", *(f"{k} = {_toml_value(v)}" for k, v in body.items())]
@@ -131,6 +141,8 @@ def _read_raw(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
         raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{source}: cannot read: {exc}") from None
+    if isinstance(raw.get("units"), dict):  # FMU paths are relative to the file that names them
+        raw["units"] = {k: str((path.parent / v).resolve()) if isinstance(v, str) and v.strip() else v for k, v in raw["units"].items()}
     base_name = raw.pop("extends", None)
     if base_name is None:
         return raw
@@ -149,6 +161,15 @@ def _read_raw(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
         else:
             merged[section] = body
     return merged
+
+
+def _units(source: str, units: dict[str, Any]) -> dict[str, str]:
+    """``[units]`` checked: known units, each an existing file."""
+    checked = {unit: check_value(source, "units", unit, path) for unit, path in units.items()}
+    for unit, path in checked.items():
+        if not Path(path).is_file():
+            raise ScenarioError(f"{source}: [units] {unit}: no such file {path}")
+    return checked
 
 
 def load_scenario(name_or_path: str | Path | None = None) -> Scenario:
@@ -186,4 +207,5 @@ def load_scenario(name_or_path: str | Path | None = None) -> Scenario:
         source=source,
         montecarlo=sections.get("montecarlo", {}),
         faults=faults,
+        units=_units(source, sections.get("units", {})),
     )

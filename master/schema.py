@@ -7,7 +7,8 @@ same :class:`~fmu_support.interface.Var` objects).  What a range cannot say (a g
 starting before t0, a passively unsafe nominal formation, ...) is asked of the unit's own
 acceptance function (:data:`UNIT_ACCEPTS`), so that a scenario the loader accepts is one the
 units accept: bad scenarios stop before any FMU starts.  ``[scenario]``, ``[ground]`` and
-``[montecarlo]`` are the master's own.
+``[montecarlo]`` are the master's own, and so is ``[units]``: per unit, an FMU to run in its place
+(a path; :mod:`master.fmu_check` checks the FMU itself before the run starts).
 
 Imports no other module of the master.
 """
@@ -61,6 +62,10 @@ SCHEMA: dict[str, dict[str, Var]] = {
         _key("ground", "announce_leader", BOOLEAN, None, "... for the leader's maneuvers (default true)", default=True),
         _key("ground", "announce_chaser", BOOLEAN, None, "... for the chaser's maneuvers (default true)", default=True),
     )},
+    "units": {unit: parameter(unit, STRING, "", "", None, f"an FMU to run in the {unit} unit's place instead of fmus/{unit}.fmu "
+                              "(path, relative to the scenario file; checked by taff check-fmu)", section="units",
+                              check=lambda text: None if text.strip() else "must be the path of an FMU")
+              for unit in INTERFACES},
     "montecarlo": {v.name: v for v in (  # dispersions of a campaign (master/dispersion.py); 0 or absent: not dispersed
         _key("montecarlo", "roe0_sigma_m", REAL, "[0, 1000]", "each initial ROE roe0_* + sigma z", unit="m", default=0.0),
         _key("montecarlo", "ballistic_sigma", REAL, "[0, 0.5]", "each satellite's cd x (1 + sigma z)", default=0.0),

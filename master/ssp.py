@@ -9,7 +9,9 @@ The file is a zip holding
   :mod:`master.connections` (the same rows the fmpy master uses, a-priori rows cut as the scenario
   says), a ``DefaultExperiment`` from 0 to the scenario's length, and an Open Simulation Platform
   annotation giving the fixed 10 s communication step;
-- ``resources/<unit>.fmu``: the three FMUs as built by :func:`master.build.ensure_built`;
+- ``resources/<unit>.fmu``: the three FMUs the run plan names (:meth:`RunPlan.fmu_paths`: the
+  project's builds, or a foreign FMU in a unit's place, copied unchanged, its inputs the testbed
+  does not feed left unconnected);
 - ``resources/<unit>.ssv``: each component's parameter values, bound to it by a
   ``ParameterBinding``: the run plan's start values of the unit (:attr:`RunPlan.start_values`,
   exactly what the fmpy master sets: the scenario's values, the derived seeds, the sensor faults,
@@ -33,7 +35,6 @@ from typing import Any
 
 from lxml import etree
 
-from master.build import ensure_built
 from master.connections import UNIT_ORDER
 from master.plan import RunPlan
 from master.schema import STEP_S
@@ -205,12 +206,13 @@ def validate(root: etree._Element, schema_file: str, what: str) -> None:
 def export_ssp(plan: RunPlan, out: str | Path, *, fmu_paths: dict[str, Path] | None = None) -> Path:
     """Write the testbed of a run plan as the SSP file ``out``; returns its path.
 
-    ``fmu_paths`` maps unit names to built FMUs (default: :func:`master.build.ensure_built`).
+    ``fmu_paths`` maps unit names to FMUs (default: the plan's, :meth:`RunPlan.fmu_paths`: a
+    foreign FMU of the scenario's ``[units]`` in its unit's place, else the project's build).
     """
     from fmpy import read_model_description
 
     if fmu_paths is None:
-        fmu_paths = {unit: ensure_built(unit) for unit in UNIT_ORDER}
+        fmu_paths = plan.fmu_paths()
     model_descriptions = {unit: read_model_description(str(fmu_paths[unit])) for unit in UNIT_ORDER}
     root, parameter_sets = system_structure(plan, model_descriptions)
     validate(root, "SystemStructureDescription.xsd", "SystemStructure.ssd")

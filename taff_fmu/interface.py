@@ -68,7 +68,7 @@ def nav_names(who: str, quantity: str) -> tuple[str, str, str]:
 
 
 def _tc(name, type_, unit, default, range_, description):
-    return inport(name, type_, unit, default, description, range=range_, section="telecommands")
+    return inport(name, type_, unit, default, description, range=range_, section="telecommands", required=False)
 
 
 def _p(name, type_, unit, default, range_, description):
@@ -105,10 +105,12 @@ TELECOMMANDS = (
 """The telecommand inputs (scenario section ``[telecommands]``)."""
 _APRIORI_INPUTS = (
     *(v for who in WHO for v in (
-        inport(f"apriori_{who}_man_epoch", REAL, "s", 0.0, f"epoch of the {who}'s announced ground maneuver (from orbit)"),
-        *(inport(f"apriori_{who}_man_dv_rtn_{c}", REAL, "m/s", 0.0, f"impulse of the {who}'s announced ground maneuver, own RTN {c.upper()}") for c in RTN),
+        inport(f"apriori_{who}_man_epoch", REAL, "s", 0.0, f"epoch of the {who}'s announced ground maneuver (from orbit)", required=False),
+        *(inport(f"apriori_{who}_man_dv_rtn_{c}", REAL, "m/s", 0.0, f"impulse of the {who}'s announced ground maneuver, own RTN {c.upper()}",
+                 required=False) for c in RTN),
     )),
-    *(inport(f"apriori_{who}_man_count", INTEGER, "", 0, f"sequence number of the {who}'s announced ground maneuver; a new value announces one") for who in WHO),
+    *(inport(f"apriori_{who}_man_count", INTEGER, "", 0, f"sequence number of the {who}'s announced ground maneuver; a new value announces one",
+             required=False) for who in WHO),
 )
 _INPUT_NAMES = tuple(v.name for v in (*_NAV_INPUTS, *TELECOMMANDS, *_APRIORI_INPUTS))
 
