@@ -70,7 +70,8 @@ def _plan_or_none(command: str, scenario):
               file=sys.stderr)
         return None
     for unit, check in plan.foreign.items():
-        not_fed = f"; inputs not fed (it has none of that name): {', '.join(check.not_fed)}" if check.not_fed else ""
+        shown = ", ".join(check.not_fed[:4]) + (", ..." if len(check.not_fed) > 4 else "")
+        not_fed = f"; {len(check.not_fed)} inputs not fed (it has none of that name; summary.json lists them): {shown}" if check.not_fed else ""
         defaults = f"; set to the interface's default: {', '.join(check.defaults_set)}" if check.defaults_set else ""
         print(f"taff {command}: {unit} unit: {check.path} ({check.model_name}, GUID {check.guid}, sha256 {check.sha256[:16]}...) "
               f"in place of fmus/{unit}.fmu{not_fed}{defaults}", file=sys.stderr)

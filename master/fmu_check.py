@@ -224,7 +224,8 @@ def _mismatch(spec: Var, v, definitions: Mapping[str, Any]) -> list[str]:
     if v.causality != spec.causality:
         why.append(f"causality {v.causality}, the interface's is {spec.causality}")
     elif v.variability not in USABLE_VARIABILITY[spec.causality]:
-        why.append(f"variability {v.variability}: the master needs a {spec.causality} to be "
+        article = "an" if spec.causality[0] in "aeiou" else "a"
+        why.append(f"variability {v.variability}: the master needs {article} {spec.causality} to be "
                    f"{' or '.join(USABLE_VARIABILITY[spec.causality])}")
     if spec.type == REAL and v.type == REAL and not same_unit(spec.unit, _var_unit(v), definitions):
         found = _var_unit(v)

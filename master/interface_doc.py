@@ -64,19 +64,22 @@ def _unit_section(unit: str) -> list[str]:
     fed = _fed_from()
     lines = [f"## fmus/{unit}.fmu (package `{_PACKAGE[unit]}`, `{_PACKAGE[unit]}/interface.py`)", ""]
     params = interface.of(PARAMETER)
-    lines += [f"Parameters ({len(params)}; set before initialisation; a scenario sets them in the section named):", ""]
+    lines += [f"Parameters ({len(params)}; set before initialisation; a scenario sets them in the section named; an FMU run in"
+              " this unit's place may lack any, unless the scenario sets it):", ""]
     lines += _table(("name", "type", "unit", "default", "allowed", "scenario", "meaning"),
                     [(f"`{v.name}`", v.type, v.unit, _value(v.default), _range(v), f"[{v.section}]" if v.section else "derived", v.description)
                      for v in params])
     inputs = interface.of(INPUT)
-    lines += ["", f"Inputs ({len(inputs)}):", ""]
-    lines += _table(("name", "type", "unit", "start", "allowed", "from", "meaning"),
+    lines += ["", f"Inputs ({len(inputs)}; \"required\": an FMU run in this unit's place must have it, else it is not fed):", ""]
+    lines += _table(("name", "type", "unit", "start", "allowed", "from", "required", "meaning"),
                     [(f"`{v.name}`", v.type, v.unit, _value(v.default), _range(v) if v.section else "",
-                      f"master, [{v.section}]" if v.section else fed.get((unit, v.name), "(not connected)"), v.description)
+                      f"master, [{v.section}]" if v.section else fed.get((unit, v.name), "(not connected)"),
+                      "yes" if v.required else "no", v.description)
                      for v in inputs])
     outputs = interface.of(OUTPUT)
     n_inputs = len(inputs)
-    lines += ["", f"Outputs ({len(outputs)}; also the time-series columns of that name):", ""]
+    lines += ["", f"Outputs ({len(outputs)}; also the time-series columns of that name; every one required of an FMU run in"
+              " this unit's place):", ""]
 
     def depends(v: Var) -> str:
         if not v.depends:
@@ -97,7 +100,7 @@ def _master_sections() -> list[str]:
     lines = ["## Scenario keys of the master", "",
              "Beside the unit sections above (`[orbit]`, `[gnss]`, `[taff]`, `[telecommands]`), a scenario holds:", ""]
     rows = []
-    for section in ("scenario", "ground", "montecarlo"):
+    for section in ("scenario", "ground", "montecarlo", "units"):
         rows += [(f"[{section}]", f"`{v.name}`", v.type, v.unit if v.type == "Real" else "", _range(v), v.description)
                  for v in SCHEMA[section].values()]
     lines += _table(("section", "key", "type", "unit", "allowed", "meaning"), rows)

@@ -9,6 +9,10 @@ fail with the build's message.
     def test_something(built_fmu):
         fmu = built_fmu("taff")
 
+``hold_fmu -> Path``: the "hold" flight-software FMU of tests/foreign/hold_taff.py (estimates
+nothing, never commands; not the project's), built once per session with pythonfmu
+(tests/foreign_fmus.py).
+
 ``master_start_values(scenario, tmp_path) -> {unit: {name: value}}`` runs 9 steps of a scenario
 through the fmpy master and records what it set on each unit before initialisation (an oracle
 that does not read the run plan).
@@ -43,6 +47,14 @@ def built_fmu():
         return paths[name]
 
     return get
+
+
+@pytest.fixture(scope="session")
+def hold_fmu(tmp_path_factory) -> Path:
+    """A foreign flight-software FMU (tests/foreign/hold_taff.py), built once per session (a few seconds)."""
+    from foreign_fmus import build_hold
+
+    return build_hold(tmp_path_factory.mktemp("foreign") / "hold.fmu")
 
 
 @pytest.fixture()
