@@ -6,12 +6,15 @@ of the relative-position error, chaser RTN: R 0.0 +- 13.3, T 0.1 +- 5.6, N 0.1 +
 ``gm_tau`` is Sec. II.E, the receivers' own Kalman filter "smooths the receiver kinematic fixes
 over a short time scale, typically 1 min"; ``vel_sigma_rtn_*`` a receiver meeting 0.01 m/s per
 axis; ``isl_max_range`` Sec. I, the S-band ISL "can work at a distance of up to 4 km".
-The order is the FMU's.  Standard library only.
+The measurement-level receiver model (``model = "measurement"``: GPS constellation,
+pseudoranges, least-squares fixes; docs/gnss.md "Measurement model", where every default of it
+comes from) has its parameters and outputs here too.  The order is the FMU's.  Standard
+library only.
 """
 
 from __future__ import annotations
 
-from fmu_support.interface import BOOLEAN, CONTINUOUS, INTEGER, REAL, STRING, Interface, inport, outport, parameter
+from fmu_support.interface import BOOLEAN, CONTINUOUS, INTEGER, REAL, STRING, Interface, epoch_problem, inport, outport, parameter
 
 from .windows import windows_problem
 
@@ -20,6 +23,11 @@ WHO = ("leader", "chaser")
 AXES = ("x", "y", "z")
 RTN = ("r", "t", "n")
 INT_MAX = 2**31 - 1
+MODELS = ("statistical", "measurement")
+"""Values of the parameter ``model``."""
+SELECTION_RULES = ("elevation", "random")
+"""How a free channel picks among the visible, untracked satellites: highest elevation first,
+or at random (a receiver searching without an elevation-ranked list)."""
 WINDOW_PARAMETERS = ("isl_outages", "leader_rx_outages", "chaser_rx_outages", "leader_outlier_windows", "chaser_outlier_windows")
 """String parameters holding time windows ``"t0-t1,t2-t3"`` (s since epoch)."""
 
@@ -43,6 +51,42 @@ _OWN = {who: names(who, "r") + names(who, "v") for who in WHO}
 _DEPENDS = {"leader": _OWN["leader"] + names("chaser", "r"), "chaser": _OWN["chaser"]}
 """Direct feedthrough: each solution from its own truth; the leader's also from the chaser's
 position (the ISL range gate)."""
+
+_M = (
+    # name, type, unit, default, range, meaning: the measurement model's parameters (MeasurementConfig's fields)
+    ("eph_sigma_r", REAL, "m", 0.4, "[0, 100]", "broadcast orbit error 1-sigma, radial"),
+    ("eph_sigma_t", REAL, "m", 1.5, "[0, 100]", "broadcast orbit error 1-sigma, along-track"),
+    ("eph_sigma_n", REAL, "m", 0.8, "[0, 100]", "broadcast orbit error 1-sigma, cross-track"),
+    ("sat_clock_sigma", REAL, "m", 0.8, "[0, 100]", "broadcast clock error 1-sigma, as a range"),
+    ("eph_tau", REAL, "s", 7200.0, "[60, 1e6]", "correlation time of the broadcast orbit and clock errors"),
+    ("iono_vtec_day", REAL, "1/m2", 8e16, "[0, 1e18]", "electron content above the receiver, Sun at the zenith"),
+    ("iono_vtec_night", REAL, "1/m2", 3e16, "[0, 1e18]", "electron content above the receiver, night side (at most the day's)"),
+    ("iono_topside_scale_height", REAL, "m", 200e3, "[10e3, 5e6]", "scale height of the topside (O+) layer"),
+    ("iono_plasmasphere_scale_height", REAL, "m", 4000e3, "[100e3, 2e7]", "scale height of the plasmasphere (H+) layer"),
+    ("iono_plasmasphere_fraction", REAL, "1", 0.3, "[0, 1]", "share of the vertical content in the plasmasphere layer"),
+    ("mask_deg", REAL, "deg", 5.0, "[-20, 60]", "elevation mask of the zenith-pointing antenna"),
+    ("channels", INTEGER, "", 8, "[4, 64]", "tracking channels per receiver"),
+    ("selection", STRING, "", "elevation", SELECTION_RULES, "channel assignment rule: 'elevation' or 'random'"),
+    ("acq_time_max", REAL, "s", 30.0, "[0, 600]", "longest (re)acquisition time, uniform in [0, max], before ephemeris decoding"),
+    ("cn0_zenith_dbhz", REAL, "1", 43.0, "[20, 60]", "carrier-to-noise density at the zenith, dB-Hz"),
+    ("antenna_gain_horizon_db", REAL, "1", -12.0, "[-40, 0]", "antenna gain at the horizon relative to the zenith, dB"),
+    ("dll_bandwidth", REAL, "Hz", 2.0, "[0.01, 20]", "code tracking loop noise bandwidth"),
+    ("dll_spacing_chips", REAL, "1", 1.0, "[0.05, 1]", "early-late correlator spacing, C/A chips"),
+    ("dll_integration_time", REAL, "s", 0.02, "[0.001, 0.02]", "coherent integration time of the code loop"),
+    ("code_tau", REAL, "s", 60.0, "[0, 1e4]", "correlation time of the code errors reaching the solution (0: white)"),
+    ("mp_sigma_floor", REAL, "m", 0.13, "[0, 20]", "multipath 1-sigma at high elevation, a in a + b exp(-E/10 deg)"),
+    ("mp_sigma_low", REAL, "m", 0.53, "[0, 20]", "multipath 1-sigma growth at low elevation, b in a + b exp(-E/10 deg)"),
+    ("mp_tau", REAL, "s", 100.0, "[1, 1e5]", "correlation time of the multipath errors"),
+    ("range_rate_sigma", REAL, "m/s", 0.005, "[0, 10]", "range-rate (Doppler) noise 1-sigma"),
+    ("pdop_max", REAL, "1", 6.0, "[1, 1000]", "largest PDOP of a valid solution"),
+)
+MEASUREMENT_PARAMETERS = (
+    parameter("epoch_utc", STRING, "", "2012-06-01T00:00:00Z", None,
+              "scenario epoch, ISO 8601 UTC (the master copies [orbit] epoch_utc; measurement model)", check=epoch_problem),
+    *(parameter(name, type_, unit, default, None if type_ == STRING else range_, f"{meaning} (measurement model)", section=UNIT,
+                choices=range_ if type_ == STRING else ()) for name, type_, unit, default, range_, meaning in _M),
+)
+"""The measurement model's parameters (fields of :class:`gnss_fmu.measurement_config.MeasurementConfig`)."""
 
 INTERFACE = Interface(UNIT, (
     _p("seed", INTEGER, "", 1, f"[0, {INT_MAX}]", "seed of the receivers' random streams; the master derives it from the scenario seed", section=""),
@@ -75,10 +119,14 @@ INTERFACE = Interface(UNIT, (
     )),
     outport("isl_range", REAL, "m", float("nan"), "true leader-chaser separation", variability=CONTINUOUS,
             depends=names("leader", "r") + names("chaser", "r")),
+    _p("model", STRING, "", "statistical", None, "receiver model: statistical (error generator) or measurement", choices=MODELS),
+    *MEASUREMENT_PARAMETERS,
+    *(outport(f"{who}_sats_used", INTEGER, "", 0, f"satellites tracked for the {who} receiver's fix (0 in an outage; measurement model)",
+              depends=_OWN[who]) for who in WHO),
+    outport("shared_sats", INTEGER, "", 0, "satellites used by both valid fixes (measurement model)", depends=_OWN["leader"] + _OWN["chaser"]),
+    *(outport(f"{who}_pdop", REAL, "1", float("nan"), f"PDOP of the {who} receiver's satellites (NaN below 4; measurement model)",
+              depends=_OWN[who]) for who in WHO),
 ))
 """Every variable of fmus/gnss.fmu."""
 
-REAL_PARAMETERS = INTERFACE.names("parameter", REAL)
-"""The Real parameters, in FMU order (fields of :class:`gnss_fmu.config.GnssConfig`)."""
-
-__all__ = ["INTERFACE", "REAL_PARAMETERS", "UNIT", "WINDOW_PARAMETERS", "names"]
+__all__ = ["INTERFACE", "MEASUREMENT_PARAMETERS", "MODELS", "SELECTION_RULES", "UNIT", "WINDOW_PARAMETERS", "names"]

@@ -4,7 +4,7 @@
 
 - :attr:`RunPlan.start_values`: per unit, the values the master sets before initialisation
   (the scenario's keys; the orbit and gnss seeds derived from the scenario seed unless given;
-  the sensor faults as gnss parameters; the initial telecommands, with an exclusion-window
+  the orbit epoch copied to the gnss unit; the sensor faults as gnss parameters; the initial telecommands, with an exclusion-window
   fault's window, on taff).  Keys the scenario leaves out take the FMU's default and are not set;
 - :attr:`RunPlan.telecommands`: every ``tc_*`` input in force at t = 0 (defaults included),
   from which the nominal formation and the control period are read;
@@ -71,6 +71,8 @@ class RunPlan:
         orbit.setdefault("seed", scenario.seed)
         gnss = {**scenario.gnss}
         gnss.setdefault("seed", gnss_seed(scenario.seed))
+        if "epoch_utc" in scenario.orbit:  # the measurement model's constellation and Sun need the epoch
+            gnss.setdefault("epoch_utc", scenario.orbit["epoch_utc"])
         if scenario.faults:
             gnss = gnss_parameters(scenario.faults, gnss)
         tcs = initial_telecommands(scenario.faults, scenario.telecommands)

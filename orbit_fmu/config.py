@@ -17,7 +17,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from .interface import INTERFACE, MAX_GRAVITY_DEGREE, SPACECRAFT_FIELDS, UNIT, WHO, utc_epoch
+from fmu_support.interface import utc_epoch
+
+from .interface import INTERFACE, MAX_GRAVITY_DEGREE, SPACECRAFT_FIELDS, UNIT, WHO
 
 _D = INTERFACE.defaults()
 _SPACECRAFT_NAMES = frozenset(f"{who}_{f}" for who in WHO for f in SPACECRAFT_FIELDS)
@@ -39,7 +41,7 @@ def _fail(field_name: str, message: str) -> None:
 
 
 def parse_epoch_utc(text: str) -> _dt.datetime:
-    """:func:`orbit_fmu.interface.utc_epoch`, raising :class:`OrbitConfigError` naming ``epoch_utc``."""
+    """:func:`fmu_support.interface.utc_epoch`, raising :class:`OrbitConfigError` naming ``epoch_utc``."""
     try:
         return utc_epoch(text)
     except ValueError as exc:

@@ -12,7 +12,7 @@ The order is the FMU's.  Standard library only, like the rest of the FMU's metad
 
 from __future__ import annotations
 
-from enum import IntFlag
+from enum import IntEnum, IntFlag
 
 from fmu_support.interface import BOOLEAN, CONTINUOUS, INTEGER, REAL, Interface, inport, outport, parameter
 
@@ -56,6 +56,35 @@ class Flag(IntFlag):
     APRIORI_INVALID = 16384
     CHASER_STALE = 32768
     LEADER_STALE = 65536
+    SECOND_MOVED = 131072
+    """The second burn of the pair in progress was moved by whole orbits out of an exclusion window (Da^t re-aimed)."""
+    SECOND_FROM_PREDICTION = 262144
+    """The second burn was commanded without a fresh, usable estimate: Eq. (44) on the prediction to its epoch."""
+    SECOND_PLANNED = 524288
+    """The second burn was commanded as planned with the first (Eq. 29): filter lost since, or Eq. (44) too large."""
+    REINIT_UNCONFIRMED = 1048576
+    """Measurements rejected for 30 epochs or more, but the raw solutions do not yet agree under the dynamics: the filter keeps its propagated state."""
+
+
+class InPlaneState(IntEnum):
+    """States of the in-plane machine, the output ``fsm_inplane_state`` (Fig. 5; docs/taff.md)."""
+
+    OFF = 0
+    WAIT_CYCLE = 1
+    PLAN = 2
+    FIRST_PENDING = 3
+    SECOND_PENDING = 4
+    COMPLETE = 5
+    TRIM_PENDING = 6
+
+
+class OutOfPlaneState(IntEnum):
+    """States of the out-of-plane machine, the output ``fsm_outofplane_state`` (Fig. 5; docs/taff.md)."""
+
+    OFF = 0
+    MONITOR = 1
+    PENDING = 2
+    COMPLETE = 3
 
 
 _AXIS = {"r": "radial", "t": "along-track", "n": "cross-track"}
@@ -98,8 +127,9 @@ TELECOMMANDS = (
     _tc("tc_safety_threshold", REAL, "m", 100.0, "[0, inf)", "passive-safety alarm: Eq. (56) minimum R/N separation below this"),
     _tc("tc_inplane_enabled", BOOLEAN, "", False, None, "in-plane control on"),
     _tc("tc_outofplane_enabled", BOOLEAN, "", False, None, "out-of-plane control on"),
-    _tc("tc_drift_compensation", BOOLEAN, "", False, None, "J2 and differential-drag drifts of Du (Eqs. 35-36) in the control law (off in the paper)"),
+    _tc("tc_drift_compensation", BOOLEAN, "", False, None, "differential-drag drift of Du (Eq. 36, estimated on board) in the control law (off in the paper)"),
     _tc("tc_midcycle_trim", BOOLEAN, "", False, None, "beyond the paper: along-track trim burns within each period re-aim Du at its target"),
+    _tc("tc_paper_du_law", BOOLEAN, "", False, None, "the paper's Du guidance: Eq. (34) as printed, the J2 drift of Du in the window (Eq. 38) instead of Eq. (43)"),
     _tc("tc_control_period_orbits", INTEGER, "", 3, f"[1, {MAX_CONTROL_PERIOD_ORBITS}]", "control period N of Eq. (31), orbits"),
 )
 """The telecommand inputs (scenario section ``[telecommands]``)."""
@@ -140,5 +170,5 @@ INTERFACE = Interface(UNIT, (
 ))
 """Every variable of fmus/taff.fmu."""
 
-__all__ = ["Flag", "INTERFACE", "MAX_CONTROL_PERIOD_ORBITS", "MAX_NOMINAL_ROE_M", "NOMINAL_ROE_M", "PROCESS_NOISE_M2_S", "ROE",
+__all__ = ["Flag", "INTERFACE", "InPlaneState", "OutOfPlaneState", "MAX_CONTROL_PERIOD_ORBITS", "MAX_NOMINAL_ROE_M", "NOMINAL_ROE_M", "PROCESS_NOISE_M2_S", "ROE",
            "TELECOMMANDS", "UNIT", "nav_names"]

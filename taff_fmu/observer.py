@@ -4,7 +4,8 @@ State: the ROE vector (m) of :mod:`taff_fmu.roe`.  Initialisation from the first
 of navigation solutions through Eq. (23); time update with the J2 state transition matrix
 (Eqs. 49-51) and the maneuvers of either satellite (Eq. 24); scalar measurement updates of
 the three components of the relative position in the chaser's Hill frame (Eqs. 52-55) with
-innovation gating.  The covariance is kept symmetric and positive.
+innovation gating.  The covariance is carried as a square root S, P = S S^T: symmetric and
+positive semi-definite by construction, whatever the rounding (no repair, no fallback).
 """
 
 from __future__ import annotations
@@ -16,8 +17,25 @@ import numpy as np
 
 from .dynamics import maneuver_matrix, state_transition_matrix
 from .interface import INTERFACE, PROCESS_NOISE_M2_S
-from .roe import DA, DEX, DEY, DIX, DIY, DU, position_jacobian, roe_from_hill_state
-from .tuning import MEASUREMENT_SIGMA_RTN_M
+from .roe import DA, DEX, DEY, DIX, DIY, DU, position_jacobian, roe_from_hill_state, roe_matrix
+from .tuning import MEASUREMENT_SIGMA_RTN_M, TABLE2_GPS_SIGMA_RTN_M
+
+
+def root_of_sum(root: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """Lower-triangular square root S of R R^T + O O^T, R and O with 6 rows (m).
+
+    ``other`` is O, or a vector of variances d (m^2) for O = diag(sqrt(d)).  Used for the time
+    update (Eq. 51: R = Phi S, d = q dt) and for the execution covariance of a maneuver (Eq. 24).
+    The Cholesky factor of the formed sum; when rounding leaves the formed sum indefinite
+    (possible only along a direction with neither process noise nor prior uncertainty), the R
+    factor of the QR decomposition of [R, O]^T, which never forms the sum: R^T R = R R^T + O O^T.
+    Both are exact roots of a positive semi-definite matrix; the second cannot fail.
+    """
+    diagonal = other.ndim == 1
+    try:
+        return np.linalg.cholesky(root @ root.T + (np.diag(other) if diagonal else other @ other.T))
+    except np.linalg.LinAlgError:
+        return np.linalg.qr(np.hstack((root, np.diag(np.sqrt(other)) if diagonal else other)).T, mode="r").T
 
 
 @dataclass(frozen=True)
@@ -34,7 +52,16 @@ class ObserverConfig:
     gate_sigma: float = INTERFACE["gate_sigma"].default
     """A scalar innovation larger than gate_sigma * sqrt(S) is rejected."""
     max_rejected_epochs: int = 30
-    """Consecutive epochs with a rejected component before the filter re-initialises (5 min)."""
+    """Consecutive epochs with a rejected component before the filter may re-initialise (5 min)."""
+    reinit_confirmation_epochs: int = 120
+    """A re-initialisation needs this many consecutive raw solutions (Eq. 23, counted from the first
+    rejected epoch) that agree with each other under the dynamics (Eq. 50): 20 min, a fifth of an
+    orbit, over which the ROE signature of a bias fixed in the Hill frame turns by 75 deg (docs/taff.md)."""
+    raw_position_sigma_rtn_m: tuple[float, float, float] = TABLE2_GPS_SIGMA_RTN_M
+    """1-sigma of one relative-position sample, R/T/N, for the consistency of raw solutions (m):
+    Table 2's GPS row (the per-sample error, not the equivalent-white one of Eq. 53)."""
+    raw_velocity_sigma_m_s: float = 0.014
+    """1-sigma of one relative-velocity sample per axis (m/s): two receivers of 0.01 m/s (docs/gnss.md)."""
     converged_sigma_m: tuple[float, float, float, float] = (1.5, 4.0, 4.0, 8.0)
     """Convergence: 1-sigma of Da, a|De|, a|Di|, aDu all below these (m)."""
     max_update_gap_s: float = 600.0
@@ -47,7 +74,7 @@ class ObserverConfig:
     """1-sigma pointing error of a maneuver, added to the covariance (Eq. 24) (rad)."""
 
     def __post_init__(self) -> None:
-        for name in ("measurement_sigma_rtn_m", "process_noise_m2_s", "initial_sigma_m", "converged_sigma_m"):
+        for name in ("measurement_sigma_rtn_m", "process_noise_m2_s", "initial_sigma_m", "converged_sigma_m", "raw_position_sigma_rtn_m"):
             values = getattr(self, name)
             if not all(math.isfinite(v) and v >= 0.0 for v in values):
                 raise ValueError(f"ObserverConfig.{name} must be finite and >= 0, got {values}")
@@ -55,6 +82,25 @@ class ObserverConfig:
             raise ValueError("ObserverConfig.measurement_sigma_rtn_m must be > 0")
         if not self.gate_sigma > 0.0:
             raise ValueError(f"ObserverConfig.gate_sigma must be > 0, got {self.gate_sigma}")
+        if not (min(self.raw_position_sigma_rtn_m) > 0.0 and self.raw_velocity_sigma_m_s > 0.0):
+            raise ValueError("ObserverConfig.raw_position_sigma_rtn_m and raw_velocity_sigma_m_s must be > 0")
+        if not (isinstance(self.reinit_confirmation_epochs, int) and self.reinit_confirmation_epochs >= 1):
+            raise ValueError(f"ObserverConfig.reinit_confirmation_epochs must be an integer >= 1, got {self.reinit_confirmation_epochs}")
+
+
+@dataclass
+class RawSolutionRun:
+    """Consecutive raw solutions (Eq. 23) that agree with the first of them under the dynamics (Eq. 50)."""
+
+    count: int = 0
+    t0_s: float = math.nan
+    """Epoch of the first solution of the run (s)."""
+    t_last_s: float = math.nan
+    anchor_m: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    """The first solution of the run (m)."""
+    anchor_cov_m2: np.ndarray = field(default_factory=lambda: np.zeros((6, 6)))
+    sum_m: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    """Sum of the run's solutions, each propagated to t_last_s (m)."""
 
 
 @dataclass(frozen=True)
@@ -78,7 +124,8 @@ class RelativeNavigationFilter:
     initialized: bool = False
     t_s: float = 0.0
     x_m: np.ndarray = field(default_factory=lambda: np.zeros(6))
-    p_m2: np.ndarray = field(default_factory=lambda: np.eye(6))
+    sqrt_p_m: np.ndarray = field(default_factory=lambda: np.eye(6))
+    """A square root S of the covariance, P = S S^T (m)."""
     u_rad: float = 0.0
     i_rad: float = 0.0
     n_rad_s: float = 0.0
@@ -89,11 +136,19 @@ class RelativeNavigationFilter:
     pending: list[KnownManeuver] = field(default_factory=list)
     t_last_external_maneuver_s: float = -math.inf
     """Epoch of the last ground (not own) maneuver applied: its 2 % error disturbs Da for a while (s)."""
+    confirmation: RawSolutionRun = field(default_factory=lambda: RawSolutionRun())
+    """The raw solutions collected while measurements are rejected: the candidate for a re-initialisation."""
 
     def initialize(self, *, t_s: float, dr_rtn_m: np.ndarray, dv_rtn_m_s: np.ndarray, u_rad: float, i_rad: float, n_rad_s: float, a_m: float) -> None:
         """A-priori state from Eq. (23) and the configured a-priori covariance."""
-        self.x_m = roe_from_hill_state(dr_rtn_m, dv_rtn_m_s, u_rad=u_rad, i_rad=i_rad, n_rad_s=n_rad_s)
-        self.p_m2 = np.diag(np.square(self.config.initial_sigma_m))
+        x = roe_from_hill_state(dr_rtn_m, dv_rtn_m_s, u_rad=u_rad, i_rad=i_rad, n_rad_s=n_rad_s)
+        self._start(t_s=t_s, x_m=x, u_rad=u_rad, i_rad=i_rad, n_rad_s=n_rad_s, a_m=a_m)
+
+    def _start(self, *, t_s: float, x_m: np.ndarray, u_rad: float, i_rad: float, n_rad_s: float, a_m: float) -> None:
+        """The filter (re)started from the state x_m at t_s with the configured a-priori covariance."""
+        self.x_m = x_m
+        self.confirmation = RawSolutionRun()
+        self.sqrt_p_m = np.diag(np.asarray(self.config.initial_sigma_m, dtype=float))
         self.t_s, self.u_rad, self.i_rad, self.n_rad_s, self.a_m = t_s, u_rad, i_rad, n_rad_s, a_m
         self.initialized = True
         self.t_last_update_s = t_s
@@ -116,7 +171,8 @@ class RelativeNavigationFilter:
         if dt > 0.0:
             stm = state_transition_matrix(dt_s=dt, n_rad_s=self.n_rad_s, a_m=self.a_m, i_rad=self.i_rad)
             self.x_m = stm @ self.x_m
-            self.p_m2 = stm @ self.p_m2 @ stm.T + np.diag(np.asarray(self.config.process_noise_m2_s) * dt)
+            # Phi P Phi^T + Q dt (Eq. 51) as the triangular root of [Phi S, sqrt(Q dt)]
+            self.sqrt_p_m = root_of_sum(stm @ self.sqrt_p_m, np.asarray(self.config.process_noise_m2_s) * dt)
         u_now = (self.u_rad + self.n_rad_s * dt) % (2.0 * math.pi) if u_rad is None else u_rad
         self.t_s = t_s
         self.u_rad = u_now
@@ -131,7 +187,6 @@ class RelativeNavigationFilter:
             self.pending = [m for m in self.pending if m.epoch_s > t_s]
             for m in due:
                 self._apply_maneuver(m)
-        self.symmetrize()
 
     def _apply_maneuver(self, m: KnownManeuver) -> None:
         """Eq. (24) at the current time for an impulse at m.epoch_s, with its execution covariance."""
@@ -144,12 +199,17 @@ class RelativeNavigationFilter:
         if size > 0.0:
             unit = dv / size
             along = np.outer(unit, unit)
-            cov_dv = (m.magnitude_sigma * size) ** 2 * along + (m.direction_sigma_rad * size) ** 2 * (np.eye(3) - along)
-            self.p_m2 = self.p_m2 + b @ cov_dv @ b.T
+            # the execution covariance (sigma_m s)^2 u u^T + (sigma_d s)^2 (I - u u^T) and its symmetric root
+            root_dv = m.magnitude_sigma * size * along + m.direction_sigma_rad * size * (np.eye(3) - along)
+            self.sqrt_p_m = root_of_sum(self.sqrt_p_m, b @ root_dv)
 
     def measurement_update(self, dr_rtn_m: np.ndarray, *, u_rad: float, i_rad: float) -> tuple[int, int]:
         """Scalar updates with the three relative-position components, Eqs. (52)-(55).
 
+        Eq. (53) in square-root form (Potter): with f = S^T g and alpha = f.f + sigma^2 (the
+        innovation variance, >= sigma^2 > 0), K = S f / alpha and S' = S - gamma K f^T,
+        gamma = 1 / (1 + sqrt(sigma^2 / alpha)), so that S' S'^T = P - K g^T P exactly: the same
+        update as Eq. (53), and S' S'^T is positive semi-definite for any rounding of S'.
         Returns ``(accepted, rejected)`` component counts; a component whose innovation exceeds
         the gate is rejected.  While the latest epoch had a rejection the estimate is suspect
         (not converged); ``max_rejected_epochs`` such epochs in a row mark the filter for
@@ -159,47 +219,93 @@ class RelativeNavigationFilter:
         accepted = rejected = 0
         sigmas = self.config.measurement_sigma_rtn_m
         gate2 = self.config.gate_sigma**2
+        root = self.sqrt_p_m
         for k in range(3):
             g = g_all[k]
-            pg = self.p_m2 @ g
-            s = float(g @ pg) + sigmas[k] ** 2
+            f = g @ root
+            var_meas = sigmas[k] ** 2
+            alpha = float(f @ f) + var_meas
             innovation = float(dr_rtn_m[k] - g @ self.x_m)
-            if innovation * innovation > gate2 * s:
+            if innovation * innovation > gate2 * alpha:
                 rejected += 1
                 continue
-            gain = pg / s
-            self.x_m = self.x_m + gain * innovation
-            self.p_m2 = self.p_m2 - np.outer(gain, pg)
+            pg = root @ f
+            self.x_m = self.x_m + pg * (innovation / alpha)
+            root = root - (1.0 / (alpha + math.sqrt(var_meas * alpha))) * np.outer(pg, f)
             accepted += 1
-        self.symmetrize()
+        self.sqrt_p_m = root
         if accepted:
             self.t_last_update_s = self.t_s
             self.updates_since_init += 1
         # a state that keeps disagreeing with any measured component is suspect (a partial
         # acceptance would otherwise let it diverge behind the gate)
-        self.rejected_epochs = self.rejected_epochs + 1 if rejected else 0
+        if rejected:
+            self.rejected_epochs += 1
+        else:
+            self.rejected_epochs = 0
+            self.confirmation.count = 0  # the state agrees again: no candidate for a re-initialisation
         return accepted, rejected
 
-    def symmetrize(self) -> None:
-        """Keep P symmetric and positive: average with its transpose, floor its diagonal."""
-        p = 0.5 * (self.p_m2 + self.p_m2.T)
-        diag = np.diagonal(p)
-        if not (diag.min() > 0.0 and math.isfinite(p.sum())):
-            p = np.diag(np.maximum(np.abs(np.nan_to_num(diag, nan=1.0, posinf=1e12)), 1e-6))
-        self.p_m2 = p
+    @property
+    def p_m2(self) -> np.ndarray:
+        """The covariance P = S S^T (m^2)."""
+        return self.sqrt_p_m @ self.sqrt_p_m.T
+
+    def variances_m2(self) -> np.ndarray:
+        """The diagonal of P, each a sum of squares of a row of S (m^2)."""
+        return np.add.reduce(self.sqrt_p_m * self.sqrt_p_m, axis=1)
 
     @property
     def needs_reinitialization(self) -> bool:
-        """Too many consecutive epochs with every measurement rejected: the state is lost."""
+        """Too many consecutive epochs with a rejected measurement: the state may be lost."""
         return self.rejected_epochs >= self.config.max_rejected_epochs
+
+    def raw_solution_covariance_m2(self) -> np.ndarray:
+        """Covariance of one raw solution of Eq. (23) at the current u, i, n (m^2): M diag(sigma_r^2, (sigma_v / n)^2) M^T."""
+        m = roe_matrix(self.u_rad, self.i_rad)
+        sv = self.config.raw_velocity_sigma_m_s / self.n_rad_s
+        return (m * np.square((*self.config.raw_position_sigma_rtn_m, sv, sv, sv))) @ m.T
+
+    def offer_raw_solution(self, dr_rtn_m: np.ndarray, dv_rtn_m_s: np.ndarray) -> int:
+        """Add the raw solution of this epoch (Eq. 23, t = t_s) to the confirmation run; returns its length.
+
+        The run is a sequence of consecutive raw solutions each within the gate of the first one
+        propagated to its epoch (Eq. 50, the covariance of both); one outside starts a new run.
+        A persistent bias of a solution is not a relative orbit: seen in the ROE of Eq. (23) it
+        turns at the orbit rate (a radial or cross-track bias, one fixed in ECEF) or drifts against
+        the Du it implies (a radial one), and breaks the run within a few epochs.
+        """
+        z = roe_from_hill_state(dr_rtn_m, dv_rtn_m_s, u_rad=self.u_rad, i_rad=self.i_rad, n_rad_s=self.n_rad_s)
+        run = self.confirmation
+        cov = self.raw_solution_covariance_m2()
+        if run.count:
+            from_anchor = state_transition_matrix(dt_s=self.t_s - run.t0_s, n_rad_s=self.n_rad_s, a_m=self.a_m, i_rad=self.i_rad)
+            d = z - from_anchor @ run.anchor_m
+            d_var = np.einsum("ij,jk,ik->i", from_anchor, run.anchor_cov_m2, from_anchor) + np.diagonal(cov)
+            if np.all(d * d <= self.config.gate_sigma**2 * d_var):
+                since_last = state_transition_matrix(dt_s=self.t_s - run.t_last_s, n_rad_s=self.n_rad_s, a_m=self.a_m, i_rad=self.i_rad)
+                run.sum_m = since_last @ run.sum_m + z
+                run.count += 1
+                run.t_last_s = self.t_s
+                return run.count
+        self.confirmation = RawSolutionRun(count=1, t0_s=self.t_s, t_last_s=self.t_s, anchor_m=z, anchor_cov_m2=cov, sum_m=z.copy())
+        return 1
+
+    def reinitialize_from_confirmation(self) -> None:
+        """Restart from the mean of the confirmed raw solutions (propagated to now) with the a-priori covariance."""
+        run = self.confirmation
+        self._start(t_s=self.t_s, x_m=run.sum_m / run.count, u_rad=self.u_rad, i_rad=self.i_rad, n_rad_s=self.n_rad_s, a_m=self.a_m)
 
     def sigma_m(self) -> np.ndarray:
         """1-sigma of each ROE component (m)."""
-        return np.sqrt(np.diagonal(self.p_m2))
+        return np.sqrt(self.variances_m2())
 
-    def group_sigma_m(self) -> tuple[float, float, float, float]:
-        """1-sigma of Da, a|De|, a|Di|, aDu (the vector ones as root-sum-square of components) (m)."""
-        s2 = np.diagonal(self.p_m2).tolist()
+    def group_sigma_m(self, variances_m2: np.ndarray | None = None) -> tuple[float, float, float, float]:
+        """1-sigma of Da, a|De|, a|Di|, aDu (the vector ones as root-sum-square of components) (m).
+
+        ``variances_m2``: the diagonal of P when the caller has it already (:meth:`variances_m2`).
+        """
+        s2 = (self.variances_m2() if variances_m2 is None else variances_m2).tolist()
         return (
             math.sqrt(s2[DA]),
             math.sqrt(s2[DEX] + s2[DEY]),
@@ -207,11 +313,11 @@ class RelativeNavigationFilter:
             math.sqrt(s2[DU]),
         )
 
-    def converged(self) -> bool:
+    def converged(self, variances_m2: np.ndarray | None = None) -> bool:
         """Estimate usable for control: every group 1-sigma under its threshold, a recent update, no rejection."""
         if not self.initialized or self.rejected_epochs or self.t_s - self.t_last_update_s > self.config.max_update_gap_s:
             return False
-        return all(s < limit for s, limit in zip(self.group_sigma_m(), self.config.converged_sigma_m))
+        return all(s < limit for s, limit in zip(self.group_sigma_m(variances_m2), self.config.converged_sigma_m))
 
     def predict(self, t_s: float) -> np.ndarray:
         """State predicted to t_s >= t with the J2 model and the pending known maneuvers (no covariance)."""

@@ -43,9 +43,13 @@ class Telecommands:
     safety_threshold_m: float = _D["tc_safety_threshold"]
     """Passive-safety alarm: predicted minimum R/N separation of Eq. (56) below this (m)."""
     drift_compensation: bool = _D["tc_drift_compensation"]
-    """Put the J2 and differential-drag drifts of Du (Eqs. 35-36) into the control law (off in the paper)."""
+    """Put the differential-drag drift of Du (Eq. 36, estimated on board) into the control law (off in the paper)."""
     midcycle_trim: bool = _D["tc_midcycle_trim"]
     """Beyond the paper: one along-track trim burn in the middle of each period re-aims Du at its target."""
+    paper_du_law: bool = _D["tc_paper_du_law"]
+    """The paper's Du guidance: Eq. (34) as printed and, unless compensating, the J2 drift of Du in the
+    window (Eq. 38) instead of in the control law (Eq. 43).  Default: J2 in Eq. (43), the window centred
+    on the stationary excursion of the pair (docs/taff.md)."""
 
     def exclusion_windows_s(self) -> tuple[tuple[float, float], ...]:
         """The active exclusion windows as (start, end) pairs (s)."""
@@ -104,8 +108,8 @@ def telecommand_problems(tc: Telecommands) -> list[str]:
     start, end = tc.exclusion_start_s, tc.exclusion_end_s
     if math.isnan(start) != math.isnan(end):
         problems.append("exclusion window: start and end both set or both NaN")
-    elif not math.isnan(start) and not end >= start:
-        problems.append(f"exclusion window: end >= start required, got [{start}, {end}]")
+    elif not math.isnan(start) and not (math.isfinite(start) and math.isfinite(end) and end >= start):
+        problems.append(f"exclusion window: finite, end >= start required, got [{start}, {end}]")
     field_of = {name: f for f, name in _SCALAR_INPUTS.items()} | {f"tc_roe_nominal_{c}": "roe_nominal_m" for c in ROE}
     for name, why in INTERFACE.problems({k: v for k, v in tc.to_inputs().items() if k in field_of}):
         problems.append(f"{field_of[name]} ({name}): {why}")

@@ -94,12 +94,16 @@ def test_the_masters_truth_geometry_agrees_with_the_flight_softwares():
 def test_the_truth_sides_constants_are_brahes():
     import brahe
 
-    from gnss_fmu.frames import OMEGA_EARTH_RAD_S
+    from gnss_fmu import constants as sensor
     from master.truth_geometry import OMEGA_EARTH_RAD_S as MASTER_OMEGA
     from orbit_fmu.interface import GM_EARTH_M3_S2
+    from taff_fmu import constants as flight
 
-    assert OMEGA_EARTH_RAD_S == MASTER_OMEGA == brahe.OMEGA_EARTH
-    assert GM_EARTH_M3_S2 == brahe.GM_EARTH
+    assert sensor.OMEGA_EARTH_RAD_S == MASTER_OMEGA == brahe.OMEGA_EARTH == flight.OMEGA_EARTH_RAD_S
+    assert GM_EARTH_M3_S2 == sensor.GM_EARTH_M3_S2 == brahe.GM_EARTH == flight.GM_EARTH_M3_S2
+    assert sensor.R_EARTH_M == brahe.R_EARTH == flight.R_EARTH_M
+    # J2: the sensor's and the flight software's are EGM2008's; brahe's differs by 9e-6 in relative terms
+    assert sensor.J2 == flight.J2 and abs(brahe.J2_EARTH / sensor.J2 - 1.0) < 1e-5
 
 
 def test_roe_true_against_an_independent_definition():
