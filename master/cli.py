@@ -233,7 +233,7 @@ def _check_fmu(args: argparse.Namespace) -> int:
     print(check.table())
     against = f" with scenario {args.scenario}" if args.scenario is not None else ""
     if check.ok:
-        state = "" if check.can_checkpoint else f" ({check.checkpoint_blocker()})"
+        state = "" if check.can_checkpoint else " (without checkpoints: it cannot get, set and serialize its state)"
         print(f"taff check-fmu: {args.file} can run in the {args.unit} unit's place{against}{state}", file=sys.stderr)
         return 0
     for line in check.problems:

@@ -264,7 +264,8 @@ def _variable_rows(unit: str, md, start_values: Mapping[str, Any]) -> tuple[list
                 out["not_set"].append(spec.name)
                 rows.append(Row(spec.name, expected, "-", NOTE, "not in the FMU: the master's value is not set"))
             else:
-                rows.append(Row(spec.name, expected, "-", NOTE, "not in the FMU (a scenario cannot set it)"))
+                rows.append(Row(spec.name, expected, "-", NOTE, "not in the FMU: a scenario that sets it is refused"
+                                if spec.section else "not in the FMU"))
             continue
         found = _describe(v.causality, v.type, v.variability, _var_unit(v) if v.type == REAL else "")
         why = _mismatch(spec, v, definitions)

@@ -171,7 +171,7 @@ def test_shipped_scenarios_load_and_match_the_paper():
         b_chaser = s.orbit["chaser_cd"] * s.orbit["chaser_drag_area"] / s.orbit["chaser_mass"]
         assert b_leader == pytest.approx(0.0056, rel=1e-3) and b_chaser / b_leader == pytest.approx(1.02, rel=1e-3)
         assert [s.telecommands[f"tc_roe_nominal_{c}"] for c in ("da", "dex", "dey", "dix", "diy", "du")] == [0.0, -150.0, -259.0, 0.0, 500.0, 65.0]
-    assert set(SCHEMA) == {"scenario", "orbit", "gnss", "taff", "telecommands", "ground", "montecarlo"}
+    assert set(SCHEMA) == {"scenario", "orbit", "gnss", "taff", "telecommands", "ground", "montecarlo", "units"}
 
 
 def test_readme_and_ci_run_the_same_test_command():
