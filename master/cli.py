@@ -43,16 +43,24 @@ def _scenario_or_none(command: str, name: str | None, days: float | None = None,
     try:
         scenario = load_scenario(name)
         scenario = scenario if days is None else scenario.with_days(days)
-        units = {}
-        for item in fmus:
-            unit, sep, path = item.partition("=")
-            if not sep or not unit or not path:
-                raise ScenarioError(f"--fmu {item}: expected UNIT=FILE.fmu (units: orbit, gnss, taff)")
-            units[unit] = path
+        units = _fmu_units(fmus)
         return scenario.with_units(units) if units else scenario
     except ScenarioError as exc:
         print(f"taff {command}: {exc}", file=sys.stderr)
         return None
+
+
+def _fmu_units(fmus: Sequence[str]) -> dict[str, str]:
+    """``--fmu UNIT=FILE.fmu`` options as ``{unit: path}`` (the paths checked by :meth:`Scenario.with_units`)."""
+    from master.scenario import ScenarioError
+
+    units = {}
+    for item in fmus:
+        unit, sep, path = item.partition("=")
+        if not sep or not unit or not path:
+            raise ScenarioError(f"--fmu {item}: expected UNIT=FILE.fmu (units: orbit, gnss, taff)")
+        units[unit] = path
+    return units
 
 
 def _plan_or_none(command: str, scenario):
@@ -323,6 +331,7 @@ def _add_montecarlo(subparsers: argparse._SubParsersAction) -> None:
 
 def _faults(args: argparse.Namespace) -> int:
     from master.fault_campaign import FAULT_DIR, fault_scenarios, run_campaign, table_markdown
+    from master.fmu_check import UnitRefused
     from master.scenario import ScenarioError
 
     paths = fault_scenarios()
@@ -330,9 +339,14 @@ def _faults(args: argparse.Namespace) -> int:
         paths = [FAULT_DIR / f"{name}.toml" for name in args.only]
     out = Path(args.out)
     try:
-        rows = run_campaign(out, days=args.days, paths=paths, quiet=True, log=lambda m: print(m, file=sys.stderr))
+        rows = run_campaign(out, days=args.days, paths=paths, quiet=True, log=lambda m: print(m, file=sys.stderr),
+                            units=_fmu_units(args.fmu))
     except ScenarioError as exc:
         print(f"taff faults: {exc}", file=sys.stderr)
+        return 2
+    except UnitRefused as exc:
+        for line in exc.problems:
+            print(f"taff faults: {line}", file=sys.stderr)
         return 2
     command = " ".join(["taff", *(sys.argv[1:] if len(sys.argv) > 1 else ["faults"])])
     text = f"# Fault campaign\n\nMade by `{command}`; definitions of the columns in docs/faults.md.\n\n" + table_markdown(rows)
@@ -354,12 +368,14 @@ def _add_faults(subparsers: argparse._SubParsersAction) -> None:
             "the time to recover, the maneuvers commanded while invalid (must be 0) and the check of\n"
             "the behaviour docs/faults.md expects.  Exit code 1 when a check fails."),
         epilog="example: taff faults --out runs/faults\n"
-               "         taff faults --days 0.5 --only isl_outage outlier",
+               "         taff faults --days 0.5 --only isl_outage outlier\n"
+               "         taff faults --days 0.5 --fmu taff=my_flight_software.fmu   # the campaign on your flight software",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--days", type=float, default=None, help="simulated days of each scenario, overriding theirs")
     parser.add_argument("--out", default="runs/faults", help="output directory (default: runs/faults)")
     parser.add_argument("--only", nargs="+", metavar="NAME", default=None, help="only these scenarios of scenarios/faults/ (file stems)")
+    _add_fmu_option(parser)
     parser.set_defaults(handler=_faults)
 
 

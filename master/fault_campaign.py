@@ -314,8 +314,10 @@ def nominal_of(scenario: Scenario) -> Scenario:
     return dataclasses.replace(scenario, name=f"{scenario.name}_nominal", faults=())
 
 
-def run_campaign(out_dir: Path, *, days: float | None = None, paths: list[Path] | None = None, quiet: bool = True, log=print) -> list[FaultRow]:
-    """Run every fault scenario (and each distinct fault-free reference once) into ``out_dir``."""
+def run_campaign(out_dir: Path, *, days: float | None = None, paths: list[Path] | None = None, quiet: bool = True, log=print,
+                 units: dict[str, str] | None = None) -> list[FaultRow]:
+    """Run every fault scenario (and each distinct fault-free reference once) into ``out_dir``;
+    ``units``: FMUs to run in the units' places (``taff faults --fmu``, :meth:`Scenario.with_units`)."""
     out_dir = Path(out_dir)
     rows: list[FaultRow] = []
     nominal_cache: dict[tuple, dict] = {}
@@ -323,6 +325,8 @@ def run_campaign(out_dir: Path, *, days: float | None = None, paths: list[Path] 
         scenario = load_scenario(path)
         if days is not None:
             scenario = scenario.with_days(days)
+        if units:
+            scenario = scenario.with_units(units)
         plan = RunPlan.from_scenario(scenario)
         reference = RunPlan.from_scenario(nominal_of(scenario))
         key = (reference.steps, reference.fingerprint())
