@@ -64,12 +64,39 @@ def _taff(capsys, *argv: str) -> tuple[int, list[str]]:
 
 # --------------------------------------------------------------------------- the hold controller
 
+HOLD_SCENARIO = """extends = "tandemx_n3"
+[scenario]
+name = "hold"
+days = 0.5
+
+[units]
+taff = "hold.fmu"
+
+[[faults]]
+kind = "stuck_solution"
+target = "chaser"
+start_s = 8000.0
+end_s = 8100.0
+
+[[faults]]
+kind = "telecommand"
+start_s = 7000.0
+end_s = 7500.0
+tc_control_period_orbits = 0
+"""
+"""Half a day of tandemx_n3 (no ground maneuver before day 1) with the hold FMU in the taff unit's
+place (``[units]``, a path relative to the file), a fault on the gnss -> taff wires and a
+telecommand fault on an input the hold FMU does not have."""
+
+
 @pytest.fixture(scope="module")
 def hold_run(tmp_path_factory, built, hold_fmu):
-    """Half a day of tandemx_n3 with the hold FMU in the taff unit's place (no ground maneuver
-    before day 1), through the command line."""
-    out = tmp_path_factory.mktemp("hold_run")
-    rc = taff_main(["run", "--days", "0.5", "--quiet", "--fmu", f"taff={hold_fmu}", "--out", str(out)])
+    """The hold scenario through the command line: (exit code, run directory, summary, time series)."""
+    where = tmp_path_factory.mktemp("hold_run")
+    shutil.copyfile(hold_fmu, where / "hold.fmu")
+    (where / "hold.toml").write_text(HOLD_SCENARIO)
+    out = where / "run"
+    rc = taff_main(["run", str(where / "hold.toml"), "--quiet", "--out", str(out)])
     return rc, out, json.loads((out / "summary.json").read_text()), read_time_series(out / "timeseries.csv")
 
 
@@ -78,7 +105,7 @@ def test_the_hold_fmu_passes_the_check_with_what_it_lacks_listed(capsys, hold_fm
     assert rc == 0, err
     check = check_fmu("taff", hold_fmu)
     assert list(check.not_fed) == NOT_REQUIRED_TAFF_INPUTS
-    assert not check.can_checkpoint and "cannot run" not in err[-1] and "no checkpoints" in err[-1]
+    assert not check.can_checkpoint and "can run in the taff unit's place" in err[-1] and "without checkpoints" in err[-1]
     notes = {r.item: r.remark for r in check.rows if r.verdict == "note"}
     assert "keeps its start value" in notes["log_every_steps"]  # a parameter the testbed does not know
     assert "not recorded" in notes["valid_steps"]  # an output of its own
@@ -88,7 +115,7 @@ def test_the_testbed_runs_the_hold_fmu_and_says_which_fmu_ran(hold_run, hold_fmu
     rc, out, summary, series = hold_run
     assert rc == 0 and summary["status"] == "completed"
     taff = summary["units"]["taff"]
-    assert taff["foreign"] is True and taff["fmu"] == str(hold_fmu.resolve())
+    assert taff["foreign"] is True and taff["fmu"] == str(out.parent / "hold.fmu")
     assert taff["sha256"] == file_sha256(hold_fmu) and taff["guid"] == read_model_description(str(hold_fmu)).guid
     assert taff["inputs_not_fed"] == NOT_REQUIRED_TAFF_INPUTS  # said once, in the summary
     assert not summary["units"]["orbit"]["foreign"] and summary["units"]["orbit"]["fmu"].endswith("fmus/orbit.fmu")
@@ -103,6 +130,10 @@ def test_the_testbed_runs_the_hold_fmu_and_says_which_fmu_ran(hold_run, hold_fmu
         assert (out / name).stat().st_size > 0
     assert summary["checkpoints"].startswith("off:") and "canGetAndSetFMUstate" in summary["checkpoints"]
     assert not (out / "checkpoint").exists()
+    # the faults were injected: the chaser's solution the hold FMU saw was the one before the window, held
+    t, x = series["time"], series["chaser_nav_r_ecef_x"]
+    window = (t >= 8000.0) & (t < 8100.0)
+    assert np.count_nonzero(window) == 10 and np.all(x[window] == x[t == 7990.0]) and x[t == 8100.0] != x[t == 7990.0]
 
 
 def _orbit_mean(x: np.ndarray, steps: int) -> np.ndarray:
