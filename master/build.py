@@ -130,7 +130,8 @@ _SKIP_DIRS = {"__pycache__", ".pytest_cache", ".mypy_cache"}
 _SKIP_SUFFIXES = {".pyc", ".pyo", ".fmu"}
 
 
-def _files_of(package_dir: Path) -> list[Path]:
+def files_of(package_dir: Path) -> list[Path]:
+    """The files under ``package_dir`` an FMU carries (sorted; no caches, no byte code, no FMUs)."""
     files = []
     for path in sorted(package_dir.rglob("*")):
         rel = path.relative_to(package_dir)
@@ -143,12 +144,12 @@ def package_files(spec: FmuSpec) -> list[Path]:
     """The files of ``spec``'s package that go into the FMU (sorted; no caches, no byte code)."""
     if not spec.package_dir.is_dir():
         raise BuildError(f"{spec.name}: package directory {spec.package_dir} does not exist")
-    return _files_of(spec.package_dir)
+    return files_of(spec.package_dir)
 
 
 def shared_files() -> list[Path]:
     """The files of :data:`SHARED_PACKAGE` that go into every FMU."""
-    return _files_of(REPO_ROOT / SHARED_PACKAGE)
+    return files_of(REPO_ROOT / SHARED_PACKAGE)
 
 
 def sources_hash(spec: FmuSpec) -> str:

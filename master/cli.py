@@ -72,10 +72,7 @@ def _plan_or_none(command: str, scenario):
     try:
         plan = RunPlan.from_scenario(scenario)
     except UnitRefused as exc:
-        for line in exc.problems:
-            print(f"taff {command}: {line}", file=sys.stderr)
-        print(f"taff {command}: {len(exc.problems)} problem(s): nothing was started (taff check-fmu UNIT FILE.fmu shows the whole table)",
-              file=sys.stderr)
+        _print_refused(command, exc)
         return None
     for unit, check in plan.foreign.items():
         shown = ", ".join(check.not_fed[:4]) + (", ..." if len(check.not_fed) > 4 else "")
@@ -84,6 +81,14 @@ def _plan_or_none(command: str, scenario):
         print(f"taff {command}: {unit} unit: {check.path} ({check.model_name}, GUID {check.guid}, sha256 {check.sha256[:16]}...) "
               f"in place of fmus/{unit}.fmu{not_fed}{defaults}", file=sys.stderr)
     return plan
+
+
+def _print_refused(command: str, exc) -> None:
+    """One line per problem of a refused FMU (:class:`master.fmu_check.UnitRefused`), then the count."""
+    for line in exc.problems:
+        print(f"taff {command}: {line}", file=sys.stderr)
+    print(f"taff {command}: {len(exc.problems)} problem(s): nothing was started (taff check-fmu UNIT FILE.fmu shows the whole table)",
+          file=sys.stderr)
 
 
 def _add_fmu_option(parser: argparse.ArgumentParser) -> None:
@@ -345,8 +350,7 @@ def _faults(args: argparse.Namespace) -> int:
         print(f"taff faults: {exc}", file=sys.stderr)
         return 2
     except UnitRefused as exc:
-        for line in exc.problems:
-            print(f"taff faults: {line}", file=sys.stderr)
+        _print_refused("faults", exc)
         return 2
     command = " ".join(["taff", *(sys.argv[1:] if len(sys.argv) > 1 else ["faults"])])
     text = f"# Fault campaign\n\nMade by `{command}`; definitions of the columns in docs/faults.md.\n\n" + table_markdown(rows)

@@ -20,7 +20,13 @@ or instantiated, and compared with the unit's interface (``<package>/interface.p
 - the capabilities the master relies on: FMI 2.0 Co-Simulation with a binary for this platform,
   driven at a fixed 10 s step (``canHandleVariableCommunicationStepSize`` is not needed);
   ``canGetAndSetFMUstate`` and ``canSerializeFMUstate`` for the checkpoints (optional: without
-  them no checkpoint is written and the run cannot be resumed).
+  them no checkpoint is written and the run cannot be resumed);
+- Python code that the testbed's process would not run: a pythonfmu FMU runs in the master's
+  interpreter and imports its modules by name from its ``resources/``, so a package or slave
+  module named like one of the project's (``taff_fmu``, ``fmu_support``, ``taff_slave``, ...), which
+  the testbed has imported already, would run the project's copy instead of the FMU's.  Such code
+  must be the project's byte for byte (the project's own FMU, copied, is); otherwise it is a
+  problem (rename the package).
 
 :func:`check_fmu` returns an :class:`FmuCheck`: the rows of the table, the problems (one line
 each) and what the run plan needs (which inputs are not fed, which defaults to set).
@@ -37,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from fmu_support.interface import INPUT, OUTPUT, PARAMETER, REAL, Var
+from master.build import REPO_ROOT, SHARED_PACKAGE, UNITS, files_of
 from master.connections import CONNECTIONS
 from master.model_description import parse_unit
 from master.schema import INTERFACES, STEP_S
@@ -333,6 +340,40 @@ def _capability_rows(md, names: set[str]) -> tuple[list[Row], bool]:
     return rows, state
 
 
+# --------------------------------------------------------------------------- Python code of the FMU
+
+def _project_sources() -> dict[str, dict[str, Path]]:
+    """Top-level names the testbed's process imports from this repository (its packages and the
+    project FMUs' slave modules) -> {path under resources/: the repository's file}."""
+    out: dict[str, dict[str, Path]] = {}
+    for package in (*(spec.package for spec in UNITS.values()), SHARED_PACKAGE, "master"):
+        root = REPO_ROOT / package
+        out[package] = {f"resources/{package}/{p.relative_to(root).as_posix()}": p for p in files_of(root)}
+    for spec in UNITS.values():
+        out[spec.slave_module] = {f"resources/{spec.slave_module}.py": spec.slave_file}
+    return out
+
+
+def _shadow_rows(zf: zipfile.ZipFile, names: set[str]) -> list[Row]:
+    """A row per top-level Python package or module of ``resources/`` that bears a project name."""
+    rows = []
+    for name, ours in _project_sources().items():
+        theirs = {n for n in names if n == f"resources/{name}.py" or n.startswith(f"resources/{name}/")}
+        theirs = {n for n in theirs if not n.endswith("/") and "__pycache__" not in n and not n.endswith(".pyc")}
+        if not theirs:
+            continue
+        what = f"resources/{name}" + ("/" if any(n.startswith(f"resources/{name}/") for n in theirs) else ".py")
+        differ = sorted(n for n in theirs if n not in ours or zf.read(n) != ours[n].read_bytes())
+        differ += sorted(n for n, p in ours.items() if n not in theirs and p.suffix == ".py")
+        if differ:
+            rows.append(Row(what, f"not the testbed's {name}, or byte for byte it", f"{len(differ)} file(s) differ, e.g. {differ[0]}", PROBLEM,
+                            f"this process imports the testbed's own {name}, and pythonfmu would run that, not the FMU's: "
+                            "rename the package (or module)"))
+        else:
+            rows.append(Row(what, f"not the testbed's {name}, or byte for byte it", "the testbed's, byte for byte", FITS))
+    return rows
+
+
 # --------------------------------------------------------------------------- the check
 
 def check_fmu(unit: str, path: str | Path, *, start_values: Mapping[str, Any] | None = None) -> FmuCheck:
@@ -359,6 +400,7 @@ def check_fmu(unit: str, path: str | Path, *, start_values: Mapping[str, Any] | 
     try:
         with zipfile.ZipFile(path) as zf:
             names = set(zf.namelist())
+            code_rows = _shadow_rows(zf, names)
     except (zipfile.BadZipFile, OSError) as exc:
         return refused("zip archive", f"cannot be read as a zip archive ({exc}): corrupt, or not an FMU", sha)
     if "modelDescription.xml" not in names:
@@ -373,7 +415,7 @@ def check_fmu(unit: str, path: str | Path, *, start_values: Mapping[str, Any] | 
     capability_rows, state = _capability_rows(md, names)
     variable_rows, plan = _variable_rows(unit, md, start_values)
     return FmuCheck(
-        unit=unit, path=path, sha256=sha, rows=(*capability_rows, *variable_rows), guid=md.guid or "",
+        unit=unit, path=path, sha256=sha, rows=(*capability_rows, *code_rows, *variable_rows), guid=md.guid or "",
         model_name=md.modelName or "", generation_tool=md.generationTool or "",
         variables=frozenset(v.name for v in md.modelVariables), not_fed=tuple(plan["not_fed"]),
         not_set=tuple(plan["not_set"]), defaults_set=dict(plan["defaults_set"]), can_checkpoint=state,

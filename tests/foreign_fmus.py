@@ -7,6 +7,7 @@
   schema's xs:double wants them; ``taff check-fmu`` refuses the FMU as pythonfmu writes it);
 - :func:`rewrite_model_description` copies an FMU with its modelDescription.xml edited (an FMU
   that does not conform: a variable removed, a type changed, Model Exchange only);
+- :func:`replace_member` copies an FMU with one file of its archive replaced (a modified TAFF);
 - :func:`corrupt` copies an FMU cut short (not a zip archive any more).
 
     python tests/foreign_fmus.py hold runs/hold.fmu     # the README's example FMU
@@ -57,7 +58,8 @@ def mend_pythonfmu_xml(xml: bytes, units: dict[str, str]) -> bytes:
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
-def _replace(src: Path, dst: Path, name: str, data: bytes) -> Path:
+def replace_member(src: Path, dst: Path, name: str, data: bytes) -> Path:
+    """A copy of the FMU ``src`` at ``dst`` with the archive member ``name`` holding ``data``."""
     dst.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
@@ -77,7 +79,7 @@ def build_hold(dest: Path) -> Path:
         with zipfile.ZipFile(built) as zf:
             xml = zf.read("modelDescription.xml")
         units = {name: unit for name, type_, *_rest in _load(HOLD_SLAVE).VARIABLES for unit in [_rest[2]] if type_ == "Real"}
-        return _replace(built, dest, "modelDescription.xml", mend_pythonfmu_xml(xml, units))
+        return replace_member(built, dest, "modelDescription.xml", mend_pythonfmu_xml(xml, units))
 
 
 def rewrite_model_description(src: Path, dst: Path, edit: Callable[[ET.Element], None]) -> Path:
@@ -85,7 +87,7 @@ def rewrite_model_description(src: Path, dst: Path, edit: Callable[[ET.Element],
     with zipfile.ZipFile(src) as zf:
         root = ET.fromstring(zf.read("modelDescription.xml"))
     edit(root)
-    return _replace(Path(src), Path(dst), "modelDescription.xml", ET.tostring(root, encoding="UTF-8", xml_declaration=True))
+    return replace_member(Path(src), Path(dst), "modelDescription.xml", ET.tostring(root, encoding="UTF-8", xml_declaration=True))
 
 
 def corrupt(src: Path, dst: Path) -> Path:

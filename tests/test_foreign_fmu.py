@@ -32,7 +32,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.ssp.ssd import read_ssd
 
-from foreign_fmus import corrupt, rewrite_model_description, variable
+from foreign_fmus import corrupt, replace_member, rewrite_model_description, variable
 from master.cli import main as taff_main
 from master.connections import UNIT_ORDER
 from master.cosim import run_scenario
@@ -295,6 +295,18 @@ def test_a_non_conforming_fmu_is_refused_one_line_per_problem(case, capsys, tmp_
     assert rc == 2
     assert err[:-1] == [f"taff run: taff unit, {bad}: {expected}"]
     assert "nothing was started" in err[-1] and not out.exists()
+
+
+def test_a_modified_taff_under_the_projects_package_name_is_refused(tmp_path, built):
+    """pythonfmu imports the FMU's code by name in the master's interpreter, which holds the
+    testbed's taff_fmu already: a modified copy of the package would never run."""
+    member = "resources/taff_fmu/control.py"
+    with zipfile.ZipFile(built["taff"]) as zf:
+        code = zf.read(member)
+    modified = replace_member(built["taff"], tmp_path / "modified.fmu", member, code + b"\n# re-tuned\n")
+    assert check_fmu("taff", modified).problems == [
+        "resources/taff_fmu/: this process imports the testbed's own taff_fmu, and pythonfmu would run that, not the FMU's: "
+        "rename the package (or module)"]
 
 
 def _odd_details(root: ET.Element) -> None:
