@@ -45,7 +45,7 @@ from typing import Any
 from fmu_support.interface import INPUT, OUTPUT, PARAMETER, REAL, Var
 from master.build import REPO_ROOT, SHARED_PACKAGE, UNITS, files_of
 from master.connections import CONNECTIONS
-from master.model_description import parse_unit
+from master.model_description import BASE_UNITS, parse_unit
 from master.schema import INTERFACES, STEP_S
 
 FITS, PROBLEM, NOTE = "fits", "PROBLEM", "note"
@@ -170,7 +170,7 @@ def _base(name: str, definitions: Mapping[str, Any]) -> tuple[dict[str, int], fl
         b = unit.baseUnit
         if b.offset:
             return None
-        exps = {k: int(getattr(b, k)) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad") if getattr(b, k)}
+        exps = {k: int(getattr(b, k)) for k in BASE_UNITS if getattr(b, k)}
         return exps, float(b.factor)
     try:
         return parse_unit(name)

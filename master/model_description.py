@@ -21,11 +21,11 @@ class ModelDescriptionError(ValueError):
     """The unit's metadata does not fit its modelDescription.xml; the message lists every problem."""
 
 
-_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 """The exponents of an FMI 2.0 ``BaseUnit`` (fmi2Unit.xsd), in schema order."""
 
 _UNIT_SYMBOLS: dict[str, tuple[dict[str, int], float]] = {
-    **{b: ({b: 1}, 1.0) for b in _BASE_UNITS},
+    **{b: ({b: 1}, 1.0) for b in BASE_UNITS},
     "g": ({"kg": 1}, 1e-3),
     "km": ({"m": 1}, 1e3),
     "N": ({"kg": 1, "m": 1, "s": -2}, 1.0),
@@ -67,7 +67,7 @@ def parse_unit(unit: str) -> tuple[dict[str, int], float]:
             factor *= f ** power
             for b, e in base.items():
                 exps[b] = exps.get(b, 0) + e * power
-    return {b: exps[b] for b in _BASE_UNITS if exps.get(b)}, factor
+    return {b: exps[b] for b in BASE_UNITS if exps.get(b)}, factor
 
 
 # --------------------------------------------------------------------------- modelDescription.xml
