@@ -84,9 +84,10 @@ def execute_run(spec: RunSpec) -> dict:
             "wall_time_s": time.perf_counter() - t0, "worker": where, "summary": summary}
 
 
-def prepare_worker() -> dict:
-    """Worker side, once per worker before the runs: build or check the FMUs (``client.run``)."""
-    return {name: str(ensure_built(name)) for name in UNITS}
+def prepare_worker(foreign: tuple[str, ...] = ()) -> dict:
+    """Worker side, once per worker before the runs: build or check the FMUs (``client.run``),
+    but those of the units a foreign FMU replaces (the scenario's ``[units]``)."""
+    return {name: str(ensure_built(name)) for name in UNITS if name not in foreign}
 
 
 # --------------------------------------------------------------------------------------------
@@ -251,7 +252,7 @@ def _submit_and_collect(client, specs: Sequence[RunSpec], index: dict, index_pat
     from dask.distributed import as_completed
 
     with contextlib.suppress(Exception):  # best effort: a worker that joins later builds on its first run
-        client.run(prepare_worker)
+        client.run(prepare_worker, tuple(specs[0].scenario.units) if specs else ())
     token = uuid.uuid4().hex[:8]
     by_key = {}
     futures = []

@@ -371,3 +371,18 @@ def test_export_ssp_carries_the_foreign_fmu(capsys, tmp_path, built, hold_fmu):
     into_taff = {c.endConnector for c in ssd.system.connections if c.endElement == "taff"}
     assert into_taff == {f"{who}_nav_{q}" for who in ("leader", "chaser") for q in
                          (*(f"r_ecef_{a}" for a in "xyz"), *(f"v_ecef_{a}" for a in "xyz"), "valid")}
+
+
+@pytest.mark.parametrize("unit", UNIT_ORDER)
+def test_the_projects_own_fmus_pass_their_own_check(unit, built):
+    """The check is generated from the same interfaces the FMUs are built from: each fits, with
+    nothing left unfed and no default to mend."""
+    check = check_fmu(unit, built[unit])
+    assert check.ok, check.problems
+    assert check.can_checkpoint and not check.not_fed and not check.defaults_set
+
+
+def test_a_campaign_with_a_foreign_unit_does_not_build_the_projects_one(built):
+    from master.montecarlo import prepare_worker
+
+    assert set(prepare_worker(("taff",))) == {"orbit", "gnss"}
