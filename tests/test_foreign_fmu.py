@@ -7,7 +7,7 @@
   the mean aDu follows the Keplerian drift of the mean Da under the differential drag and J2,
   computed here from the initial state, the NRLMSISE-00 density along the orbit and the secular
   J2 rates (not from the orbit unit), and the along-track control error grows with it;
-- the project's own taff.fmu copied elsewhere and passed with ``--fmu taff=...`` gives the default
+- the project's own taff.fmu and gnss.fmu copied elsewhere and passed with ``--fmu`` give the default
   run's time series byte for byte, and its checkpoints resume bit for bit;
 - FMUs that do not conform (a navigation input missing, an output of the wrong type, Model
   Exchange only, a corrupt zip) are refused by ``check-fmu`` and by ``run`` with exit 2 and one
@@ -219,21 +219,31 @@ def test_no_resume_without_fmu_state(capsys, tmp_path, hold_fmu, built):
 
 # --------------------------------------------------------------------------- the project's own, copied
 
-def test_the_own_taff_fmu_copied_elsewhere_gives_the_same_bytes_and_resumes(capsys, tmp_path, built):
-    copy = tmp_path / "elsewhere" / "my_taff.fmu"
-    copy.parent.mkdir()
-    shutil.copyfile(built["taff"], copy)
+def test_the_own_fmus_copied_elsewhere_give_the_same_bytes_and_resume(capsys, tmp_path, built, monkeypatch):
+    """taff.fmu and gnss.fmu copied and passed with two --fmu options; 1.1 orbits (one checkpoint)."""
+    import master.plan
+
+    copies = {unit: tmp_path / "elsewhere" / f"my_{unit}.fmu" for unit in ("taff", "gnss")}
+    copies["taff"].parent.mkdir()
+    for unit, copy in copies.items():
+        shutil.copyfile(built[unit], copy)
     days = str(1.1 * ORBIT_STEPS * 10.0 / 86400.0)
     rc_a, _ = _taff(capsys, "run", "--days", days, "--quiet", "--out", tmp_path / "default")
-    rc_b, err = _taff(capsys, "run", "--days", days, "--quiet", "--fmu", f"taff={copy}", "--out", tmp_path / "copy")
+    asked = []
+    monkeypatch.setattr(master.plan, "ensure_built", lambda unit: asked.append(unit) or built[unit])
+    rc_b, err = _taff(capsys, "run", "--days", days, "--quiet", "--fmu", f"taff={copies['taff']}", "--fmu", f"gnss={copies['gnss']}",
+                      "--out", tmp_path / "copy")
     assert rc_a == rc_b == 0
-    assert any("taff unit" in line and str(copy) in line for line in err)
+    assert asked == ["orbit"]  # the project's own build only for the unit no FMU replaces
+    assert any("taff unit" in line and str(copies["taff"]) in line for line in err)
     assert (tmp_path / "default" / "timeseries.csv").read_bytes() == (tmp_path / "copy" / "timeseries.csv").read_bytes()
-    taff = json.loads((tmp_path / "copy" / "summary.json").read_text())["units"]["taff"]
-    assert taff["foreign"] and taff["fmu"] == str(copy) and taff["sha256"] == file_sha256(built["taff"])
+    units = json.loads((tmp_path / "copy" / "summary.json").read_text())["units"]
+    for unit, copy in copies.items():
+        assert units[unit]["foreign"] and units[unit]["fmu"] == str(copy) and units[unit]["sha256"] == file_sha256(built[unit])
+    assert not units["orbit"]["foreign"]
     # it can get and set its state: checkpoints, and a resumed run gives the same bytes
     assert (tmp_path / "copy" / "checkpoint" / "taff.fmustate").is_file()
-    plan = RunPlan.from_scenario(load_scenario("tandemx_n3").with_days(float(days)).with_units({"taff": str(copy)}))
+    plan = RunPlan.from_scenario(load_scenario("tandemx_n3").with_days(float(days)).with_units({u: str(p) for u, p in copies.items()}))
     failed = run_scenario(plan, tmp_path / "resumed", quiet=True, fail_at_step=ORBIT_STEPS + 20)
     assert failed.status == "failed"
     resumed = run_scenario(plan, tmp_path / "resumed", quiet=True, resume_from=tmp_path / "resumed")
