@@ -26,7 +26,8 @@ def _add_build(subparsers: argparse._SubParsersAction) -> None:
             "Build the FMUs with pythonfmu (each in its own subprocess), add units, output\n"
             "dependencies and InitialUnknowns to each modelDescription.xml, validate them with\n"
             "fmpy validate and fmutool -check, and install them in fmus/.  An FMU is rebuilt\n"
-            "only when its package's sources or master/build.py changed, unless --force is given."),
+            "only when what determines it changed (its package, fmu_support, the modelDescription\n"
+            "post-processor, the native loader, pythonfmu's version), unless --force is given."),
         epilog="example: taff build            # all FMUs that are stale\n"
                "         taff build --force taff",
         formatter_class=argparse.RawDescriptionHelpFormatter,

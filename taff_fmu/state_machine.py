@@ -423,7 +423,7 @@ class InPlaneStateMachine:
         self.state = InPlaneState.TRIM_PENDING
 
     def _trim(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
-        """State 6 -> 1 (option): one along-track burn in the middle of the period re-aims Du at its target.
+        """State 6 -> 6 or 1 (option): one along-track trim burn (of ``trims_per_period``) re-aims Du at its target.
 
         With t_e the end of the period (the next first maneuver) and S = t_e - t_trim, Eq. (19)
         gives Du(t_e) = Du + other - 3/2 n Da' S, so Da' = (Du + other - Du^t) / (3/2 n S) and
