@@ -251,8 +251,10 @@ def run_campaign(
 def _submit_and_collect(client, specs: Sequence[RunSpec], index: dict, index_path: Path, result: CampaignResult, bar) -> None:
     from dask.distributed import as_completed
 
-    with contextlib.suppress(Exception):  # best effort: a worker that joins later builds on its first run
+    try:  # best effort: a worker that joins later builds on its first run
         client.run(prepare_worker, tuple(specs[0].scenario.units) if specs else ())
+    except Exception as exc:  # said, not hidden: each worker then builds on its first run
+        print(f"taff montecarlo: preparing the workers failed ({type(exc).__name__}: {exc}); each builds its FMUs on its first run", file=sys.stderr)
     token = uuid.uuid4().hex[:8]
     by_key = {}
     futures = []
