@@ -17,7 +17,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .drift import DriftEstimator
-from .frames import argument_of_latitude_rad, hill_frame, inclination_rad, inertial_velocity_from_ecef, mean_motion_rad_s, norm, orbit_averaged_semimajor_axis_m, relative_state_hill, semimajor_axis_m
+from .frames import (
+    argument_of_latitude_rad,
+    hill_frame,
+    inclination_rad,
+    inertial_velocity_from_ecef,
+    mean_motion_rad_s,
+    norm,
+    orbit_averaged_semimajor_axis_m,
+    relative_state_in_hill_frame,
+    semimajor_axis_m,
+)
 from .interface import INTERFACE, Flag
 from .observer import KnownManeuver, ObserverConfig, RelativeNavigationFilter
 from .safety import min_rn_separation_m
@@ -94,16 +104,19 @@ class FlightOutput:
     da_rate_m_s: float = 0.0
 
 
-def _solution_plausible(nav: NavSolution) -> bool:
-    """A flagged-valid solution is used only if finite and of a low-Earth orbit's size (m, m/s)."""
+def _plausible_values(nav: NavSolution) -> tuple[float, float, float, float, float, float] | None:
+    """The six floats (r m, v m/s) of a flagged-valid solution when finite and of a low-Earth orbit's size, else None."""
     try:
-        r = [float(x) for x in nav.r_ecef_m]
-        v = [float(x) for x in nav.v_ecef_m_s]
+        rx, ry, rz = (float(x) for x in nav.r_ecef_m)
+        vx, vy, vz = (float(x) for x in nav.v_ecef_m_s)
     except (TypeError, ValueError):
-        return False
-    if len(r) != 3 or len(v) != 3 or not all(math.isfinite(x) for x in r + v):
-        return False
-    return R_MIN_M <= math.hypot(*r) <= R_MAX_M and V_MIN_M_S <= math.hypot(*v) <= V_MAX_M_S
+        return None
+    # a sum of finite values that is not finite holds a value far beyond the bounds below
+    if not math.isfinite(rx + ry + rz + vx + vy + vz):
+        return None
+    if R_MIN_M <= math.hypot(rx, ry, rz) <= R_MAX_M and V_MIN_M_S <= math.hypot(vx, vy, vz) <= V_MAX_M_S:
+        return (rx, ry, rz, vx, vy, vz)
+    return None
 
 
 _EVENT_FLAGS = (
@@ -115,12 +128,13 @@ _EVENT_FLAGS = (
     ("second_from_prediction", Flag.SECOND_FROM_PREDICTION),
     ("second_planned", Flag.SECOND_PLANNED),
 )
+_EVENT_FLAGS = tuple((name, int(flag)) for name, flag in _EVENT_FLAGS)
 """The flag of each side result of the state machines (``StepEvents`` field)."""
 
 
-def _event_flags(events: StepEvents) -> Flag:
+def _event_flags(events: StepEvents) -> int:
     """The flags of the state machines' side results at one update."""
-    flags = Flag.NONE
+    flags = 0
     for name, flag in _EVENT_FLAGS:
         if getattr(events, name):
             flags |= flag
@@ -158,7 +172,7 @@ class TaffFlightSoftware:
         apriori: tuple[AprioriManeuver, ...] = (),
     ) -> FlightOutput:
         """One 10 s update.  Never raises; see the module docstring."""
-        flags = Flag.NONE
+        flags = 0
         try:
             if not (isinstance(t_s, (int, float)) and math.isfinite(t_s)) or t_s <= self._last_t_s:
                 out = self.snapshot()
@@ -180,9 +194,9 @@ class TaffFlightSoftware:
         return self.out
 
     # -- telecommands and a-priori information -------------------------------------------
-    def _accept_telecommands(self, tc: Telecommands | None) -> Flag:
+    def _accept_telecommands(self, tc: Telecommands | None) -> Flag | int:
         if tc is None or tc == self._last_seen_tc:
-            return Flag.NONE
+            return 0
         self._last_seen_tc = tc
         problems = telecommand_problems(tc)
         if problems:
@@ -190,10 +204,10 @@ class TaffFlightSoftware:
             self.out.tc_last_refusal = "; ".join(problems)
             return Flag.TELECOMMAND_REFUSED
         self.tc = tc
-        return Flag.NONE
+        return 0
 
-    def _accept_apriori(self, apriori: tuple[AprioriManeuver, ...]) -> Flag:
-        flags = Flag.NONE
+    def _accept_apriori(self, apriori: tuple[AprioriManeuver, ...]) -> Flag | int:
+        flags = 0
         cfg = self.filter.config
         for m in apriori:
             key = (bool(m.by_leader), int(m.count))
@@ -210,42 +224,43 @@ class TaffFlightSoftware:
         return flags
 
     # -- navigation ------------------------------------------------------------------------
-    def _solution_flag(self, who: str, nav: NavSolution, missing: Flag, invalid: Flag, stale: Flag) -> Flag:
-        """Why one solution cannot be used (NONE when it can): flagged invalid, implausible, or frozen."""
+    def _solution_flag(self, who: str, nav: NavSolution, missing: Flag, invalid: Flag, stale: Flag) -> tuple[Flag | int, tuple[float, ...] | None]:
+        """Why one solution cannot be used (0 when it can), and its six floats when it can: flagged
+        invalid, implausible, or frozen."""
         if not nav.valid:
-            return missing
-        if not _solution_plausible(nav):
-            return invalid
-        if self._stale(who, nav):
-            return stale
-        return Flag.NONE
+            return missing, None
+        values = _plausible_values(nav)
+        if values is None:
+            return invalid, None
+        if self._stale(who, values):
+            return stale, None
+        return 0, values
 
-    def _navigate(self, t_s: float, chaser: NavSolution, leader: NavSolution) -> tuple[Flag, bool]:
+    def _navigate(self, t_s: float, chaser: NavSolution, leader: NavSolution) -> tuple[Flag | int, bool]:
         """Input checks, geometry, filter initialisation, time and measurement updates.
 
         Returns the flags and whether a measurement was accepted at this update.
         """
-        chaser_flag = self._solution_flag("chaser", chaser, Flag.CHASER_MISSING, Flag.CHASER_INVALID_VALUES, Flag.CHASER_STALE)
-        leader_flag = self._solution_flag("leader", leader, Flag.LEADER_MISSING, Flag.LEADER_INVALID_VALUES, Flag.LEADER_STALE)
+        chaser_flag, chaser_values = self._solution_flag("chaser", chaser, Flag.CHASER_MISSING, Flag.CHASER_INVALID_VALUES, Flag.CHASER_STALE)
+        leader_flag, leader_values = self._solution_flag("leader", leader, Flag.LEADER_MISSING, Flag.LEADER_INVALID_VALUES, Flag.LEADER_STALE)
         flags = chaser_flag | leader_flag
-        chaser_ok, leader_ok = not chaser_flag, not leader_flag
 
         geometry = relative = None
-        if chaser_ok:
-            r_c = np.asarray(chaser.r_ecef_m, dtype=float)
-            v_c = np.asarray(chaser.v_ecef_m_s, dtype=float)
+        if chaser_values is not None:
+            r_c = np.array(chaser_values[:3])
+            v_c = np.array(chaser_values[3:])
             v_inertial = inertial_velocity_from_ecef(r_c, v_c)
-            if leader_ok:
-                r_l = np.asarray(leader.r_ecef_m, dtype=float)
+            rows = hill_frame(r_c, v_inertial)
+            a_osc = semimajor_axis_m(r_c, v_inertial)
+            if leader_values is not None:
+                r_l = np.array(leader_values[:3])
                 if norm(r_l - r_c) > MAX_SEPARATION_M:
                     flags |= Flag.INCONSISTENT_PAIR
                 else:
-                    dr, dv, rows, _ = relative_state_hill(
-                        chaser_r_ecef_m=r_c, chaser_v_ecef_m_s=v_c, leader_r_ecef_m=r_l, leader_v_ecef_m_s=np.asarray(leader.v_ecef_m_s, dtype=float)
+                    relative = relative_state_in_hill_frame(
+                        rows, n_rad_s=mean_motion_rad_s(a_osc), chaser_r_ecef_m=r_c, chaser_v_ecef_m_s=v_c, leader_r_ecef_m=r_l, leader_v_ecef_m_s=np.array(leader_values[3:])
                     )
-                    relative = (dr, dv)
-            e_n = rows[2] if relative is not None else hill_frame(r_c, v_inertial)[2]
-            a_osc = semimajor_axis_m(r_c, v_inertial)
+            e_n = rows[2]
             self._a_mean_m = orbit_averaged_semimajor_axis_m(self._a_mean_m, a_osc, t_s - self._t_geometry_s)
             self._t_geometry_s = t_s
             geometry = (argument_of_latitude_rad(r_c, e_n), inclination_rad(e_n), mean_motion_rad_s(self._a_mean_m), self._a_mean_m)
@@ -286,15 +301,14 @@ class TaffFlightSoftware:
             return Flag.FILTER_REINITIALIZED
         return Flag.REINIT_UNCONFIRMED
 
-    def _stale(self, who: str, nav: NavSolution) -> bool:
-        """A plausible solution bit-identical to the previous plausible one of the same receiver.
+    def _stale(self, who: str, values: tuple[float, ...]) -> bool:
+        """A plausible solution (its six floats) bit-identical to the previous plausible one of the same receiver.
 
         A working receiver's solution moves (about 76 km in 10 s) and carries fresh noise, so an
         exact repeat is a frozen output (a stuck receiver or a stale ISL buffer): used as missing.
         """
-        key = (tuple(float(x) for x in nav.r_ecef_m), tuple(float(x) for x in nav.v_ecef_m_s))
-        stale = key == self._last_solution[who]
-        self._last_solution[who] = key
+        stale = values == self._last_solution[who]
+        self._last_solution[who] = values
         return stale
 
     # -- control ---------------------------------------------------------------------------

@@ -107,7 +107,24 @@ def relative_state_hill(
     v_inertial = inertial_velocity_from_ecef(chaser_r_ecef_m, chaser_v_ecef_m_s)
     rows = hill_frame(chaser_r_ecef_m, v_inertial)
     n = mean_motion_rad_s(semimajor_axis_m(chaser_r_ecef_m, v_inertial))
+    dr, dv = relative_state_in_hill_frame(
+        rows, n_rad_s=n, chaser_r_ecef_m=chaser_r_ecef_m, chaser_v_ecef_m_s=chaser_v_ecef_m_s, leader_r_ecef_m=leader_r_ecef_m, leader_v_ecef_m_s=leader_v_ecef_m_s
+    )
+    return dr, dv, rows, n
+
+
+def relative_state_in_hill_frame(
+    hill_rows: np.ndarray,
+    *,
+    n_rad_s: float,
+    chaser_r_ecef_m: np.ndarray,
+    chaser_v_ecef_m_s: np.ndarray,
+    leader_r_ecef_m: np.ndarray,
+    leader_v_ecef_m_s: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eqs. (45)-(46) in a Hill frame already at hand (rows of Eq. 5 in ECEF, frame rate ``n_rad_s`` e_N):
+    ``(dr_rtn_m, dv_rtn_m_s)`` as :func:`relative_state_hill` returns them."""
     dr_ef = leader_r_ecef_m - chaser_r_ecef_m
     dv_ef = leader_v_ecef_m_s - chaser_v_ecef_m_s
-    dv = dv_ef + _cross_z(OMEGA_EARTH_RAD_S, dr_ef) - n * cross(rows[2], dr_ef)
-    return rows @ dr_ef, rows @ dv, rows, n
+    dv = dv_ef + _cross_z(OMEGA_EARTH_RAD_S, dr_ef) - n_rad_s * cross(hill_rows[2], dr_ef)
+    return hill_rows @ dr_ef, hill_rows @ dv
