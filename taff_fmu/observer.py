@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -19,6 +20,26 @@ from .dynamics import maneuver_matrix, state_transition_matrix
 from .interface import INTERFACE, PROCESS_NOISE_M2_S
 from .roe import DA, DEX, DEY, DIX, DIY, DU, position_jacobian, roe_from_hill_state, roe_matrix
 from .tuning import MEASUREMENT_SIGMA_RTN_M, TABLE2_GPS_SIGMA_RTN_M
+
+
+try:  # the LAPACK gufunc that np.linalg.cholesky wraps, called without the wrapper's per-call checks (4 us of 5)
+    from numpy.linalg import _umath_linalg
+
+    _cholesky_lower = _umath_linalg.cholesky_lo
+except (ImportError, AttributeError):  # another numpy: its public function, same factor
+    _cholesky_lower = None
+
+
+def cholesky_lower(sym: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factor of a symmetric positive definite float64 matrix; LinAlgError when not
+    positive definite, as ``np.linalg.cholesky`` (bit for bit the same factor: the same LAPACK call)."""
+    if _cholesky_lower is None:
+        return np.linalg.cholesky(sym)
+    try:
+        with np.errstate(invalid="raise", over="ignore", divide="ignore", under="ignore"):
+            return _cholesky_lower(sym, signature="d->d")
+    except FloatingPointError:  # the gufunc's failure (np.linalg.cholesky turns the same flag into LinAlgError)
+        raise np.linalg.LinAlgError("Matrix is not positive definite") from None
 
 
 def root_of_sum(root: np.ndarray, other: np.ndarray) -> np.ndarray:
@@ -33,7 +54,7 @@ def root_of_sum(root: np.ndarray, other: np.ndarray) -> np.ndarray:
     """
     diagonal = other.ndim == 1
     try:
-        return np.linalg.cholesky(root @ root.T + (np.diag(other) if diagonal else other @ other.T))
+        return cholesky_lower(root @ root.T + (np.diag(other) if diagonal else other @ other.T))
     except np.linalg.LinAlgError:
         return np.linalg.qr(np.hstack((root, np.diag(np.sqrt(other)) if diagonal else other)).T, mode="r").T
 
@@ -72,6 +93,11 @@ class ObserverConfig:
     """Relative 1-sigma execution error of a maneuver, added to the covariance (Eq. 24)."""
     maneuver_direction_sigma_rad: float = math.radians(1.0)
     """1-sigma pointing error of a maneuver, added to the covariance (Eq. 24) (rad)."""
+
+    @cached_property
+    def process_noise_array_m2_s(self) -> np.ndarray:
+        """``process_noise_m2_s`` as an array, formed once (m^2/s)."""
+        return np.asarray(self.process_noise_m2_s, dtype=float)
 
     def __post_init__(self) -> None:
         for name in ("measurement_sigma_rtn_m", "process_noise_m2_s", "initial_sigma_m", "converged_sigma_m", "raw_position_sigma_rtn_m"):
@@ -172,7 +198,7 @@ class RelativeNavigationFilter:
             stm = state_transition_matrix(dt_s=dt, n_rad_s=self.n_rad_s, a_m=self.a_m, i_rad=self.i_rad)
             self.x_m = stm @ self.x_m
             # Phi P Phi^T + Q dt (Eq. 51) as the triangular root of [Phi S, sqrt(Q dt)]
-            self.sqrt_p_m = root_of_sum(stm @ self.sqrt_p_m, np.asarray(self.config.process_noise_m2_s) * dt)
+            self.sqrt_p_m = root_of_sum(stm @ self.sqrt_p_m, self.config.process_noise_array_m2_s * dt)
         u_now = (self.u_rad + self.n_rad_s * dt) % (2.0 * math.pi) if u_rad is None else u_rad
         self.t_s = t_s
         self.u_rad = u_now
@@ -220,18 +246,19 @@ class RelativeNavigationFilter:
         sigmas = self.config.measurement_sigma_rtn_m
         gate2 = self.config.gate_sigma**2
         root = self.sqrt_p_m
+        measured = dr_rtn_m.tolist()
         for k in range(3):
             g = g_all[k]
             f = g @ root
             var_meas = sigmas[k] ** 2
             alpha = float(f @ f) + var_meas
-            innovation = float(dr_rtn_m[k] - g @ self.x_m)
+            innovation = measured[k] - float(g @ self.x_m)
             if innovation * innovation > gate2 * alpha:
                 rejected += 1
                 continue
             pg = root @ f
             self.x_m = self.x_m + pg * (innovation / alpha)
-            root = root - (1.0 / (alpha + math.sqrt(var_meas * alpha))) * np.outer(pg, f)
+            root = root - (1.0 / (alpha + math.sqrt(var_meas * alpha))) * (pg[:, np.newaxis] * f)  # K f^T scaled: np.outer(pg, f)
             accepted += 1
         self.sqrt_p_m = root
         if accepted:

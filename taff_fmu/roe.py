@@ -114,5 +114,14 @@ def roe_from_hill_state(dr_rtn_m: np.ndarray, dv_rtn_m_s: np.ndarray, *, u_rad: 
 
 
 def position_jacobian(u_rad: float, i_rad: float) -> np.ndarray:
-    """The 3x6 observation matrix G = dh/dDalpha of Eq. (52)/(54): the position rows of Eq. (8)."""
-    return hill_state_matrix(u_rad, i_rad)[:3]
+    """The 3x6 observation matrix G = dh/dDalpha of Eq. (52)/(54): the position rows of Eq. (8) at u = u0
+    (the same numbers as ``hill_state_matrix(u_rad, i_rad)[:3]``, without forming the velocity rows)."""
+    c, s = math.cos(u_rad), math.sin(u_rad)
+    cot_i = math.cos(i_rad) / math.sin(i_rad)
+    return np.array(
+        [
+            [1.0, -c, -s, 0.0, 0.0, 0.0],
+            [-0.0, 2.0 * s, -2.0 * c, 0.0, cot_i, 1.0],  # -1.5 (u - u0) at u = u0, signed zero as Eq. (8) forms it
+            [0.0, 0.0, 0.0, s, -c, 0.0],
+        ]
+    )
