@@ -13,11 +13,19 @@ import numpy as np
 
 from .constants import GM_EARTH_M3_S2, OMEGA_EARTH_RAD_S
 
+def _cross3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
+    """Cross product a x b of two 3-vectors given as plain floats."""
+    return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+
+
+def _floats3(a: np.ndarray) -> list[float]:
+    """The three components of a 3-vector (array, tuple or list) as plain floats."""
+    return np.asarray(a, dtype=float).tolist()
+
+
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross product of two 3-vectors (numpy.cross costs ~35 us a call, this ~2 us)."""
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
-    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
+    return np.array(_cross3(*_floats3(a), *_floats3(b)))
 
 
 def norm(a: np.ndarray) -> float:
@@ -42,11 +50,13 @@ def hill_frame(r_m: np.ndarray, v_m_s: np.ndarray) -> np.ndarray:
     (GCRF, or ECEF with the inertial velocity of Eq. 45); the rows come out in that frame, so
     ``hill_frame(r, v) @ x`` gives the R/T/N components of a vector x of that frame.
     """
-    e_r = r_m / norm(r_m)
-    h = cross(r_m, v_m_s)
-    e_n = h / norm(h)
-    e_t = cross(e_n, e_r)
-    return np.array((e_r, e_t, e_n))
+    r_norm = norm(r_m)
+    rx, ry, rz = _floats3(r_m)
+    e_r = (rx / r_norm, ry / r_norm, rz / r_norm)
+    h = _cross3(rx, ry, rz, *_floats3(v_m_s))
+    h_norm = norm(np.array(h))
+    e_n = (h[0] / h_norm, h[1] / h_norm, h[2] / h_norm)
+    return np.array((e_r, _cross3(*e_n, *e_r), e_n))
 
 
 def semimajor_axis_m(r_m: np.ndarray, v_m_s: np.ndarray) -> float:
@@ -85,9 +95,10 @@ def argument_of_latitude_rad(r_ecef_m: np.ndarray, e_n: np.ndarray) -> float:
     j points to the ascending node (e_Z x e_N normalised), k = e_N x j.  For the near-circular
     orbits of TAFF this is used as the mean argument of latitude of the chaser.
     """
-    j = np.array((-float(e_n[1]), float(e_n[0]), 0.0))  # e_Z x e_N
+    n0, n1, n2 = _floats3(e_n)
+    j = np.array((-n1, n0, 0.0))  # e_Z x e_N
     j /= norm(j)
-    k = cross(e_n, j)
+    k = np.array(_cross3(n0, n1, n2, *j.tolist()))
     return math.atan2(float(k @ r_ecef_m), float(j @ r_ecef_m)) % (2.0 * math.pi)
 
 
@@ -125,6 +136,10 @@ def relative_state_in_hill_frame(
     """Eqs. (45)-(46) in a Hill frame already at hand (rows of Eq. 5 in ECEF, frame rate ``n_rad_s`` e_N):
     ``(dr_rtn_m, dv_rtn_m_s)`` as :func:`relative_state_hill` returns them."""
     dr_ef = leader_r_ecef_m - chaser_r_ecef_m
-    dv_ef = leader_v_ecef_m_s - chaser_v_ecef_m_s
-    dv = dv_ef + _cross_z(OMEGA_EARTH_RAD_S, dr_ef) - n_rad_s * cross(hill_rows[2], dr_ef)
+    dx, dy, dz = dr_ef.tolist()
+    (lx, ly, lz), (cx, cy, cz) = _floats3(leader_v_ecef_m_s), _floats3(chaser_v_ecef_m_s)
+    w = OMEGA_EARTH_RAD_S
+    rate_x, rate_y, rate_z = _cross3(*_floats3(hill_rows[2]), dx, dy, dz)  # e_N x dr, the Hill frame's rotation / n
+    # dv_EF + (0, 0, omega_E) x dr_EF - n e_N x dr_EF, component by component
+    dv = np.array(((lx - cx) + -w * dy - n_rad_s * rate_x, (ly - cy) + w * dx - n_rad_s * rate_y, (lz - cz) + 0.0 - n_rad_s * rate_z))
     return hill_rows @ dr_ef, hill_rows @ dv
