@@ -16,7 +16,8 @@ def min_rn_separation_m(roe_m: np.ndarray) -> float:
     derived from Eq. (8) with Da = 0.  Parallel e/i vectors of equal size d give d,
     perpendicular ones give 0.  Returns 0 when both vectors vanish.
     """
-    ex, ey, ix, iy = float(roe_m[DEX]), float(roe_m[DEY]), float(roe_m[DIX]), float(roe_m[DIY])
+    roe = np.asarray(roe_m, dtype=float).tolist()
+    ex, ey, ix, iy = roe[DEX], roe[DEY], roe[DIX], roe[DIY]
     denominator = ex * ex + ey * ey + ix * ix + iy * iy + math.hypot(ex + ix, ey + iy) * math.hypot(ex - ix, ey - iy)
     if not denominator > 0.0:
         return 0.0

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -69,9 +70,8 @@ class ManeuverCommand:
     source: str
 
 
-@dataclass(frozen=True)
-class ControlContext:
-    """What the state machines see at one update."""
+class ControlContext(NamedTuple):
+    """What the state machines see at one update (immutable; a named tuple: formed at every update)."""
 
     t_s: float
     estimate_usable: bool
