@@ -43,8 +43,9 @@ def commit() -> str:
         return "unknown"
 
 
-def measure(calls: int = 5000) -> tuple[float, float]:
-    """Median and 95th percentile of one flight-core call, us, over ``calls`` calls (bench/run_all.py uses it)."""
+def prepared_calls(calls: int = 5000) -> tuple[TaffFlightSoftware, Telecommands, list[tuple[float, NavSolution, NavSolution]]]:
+    """A flight software converged on one orbit of synthetic data and the inputs of its next ``calls`` calls
+    (also used by bench/profile_flight_core.py)."""
     tc = Telecommands(inplane_enabled=True)
     truth = default_formation(mean_anomaly_rad=0.3)
     fsw = TaffFlightSoftware(telecommands=tc)
@@ -56,6 +57,12 @@ def measure(calls: int = 5000) -> tuple[float, float]:
         truth.step_to(t)
         (rl, vl), (rc, vc) = truth.ecef(0), truth.ecef(1)
         inputs.append((t, NavSolution(tuple(rc), tuple(vc), True), NavSolution(tuple(rl + rng.normal(0, 5, 3)), tuple(vl), True)))
+    return fsw, tc, inputs
+
+
+def measure(calls: int = 5000) -> tuple[float, float]:
+    """Median and 95th percentile of one flight-core call, us, over ``calls`` calls (bench/run_all.py uses it)."""
+    fsw, tc, inputs = prepared_calls(calls)
     times_us = []
     for t, chaser, leader in inputs:
         t0 = time.perf_counter_ns()
