@@ -22,26 +22,6 @@ from .roe import DA, DEX, DEY, DIX, DIY, DU, position_jacobian, roe_from_hill_st
 from .tuning import MEASUREMENT_SIGMA_RTN_M, TABLE2_GPS_SIGMA_RTN_M
 
 
-try:  # the LAPACK gufunc that np.linalg.cholesky wraps, called without the wrapper's per-call checks (4 us of 5)
-    from numpy.linalg import _umath_linalg
-
-    _cholesky_lower = _umath_linalg.cholesky_lo
-except (ImportError, AttributeError):  # another numpy: its public function, same factor
-    _cholesky_lower = None
-
-
-def cholesky_lower(sym: np.ndarray) -> np.ndarray:
-    """Lower Cholesky factor of a symmetric positive definite float64 matrix; LinAlgError when not
-    positive definite, as ``np.linalg.cholesky`` (bit for bit the same factor: the same LAPACK call)."""
-    if _cholesky_lower is None:
-        return np.linalg.cholesky(sym)
-    try:
-        with np.errstate(invalid="raise", over="ignore", divide="ignore", under="ignore"):
-            return _cholesky_lower(sym, signature="d->d")
-    except FloatingPointError:  # the gufunc's failure (np.linalg.cholesky turns the same flag into LinAlgError)
-        raise np.linalg.LinAlgError("Matrix is not positive definite") from None
-
-
 def root_of_sum(root: np.ndarray, other: np.ndarray) -> np.ndarray:
     """Lower-triangular square root S of R R^T + O O^T, R and O with 6 rows (m).
 
@@ -54,7 +34,7 @@ def root_of_sum(root: np.ndarray, other: np.ndarray) -> np.ndarray:
     """
     diagonal = other.ndim == 1
     try:
-        return cholesky_lower(root @ root.T + (np.diag(other) if diagonal else other @ other.T))
+        return np.linalg.cholesky(root @ root.T + (np.diag(other) if diagonal else other @ other.T))
     except np.linalg.LinAlgError:
         return np.linalg.qr(np.hstack((root, np.diag(np.sqrt(other)) if diagonal else other)).T, mode="r").T
 
