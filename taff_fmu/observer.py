@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -72,6 +73,11 @@ class ObserverConfig:
     """Relative 1-sigma execution error of a maneuver, added to the covariance (Eq. 24)."""
     maneuver_direction_sigma_rad: float = math.radians(1.0)
     """1-sigma pointing error of a maneuver, added to the covariance (Eq. 24) (rad)."""
+
+    @cached_property
+    def process_noise_array_m2_s(self) -> np.ndarray:
+        """``process_noise_m2_s`` as an array, formed once (m^2/s)."""
+        return np.asarray(self.process_noise_m2_s, dtype=float)
 
     def __post_init__(self) -> None:
         for name in ("measurement_sigma_rtn_m", "process_noise_m2_s", "initial_sigma_m", "converged_sigma_m", "raw_position_sigma_rtn_m"):
@@ -172,7 +178,7 @@ class RelativeNavigationFilter:
             stm = state_transition_matrix(dt_s=dt, n_rad_s=self.n_rad_s, a_m=self.a_m, i_rad=self.i_rad)
             self.x_m = stm @ self.x_m
             # Phi P Phi^T + Q dt (Eq. 51) as the triangular root of [Phi S, sqrt(Q dt)]
-            self.sqrt_p_m = root_of_sum(stm @ self.sqrt_p_m, np.asarray(self.config.process_noise_m2_s) * dt)
+            self.sqrt_p_m = root_of_sum(stm @ self.sqrt_p_m, self.config.process_noise_array_m2_s * dt)
         u_now = (self.u_rad + self.n_rad_s * dt) % (2.0 * math.pi) if u_rad is None else u_rad
         self.t_s = t_s
         self.u_rad = u_now
@@ -220,18 +226,19 @@ class RelativeNavigationFilter:
         sigmas = self.config.measurement_sigma_rtn_m
         gate2 = self.config.gate_sigma**2
         root = self.sqrt_p_m
+        measured = dr_rtn_m.tolist()
         for k in range(3):
             g = g_all[k]
             f = g @ root
             var_meas = sigmas[k] ** 2
             alpha = float(f @ f) + var_meas
-            innovation = float(dr_rtn_m[k] - g @ self.x_m)
+            innovation = measured[k] - float(g @ self.x_m)
             if innovation * innovation > gate2 * alpha:
                 rejected += 1
                 continue
             pg = root @ f
             self.x_m = self.x_m + pg * (innovation / alpha)
-            root = root - (1.0 / (alpha + math.sqrt(var_meas * alpha))) * np.outer(pg, f)
+            root = root - (1.0 / (alpha + math.sqrt(var_meas * alpha))) * (pg[:, np.newaxis] * f)  # K f^T scaled: np.outer(pg, f)
             accepted += 1
         self.sqrt_p_m = root
         if accepted:
