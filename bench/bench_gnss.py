@@ -3,11 +3,11 @@
 One simulated day (8640 epochs of 10 s) of a circular formation (leader at 514 km, chaser
 200 m behind), ECEF truth computed beforehand; timed: ``GnssModel.update`` with the
 statistical model and with the measurement model (constellation, ionosphere, channels,
-pseudoranges, least-squares fixes), best of ``--repeats``; and, unless ``--no-fmu``,
-``fmus/gnss.fmu`` through fmpy (set the truth, doStep, read every output) with each model.
-Writes bench/gnss-results.md.
+pseudoranges, least-squares fixes); and, unless ``--no-fmu``, ``fmus/gnss.fmu`` through fmpy
+(set the truth, doStep, read every output) with each model.  Each figure is the median
+(and the minimum) of ``--repeats`` runs, in us per step.  Writes bench/gnss-results.md.
 
-    python bench/bench_gnss.py [--days 1] [--repeats 3] [--no-fmu]
+    python bench/bench_gnss.py [--days 1] [--repeats 5] [--no-fmu] [--models statistical]
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import datetime as dt
 import math
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import time
@@ -37,6 +38,9 @@ H = 10.0
 A_M = 6892e3
 GOAL_MS = 1.0
 """The issue's aim for the measurement model: well under 1 ms per epoch for both receivers."""
+GOAL_STATISTICAL_US = 40.0
+"""Issue 14's aim for the statistical model (the default): at most 40 us per step, both receivers."""
+MODELS = ("statistical", "measurement")
 
 
 def formation_truth(n: int) -> list[TruthEcef]:
@@ -58,18 +62,17 @@ def formation_truth(n: int) -> list[TruthEcef]:
     return out
 
 
-def model_ms(model_name: str, truth: list[TruthEcef], repeats: int) -> float:
-    best = math.inf
-    for _ in range(repeats):
-        model = GnssModel(GnssConfig(model=model_name))
-        t0 = time.perf_counter()
-        for k, tr in enumerate(truth):
-            model.update(k * H, tr)
-        best = min(best, time.perf_counter() - t0)
-    return 1e3 * best / len(truth)
+def model_us(model_name: str, truth: list[TruthEcef]) -> float:
+    """us per step of ``GnssModel.update`` over ``truth`` (one run)."""
+    model = GnssModel(GnssConfig(model=model_name))
+    t0 = time.perf_counter()
+    for k, tr in enumerate(truth):
+        model.update(k * H, tr)
+    return 1e6 * (time.perf_counter() - t0) / len(truth)
 
 
-def fmu_ms(model_name: str, truth: list[TruthEcef]) -> float:
+def fmu_us(model_name: str, truth: list[TruthEcef]) -> float:
+    """us per step of fmus/gnss.fmu through fmpy over ``truth`` (one run)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
@@ -101,21 +104,28 @@ def fmu_ms(model_name: str, truth: list[TruthEcef]) -> float:
     elapsed = time.perf_counter() - t0
     s.terminate()
     s.fmi2FreeInstance(s.component)  # not freeInstance: see tests/test_gnss_fmu.py, GnssRun.free
-    return 1e3 * elapsed / (len(rows) - 1)
+    return 1e6 * elapsed / (len(rows) - 1)
+
+
+def repeated(fn, model_name: str, truth: list[TruthEcef], repeats: int) -> tuple[float, float]:
+    """(median, minimum) of ``repeats`` runs of ``fn``, us per step."""
+    runs = [fn(model_name, truth) for _ in range(repeats)]
+    return statistics.median(runs), min(runs)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--days", type=float, default=1.0)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--no-fmu", action="store_true")
+    ap.add_argument("--models", nargs="+", choices=MODELS, default=list(MODELS))
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "gnss-results.md")
     args = ap.parse_args(argv)
     n = int(round(args.days * 86400.0 / H))
     truth = formation_truth(n)
     load0 = os.getloadavg()
-    res = {m: model_ms(m, truth, args.repeats) for m in ("statistical", "measurement")}
-    fmu = {} if args.no_fmu else {m: fmu_ms(m, truth) for m in ("statistical", "measurement")}
+    res = {m: repeated(model_us, m, truth, args.repeats) for m in args.models}
+    fmu = {} if args.no_fmu else {m: repeated(fmu_us, m, truth, args.repeats) for m in args.models}
     load1 = os.getloadavg()
     try:
         commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
@@ -125,23 +135,30 @@ def main(argv=None) -> int:
     lines = [
         "# gnss unit: cost per solution epoch (both receivers)",
         "",
-        f"`python bench/bench_gnss.py --days {args.days:g} --repeats {args.repeats}`{' --no-fmu' if args.no_fmu else ''}: "
-        f"{n} epochs of 10 s, circular formation 200 m apart.",
+        f"`python bench/bench_gnss.py --days {args.days:g} --repeats {args.repeats}{' --no-fmu' if args.no_fmu else ''}"
+        f"{' --models ' + ' '.join(args.models) if args.models != list(MODELS) else ''}`: "
+        f"{n} steps of 10 s, circular formation 200 m apart; median (min) of the repeats, us per step.",
         "",
         f"- date: {dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')}, commit {commit}",
         f"- machine: {cpu_name()}, {os.cpu_count()} logical CPUs, Python {platform.python_version()}, numpy {np.__version__}",
         f"- load averages (1/5/15 min) at the start: {load0[0]:.2f} / {load0[1]:.2f} / {load0[2]:.2f}, "
         f"at the end: {load1[0]:.2f} / {load1[1]:.2f} / {load1[2]:.2f}",
         "",
-        "| model | GnssModel.update (ms/epoch, best of repeats) | fmus/gnss.fmu through fmpy (ms/epoch) | goal |",
+        "| model | GnssModel.update (us/step) | fmus/gnss.fmu through fmpy (us/step) | goal (GnssModel.update) |",
         "|---|---:|---:|---|",
     ]
-    for m in ("statistical", "measurement"):
-        goal = f"< {GOAL_MS:g} ms: {'met' if res[m] < GOAL_MS else 'MISSED'}" if m == "measurement" else ""
-        lines.append(f"| {m} | {res[m]:.3f} | {fmu.get(m, float('nan')):.3f} | {goal} |")
-    extra = (res["measurement"] - res["statistical"]) * 8640 * 10 / 1e3
-    lines += ["", f"Over the 10-day closed loop (86 400 epochs) the measurement model adds about {extra:.0f} s of "
-                  "model time to the run's wall time (the rest of the loop unchanged).", ""]
+    nan = (math.nan, math.nan)
+    for m in args.models:
+        med = res[m][0]
+        goal = (f"<= {GOAL_STATISTICAL_US:g} us: {'met' if med <= GOAL_STATISTICAL_US else 'MISSED'}" if m == "statistical"
+                else f"< {GOAL_MS:g} ms: {'met' if med < 1e3 * GOAL_MS else 'MISSED'}")
+        f_med, f_min = fmu.get(m, nan)
+        lines.append(f"| {m} | {med:.1f} ({res[m][1]:.1f}) | {f_med:.1f} ({f_min:.1f}) | {goal} |")
+    if set(MODELS) <= set(res):
+        extra = (res["measurement"][0] - res["statistical"][0]) * 86400 / 1e6
+        lines += ["", f"Over the 10-day closed loop (86 400 steps) the measurement model adds about {extra:.0f} s of "
+                      "model time to the run's wall time (the rest of the loop unchanged)."]
+    lines.append("")
     args.out.write_text("\n".join(lines))
     print("\n".join(lines))
     return 0

@@ -12,10 +12,17 @@ random stream's consumption independent of outages and outliers.
   on, with autocorrelation ``exp(-|dt| / tau)``).
 - :class:`WhiteNoise`: ``x_k = sigma w_k``, independent between samples.
 - :class:`ConstantBias`: ``x_k = b``, draws nothing.
+
+Each term computes in plain Python floats (:meth:`ErrorTerm.start_floats`,
+:meth:`ErrorTerm.advance_floats`: lists in, lists out), which is what the receivers call at every
+step (a 3-vector costs microseconds per numpy operation); :meth:`~ErrorTerm.start` and
+:meth:`~ErrorTerm.advance` are the same computation with numpy arrays in and out.  Every float
+operation is the one the element-wise numpy expression performs, so both give the same bits.
 """
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 
 import numpy as np
@@ -32,12 +39,20 @@ class ErrorTerm(ABC):
         """How many standard-normal numbers one sample consumes (0 for deterministic)."""
 
     @abstractmethod
-    def start(self, w: np.ndarray) -> np.ndarray:
+    def start_floats(self, w: list[float]) -> list[float]:
         """First sample of the process, from ``n_draws`` standard-normal numbers ``w``."""
 
     @abstractmethod
-    def advance(self, dt_s: float, w: np.ndarray) -> np.ndarray:
+    def advance_floats(self, dt_s: float, w: list[float]) -> list[float]:
         """Next sample, ``dt_s`` (s, > 0) after the previous one, from driving samples ``w``."""
+
+    def start(self, w: np.ndarray) -> np.ndarray:
+        """:meth:`start_floats` with numpy arrays."""
+        return np.array(self.start_floats(np.asarray(w, dtype=float).tolist()), dtype=float)
+
+    def advance(self, dt_s: float, w: np.ndarray) -> np.ndarray:
+        """:meth:`advance_floats` with numpy arrays."""
+        return np.array(self.advance_floats(dt_s, np.asarray(w, dtype=float).tolist()), dtype=float)
 
 
 def _sigma_vector(sigma, name: str) -> np.ndarray:
@@ -52,6 +67,7 @@ class _PerAxisSigmaTerm(ErrorTerm):
 
     def __init__(self, sigma, name: str):
         self._sigma = _sigma_vector(sigma, name)
+        self._sigma_list = self._sigma.tolist()
 
     @property
     def n_draws(self) -> int:
@@ -81,25 +97,36 @@ class GaussMarkov1(_PerAxisSigmaTerm):
         if not (np.isfinite(tau_s) and tau_s > 0.0):
             raise ValueError(f"GaussMarkov1: tau_s must be finite and > 0 s, got {tau_s!r}")
         self._tau_s = float(tau_s)
-        self._x = np.full(self._sigma.size, np.nan)
+        self._x = [math.nan] * self._sigma.size
+        self._step_dt_s = math.nan
+        self._phi = math.nan
+        self._gain = [math.nan] * self._sigma.size
 
     @property
     def tau_s(self) -> float:
         """Correlation time, s."""
         return self._tau_s
 
-    def start(self, w: np.ndarray) -> np.ndarray:
-        self._x = self._sigma * w
-        return self._x.copy()
+    def start_floats(self, w: list[float]) -> list[float]:
+        self._x = [s * x for s, x in zip(self._sigma_list, w, strict=True)]
+        return list(self._x)
 
-    def advance(self, dt_s: float, w: np.ndarray) -> np.ndarray:
+    def _coefficients(self, dt_s: float) -> None:
+        """phi = exp(-h/tau) and the gains q sigma, q = sqrt(1 - phi^2), of a step ``dt_s`` (kept for the next one)."""
         if not dt_s > 0.0:
             raise ValueError(f"GaussMarkov1: dt_s must be > 0 s, got {dt_s!r}")
-        phi = np.exp(-dt_s / self._tau_s)
+        self._phi = float(np.exp(-dt_s / self._tau_s))
         # sqrt(1 - phi^2) written with expm1 to keep precision for dt << tau
-        q = np.sqrt(-np.expm1(-2.0 * dt_s / self._tau_s))
-        self._x = phi * self._x + q * self._sigma * w
-        return self._x.copy()
+        q = float(np.sqrt(-np.expm1(-2.0 * dt_s / self._tau_s)))
+        self._gain = [q * s for s in self._sigma_list]
+        self._step_dt_s = dt_s
+
+    def advance_floats(self, dt_s: float, w: list[float]) -> list[float]:
+        if dt_s != self._step_dt_s:
+            self._coefficients(dt_s)
+        phi = self._phi
+        self._x = [phi * x + g * u for x, g, u in zip(self._x, self._gain, w, strict=True)]
+        return list(self._x)
 
 
 class WhiteNoise(_PerAxisSigmaTerm):
@@ -108,11 +135,11 @@ class WhiteNoise(_PerAxisSigmaTerm):
     def __init__(self, sigma):
         super().__init__(sigma, "WhiteNoise")
 
-    def start(self, w: np.ndarray) -> np.ndarray:
-        return self._sigma * w
+    def start_floats(self, w: list[float]) -> list[float]:
+        return [s * x for s, x in zip(self._sigma_list, w, strict=True)]
 
-    def advance(self, dt_s: float, w: np.ndarray) -> np.ndarray:
-        return self._sigma * w
+    def advance_floats(self, dt_s: float, w: list[float]) -> list[float]:
+        return [s * x for s, x in zip(self._sigma_list, w, strict=True)]
 
 
 class ConstantBias(ErrorTerm):
@@ -127,8 +154,8 @@ class ConstantBias(ErrorTerm):
     def n_draws(self) -> int:
         return 0
 
-    def start(self, w: np.ndarray) -> np.ndarray:
-        return self._bias.copy()
+    def start_floats(self, w: list[float]) -> list[float]:
+        return self._bias.tolist()
 
-    def advance(self, dt_s: float, w: np.ndarray) -> np.ndarray:
-        return self._bias.copy()
+    def advance_floats(self, dt_s: float, w: list[float]) -> list[float]:
+        return self._bias.tolist()

@@ -13,13 +13,43 @@ import numpy as np
 
 from gnss_fmu.constants import OMEGA_EARTH_RAD_S
 
-__all__ = ["OMEGA_EARTH_RAD_S", "rtn_basis_ecef"]
+__all__ = ["OMEGA_EARTH_RAD_S", "norm_m", "rtn_axes_ecef", "rtn_basis_ecef"]
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
-    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
+def _cross(a, b) -> tuple[float, float, float]:
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+
+
+def norm_m(x) -> float:
+    """|x| of a 3-vector: sqrt of numpy's dot (BLAS, fused multiply-adds: its rounding is the reference,
+    which a plain-float sum of squares does not reproduce bit for bit)."""
+    a = np.array(x, dtype=float)
+    return math.sqrt(float(a @ a))
+
+
+def rtn_axes_ecef(r_ecef_m, v_ecef_m_s) -> tuple[tuple[float, float, float], ...]:
+    """Hill-frame unit vectors (e_R, e_T, e_N) in ECEF axes as plain floats (Eqs. 5, 45).
+
+    Raises ``ValueError`` for a non-finite or degenerate state (zero position, or position
+    parallel to the inertial velocity).
+    """
+    r0, r1, r2 = (float(x) for x in r_ecef_m)
+    v0, v1, v2 = (float(x) for x in v_ecef_m_s)
+    r = (r0, r1, r2)
+    v = (v0 + -OMEGA_EARTH_RAD_S * r1, v1 + OMEGA_EARTH_RAD_S * r0, v2 + 0.0)
+    n_r = norm_m(r)
+    h = _cross(r, v)
+    n_h = norm_m(h)
+    if not (n_r > 0.0 and n_h > 0.0):
+        raise ValueError("rtn_basis_ecef: degenerate or non-finite state")
+    e_r = (r0 / n_r, r1 / n_r, r2 / n_r)
+    e_n = (h[0] / n_h, h[1] / n_h, h[2] / n_h)
+    axes = (e_r, _cross(e_n, e_r), e_n)
+    if not all(math.isfinite(x) for e in axes for x in e):
+        raise ValueError("rtn_basis_ecef: degenerate or non-finite state")
+    return axes
 
 
 def rtn_basis_ecef(r_ecef_m: np.ndarray, v_ecef_m_s: np.ndarray) -> np.ndarray:
@@ -28,13 +58,4 @@ def rtn_basis_ecef(r_ecef_m: np.ndarray, v_ecef_m_s: np.ndarray) -> np.ndarray:
     ``x_ecef = M @ x_rtn``.  Raises ``ValueError`` for a non-finite or degenerate state
     (zero position, or position parallel to the inertial velocity).
     """
-    r = np.asarray(r_ecef_m, dtype=float)
-    v = np.asarray(v_ecef_m_s, dtype=float) + np.array((-OMEGA_EARTH_RAD_S * float(r[1]), OMEGA_EARTH_RAD_S * float(r[0]), 0.0))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        e_r = r / math.sqrt(float(r @ r))
-        h = _cross(r, v)
-        e_n = h / math.sqrt(float(h @ h))
-        m = np.array((e_r, _cross(e_n, e_r), e_n)).T
-    if not np.all(np.isfinite(m)):
-        raise ValueError("rtn_basis_ecef: degenerate or non-finite state")
-    return m
+    return np.array(rtn_axes_ecef(r_ecef_m, v_ecef_m_s)).T

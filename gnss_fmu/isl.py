@@ -8,10 +8,12 @@ NaN values by :class:`gnss_fmu.model.GnssModel` (never a stale value).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from gnss_fmu.frames import norm_m
 from gnss_fmu.windows import Window
 
 __all__ = ["IslLink", "separation_m"]
@@ -19,10 +21,10 @@ __all__ = ["IslLink", "separation_m"]
 
 def separation_m(leader_r_ecef_m: np.ndarray, chaser_r_ecef_m: np.ndarray) -> float:
     """True separation |r_leader - r_chaser|, m (NaN if either position is not finite)."""
-    d = np.asarray(leader_r_ecef_m, dtype=float) - np.asarray(chaser_r_ecef_m, dtype=float)
-    if not np.all(np.isfinite(d)):
+    d = [float(a) - float(b) for a, b in zip(leader_r_ecef_m, chaser_r_ecef_m, strict=True)]
+    if not all(math.isfinite(x) for x in d):
         return float("nan")
-    return float(np.linalg.norm(d))
+    return norm_m(d)
 
 
 @dataclass(frozen=True)
@@ -36,6 +38,6 @@ class IslLink:
 
     def is_up(self, t_s: float, range_m: float) -> bool:
         """True when a solution sent at ``t_s`` over a separation ``range_m`` (m) arrives."""
-        if not np.isfinite(range_m) or range_m > self.max_range_m:
+        if not math.isfinite(range_m) or range_m > self.max_range_m:
             return False
         return not any(w.contains(t_s) for w in self.outages)

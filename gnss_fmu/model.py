@@ -88,7 +88,7 @@ def _in_any(windows: tuple[Window, ...], t_s: float) -> bool:
 
 
 def _finite_state(r, v) -> bool:
-    return bool(np.all(np.isfinite(r)) and np.all(np.isfinite(v)))
+    return all(math.isfinite(x) for x in r) and all(math.isfinite(x) for x in v)
 
 
 class GnssModel:

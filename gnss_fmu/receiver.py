@@ -62,29 +62,31 @@ class Receiver:
     def started(self) -> bool:
         return self._started
 
-    def _sample(self, draws: np.ndarray, step) -> None:
-        if draws.shape != (self.n_draws,):
-            raise ValueError(f"Receiver: expected {self.n_draws} draws, got shape {draws.shape}")
+    def _sample(self, draws, step) -> None:
+        draws = draws.tolist() if isinstance(draws, np.ndarray) else list(draws)
+        if len(draws) != self.n_draws:
+            raise ValueError(f"Receiver: expected {self.n_draws} draws, got {len(draws)}")
         i = 0
         sums = []
         for terms in (self._pos_terms, self._vel_terms):
-            total = np.zeros(3)
+            t0 = t1 = t2 = 0.0
             for term in terms:
-                total = total + step(term, draws[i:i + term.n_draws])
+                x0, x1, x2 = step(term, draws[i:i + term.n_draws])
+                t0, t1, t2 = t0 + x0, t1 + x1, t2 + x2
                 i += term.n_draws
-            sums.append(total)
+            sums.append(np.array((t0, t1, t2)))
         self._err_pos, self._err_vel = sums
 
-    def start(self, draws: np.ndarray) -> None:
-        """Draw the first (stationary) error sample."""
-        self._sample(draws, lambda term, w: term.start(w))
+    def start(self, draws) -> None:
+        """Draw the first (stationary) error sample (``draws``: an array or a list of floats)."""
+        self._sample(draws, lambda term, w: term.start_floats(w))
         self._started = True
 
-    def advance(self, dt_s: float, draws: np.ndarray) -> None:
+    def advance(self, dt_s: float, draws) -> None:
         """Propagate the errors by ``dt_s`` (s, > 0)."""
         if not self._started:
             raise RuntimeError("Receiver: advance() before start()")
-        self._sample(draws, lambda term, w: term.advance(dt_s, w))
+        self._sample(draws, lambda term, w: term.advance_floats(dt_s, w))
 
     def solution(self, r_ecef_m: np.ndarray, v_ecef_m_s: np.ndarray,
                  outlier_rtn_m: np.ndarray | None = None) -> ReceiverSample:
