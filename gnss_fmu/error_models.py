@@ -40,7 +40,8 @@ class ErrorTerm(ABC):
 
     @abstractmethod
     def start_floats(self, w: list[float]) -> list[float]:
-        """First sample of the process, from ``n_draws`` standard-normal numbers ``w``."""
+        """First sample of the process, from ``n_draws`` standard-normal numbers ``w`` (the list
+        returned is the term's own: read it, do not change it)."""
 
     @abstractmethod
     def advance_floats(self, dt_s: float, w: list[float]) -> list[float]:
@@ -109,7 +110,7 @@ class GaussMarkov1(_PerAxisSigmaTerm):
 
     def start_floats(self, w: list[float]) -> list[float]:
         self._x = [s * x for s, x in zip(self._sigma_list, w, strict=True)]
-        return list(self._x)
+        return self._x
 
     def _coefficients(self, dt_s: float) -> None:
         """phi = exp(-h/tau) and the gains q sigma, q = sqrt(1 - phi^2), of a step ``dt_s`` (kept for the next one)."""
@@ -126,7 +127,7 @@ class GaussMarkov1(_PerAxisSigmaTerm):
             self._coefficients(dt_s)
         phi = self._phi
         self._x = [phi * x + g * u for x, g, u in zip(self._x, self._gain, w, strict=True)]
-        return list(self._x)
+        return self._x
 
 
 class WhiteNoise(_PerAxisSigmaTerm):

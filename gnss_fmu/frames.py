@@ -35,19 +35,20 @@ def rtn_axes_ecef(r_ecef_m, v_ecef_m_s) -> tuple[tuple[float, float, float], ...
     Raises ``ValueError`` for a non-finite or degenerate state (zero position, or position
     parallel to the inertial velocity).
     """
-    r0, r1, r2 = (float(x) for x in r_ecef_m)
-    v0, v1, v2 = (float(x) for x in v_ecef_m_s)
+    r0, r1, r2 = map(float, r_ecef_m)
+    v0, v1, v2 = map(float, v_ecef_m_s)
     r = (r0, r1, r2)
     v = (v0 + -OMEGA_EARTH_RAD_S * r1, v1 + OMEGA_EARTH_RAD_S * r0, v2 + 0.0)
-    n_r = norm_m(r)
     h = _cross(r, v)
-    n_h = norm_m(h)
+    x = np.array((r, h))
+    rr, _, _, hh = (x @ x.T).ravel().tolist()  # both dot products in one BLAS call: the same bits as norm_m's
+    n_r, n_h = math.sqrt(rr), math.sqrt(hh)
     if not (n_r > 0.0 and n_h > 0.0):
         raise ValueError("rtn_basis_ecef: degenerate or non-finite state")
     e_r = (r0 / n_r, r1 / n_r, r2 / n_r)
     e_n = (h[0] / n_h, h[1] / n_h, h[2] / n_h)
     axes = (e_r, _cross(e_n, e_r), e_n)
-    if not all(math.isfinite(x) for e in axes for x in e):
+    if not all(map(math.isfinite, (*e_r, *e_n, *axes[1]))):
         raise ValueError("rtn_basis_ecef: degenerate or non-finite state")
     return axes
 

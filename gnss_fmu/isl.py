@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gnss_fmu.frames import norm_m
 from gnss_fmu.windows import Window
 
 __all__ = ["IslLink", "separation_m"]
@@ -21,10 +20,11 @@ __all__ = ["IslLink", "separation_m"]
 
 def separation_m(leader_r_ecef_m: np.ndarray, chaser_r_ecef_m: np.ndarray) -> float:
     """True separation |r_leader - r_chaser|, m (NaN if either position is not finite)."""
-    d = [float(a) - float(b) for a, b in zip(leader_r_ecef_m, chaser_r_ecef_m, strict=True)]
-    if not all(math.isfinite(x) for x in d):
+    d = np.asarray(leader_r_ecef_m, dtype=float) - np.asarray(chaser_r_ecef_m, dtype=float)
+    d0, d1, d2 = d.tolist()
+    if not (math.isfinite(d0) and math.isfinite(d1) and math.isfinite(d2)):
         return float("nan")
-    return norm_m(d)
+    return math.sqrt(float(d @ d))  # as norm_m
 
 
 @dataclass(frozen=True)

@@ -84,11 +84,13 @@ class GnssOutput:
 
 
 def _in_any(windows: tuple[Window, ...], t_s: float) -> bool:
+    if not windows:
+        return False
     return any(w.contains(t_s) for w in windows)
 
 
 def _finite_state(r, v) -> bool:
-    return all(math.isfinite(x) for x in r) and all(math.isfinite(x) for x in v)
+    return all(map(math.isfinite, r)) and all(map(math.isfinite, v))
 
 
 class GnssModel:
@@ -127,7 +129,7 @@ class GnssModel:
         if not math.isfinite(t_s):
             raise ValueError(f"gnss: non-finite solution time {t_s!r}")
         if self._t_last_s is None:
-            w_l, w_c = self._noise.draw(self._leader.n_draws)
+            w_l, w_c = self._noise.draw_floats(self._leader.n_draws)
             self._leader.start(w_l)
             self._chaser.start(w_c)
         else:
@@ -136,13 +138,14 @@ class GnssModel:
                 raise ValueError(f"gnss: time went backwards, {t_s!r} s after {self._t_last_s!r} s")
             if dt_s == 0.0:
                 return  # same instant again: same errors, solution recomputed from the inputs
-            w_l, w_c = self._noise.draw(self._leader.n_draws)
+            w_l, w_c = self._noise.draw_floats(self._leader.n_draws)
             self._leader.advance(dt_s, w_l)
             self._chaser.advance(dt_s, w_c)
         self._t_last_s = t_s
 
     def _solve(self, who: str, rx: Receiver, t_s: float, r, v):
         """(r_nav, v_nav, valid, err_pos, err_vel) of one receiver, NaN when it has no solution."""
+        r, v = list(map(float, r)), list(map(float, v))
         if _in_any(self._rx_outages[who], t_s) or not _finite_state(r, v):
             return _NAN3.copy(), _NAN3.copy(), False, _NAN3.copy(), _NAN3.copy()
         outlier = self._outlier_rtn[who] if _in_any(self._outlier_windows[who], t_s) else None

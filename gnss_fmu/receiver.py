@@ -23,7 +23,7 @@ from typing import Sequence
 import numpy as np
 
 from gnss_fmu.error_models import ErrorTerm
-from gnss_fmu.frames import rtn_basis_ecef
+from gnss_fmu.frames import rtn_axes_ecef
 
 __all__ = ["Receiver", "ReceiverSample", "CorrelatedPairNormals"]
 
@@ -48,10 +48,19 @@ class Receiver:
     def __init__(self, *, pos_terms: Sequence[ErrorTerm], vel_terms: Sequence[ErrorTerm]):
         self._pos_terms = tuple(pos_terms)
         self._vel_terms = tuple(vel_terms)
-        self._err_pos = np.full(3, np.nan)
-        self._err_vel = np.full(3, np.nan)
+        self._errors = np.full((2, 3), np.nan)
+        """Rows: position error (m), velocity error (m/s), RTN."""
         self._started = False
         self._n_draws = sum(t.n_draws for t in self._pos_terms + self._vel_terms)
+        plan, i = [], 0
+        for terms in (self._pos_terms, self._vel_terms):
+            group = []
+            for term in terms:
+                group.append((term, i, i + term.n_draws))
+                i += term.n_draws
+            plan.append(tuple(group))
+        self._plan = tuple(plan)
+        """Per error (position, velocity): (term, first draw, end of its draws)."""
 
     @property
     def n_draws(self) -> int:
@@ -62,43 +71,46 @@ class Receiver:
     def started(self) -> bool:
         return self._started
 
-    def _sample(self, draws, step) -> None:
+    def _sample(self, draws, dt_s: float | None) -> None:
+        """Sum the terms' next samples (their first with ``dt_s`` None) from ``draws``, in plain floats."""
         draws = draws.tolist() if isinstance(draws, np.ndarray) else list(draws)
-        if len(draws) != self.n_draws:
-            raise ValueError(f"Receiver: expected {self.n_draws} draws, got {len(draws)}")
-        i = 0
+        if len(draws) != self._n_draws:
+            raise ValueError(f"Receiver: expected {self._n_draws} draws, got {len(draws)}")
         sums = []
-        for terms in (self._pos_terms, self._vel_terms):
+        for terms in self._plan:
             t0 = t1 = t2 = 0.0
-            for term in terms:
-                x0, x1, x2 = step(term, draws[i:i + term.n_draws])
-                t0, t1, t2 = t0 + x0, t1 + x1, t2 + x2
-                i += term.n_draws
-            sums.append(np.array((t0, t1, t2)))
-        self._err_pos, self._err_vel = sums
+            for term, i, j in terms:
+                x0, x1, x2 = term.start_floats(draws[i:j]) if dt_s is None else term.advance_floats(dt_s, draws[i:j])
+                t0 += x0
+                t1 += x1
+                t2 += x2
+            sums.append((t0, t1, t2))
+        self._errors = np.array(sums)
 
     def start(self, draws) -> None:
         """Draw the first (stationary) error sample (``draws``: an array or a list of floats)."""
-        self._sample(draws, lambda term, w: term.start_floats(w))
+        self._sample(draws, None)
         self._started = True
 
     def advance(self, dt_s: float, draws) -> None:
         """Propagate the errors by ``dt_s`` (s, > 0)."""
         if not self._started:
             raise RuntimeError("Receiver: advance() before start()")
-        self._sample(draws, lambda term, w: term.advance_floats(dt_s, w))
+        self._sample(draws, dt_s)
 
-    def solution(self, r_ecef_m: np.ndarray, v_ecef_m_s: np.ndarray,
-                 outlier_rtn_m: np.ndarray | None = None) -> ReceiverSample:
-        """Navigation solution from the truth with the current errors (and an optional outlier jump)."""
-        m = rtn_basis_ecef(r_ecef_m, v_ecef_m_s)
-        e_pos = self._err_pos if outlier_rtn_m is None else self._err_pos + outlier_rtn_m
-        return ReceiverSample(
-            r_ecef_m=np.asarray(r_ecef_m, dtype=float) + m @ e_pos,
-            v_ecef_m_s=np.asarray(v_ecef_m_s, dtype=float) + m @ self._err_vel,
-            err_pos_rtn_m=e_pos.copy(),
-            err_vel_rtn_m_s=self._err_vel.copy(),
-        )
+    def solution(self, r_ecef_m, v_ecef_m_s, outlier_rtn_m: np.ndarray | None = None) -> ReceiverSample:
+        """Navigation solution from the truth with the current errors (and an optional outlier jump).
+
+        Both errors are rotated to ECEF in one matrix product, ``[e_pos; e_vel] @ [e_R; e_T; e_N]``
+        (row i of the result is ``M @ e_i``: the same fused multiply-adds, in the same order, as
+        numpy's ``M @ e_i``, so the same bits).
+        """
+        axes = np.array(rtn_axes_ecef(r_ecef_m, v_ecef_m_s))
+        errors = self._errors.copy()
+        if outlier_rtn_m is not None:
+            errors[0] += outlier_rtn_m
+        r_nav, v_nav = np.array((r_ecef_m, v_ecef_m_s), dtype=float) + errors @ axes
+        return ReceiverSample(r_ecef_m=r_nav, v_ecef_m_s=v_nav, err_pos_rtn_m=errors[0], err_vel_rtn_m_s=errors[1])
 
 
 class CorrelatedPairNormals:
@@ -119,6 +131,7 @@ class CorrelatedPairNormals:
         self._chaser = np.random.Generator(np.random.PCG64(chaser))
         self._a = np.sqrt(rho)
         self._b = np.sqrt(1.0 - rho)
+        self._a_float, self._b_float = float(self._a), float(self._b)
 
     def draw(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """(w_leader, w_chaser), each of shape (n,)."""
@@ -126,3 +139,11 @@ class CorrelatedPairNormals:
         u_l = self._leader.standard_normal(n)
         u_c = self._chaser.standard_normal(n)
         return self._a * c + self._b * u_l, self._a * c + self._b * u_c
+
+    def draw_floats(self, n: int) -> tuple[list[float], list[float]]:
+        """:meth:`draw` as lists of floats (the same numbers)."""
+        a, b = self._a_float, self._b_float
+        c = self._common.standard_normal(n).tolist()
+        u_l = self._leader.standard_normal(n).tolist()
+        u_c = self._chaser.standard_normal(n).tolist()
+        return [a * x + b * y for x, y in zip(c, u_l)], [a * x + b * y for x, y in zip(c, u_c)]
