@@ -23,6 +23,9 @@ from gnss_fmu.config import GnssConfig
 from gnss_fmu.interface import INTERFACE, names
 from gnss_fmu.model import GnssModel, TruthEcef
 
+_NAMES = {(who, q): names(who, q) for who in ("leader", "chaser") for q in ("r", "v", "nav_r", "nav_v")}
+"""The variable names of each copied 3-vector, formed once."""
+
 
 class Gnss(GuardedLifecycle, PickledInternalState, Fmi2Slave):
     """GNSS receivers of leader (TSX) and chaser (TDX) and the ISL: ECEF truth in, navigation solutions out."""
@@ -55,11 +58,11 @@ class Gnss(GuardedLifecycle, PickledInternalState, Fmi2Slave):
 
     # ------------------------------------------------------------------ copy in / out
     def _read(self, who: str, quantity: str) -> np.ndarray:
-        return np.array([getattr(self, n) for n in names(who, quantity)], dtype=float)
+        return np.array([getattr(self, n) for n in _NAMES[who, quantity]], dtype=float)
 
     def _write(self, who: str, quantity: str, values: np.ndarray) -> None:
-        for n, x in zip(names(who, quantity), values):
-            setattr(self, n, float(x))
+        for n, x in zip(_NAMES[who, quantity], np.asarray(values, dtype=float).tolist()):
+            setattr(self, n, x)
 
     def _compute(self, t_s: float) -> None:
         truth = TruthEcef(self._read("leader", "r"), self._read("leader", "v"),
