@@ -25,8 +25,8 @@ def _cross(a, b) -> tuple[float, float, float]:
 def norm_m(x) -> float:
     """|x| of a 3-vector: sqrt of numpy's dot (BLAS, fused multiply-adds: its rounding is the reference,
     which a plain-float sum of squares does not reproduce bit for bit)."""
-    a = np.array(x, dtype=float)
-    return math.sqrt(float(a @ a))
+    a = np.asarray(x, dtype=float)
+    return math.sqrt(float(a.dot(a)))
 
 
 def rtn_axes_ecef(r_ecef_m, v_ecef_m_s) -> tuple[tuple[float, float, float], ...]:
@@ -37,11 +37,13 @@ def rtn_axes_ecef(r_ecef_m, v_ecef_m_s) -> tuple[tuple[float, float, float], ...
     """
     r0, r1, r2 = map(float, r_ecef_m)
     v0, v1, v2 = map(float, v_ecef_m_s)
+    if not all(map(math.isfinite, (r0, r1, r2, v0, v1, v2))):
+        raise ValueError("rtn_basis_ecef: degenerate or non-finite state")
     r = (r0, r1, r2)
     v = (v0 + -OMEGA_EARTH_RAD_S * r1, v1 + OMEGA_EARTH_RAD_S * r0, v2 + 0.0)
     h = _cross(r, v)
     x = np.array((r, h))
-    rr, _, _, hh = (x @ x.T).ravel().tolist()  # both dot products in one BLAS call: the same bits as norm_m's
+    (rr, _), (_, hh) = x.dot(x.T).tolist()  # both dot products in one BLAS call (gemm): the same bits as norm_m's
     n_r, n_h = math.sqrt(rr), math.sqrt(hh)
     if not (n_r > 0.0 and n_h > 0.0):
         raise ValueError("rtn_basis_ecef: degenerate or non-finite state")

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gnss_fmu.frames import norm_m
 from gnss_fmu.windows import Window
 
 __all__ = ["IslLink", "separation_m"]
@@ -24,7 +25,7 @@ def separation_m(leader_r_ecef_m: np.ndarray, chaser_r_ecef_m: np.ndarray) -> fl
     d0, d1, d2 = d.tolist()
     if not (math.isfinite(d0) and math.isfinite(d1) and math.isfinite(d2)):
         return float("nan")
-    return math.sqrt(float(d @ d))  # as norm_m
+    return norm_m(d)
 
 
 @dataclass(frozen=True)

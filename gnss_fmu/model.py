@@ -89,10 +89,6 @@ def _in_any(windows: tuple[Window, ...], t_s: float) -> bool:
     return any(w.contains(t_s) for w in windows)
 
 
-def _finite_state(r, v) -> bool:
-    return all(map(math.isfinite, r)) and all(map(math.isfinite, v))
-
-
 class GnssModel:
     """Both receivers and the ISL.  Call :meth:`update` with strictly increasing times."""
 
@@ -145,13 +141,12 @@ class GnssModel:
 
     def _solve(self, who: str, rx: Receiver, t_s: float, r, v):
         """(r_nav, v_nav, valid, err_pos, err_vel) of one receiver, NaN when it has no solution."""
-        r, v = list(map(float, r)), list(map(float, v))
-        if _in_any(self._rx_outages[who], t_s) or not _finite_state(r, v):
+        if _in_any(self._rx_outages[who], t_s):
             return _NAN3.copy(), _NAN3.copy(), False, _NAN3.copy(), _NAN3.copy()
         outlier = self._outlier_rtn[who] if _in_any(self._outlier_windows[who], t_s) else None
         try:
             s = rx.solution(r, v, outlier)
-        except ValueError:  # degenerate state: no solution rather than garbage
+        except ValueError:  # non-finite or degenerate state (the Hill frame refuses it): no solution rather than garbage
             return _NAN3.copy(), _NAN3.copy(), False, _NAN3.copy(), _NAN3.copy()
         return s.r_ecef_m, s.v_ecef_m_s, True, s.err_pos_rtn_m, s.err_vel_rtn_m_s
 

@@ -105,11 +105,12 @@ class Receiver:
         (row i of the result is ``M @ e_i``: the same fused multiply-adds, in the same order, as
         numpy's ``M @ e_i``, so the same bits).
         """
-        axes = np.array(rtn_axes_ecef(r_ecef_m, v_ecef_m_s))
+        truth = np.array((r_ecef_m, v_ecef_m_s), dtype=float)
+        axes = np.array(rtn_axes_ecef(*truth.tolist()))
         errors = self._errors.copy()
         if outlier_rtn_m is not None:
             errors[0] += outlier_rtn_m
-        r_nav, v_nav = np.array((r_ecef_m, v_ecef_m_s), dtype=float) + errors @ axes
+        r_nav, v_nav = truth + errors.dot(axes)
         return ReceiverSample(r_ecef_m=r_nav, v_ecef_m_s=v_nav, err_pos_rtn_m=errors[0], err_vel_rtn_m_s=errors[1])
 
 
