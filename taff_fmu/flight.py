@@ -119,16 +119,18 @@ def _plausible_values(nav: NavSolution) -> tuple[float, float, float, float, flo
     return None
 
 
-_EVENT_FLAGS = (
-    ("inhibited_by_safety", Flag.SAFETY_INHIBIT),
-    ("postponed_by_exclusion", Flag.EXCLUSION_POSTPONED),
-    ("refused_too_large", Flag.COMMAND_TOO_LARGE),
-    ("aborted", Flag.CONTROL_ABORTED),
-    ("second_moved", Flag.SECOND_MOVED),
-    ("second_from_prediction", Flag.SECOND_FROM_PREDICTION),
-    ("second_planned", Flag.SECOND_PLANNED),
+_EVENT_FLAGS = tuple(
+    (name, int(flag))  # plain ints: IntFlag operations cost microseconds on the common path
+    for name, flag in (
+        ("inhibited_by_safety", Flag.SAFETY_INHIBIT),
+        ("postponed_by_exclusion", Flag.EXCLUSION_POSTPONED),
+        ("refused_too_large", Flag.COMMAND_TOO_LARGE),
+        ("aborted", Flag.CONTROL_ABORTED),
+        ("second_moved", Flag.SECOND_MOVED),
+        ("second_from_prediction", Flag.SECOND_FROM_PREDICTION),
+        ("second_planned", Flag.SECOND_PLANNED),
+    )
 )
-_EVENT_FLAGS = tuple((name, int(flag)) for name, flag in _EVENT_FLAGS)
 """The flag of each side result of the state machines (``StepEvents`` field)."""
 
 
