@@ -26,6 +26,10 @@ tests/test_truth_elements.py.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
+from typing import NamedTuple
+
 import brahe
 import numpy as np
 
@@ -40,6 +44,34 @@ OMEGA_EARTH_RAD_S = brahe.OMEGA_EARTH
 
 A, EX, EY, I, RAAN, U = range(6)
 ELEMENT_NAMES = ("a", "ex", "ey", "i", "raan", "u")
+TWO_PI = 2.0 * math.pi
+
+
+class ElementaryFunctions(NamedTuple):
+    """The functions the element formulas call: on floats for one state, on numpy arrays for many."""
+
+    sqrt: Callable
+    sin: Callable
+    cos: Callable
+    atan2: Callable
+
+
+def _numpy_atan2_of_floats(y: float, x: float) -> float:
+    """numpy's arctan2 of two floats, as a float.
+
+    Not ``math.atan2``: on CPUs with AVX-512 numpy's arctan2 is its own SIMD implementation, which
+    rounds otherwise than the C library's in a few per cent of cases.  ``math.sqrt`` is correctly
+    rounded as numpy's is, and ``math.sin`` / ``math.cos`` are the C library's as numpy's are here;
+    tests/test_truth_elements.py checks that both paths give the same bits.
+    """
+    return float(np.arctan2(y, x))
+
+
+FLOAT_FUNCTIONS = ElementaryFunctions(math.sqrt, math.sin, math.cos, _numpy_atan2_of_floats)
+ARRAY_FUNCTIONS = ElementaryFunctions(np.sqrt, np.sin, np.cos, np.arctan2)
+FLOAT_REFUSALS = (ArithmeticError, ValueError)
+"""What plain-float arithmetic raises where numpy returns inf or nan (x / 0, sqrt(-1), sin(inf),
+overflow): one state then goes through the array path, as it did before the float path existed."""
 
 
 def _last_axis(components) -> np.ndarray:
@@ -53,6 +85,11 @@ def _components(x) -> np.ndarray:
     would cost ten times as much per operation), arrays for many."""
     x = np.asarray(x, dtype=float)
     return x if x.ndim == 1 else np.moveaxis(x, -1, 0)
+
+
+def _one_state(*xs) -> bool:
+    """Whether every argument is one vector (the float path) rather than an array of them."""
+    return all(np.ndim(x) == 1 for x in xs)
 
 
 def wrap_pi(x):
@@ -83,30 +120,40 @@ def nonsingular_elements(r_m, v_m_s, *, mu: float = GM_EARTH_M3_S2) -> np.ndarra
     e = ((v^2 - mu/r) r - (r.v) v) / mu resolved on the node line (ex) and 90 deg ahead of it in
     the orbit plane (ey); the true argument of latitude on the same axes; u = argp + M with M
     from the eccentric anomaly (Kepler's equation).  Valid for 0 <= e < 1 and 0 < i < pi.
-    Written component by component so that one state costs scalar arithmetic, not array calls.
+    Written component by component: one state costs float arithmetic, many cost array operations.
     """
-    x, y, z = _components(r_m)
-    vx, vy, vz = _components(v_m_s)
-    rn = np.sqrt(x * x + y * y + z * z)
+    if _one_state(r_m, v_m_s):
+        try:
+            return np.array(_nonsingular(*map(float, r_m), *map(float, v_m_s), mu=mu, f=FLOAT_FUNCTIONS))
+        except FLOAT_REFUSALS:
+            pass
+    return _last_axis(_nonsingular(*_components(r_m), *_components(v_m_s), mu=mu, f=ARRAY_FUNCTIONS))
+
+
+def _nonsingular(x, y, z, vx, vy, vz, *, mu: float, f: ElementaryFunctions) -> tuple:
+    """:func:`nonsingular_elements` of the components of a state (floats, or arrays of them)."""
+    sqrt, sin, cos, atan2 = f
+    rn = sqrt(x * x + y * y + z * z)
     v2 = vx * vx + vy * vy + vz * vz
     rv = x * vx + y * vy + z * vz
     a = 1.0 / (2.0 / rn - v2 / mu)
     hx, hy, hz = y * vz - z * vy, z * vx - x * vz, x * vy - y * vx
-    hn = np.sqrt(hx * hx + hy * hy + hz * hz)
-    inc = np.arctan2(np.sqrt(hx * hx + hy * hy), hz)
-    raan = np.arctan2(hx, -hy)
-    nx, ny = np.cos(raan), np.sin(raan)  # node line
+    hn = sqrt(hx * hx + hy * hy + hz * hz)
+    inc = atan2(sqrt(hx * hx + hy * hy), hz)
+    raan = atan2(hx, -hy)
+    nx, ny = cos(raan), sin(raan)  # node line
     mx, my, mz = -hz * ny / hn, hz * nx / hn, (hx * ny - hy * nx) / hn  # (h / |h|) x node: 90 deg ahead
     c1, c2 = (v2 - mu / rn) / mu, rv / mu
-    ex = c1 * (x * nx + y * ny) - c2 * (vx * nx + vy * ny)
-    ey = c1 * (x * mx + y * my + z * mz) - c2 * (vx * mx + vy * my + vz * mz)
-    theta = np.arctan2(x * mx + y * my + z * mz, x * nx + y * ny)  # true argument of latitude
-    e = np.sqrt(ex * ex + ey * ey)
-    argp = np.arctan2(ey, ex)
+    r_node, r_ahead = x * nx + y * ny, x * mx + y * my + z * mz
+    ex = c1 * r_node - c2 * (vx * nx + vy * ny)
+    ey = c1 * r_ahead - c2 * (vx * mx + vy * my + vz * mz)
+    theta = atan2(r_ahead, r_node)  # true argument of latitude
+    e = sqrt(ex * ex + ey * ey)
+    argp = atan2(ey, ex)
     half_nu = 0.5 * (theta - argp)
-    ecc_anomaly = 2.0 * np.arctan2(np.sqrt(1.0 - e) * np.sin(half_nu), np.sqrt(1.0 + e) * np.cos(half_nu))
-    u = argp + ecc_anomaly - e * np.sin(ecc_anomaly)
-    return _last_axis((a, ex, ey, inc, raan % (2.0 * np.pi), u % (2.0 * np.pi)))
+    ecc_anomaly = 2.0 * atan2(sqrt(1.0 - e) * sin(half_nu), sqrt(1.0 + e) * cos(half_nu))
+    u = argp + ecc_anomaly - e * sin(ecc_anomaly)
+    return a, ex, ey, inc, raan % TWO_PI, u % TWO_PI
 
 
 def j2_short_period_corrections(elements, *, j2: float = J2_EARTH, r_earth_m: float = R_EARTH_M) -> np.ndarray:
@@ -117,26 +164,41 @@ def j2_short_period_corrections(elements, *, j2: float = J2_EARTH, r_earth_m: fl
     order in J2 and e.  Evaluated here at the elements given (osculating or mean: the difference
     is second order).
     """
-    a, ex, ey, inc, _, u = _components(elements)
+    if _one_state(elements):
+        try:
+            return np.array(_j2_terms(*map(float, elements), j2=j2, r_earth_m=r_earth_m, f=FLOAT_FUNCTIONS))
+        except FLOAT_REFUSALS:
+            pass
+    return _j2_corrections_array(elements, j2=j2, r_earth_m=r_earth_m)
+
+
+def _j2_corrections_array(elements, *, j2: float, r_earth_m: float) -> np.ndarray:
+    return _last_axis(_j2_terms(*_components(elements), j2=j2, r_earth_m=r_earth_m, f=ARRAY_FUNCTIONS))
+
+
+def _j2_terms(a, ex, ey, inc, raan, u, *, j2: float, r_earth_m: float, f: ElementaryFunctions) -> tuple:
+    """:func:`j2_short_period_corrections` of the components of the elements (floats, or arrays of them)."""
+    _, sin, cos, _ = f
     g = j2 * (r_earth_m / a) ** 2
-    s2 = np.sin(inc) ** 2
-    sc = np.sin(inc) * np.cos(inc)
-    c = np.cos(inc)
-    c1, s1 = np.cos(u), np.sin(u)
+    sin_i, c = sin(inc), cos(inc)
+    s2 = sin_i ** 2
+    sc = sin_i * c
+    c1, s1 = cos(u), sin(u)
     c2, s2u = c1 * c1 - s1 * s1, 2.0 * s1 * c1  # multiple angles by the addition theorems
     c3, s3 = c2 * c1 - s2u * s1, s2u * c1 + c2 * s1
     c4, s4 = c2 * c2 - s2u * s2u, 2.0 * s2u * c2
+    e_c3, e_s3 = ex * c3 + ey * s3, ex * s3 - ey * c3
     k = 1.5 * g
-    da = k * a * (s2 * c2 + (2 - 3.5 * s2) * ex * c1 + (2 - 2.5 * s2) * ey * s1 + 3.5 * s2 * (ex * c3 + ey * s3))
+    da = k * a * (s2 * c2 + (2 - 3.5 * s2) * ex * c1 + (2 - 2.5 * s2) * ey * s1 + 3.5 * s2 * e_c3)
     dex = k * ((1 - 1.25 * s2) * c1 + 7 / 12 * s2 * c3 + 0.5 * (3 - 5 * s2) * ex * c2 + (2 - 1.5 * s2) * ey * s2u
                + 17 / 8 * s2 * (ex * c4 + ey * s4))
     dey = k * ((1 - 1.75 * s2) * s1 + 7 / 12 * s2 * s3 + (1 - 3 * s2) * ex * s2u + (2 * s2 - 1.5) * ey * c2
                + 17 / 8 * s2 * (ex * s4 - ey * c4))
-    di = 0.75 * g * sc * (c2 - ex * c1 + ey * s1 + 7 / 3 * (ex * c3 + ey * s3))
-    draan = -k * c * (-0.5 * s2u + 3.5 * ex * s1 - 2.5 * ey * c1 - 7 / 6 * (ex * s3 - ey * c3))
+    di = 0.75 * g * sc * (c2 - ex * c1 + ey * s1 + 7 / 3 * e_c3)
+    draan = -k * c * (-0.5 * s2u + 3.5 * ex * s1 - 2.5 * ey * c1 - 7 / 6 * e_s3)
     du = k * ((1.25 * s2 - 0.5) * s2u + (7 - 77 / 8 * s2) * ex * s1 + (55 / 8 * s2 - 6) * ey * c1
-              + (77 / 24 * s2 - 7 / 6) * (ex * s3 - ey * c3))
-    return _last_axis((da, dex, dey, di, draan, du))
+              + (77 / 24 * s2 - 7 / 6) * e_s3)
+    return da, dex, dey, di, draan, du
 
 
 MEAN_ELEMENT_ITERATIONS = 3
@@ -150,11 +212,31 @@ def mean_elements(osculating, *, iterations: int = MEAN_ELEMENT_ITERATIONS, j2: 
     once) removes the first-order error of evaluating the terms at the osculating elements.
     Angles returned in [0, 2 pi).
     """
-    osc = np.asarray(osculating, dtype=float)
-    mean = osc
+    if _one_state(osculating):
+        try:
+            return np.array(_mean_floats(tuple(map(float, osculating)), iterations=iterations, j2=j2, r_earth_m=r_earth_m))
+        except FLOAT_REFUSALS:
+            pass
+    return _mean_array(osculating, iterations=iterations, j2=j2, r_earth_m=r_earth_m)
+
+
+def _mean_floats(osc: tuple, *, iterations: int, j2: float, r_earth_m: float) -> list:
+    """:func:`mean_elements` of one state's elements, in floats."""
+    mean = list(osc)
     for _ in range(iterations):
-        mean = osc - j2_short_period_corrections(mean, j2=j2, r_earth_m=r_earth_m)
-    mean[..., RAAN:] %= 2.0 * np.pi
+        mean = [o - d for o, d in zip(osc, _j2_terms(*mean, j2=j2, r_earth_m=r_earth_m, f=FLOAT_FUNCTIONS))]
+    mean[RAAN] %= TWO_PI
+    mean[U] %= TWO_PI
+    return mean
+
+
+def _mean_array(osculating, *, iterations: int, j2: float, r_earth_m: float) -> np.ndarray:
+    """:func:`mean_elements` in numpy (arrays of states; one state when floats refuse)."""
+    osc = np.asarray(osculating, dtype=float)
+    mean = osc.copy()
+    for _ in range(iterations):
+        mean = osc - _j2_corrections_array(mean, j2=j2, r_earth_m=r_earth_m)
+    mean[..., RAAN:] %= TWO_PI
     return mean
 
 
@@ -165,23 +247,63 @@ def roe_from_nonsingular(chaser, leader) -> np.ndarray:
     arguments of latitude, as the flight software defines them.  Applied to mean elements this
     gives the mean ROE.
     """
-    a1, ex1, ey1, i1, raan1, u1 = _components(chaser)
-    a2, ex2, ey2, i2, raan2, u2 = _components(leader)
-    return _last_axis((
+    if _one_state(chaser, leader):
+        return np.array(_roe_terms(*map(float, chaser), *map(float, leader), sin=math.sin))
+    return _last_axis(_roe_terms(*_components(chaser), *_components(leader), sin=np.sin))
+
+
+def _roe_terms(a1, ex1, ey1, i1, raan1, u1, a2, ex2, ey2, i2, raan2, u2, *, sin: Callable) -> tuple:
+    """:func:`roe_from_nonsingular` of the chaser's (1) and the leader's (2) elements (floats, or arrays of them)."""
+    return (
         a2 - a1,
         a1 * (ex2 - ex1),
         a1 * (ey2 - ey1),
         a1 * (i2 - i1),
-        a1 * wrap_pi(raan2 - raan1) * np.sin(i1),
+        a1 * wrap_pi(raan2 - raan1) * sin(i1),
         a1 * wrap_pi(u2 - u1),
-    ))
+    )
 
 
 def mean_roe_from_ecef(*, chaser_r_ecef_m, chaser_v_ecef_m_s, leader_r_ecef_m, leader_v_ecef_m_s) -> np.ndarray:
-    """Mean ROE (m) of two true ECEF states: Eq. (4) on the first-order J2 mean elements."""
-    chaser = mean_elements(nonsingular_elements(*inertial_state_from_ecef(chaser_r_ecef_m, chaser_v_ecef_m_s)))
-    leader = mean_elements(nonsingular_elements(*inertial_state_from_ecef(leader_r_ecef_m, leader_v_ecef_m_s)))
-    return roe_from_nonsingular(chaser, leader)
+    """Mean ROE (m) of two true ECEF states: Eq. (4) on the first-order J2 mean elements.
+
+    One pair of states (3-vectors) in float arithmetic (:func:`mean_roe_of_state_pair`), arrays of
+    pairs in numpy: the same bits.
+    """
+    if _one_state(chaser_r_ecef_m, chaser_v_ecef_m_s, leader_r_ecef_m, leader_v_ecef_m_s):
+        return np.array(mean_roe_of_state_pair((*map(float, chaser_r_ecef_m), *map(float, chaser_v_ecef_m_s)),
+                                               (*map(float, leader_r_ecef_m), *map(float, leader_v_ecef_m_s))))
+    return _mean_roe_array(chaser_r_ecef_m, chaser_v_ecef_m_s, leader_r_ecef_m, leader_v_ecef_m_s)
+
+
+def mean_roe_of_state_pair(chaser_ecef: tuple[float, ...], leader_ecef: tuple[float, ...]) -> list[float]:
+    """:func:`mean_roe_from_ecef` of one pair of ECEF states given as floats (x, y, z, vx, vy, vz) (m, m/s).
+
+    The time series' ``roe_mean_true_*`` at every step: float arithmetic, about ten times faster than
+    numpy scalars (bench/profile-master.md); numpy's where floats refuse (:data:`FLOAT_REFUSALS`).
+    """
+    try:
+        chaser = _mean_floats(_nonsingular_of_ecef(*chaser_ecef), iterations=MEAN_ELEMENT_ITERATIONS, j2=J2_EARTH, r_earth_m=R_EARTH_M)
+        leader = _mean_floats(_nonsingular_of_ecef(*leader_ecef), iterations=MEAN_ELEMENT_ITERATIONS, j2=J2_EARTH, r_earth_m=R_EARTH_M)
+        return list(_roe_terms(*chaser, *leader, sin=math.sin))
+    except FLOAT_REFUSALS:
+        return _mean_roe_array(chaser_ecef[:3], chaser_ecef[3:], leader_ecef[:3], leader_ecef[3:]).tolist()
+
+
+def _nonsingular_of_ecef(x, y, z, vx, vy, vz) -> tuple:
+    """Osculating nonsingular elements of one ECEF state in floats (:func:`inertial_state_from_ecef`, then :func:`nonsingular_elements`)."""
+    return _nonsingular(x, y, z, vx - OMEGA_EARTH_RAD_S * y, vy + OMEGA_EARTH_RAD_S * x, vz, mu=GM_EARTH_M3_S2, f=FLOAT_FUNCTIONS)
+
+
+def _mean_roe_array(chaser_r_ecef_m, chaser_v_ecef_m_s, leader_r_ecef_m, leader_v_ecef_m_s) -> np.ndarray:
+    """:func:`mean_roe_from_ecef` in numpy (arrays of pairs; one pair when floats refuse)."""
+    def mean_of(r, v):
+        r_i, v_i = inertial_state_from_ecef(r, v)
+        osc = _last_axis(_nonsingular(*_components(r_i), *_components(v_i), mu=GM_EARTH_M3_S2, f=ARRAY_FUNCTIONS))
+        return _mean_array(osc, iterations=MEAN_ELEMENT_ITERATIONS, j2=J2_EARTH, r_earth_m=R_EARTH_M)
+
+    chaser, leader = mean_of(chaser_r_ecef_m, chaser_v_ecef_m_s), mean_of(leader_r_ecef_m, leader_v_ecef_m_s)
+    return _last_axis(_roe_terms(*_components(chaser), *_components(leader), sin=np.sin))
 
 
 def centred_orbit_average(t_s, x, *, period_s: float) -> np.ndarray:

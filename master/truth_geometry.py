@@ -28,13 +28,14 @@ flight software's, so a convention error in either shows.  Per row:
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
 
 import brahe
 import numpy as np
 
-from master.truth_elements import mean_roe_from_ecef
-from orbit_fmu.elements import cross, hill_rows, norm, roe_from_elements
+from master.truth_elements import mean_roe_of_state_pair
+from orbit_fmu.elements import hill_rows, norm, roe_from_elements
 
 ROE_NAMES = ("da", "dex", "dey", "dix", "diy", "du")
 OMEGA_EARTH_RAD_S = brahe.OMEGA_EARTH
@@ -43,39 +44,66 @@ OMEGA_EARTH_RAD_S = brahe.OMEGA_EARTH
 
 def inertial_velocity_ecef(r_ecef_m: np.ndarray, v_ecef_m_s: np.ndarray) -> np.ndarray:
     """v = v_EF + omega_E e_Z x r_EF, in the Earth-fixed axes (Eq. 45), m/s."""
-    return v_ecef_m_s + np.array((-OMEGA_EARTH_RAD_S * float(r_ecef_m[1]), OMEGA_EARTH_RAD_S * float(r_ecef_m[0]), 0.0))
+    return np.array(_inertial_velocity(float(r_ecef_m[0]), float(r_ecef_m[1]), *map(float, v_ecef_m_s)))
+
+
+def _inertial_velocity(x_m: float, y_m: float, vx_m_s: float, vy_m_s: float, vz_m_s: float) -> tuple[float, float, float]:
+    """:func:`inertial_velocity_ecef` of the components (floats), m/s."""
+    return vx_m_s + -OMEGA_EARTH_RAD_S * y_m, vy_m_s + OMEGA_EARTH_RAD_S * x_m, vz_m_s + 0.0
 
 
 def argument_of_latitude_rad(r_m: np.ndarray, e_n: np.ndarray) -> float:
     """u = atan2(k . r, j . r) in [0, 2 pi), j = e_Z x e_N normalised (the node), k = e_N x j (Eqs. 47-48)."""
-    j = np.array((-float(e_n[1]), float(e_n[0]), 0.0))
-    j /= norm(j)
-    k = cross(e_n, j)
-    return math.atan2(float(k @ r_m), float(j @ r_m)) % (2.0 * math.pi)
+    n0, n1, n2 = (float(c) for c in e_n)
+    j = np.array((-n1, n0, 0.0))
+    j_norm = norm(j)
+    j0, j1, j2 = -n1 / j_norm, n0 / j_norm, 0.0 / j_norm
+    k = np.array((n1 * j2 - n2 * j1, n2 * j0 - n0 * j2, n0 * j1 - n1 * j0))  # e_N x j
+    return math.atan2(float(k @ r_m), float(np.array((j0, j1, j2)) @ r_m)) % (2.0 * math.pi)
+
+
+def _position_rows(c: float, s: float, cot_i: float) -> list[list[float]]:
+    """The relative-position rows of Eq. (8) at u = u0, with c, s = cos u, sin u and cot i."""
+    return [
+        [1.0, -c, -s, 0.0, 0.0, 0.0],
+        [-0.0, 2.0 * s, -2.0 * c, 0.0, cot_i, 1.0],  # -3/2 (u - u0) at u = u0
+        [0.0, 0.0, 0.0, s, -c, 0.0],
+    ]
 
 
 def hill_state_matrix(u_rad: float, i_rad: float) -> np.ndarray:
     """Eq. (8) at u = u0: (Dr_R, Dr_T, Dr_N, Dv_R/n, Dv_T/n, Dv_N/n) = M(u) (Da, aDex, aDey, aDix, aDiy, aDu)."""
     c, s = math.cos(u_rad), math.sin(u_rad)
-    cot_i = math.cos(i_rad) / math.sin(i_rad)
     return np.array([
-        [1.0, -c, -s, 0.0, 0.0, 0.0],
-        [-0.0, 2.0 * s, -2.0 * c, 0.0, cot_i, 1.0],  # -3/2 (u - u0) at u = u0
-        [0.0, 0.0, 0.0, s, -c, 0.0],
+        *_position_rows(c, s, math.cos(i_rad) / math.sin(i_rad)),
         [0.0, s, -c, 0.0, 0.0, 0.0],
         [-1.5, 2.0 * c, 2.0 * s, 0.0, 0.0, 0.0],
         [0.0, 0.0, 0.0, c, s, 0.0],
     ])
 
 
+def position_matrix(u_rad: float, i_rad: float) -> np.ndarray:
+    """The first three rows of :func:`hill_state_matrix`: Dr_RTN = M_r(u) (Da, aDex, aDey, aDix, aDiy, aDu) (Eq. 8)."""
+    return np.array(_position_rows(math.cos(u_rad), math.sin(u_rad), math.cos(i_rad) / math.sin(i_rad)))
+
+
+_ECI_STATE = {who: operator.itemgetter(*(f"{who}_{q}_eci_{a}" for q in ("r", "v") for a in ("x", "y", "z"))) for who in ("leader", "chaser")}
+"""A satellite's true GCRF state (m, m/s) out of a row, by satellite."""
+_TRUE_ECEF_STATES = operator.itemgetter(*(f"{who}_{q}_ecef_{a}" for who in ("chaser", "leader") for q in ("r", "v") for a in ("x", "y", "z")))
+"""The chaser's then the leader's true ECEF position and velocity (m, m/s) out of a row."""
+_NAV_POSITIONS = operator.itemgetter(*(f"{who}_nav_r_ecef_{a}" for who in ("leader", "chaser") for a in ("x", "y", "z")))
+"""The leader's then the chaser's navigation-solution position (m) out of a row."""
+_ROE_ESTIMATE = operator.itemgetter(*(f"roe_est_{c}" for c in ROE_NAMES))
+
+
+def _koe(row: dict, who: str) -> np.ndarray:
+    """brahe's osculating ``[a, e, i, raan, argp, M]`` of a satellite's true GCRF state."""
+    return brahe.state_eci_to_koe(np.array(_ECI_STATE[who](row)), brahe.AngleFormat.RADIANS)
+
+
 def osculating_elements(row: dict, who: str) -> np.ndarray:
     """Osculating ``[a, e, i, raan, argp, M]`` (m, rad) of a satellite's true GCRF state (brahe's conversion)."""
-    state = np.array([row[f"{who}_{q}_eci_{a}"] for q in ("r", "v") for a in ("x", "y", "z")])
-    return np.array([float(x) for x in brahe.state_eci_to_koe(state, brahe.AngleFormat.RADIANS)])
-
-
-def _vec(row: dict, prefix: str) -> np.ndarray:
-    return np.array([row[f"{prefix}_x"], row[f"{prefix}_y"], row[f"{prefix}_z"]], dtype=float)
+    return np.array([float(x) for x in _koe(row, who)])
 
 
 _AXIS = {"r": "radial", "t": "along-track", "n": "cross-track"}
@@ -99,26 +127,33 @@ class TruthGeometry:
     roe_nominal_m: np.ndarray
 
     def derive(self, t_s: float, row: dict) -> list[float]:
-        """The :data:`DERIVED_COLUMNS` of one row (the units' outputs by name)."""
-        r_c, v_c = _vec(row, "chaser_r_ecef"), _vec(row, "chaser_v_ecef")
-        r_l, v_l = _vec(row, "leader_r_ecef"), _vec(row, "leader_v_ecef")
-        v_inertial = inertial_velocity_ecef(r_c, v_c)
-        rows = hill_rows(r_c, v_inertial)
-        dr = rows @ (r_l - r_c)
-        u = argument_of_latitude_rad(r_c, rows[2])
-        inc = math.acos(max(-1.0, min(1.0, float(rows[2][2]))))
-        roe_true = roe_from_elements(osculating_elements(row, "leader"), osculating_elements(row, "chaser"))
+        """The :data:`DERIVED_COLUMNS` of one row (the units' outputs by name).
+
+        Each figure as Eqs. (4), (5), (8) and (45) define it (module docstring); the components go
+        through floats where an operation is elementwise and through numpy where it is a dot or
+        matrix product (numpy's BLAS rounds those otherwise than a float sum would).
+        """
+        state = _TRUE_ECEF_STATES(row)
+        chaser, leader = state[:6], state[6:]
+        xc, yc, zc, vxc, vyc, vzc = chaser
+        r_c = np.array((xc, yc, zc), dtype=float)
+        rows = hill_rows(r_c, np.array(_inertial_velocity(xc, yc, vxc, vyc, vzc)))
+        dr = rows @ np.array((leader[0] - xc, leader[1] - yc, leader[2] - zc), dtype=float)
+        e_n = rows[2].tolist()
+        u = argument_of_latitude_rad(r_c, e_n)
+        inc = math.acos(max(-1.0, min(1.0, e_n[2])))
+        roe_true = roe_from_elements(_koe(row, "leader"), _koe(row, "chaser"))
         if row.get("leader_nav_valid") and row.get("chaser_nav_valid"):
-            gps = rows @ (_vec(row, "leader_nav_r_ecef") - _vec(row, "chaser_nav_r_ecef")) - dr
+            xl, yl, zl, xc_nav, yc_nav, zc_nav = _NAV_POSITIONS(row)
+            gps = (rows @ np.array((xl - xc_nav, yl - yc_nav, zl - zc_nav), dtype=float) - dr).tolist()
         else:
-            gps = np.full(3, math.nan)
-        est = np.array([row[f"roe_est_{c}"] for c in ROE_NAMES], dtype=float)
-        filt = hill_state_matrix(u, inc)[:3] @ est - dr
-        nominal = hill_state_matrix(u, inc) @ self.roe_nominal_m
-        ctrl = dr - nominal[:3]
-        roe_mean = mean_roe_from_ecef(chaser_r_ecef_m=r_c, chaser_v_ecef_m_s=v_c, leader_r_ecef_m=r_l, leader_v_ecef_m_s=v_l)
-        return [*roe_true.tolist(), *gps.tolist(), *filt.tolist(), *ctrl.tolist(), u, *roe_mean.tolist()]
+            gps = [math.nan] * 3
+        position = position_matrix(u, inc)  # (Eq. 8 @ x)[:3] = Eq. 8's first rows @ x, bit for bit (bench/profile-master.md)
+        filt = position @ np.array(_ROE_ESTIMATE(row), dtype=float) - dr
+        ctrl = dr - position @ self.roe_nominal_m
+        roe_mean = mean_roe_of_state_pair(chaser, leader)
+        return [*roe_true.tolist(), *gps, *filt.tolist(), *ctrl.tolist(), u, *roe_mean]
 
 
 __all__ = ["DERIVED", "DERIVED_COLUMNS", "TruthGeometry", "argument_of_latitude_rad", "hill_rows", "hill_state_matrix",
-           "inertial_velocity_ecef", "osculating_elements"]
+           "inertial_velocity_ecef", "osculating_elements", "position_matrix"]
