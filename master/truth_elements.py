@@ -54,6 +54,8 @@ class ElementaryFunctions(NamedTuple):
     sin: Callable
     cos: Callable
     atan2: Callable
+    atan2_two: Callable
+    """(atan2(y1, x1), atan2(y2, x2)): two independent angles in one call."""
 
 
 def _numpy_atan2_of_floats(y: float, x: float) -> float:
@@ -67,8 +69,18 @@ def _numpy_atan2_of_floats(y: float, x: float) -> float:
     return float(np.arctan2(y, x))
 
 
-FLOAT_FUNCTIONS = ElementaryFunctions(math.sqrt, math.sin, math.cos, _numpy_atan2_of_floats)
-ARRAY_FUNCTIONS = ElementaryFunctions(np.sqrt, np.sin, np.cos, np.arctan2)
+def _numpy_atan2_of_two_floats(y1: float, x1: float, y2: float, x2: float) -> list[float]:
+    """numpy's arctan2 of two pairs of floats in one call (each element as numpy gives it alone:
+    its SIMD lanes are independent, checked in tests/test_truth_elements.py)."""
+    return np.arctan2((y1, y2), (x1, x2)).tolist()
+
+
+def _numpy_atan2_of_two_arrays(y1, x1, y2, x2) -> tuple:
+    return np.arctan2(y1, x1), np.arctan2(y2, x2)
+
+
+FLOAT_FUNCTIONS = ElementaryFunctions(math.sqrt, math.sin, math.cos, _numpy_atan2_of_floats, _numpy_atan2_of_two_floats)
+ARRAY_FUNCTIONS = ElementaryFunctions(np.sqrt, np.sin, np.cos, np.arctan2, _numpy_atan2_of_two_arrays)
 FLOAT_REFUSALS = (ArithmeticError, ValueError)
 """What plain-float arithmetic raises where numpy returns inf or nan (x / 0, sqrt(-1), sin(inf),
 overflow): one state then goes through the array path, as it did before the float path existed."""
@@ -132,24 +144,22 @@ def nonsingular_elements(r_m, v_m_s, *, mu: float = GM_EARTH_M3_S2) -> np.ndarra
 
 def _nonsingular(x, y, z, vx, vy, vz, *, mu: float, f: ElementaryFunctions) -> tuple:
     """:func:`nonsingular_elements` of the components of a state (floats, or arrays of them)."""
-    sqrt, sin, cos, atan2 = f
+    sqrt, sin, cos, atan2, atan2_two = f
     rn = sqrt(x * x + y * y + z * z)
     v2 = vx * vx + vy * vy + vz * vz
     rv = x * vx + y * vy + z * vz
     a = 1.0 / (2.0 / rn - v2 / mu)
     hx, hy, hz = y * vz - z * vy, z * vx - x * vz, x * vy - y * vx
     hn = sqrt(hx * hx + hy * hy + hz * hz)
-    inc = atan2(sqrt(hx * hx + hy * hy), hz)
-    raan = atan2(hx, -hy)
+    inc, raan = atan2_two(sqrt(hx * hx + hy * hy), hz, hx, -hy)
     nx, ny = cos(raan), sin(raan)  # node line
     mx, my, mz = -hz * ny / hn, hz * nx / hn, (hx * ny - hy * nx) / hn  # (h / |h|) x node: 90 deg ahead
     c1, c2 = (v2 - mu / rn) / mu, rv / mu
     r_node, r_ahead = x * nx + y * ny, x * mx + y * my + z * mz
     ex = c1 * r_node - c2 * (vx * nx + vy * ny)
     ey = c1 * r_ahead - c2 * (vx * mx + vy * my + vz * mz)
-    theta = atan2(r_ahead, r_node)  # true argument of latitude
+    theta, argp = atan2_two(r_ahead, r_node, ey, ex)  # the true argument of latitude, the argument of perigee
     e = sqrt(ex * ex + ey * ey)
-    argp = atan2(ey, ex)
     half_nu = 0.5 * (theta - argp)
     ecc_anomaly = 2.0 * atan2(sqrt(1.0 - e) * sin(half_nu), sqrt(1.0 + e) * cos(half_nu))
     u = argp + ecc_anomaly - e * sin(ecc_anomaly)
@@ -178,7 +188,7 @@ def _j2_corrections_array(elements, *, j2: float, r_earth_m: float) -> np.ndarra
 
 def _j2_terms(a, ex, ey, inc, raan, u, *, j2: float, r_earth_m: float, f: ElementaryFunctions) -> tuple:
     """:func:`j2_short_period_corrections` of the components of the elements (floats, or arrays of them)."""
-    _, sin, cos, _ = f
+    sin, cos = f.sin, f.cos
     g = j2 * (r_earth_m / a) ** 2
     sin_i, c = sin(inc), cos(inc)
     s2 = sin_i ** 2

@@ -35,7 +35,7 @@ import brahe
 import numpy as np
 
 from master.truth_elements import mean_roe_of_state_pair
-from orbit_fmu.elements import hill_rows, norm, roe_from_elements
+from orbit_fmu.elements import cross3, hill_rows, norm, roe_from_elements
 
 ROE_NAMES = ("da", "dex", "dey", "dix", "diy", "du")
 OMEGA_EARTH_RAD_S = brahe.OMEGA_EARTH
@@ -54,12 +54,11 @@ def _inertial_velocity(x_m: float, y_m: float, vx_m_s: float, vy_m_s: float, vz_
 
 def argument_of_latitude_rad(r_m: np.ndarray, e_n: np.ndarray) -> float:
     """u = atan2(k . r, j . r) in [0, 2 pi), j = e_Z x e_N normalised (the node), k = e_N x j (Eqs. 47-48)."""
-    n0, n1, n2 = (float(c) for c in e_n)
+    n0, n1, n2 = map(float, e_n)
     j = np.array((-n1, n0, 0.0))
-    j_norm = norm(j)
-    j0, j1, j2 = -n1 / j_norm, n0 / j_norm, 0.0 / j_norm
-    k = np.array((n1 * j2 - n2 * j1, n2 * j0 - n0 * j2, n0 * j1 - n1 * j0))  # e_N x j
-    return math.atan2(float(k @ r_m), float(np.array((j0, j1, j2)) @ r_m)) % (2.0 * math.pi)
+    j /= norm(j)
+    k = np.array(cross3(n0, n1, n2, *j.tolist()))
+    return math.atan2(float(k @ r_m), float(j @ r_m)) % (2.0 * math.pi)
 
 
 def _position_rows(c: float, s: float, cot_i: float) -> list[list[float]]:

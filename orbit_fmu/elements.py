@@ -27,8 +27,8 @@ def roe_from_elements(leader: np.ndarray, chaser: np.ndarray) -> np.ndarray:
 
     ``leader`` and ``chaser`` are ``[a, e, i, raan, argp, M]`` (m, 1, rad...).
     """
-    a_l, e_l, i_l, raan_l, w_l, m_l = (float(x) for x in leader)
-    a_c, e_c, i_c, raan_c, w_c, m_c = (float(x) for x in chaser)
+    a_l, e_l, i_l, raan_l, w_l, m_l = map(float, leader)
+    a_c, e_c, i_c, raan_c, w_c, m_c = map(float, chaser)
     return np.array([
         a_l - a_c,
         a_c * (e_l * math.cos(w_l) - e_c * math.cos(w_c)),
@@ -62,9 +62,12 @@ def chaser_elements_from_roe(leader: np.ndarray, roe: np.ndarray) -> np.ndarray:
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross product of two 3-vectors (in plain floats: numpy.cross costs ~35 us a call)."""
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
-    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
+    return np.array(cross3(float(a[0]), float(a[1]), float(a[2]), float(b[0]), float(b[1]), float(b[2])))
+
+
+def cross3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
+    """a x b of two 3-vectors given by their components (floats)."""
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
 def norm(a: np.ndarray) -> float:
@@ -85,8 +88,19 @@ def rtn_basis(state_eci: np.ndarray) -> np.ndarray:
 
 def hill_rows(r_m: np.ndarray, v_m_s: np.ndarray) -> np.ndarray:
     """Eq. (5): the rows e_R, e_T, e_N of the Hill frame of inertial position and velocity, in
-    their axes (GCRF, or the Earth-fixed axes with the inertial velocity of Eq. 45)."""
-    e_r = r_m / norm(r_m)
-    h = cross(r_m, v_m_s)
-    e_n = h / norm(h)
-    return np.array((e_r, cross(e_n, e_r), e_n))
+    their axes (GCRF, or the Earth-fixed axes with the inertial velocity of Eq. 45).
+
+    e_R = r / |r|, e_N = h / |h| with h = r x v, e_T = e_N x e_R: the norms are numpy's dot
+    products (its BLAS rounds them otherwise than a float sum), the rest float arithmetic.
+    """
+    r = np.asarray(r_m, dtype=float)
+    x, y, z = r.tolist()
+    hx, hy, hz = cross3(x, y, z, *np.asarray(v_m_s, dtype=float).tolist())
+    h = np.array((hx, hy, hz))
+    r_norm, h_norm = norm(r), norm(h)
+    if r_norm and h_norm:
+        e_r = (x / r_norm, y / r_norm, z / r_norm)
+        e_n = (hx / h_norm, hy / h_norm, hz / h_norm)
+    else:  # a zero vector: numpy's inf and nan, where a float division would raise
+        e_r, e_n = (r / r_norm).tolist(), (h / h_norm).tolist()
+    return np.array((e_r, cross3(*e_n, *e_r), e_n))
