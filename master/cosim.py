@@ -18,6 +18,7 @@ run's (tested).
 
 from __future__ import annotations
 
+import operator
 import signal
 import sys
 import time
@@ -195,6 +196,8 @@ class Recorder:
     def __init__(self, path: Path, recorded: list[str], truth: TruthGeometry):
         self.path = Path(path)
         self.recorded = list(recorded)
+        self._recorded_of = (operator.itemgetter(*self.recorded) if len(self.recorded) > 1  # row -> their values, a tuple
+                             else lambda row: tuple(map(row.__getitem__, self.recorded)))
         self.columns = ["time", *self.recorded, *DERIVED_COLUMNS]
         self.truth = truth
         self._writer: TimeSeriesWriter | None = None
@@ -207,7 +210,7 @@ class Recorder:
             self._writer.append_rows(resume.csv, rows=resume.k_next)
 
     def write(self, t_s: float, row: Mapping[str, Any]) -> None:
-        self._writer.write([t_s, *map(row.__getitem__, self.recorded), *self.truth.derive(t_s, row)])
+        self._writer.write([t_s, *self._recorded_of(row), *self.truth.derive(t_s, row)])
 
     def flush(self) -> int:
         """Flush to disk; returns the file's size (bytes)."""

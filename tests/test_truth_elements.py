@@ -159,3 +159,54 @@ def test_centred_orbit_average_removes_a_harmonic_and_keeps_a_line():
     ok = np.isfinite(avg)
     np.testing.assert_allclose(avg[ok], (2.0 + 1e-4 * t)[ok], atol=3.0 * (2 * math.pi * 3 * 10 / period) ** 2)
     assert not ok[:200].all() and not ok[-200:].all()
+
+
+def _random_state_pairs(n: int, seed: int = 3):
+    """ECEF-like states of 6600-7400 km, near-circular to mildly eccentric, and a partner 10 m to 3 km away."""
+    rng = np.random.default_rng(seed)
+    r = rng.normal(size=(n, 3))
+    r *= rng.uniform(6.6e6, 7.4e6, (n, 1)) / np.linalg.norm(r, axis=1, keepdims=True)
+    v = np.cross(rng.normal(size=(n, 3)), r)
+    v *= rng.uniform(7.0e3, 8.0e3, (n, 1)) / np.linalg.norm(v, axis=1, keepdims=True)
+    v += rng.normal(scale=30.0, size=(n, 3))
+    scale = rng.choice([10.0, 300.0, 3000.0], size=(n, 1))
+    return r, v, r + rng.normal(size=(n, 3)) * scale, v + rng.normal(size=(n, 3)) * scale * 1e-3
+
+
+def _bits(x) -> np.ndarray:
+    return np.asarray(x, dtype=float).view(np.int64)
+
+
+def test_one_state_in_floats_gives_the_bits_of_numpy_scalars():
+    """One state goes through float arithmetic (math's sqrt, sin, cos; numpy's arctan2); before, it
+    went through the same formulas on numpy scalars (``_components`` of one vector), and the time
+    series' roe_mean_true_* must keep those bits.  Expected: equality of every bit (IEEE arithmetic
+    elementwise; math's sin and cos are the C library's as numpy's are; numpy's arctan2 gives each
+    element of an array as it gives it alone).  Fails on a machine whose numpy computes sin or cos
+    otherwise than its C library: the float path must then call numpy's there too.
+    (A batch is not the reference for the J2 terms: numpy squares an array's ``x ** 2`` as x * x
+    where a scalar's goes through pow(), which differs in the last bit now and then.)"""
+    rc, vc, rl, vl = _random_state_pairs(2000)
+    osc = te.nonsingular_elements(rc, vc)
+    scalar = dict(j2=te.J2_EARTH, r_earth_m=te.R_EARTH_M)
+    for k in range(len(rc)):
+        one = te.nonsingular_elements(rc[k], vc[k])
+        np.testing.assert_array_equal(_bits(one), _bits(osc[k]))  # no power in it: the batch's bits too
+        np.testing.assert_array_equal(_bits(te.j2_short_period_corrections(one)), _bits(te._j2_corrections_array(one, **scalar)))
+        np.testing.assert_array_equal(_bits(te.mean_elements(one)), _bits(te._mean_array(one, iterations=te.MEAN_ELEMENT_ITERATIONS, **scalar)))
+        pair = te.mean_roe_of_state_pair((*rc[k], *vc[k]), (*rl[k], *vl[k]))
+        np.testing.assert_array_equal(_bits(pair), _bits(te._mean_roe_array(rc[k], vc[k], rl[k], vl[k])))
+        np.testing.assert_array_equal(_bits(te.mean_roe_from_ecef(chaser_r_ecef_m=rc[k], chaser_v_ecef_m_s=vc[k], leader_r_ecef_m=rl[k],
+                                                                  leader_v_ecef_m_s=vl[k])), _bits(pair))
+
+
+def test_a_state_floats_refuse_goes_through_numpy():
+    """Zero and non-finite states, a hyperbolic one: float arithmetic would raise (x / 0, sqrt(-1),
+    sin(inf)); one state then gets numpy's nan and inf, the array path's numbers, and no exception."""
+    odd = [(np.zeros(3), np.zeros(3)), (np.array([7e6, 0.0, 0.0]), np.array([0.0, 2e4, 0.0])),
+           (np.full(3, np.nan), np.ones(3)), (np.array([np.inf, 1.0, 1.0]), np.ones(3))]
+    with np.errstate(all="ignore"):
+        for r, v in odd:
+            one = te.mean_roe_of_state_pair((*r, *v), (*(r + 1.0), *v))
+            np.testing.assert_array_equal(_bits(one), _bits(te._mean_roe_array(r, v, r + 1.0, v)))
+            np.testing.assert_array_equal(_bits(te.nonsingular_elements(r, v)), _bits(te.nonsingular_elements(r[None], v[None])[0]))
