@@ -102,10 +102,12 @@ def load_runs(out_dir: Path, runs: int) -> list[dict]:
     return records
 
 
-def summarize_campaign(out_dir: str | Path, *, runs: int, plan: RunPlan, command: str = "", worst: int = 5) -> dict:
+def summarize_campaign(out_dir: str | Path, *, runs: int, plan: RunPlan, command: str = "", worst: int = 5,
+                       execution: dict | None = None) -> dict:
     """campaign.json, campaign.md and the histograms of DIR, from the per-run summary.json files.
 
     Distributions are over the completed runs only; failed and missing runs are listed.
+    ``execution``: how the call that wrote it ran (:func:`master.montecarlo.execution_record`).
     """
     out = Path(out_dir)
     records = load_runs(out, runs)
@@ -140,6 +142,7 @@ def summarize_campaign(out_dir: str | Path, *, runs: int, plan: RunPlan, command
         "metrics": metrics,
         "worst_runs": worst_runs,
         "run_seeds": {r["name"]: r["seed"] for r in records},
+        "execution": dict(execution or {}),
     }
     write_json(out / "campaign.json", campaign)
     plots = _plot_histograms(out, done)
@@ -189,6 +192,13 @@ def _plot_histograms(out: Path, done: list[dict]) -> list[str]:
     return written
 
 
+def _execution_lines(e: dict) -> list[str]:
+    if not e:
+        return []
+    return [f"- this call ran {e['runs_executed']} runs ({e['runs_skipped']} found completed and kept) in {e['runs_phase_s']:.0f} s of wall"
+            f" time (first submission to last result) on {e['workers']} worker processes; machine: {e['machine']}"]
+
+
 def _fmt(v, scale=1.0, digits=2) -> str:
     return "n/a" if v is None else f"{v * scale:.{digits}f}"
 
@@ -207,6 +217,7 @@ def _campaign_markdown(c: dict, plots: list[str]) -> str:
         f"- dispersions (`[montecarlo]`): {', '.join(f'{k} = {v:g}' for k, v in c['montecarlo'].items()) or 'none (seeds only)'}",
         f"- runs: {c['runs']}, completed {c['completed']}, failed {len(c['failed'])}, missing {len(c['missing'])}",
         f"- written {c['written_utc']}; {c['statistics']}; seeds of every run in campaign.json",
+        *_execution_lines(c.get("execution") or {}),
         "",
         "## Distributions over the runs",
         "",

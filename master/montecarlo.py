@@ -220,6 +220,7 @@ def run_campaign(
         specs.append(RunSpec(index=i, name=name, seed=run_scn.seed, scenario=run_scn, out_dir=str(run_dir.resolve()), dispersed=dispersed))
 
     result = CampaignResult(out_dir=out, runs=runs, status="completed", skipped=skipped)
+    workers_used: int | str = 0
     bar = None
     if progress:
         from tqdm import tqdm
@@ -231,6 +232,7 @@ def run_campaign(
             with contextlib.ExitStack() as stack:
                 if client is None:
                     client = stack.enter_context(dask_client(workers=workers, scheduler=scheduler))
+                workers_used = _worker_count(client)
                 t0 = time.perf_counter()
                 try:
                     _submit_and_collect(client, specs, index, index_path, result, bar)
@@ -243,9 +245,30 @@ def run_campaign(
             bar.close()
         write_json(index_path, index)
     t0 = time.perf_counter()
-    result.campaign = summarize_campaign(out, runs=runs, plan=plan, command=command)
+    result.campaign = summarize_campaign(out, runs=runs, plan=plan, command=command, execution=execution_record(result, workers_used))
     result.summary_phase_s = time.perf_counter() - t0
     return result
+
+
+def _worker_count(client: Any) -> int | str:
+    try:
+        return len(client.scheduler_info()["workers"])
+    except Exception:  # noqa: BLE001 - the count is only reported: unknown is said as such
+        return "unknown"
+
+
+def execution_record(result: CampaignResult, workers: int | str) -> dict:
+    """How this call ran, for campaign.json: runs executed and kept, wall time, workers, machine."""
+    import platform
+
+    cpu = platform.processor() or "unknown CPU"
+    try:
+        with open("/proc/cpuinfo") as fh:
+            cpu = next((line.split(":", 1)[1].strip() for line in fh if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    return {"runs_executed": len(result.executed), "runs_skipped": len(result.skipped), "runs_phase_s": result.runs_phase_s,
+            "workers": workers, "machine": f"{cpu}, {os.cpu_count()} logical CPUs, {platform.system()} {platform.release()}"}
 
 
 def _submit_and_collect(client, specs: Sequence[RunSpec], index: dict, index_path: Path, result: CampaignResult, bar) -> None:
