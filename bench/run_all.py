@@ -1,25 +1,36 @@
-"""Every benchmark of the project, one command; writes bench/RESULTS.md (machine, date, commit).
+"""Every benchmark of the project, one command; writes bench/RESULTS.md (machine, date, commit, load).
 
-    python bench/run_all.py [--campaign-days 0.5] [--campaign-runs 8] [--loop-days 10] [--quick]
+    python bench/run_all.py [--loop-days 10] [--campaign-days 0.5] [--campaign-runs 8] [--quick]
 
-1. flight-core call: ``bench_flight_core.measure`` (median and p95 of one TaffFlightSoftware.step);
-2. orbit unit against bare brahe: ``bench_orbit.bare`` / ``unit`` / ``fmu``, one simulated day;
-3. one closed loop of tandemx_n3 (10 days) through ``master.cosim.run_scenario``: wall time and
-   the shares of ``unit_time_s`` (orbit, gnss, taff, master);
-4. a campaign of 8 runs (``master.montecarlo.run_campaign``) on a LocalCluster of 1 and of 2
-   worker processes: wall time from submission to the last result (cluster start-up reported
-   apart), throughput, speed-up and scaling efficiency.  The runs are shortened (default 0.5
-   day each, ``--campaign-days``): 8 x 10 days would take ~15 min on one core.
+Each figure is recorded beside its goal (met / missed); the goals are issue 14's and, for the
+campaign scaling, the earlier Monte Carlo issue's:
 
-The load averages of the machine before and after each part are recorded: on a shared machine
-other processes compete for the cores, and the figures are only as clean as the load says.
-``--quick`` (orbit 0.1 day, loop 0.2 day, campaign 0.05 day) checks the script, not the product.
+1. flight-core call: ``bench_flight_core.measure`` (median and p95 of one TaffFlightSoftware.step
+   with a measurement update); goal median <= 50 us;
+2. gnss unit, statistical model: ``bench_gnss`` (``GnssModel.update`` and ``fmus/gnss.fmu``
+   through fmpy, us per step, median of repeats); goal <= 40 us per step;
+3. orbit unit against bare brahe: ``bench_orbit.bare`` / ``unit`` / ``fmu``, one simulated day;
+   goal FMU through fmpy <= 1.15x bare;
+4. the closed loop against the physics, side by side in this run: brahe's bare propagation of
+   the scenario's two orbits over the loop's days (``bench_orbit.bare`` with the scenario's orbit
+   parameters), then the closed loop of tandemx_n3 (``master.cosim.run_scenario``, whole call:
+   FMU loading, stepping, CSV, summary); goal ratio <= 2.0 (stretch 1.5); the shares of
+   ``unit_time_s`` (orbit, gnss, taff, master);
+5. a campaign of 8 short runs on a LocalCluster of 1 and of 2 worker processes: throughput,
+   speed-up and scaling efficiency (goal >= 1.8x); runs shortened (``--campaign-days``);
+6. the committed Monte Carlo evidence (validation/montecarlo_n3/campaign.json, read, not run
+   here: it takes tens of minutes): runs, days, wall time and machine; goal >= 50 runs of 10 days.
+
+The load averages before and after each part, and the cores other processes kept busy meanwhile
+(psutil), are recorded: on a shared machine the figures are only as clean as the load says.
+``--quick`` (short lengths) checks the script, not the product.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime as dt
+import json
 import os
 import platform
 import shutil
@@ -32,8 +43,17 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
+GOAL_FLIGHT_CORE_US = 50.0
+GOAL_GNSS_US = 40.0
+GOAL_ORBIT_RATIO = 1.15
+GOAL_LOOP_RATIO, STRETCH_LOOP_RATIO = 2.0, 1.5
 GOAL_SCALING = 1.8
-GOAL_LOOP_S = 60.0
+GOAL_MC_RUNS, GOAL_MC_DAYS = 50, 10.0
+MC_EVIDENCE = ROOT / "validation" / "montecarlo_n3" / "campaign.json"
+
+
+def _verdict(ok: bool) -> str:
+    return "met" if ok else "MISSED"
 
 
 def _git(*args: str) -> str:
@@ -93,6 +113,18 @@ def bench_flight_core(calls: int) -> dict:
     return {"calls": calls, "median_us": median, "p95_us": p95, "load_before": load0, "load_after": _load(), "cpu": probe.stop()}
 
 
+def bench_gnss(days: float, repeats: int) -> dict:
+    import bench_gnss
+
+    truth = bench_gnss.formation_truth(int(round(days * 86400.0 / bench_gnss.H)))
+    load0 = _load()
+    probe = CpuProbe()
+    model = bench_gnss.repeated(bench_gnss.model_us, "statistical", truth, repeats)
+    fmu = bench_gnss.repeated(bench_gnss.fmu_us, "statistical", truth, repeats)
+    return {"days": days, "steps": len(truth), "repeats": repeats, "model_us": model, "fmu_us": fmu,
+            "load_before": load0, "load_after": _load(), "cpu": probe.stop()}
+
+
 def bench_orbit(days: float) -> dict:
     import bench_orbit
     from orbit_fmu.config import OrbitConfig
@@ -108,19 +140,28 @@ def bench_orbit(days: float) -> dict:
 
 
 def bench_closed_loop(days: float, work: Path) -> dict:
+    """brahe's bare propagation of the scenario's two orbits over ``days``, then the closed loop of the same days."""
+    import bench_orbit
     from master.cosim import run_scenario
+    from master.plan import RunPlan
     from master.scenario import load_scenario
+    from orbit_fmu.config import OrbitConfig
 
     scenario = load_scenario("tandemx_n3").with_days(days)
+    cfg = OrbitConfig.from_fmu_values(RunPlan.from_scenario(scenario).start_values["orbit"])
     load0 = _load()
     probe = CpuProbe()
+    bare_s = bench_orbit.bare(cfg, days * 86400.0)
+    bare_cpu = probe.stop()
+    probe = CpuProbe()
     t0 = time.perf_counter()
-    result = run_scenario(scenario, work / "closed_loop", quiet=True)
+    result = run_scenario(scenario, work / "closed_loop", quiet=True, checkpoints=False)
     wall = time.perf_counter() - t0
     cpu = probe.stop()
     s = result.summary
-    return {"days": days, "status": result.status, "wall_s": wall, "run_wall_time_s": s.get("wall_time_s"),
-            "unit_time_s": s.get("unit_time_s", {}), "load_before": load0, "load_after": _load(), "cpu": cpu}
+    return {"days": days, "status": result.status, "bare_s": bare_s, "wall_s": wall, "ratio": wall / bare_s,
+            "run_wall_time_s": s.get("wall_time_s"), "unit_time_s": s.get("unit_time_s", {}),
+            "load_before": load0, "load_after": _load(), "cpu": cpu, "bare_cpu": bare_cpu}
 
 
 def bench_campaign(runs: int, days: float, workers: int, work: Path) -> dict:
@@ -147,12 +188,50 @@ def bench_campaign(runs: int, days: float, workers: int, work: Path) -> dict:
             "run_wall_mean_s": run_walls["mean"], "load_before": load0, "load_after": _load(), "cpu": cpu}
 
 
+def montecarlo_evidence(path: Path = MC_EVIDENCE) -> dict | None:
+    """The committed campaign's size, run length, wall time and machine (campaign.json), or None."""
+    try:
+        c = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    e = c.get("execution") or {}
+    return {"path": path.relative_to(ROOT).as_posix(), "runs": c.get("runs"), "completed": c.get("completed"), "days": c.get("days"),
+            "command": c.get("command", ""), "written_utc": c.get("written_utc", ""), "runs_phase_s": e.get("runs_phase_s"),
+            "workers": e.get("workers"), "machine": e.get("machine"), "runs_executed": e.get("runs_executed")}
+
+
+def goals(r: dict) -> list[tuple[str, str, str, str]]:
+    """(figure, measured, goal, verdict) of every goal."""
+    fc, gn, orb, loop, camp, mc = r["flight_core"], r["gnss"], r["orbit"], r["closed_loop"], r["campaign"], r["montecarlo"]
+    speedup = camp[1]["throughput_runs_per_min"] / camp[0]["throughput_runs_per_min"]
+    fmu_ratio = orb["fmu_s"] / orb["bare_s"]
+    rows = [
+        ("flight-core call, median", f"{fc['median_us']:.1f} us", f"<= {GOAL_FLIGHT_CORE_US:g} us", _verdict(fc["median_us"] <= GOAL_FLIGHT_CORE_US)),
+        ("gnss unit (statistical), GnssModel.update per step", f"{gn['model_us'][0]:.1f} us", f"<= {GOAL_GNSS_US:g} us",
+         _verdict(gn["model_us"][0] <= GOAL_GNSS_US)),
+        ("gnss unit (statistical), fmus/gnss.fmu through fmpy per step", f"{gn['fmu_us'][0]:.1f} us", f"<= {GOAL_GNSS_US:g} us",
+         _verdict(gn["fmu_us"][0] <= GOAL_GNSS_US)),
+        ("orbit unit, fmus/orbit.fmu through fmpy / bare brahe", f"{fmu_ratio:.2f}x", f"<= {GOAL_ORBIT_RATIO:g}x", _verdict(fmu_ratio <= GOAL_ORBIT_RATIO)),
+        (f"closed loop tandemx_n3 {loop['days']:g} d / bare brahe, same run", f"{loop['ratio']:.2f}x ({loop['wall_s']:.1f} s / {loop['bare_s']:.1f} s)",
+         f"<= {GOAL_LOOP_RATIO:g}x (stretch {STRETCH_LOOP_RATIO:g}x)",
+         _verdict(loop["ratio"] <= GOAL_LOOP_RATIO) + (" (stretch met)" if loop["ratio"] <= STRETCH_LOOP_RATIO else "")),
+        ("campaign throughput, 1 -> 2 workers", f"{speedup:.2f}x", f">= {GOAL_SCALING:g}x", _verdict(speedup >= GOAL_SCALING)),
+    ]
+    if mc is None:
+        rows.append(("Monte Carlo evidence in validation/", "none committed", f">= {GOAL_MC_RUNS} runs of {GOAL_MC_DAYS:g} days", "MISSED"))
+    else:
+        ok = (mc["completed"] or 0) >= GOAL_MC_RUNS and (mc["days"] or 0) >= GOAL_MC_DAYS
+        rows.append((f"Monte Carlo evidence ({mc['path']})", f"{mc['completed']} of {mc['runs']} runs of {mc['days']:g} days completed",
+                     f">= {GOAL_MC_RUNS} runs of {GOAL_MC_DAYS:g} days", _verdict(ok)))
+    return rows
+
+
 def _markdown(r: dict, args: argparse.Namespace) -> str:
-    fc, orb, loop, camp = r["flight_core"], r["orbit"], r["closed_loop"], r["campaign_all"]
+    fc, gn, orb, loop, mc = r["flight_core"], r["gnss"], r["orbit"], r["closed_loop"], r["montecarlo"]
     lines = [
         "# Benchmarks",
         "",
-        f"Written by `{r['command']}`; every figure below was measured by that one run.",
+        f"Written by `{r['command']}`; every figure below was measured by that one run (section 6 reads the committed campaign).",
         "",
         f"- date: {r['date']}",
         f"- commit: {r['commit']}{' (working tree with uncommitted changes: ' + r['dirty'] + ')' if r['dirty'] else ''}",
@@ -160,13 +239,30 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         f"- Python {platform.python_version()}; load averages (1/5/15 min) at the start: {r['load_start']}, at the end: {r['load_end']}",
         f"- total time of the command: {r['total_s']:.0f} s",
         "",
+        "## Goals",
+        "",
+        "| figure | measured | goal | verdict |",
+        "|---|---:|---|---|",
+        *(f"| {a} | {b} | {c} | {d} |" for a, b, c, d in goals(r)),
+        "",
         "## 1. Flight-core call (`bench/bench_flight_core.py`)",
         "",
-        "| calls | median (us) | p95 (us) | goal | other processes' cores |",
-        "|---:|---:|---:|---|---:|",
-        f"| {fc['calls']} | {fc['median_us']:.1f} | {fc['p95_us']:.1f} | median < 100 us: {'met' if fc['median_us'] < 100 else 'MISSED'} (paper LEON-3: 14 ms) | {fc['cpu']['other_cores']:.2f} |",
+        "| calls | median (us) | p95 (us) | other processes' cores |",
+        "|---:|---:|---:|---:|",
+        f"| {fc['calls']} | {fc['median_us']:.1f} | {fc['p95_us']:.1f} | {fc['cpu']['other_cores']:.2f} |",
         "",
-        f"## 2. Orbit unit against bare brahe (`bench/bench_orbit.py`), {orb['days']:g} day, {orb['steps']} steps of 10 s",
+        "(paper, LEON-3 flight computer: 14 ms)",
+        "",
+        f"## 2. gnss unit, statistical model (`bench/bench_gnss.py`), {gn['steps']} steps, median (minimum) of {gn['repeats']} repeats",
+        "",
+        "| what | us per step |",
+        "|---|---:|",
+        f"| GnssModel.update (both receivers, the ISL) | {gn['model_us'][0]:.1f} ({gn['model_us'][1]:.1f}) |",
+        f"| fmus/gnss.fmu through fmpy (set truth, doStep, read every output) | {gn['fmu_us'][0]:.1f} ({gn['fmu_us'][1]:.1f}) |",
+        "",
+        f"Other processes kept {gn['cpu']['other_cores']:.2f} cores busy meanwhile.",
+        "",
+        f"## 3. Orbit unit against bare brahe (`bench/bench_orbit.py`), {orb['days']:g} day, {orb['steps']} steps of 10 s",
         "",
         "| what | wall (s) | ratio to bare |",
         "|---|---:|---:|",
@@ -174,26 +270,32 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         f"| orbit model, update every 10 s | {orb['unit_s']:.2f} | {orb['unit_s'] / orb['bare_s']:.2f} |",
         f"| fmus/orbit.fmu through fmpy | {orb['fmu_s']:.2f} | {orb['fmu_s'] / orb['bare_s']:.2f} |",
         "",
-        f"Goal <= 1.5x bare: model {'met' if orb['unit_s'] / orb['bare_s'] <= 1.5 else 'MISSED'}, FMU {'met' if orb['fmu_s'] / orb['bare_s'] <= 1.5 else 'MISSED'}. Other processes kept {orb['cpu']['other_cores']:.2f} cores busy meanwhile.",
+        f"Other processes kept {orb['cpu']['other_cores']:.2f} cores busy meanwhile.",
         "",
-        f"## 3. Closed loop, tandemx_n3, {loop['days']:g} days (`master.cosim.run_scenario`)",
+        f"## 4. Closed loop against the physics, tandemx_n3, {loop['days']:g} days, side by side",
+        "",
+        "| what | wall (s) | ratio | other processes' cores |",
+        "|---|---:|---:|---:|",
+        f"| brahe bare propagation of the scenario's two orbits, {loop['days']:g} days | {loop['bare_s']:.1f} | 1.00 | {loop['bare_cpu']['other_cores']:.2f} |",
+        f"| closed loop, `run_scenario` whole call (status {loop['status']}) | {loop['wall_s']:.1f} | {loop['ratio']:.2f} | {loop['cpu']['other_cores']:.2f} |",
         "",
     ]
     ut = loop["unit_time_s"] or {}
     total = sum(ut.values()) or float("nan")
+    steps = loop["days"] * 8640.0
     lines += [
-        f"Wall time {loop['wall_s']:.1f} s (status {loop['status']}); goal < {GOAL_LOOP_S:g} s for 10 days: "
-        + (("met" if loop["wall_s"] < GOAL_LOOP_S else "MISSED") if loop["days"] == 10 else f"not judged ({loop['days']:g} days run)")
-        + f". Other processes kept {loop['cpu']['other_cores']:.2f} of the {os.cpu_count()} cores busy meanwhile (this run: {loop['cpu']['own_cores']:.2f}).",
+        "| part | time (s) | share | us per step |",
+        "|---|---:|---:|---:|",
+        *(f"| {k} | {v:.1f} | {100 * v / total:.0f} % | {1e6 * v / steps:.0f} |" for k, v in ut.items()),
+        f"| bare brahe (for comparison) | {loop['bare_s']:.1f} | | {1e6 * loop['bare_s'] / steps:.0f} |",
         "",
-        "| part | time (s) | share |",
-        "|---|---:|---:|",
-        *(f"| {k} | {v:.1f} | {100 * v / total:.0f} % |" for k, v in ut.items()),
+        "(`unit_time_s` of summary.json: each unit's set-inputs + doStep + get-outputs through FMI; master = the rest:"
+        " FMU loading, time-series row, truth geometry, CSV writing, summary.)",
         "",
-        "(`unit_time_s` of summary.json: each unit's set-inputs + doStep + get-outputs; master = the rest: time-series row,"
-        " truth geometry, CSV writing.)",
-        "",
-        f"## 4. Campaign of {camp[0]['runs']} runs of {camp[0]['days']:g} day (tandemx_n3 with its [montecarlo] dispersions) on 1 and 2 workers",
+    ]
+    camp = r["campaign_all"]
+    lines += [
+        f"## 5. Campaign of {camp[0]['runs']} runs of {camp[0]['days']:g} day (tandemx_n3 with its [montecarlo] dispersions) on 1 and 2 workers",
         "",
         "Throughput = runs / runs phase (first submission to last result, cluster already started; each worker's first"
         " run includes its imports and FMU loading, as in any campaign).  The summary phase (campaign.json, campaign.md,"
@@ -206,25 +308,36 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
     ]
     camp = r["campaign"]
     speedup = camp[1]["throughput_runs_per_min"] / camp[0]["throughput_runs_per_min"]
-    whole = camp[0]["wall_s"] / camp[1]["wall_s"]
     per_core = (camp[1]["throughput_runs_per_min"] / camp[1]["cpu"]["own_cores"]) / (camp[0]["throughput_runs_per_min"] / camp[0]["cpu"]["own_cores"])
     lines += [
         f"Campaigns run interleaved (1, 2, 1, 2 ... workers, {len(r['campaign_all']) // 2} of each); the speed-up uses the fastest of each"
         f" worker count (runs phase {camp[0]['runs_phase_s']:.1f} s on 1, {camp[1]['runs_phase_s']:.1f} s on 2).",
+        f"Throughput per core the campaign obtained, 2 workers / 1 worker: {per_core:.2f} (1.0 = no parallel overhead);"
+        f" speed-up {speedup:.2f}x, scaling efficiency {100 * speedup / 2:.0f} %.",
         "",
-        f"Whole call (runs + summary) 1 -> 2 workers: {whole:.2f}x. Throughput per core the campaign obtained"
-        f" (runs/min divided by the campaign's cores): 2 workers / 1 worker = {per_core:.2f} (1.0 = no parallel overhead).",
-        f"Throughput speed-up 1 -> 2 workers: **{speedup:.2f}x**, scaling efficiency {100 * speedup / 2:.0f} %; goal >= {GOAL_SCALING}x: "
-        f"{'met' if speedup >= GOAL_SCALING else 'MISSED'}.",
+        "## 6. Monte Carlo evidence (read from the committed campaign, not run by this command)",
         "",
+    ]
+    if mc is None:
+        lines += [f"No campaign at {MC_EVIDENCE.relative_to(ROOT).as_posix()}.", ""]
+    else:
+        wall = f"{mc['runs_phase_s'] / 60:.1f} min" if isinstance(mc["runs_phase_s"], (int, float)) else "not recorded"
+        lines += [
+            f"- `{mc['path']}`: {mc['completed']} of {mc['runs']} runs of {mc['days']:g} days completed, written {mc['written_utc']}",
+            f"- command: `{mc['command']}`",
+            (f"- wall time of the runs ({mc['runs_executed']} runs executed by that call): {wall} on {mc['workers']} worker processes; machine: {mc['machine']}"
+             if mc["machine"] else "- wall time and machine: not recorded in campaign.json (a campaign written before they were)"),
+            "",
+        ]
+    lines += [
         "## Notes",
         "",
         f"- The machine has {os.cpu_count()} logical CPUs shared with other sessions. \"Other processes' cores\" is the machine's"
         " busy CPU time minus this benchmark's process tree's, over the part's wall time (psutil): the average number of cores"
-        " others took meanwhile. Where it is not near 0 the part competed for the cores and its figures are pessimistic;"
-        " where it differs between the 1- and 2-worker campaigns, the speed-up is distorted by it.",
-        "- Goals: flight-core call < 100 us; orbit unit <= 1.5x bare brahe; 10-day closed loop < 60 s; campaign throughput"
-        " >= 1.8x from 1 to 2 workers.",
+        " others took meanwhile. Where it is not near 0 the part competed for the cores and its figures are pessimistic.",
+        "- The gnss goal is judged on both figures: the model's own work per step, and the FMU's through fmpy (the model plus"
+        " pythonfmu's and fmpy's per-call and per-variable costs).",
+        "- How each part was profiled and sped up: bench/*profile*.md.",
         "",
     ]
     return "\n".join(lines)
@@ -233,6 +346,8 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calls", type=int, default=5000, help="flight-core calls timed")
+    ap.add_argument("--gnss-days", type=float, default=1.0)
+    ap.add_argument("--gnss-repeats", type=int, default=3)
     ap.add_argument("--orbit-days", type=float, default=1.0)
     ap.add_argument("--loop-days", type=float, default=10.0)
     ap.add_argument("--campaign-runs", type=int, default=8)
@@ -242,7 +357,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "RESULTS.md")
     args = ap.parse_args(argv)
     if args.quick:
-        args.calls, args.orbit_days, args.loop_days, args.campaign_days = 500, 0.1, 0.2, 0.05
+        args.calls, args.gnss_days, args.orbit_days, args.loop_days, args.campaign_days = 500, 0.05, 0.1, 0.2, 0.05
     from master.build import UNITS, ensure_built
 
     for name in UNITS:  # built before any timing
@@ -260,21 +375,29 @@ def main(argv=None) -> int:
         "cpu": cpu_name(),
         "load_start": _load(),
     }
+
+    def say(text: str) -> None:
+        print(text, file=sys.stderr, flush=True)
+
     with tempfile.TemporaryDirectory(prefix="taff-bench-") as tmp:
         work = Path(tmp)
-        print("1/4 flight-core call ...", file=sys.stderr, flush=True)
+        say("1/5 flight-core call ...")
         r["flight_core"] = bench_flight_core(args.calls)
-        print(f"    median {r['flight_core']['median_us']:.1f} us\n2/4 orbit unit vs bare brahe ({args.orbit_days:g} day) ...", file=sys.stderr, flush=True)
+        say(f"    median {r['flight_core']['median_us']:.1f} us\n2/5 gnss unit ({args.gnss_days:g} day x {args.gnss_repeats}) ...")
+        r["gnss"] = bench_gnss(args.gnss_days, args.gnss_repeats)
+        say(f"    model {r['gnss']['model_us'][0]:.1f} us, fmu {r['gnss']['fmu_us'][0]:.1f} us\n3/5 orbit unit vs bare brahe ({args.orbit_days:g} day) ...")
         r["orbit"] = bench_orbit(args.orbit_days)
-        print(f"    bare {r['orbit']['bare_s']:.2f} s, unit {r['orbit']['unit_s']:.2f} s, fmu {r['orbit']['fmu_s']:.2f} s\n"
-              f"3/4 closed loop ({args.loop_days:g} days) ...", file=sys.stderr, flush=True)
+        say(f"    bare {r['orbit']['bare_s']:.2f} s, unit {r['orbit']['unit_s']:.2f} s, fmu {r['orbit']['fmu_s']:.2f} s\n"
+            f"4/5 bare brahe and closed loop ({args.loop_days:g} days) ...")
         r["closed_loop"] = bench_closed_loop(args.loop_days, work)
-        print(f"    {r['closed_loop']['wall_s']:.1f} s\n4/4 campaign of {args.campaign_runs} x {args.campaign_days:g} day on 1 and 2 workers ...", file=sys.stderr, flush=True)
+        say(f"    bare {r['closed_loop']['bare_s']:.1f} s, loop {r['closed_loop']['wall_s']:.1f} s ({r['closed_loop']['ratio']:.2f}x)\n"
+            f"5/5 campaign of {args.campaign_runs} x {args.campaign_days:g} day on 1 and 2 workers ...")
         # interleaved 1, 2, 1, 2 ... workers: contention by other sessions drifts over minutes, and the
         # best of each count is the least disturbed measurement of it
         r["campaign_all"] = [bench_campaign(args.campaign_runs, args.campaign_days, w, work)
                              for _ in range(args.campaign_repeats) for w in (1, 2)]
         r["campaign"] = [min((c for c in r["campaign_all"] if c["workers"] == w), key=lambda c: c["runs_phase_s"]) for w in (1, 2)]
+    r["montecarlo"] = montecarlo_evidence()
     r["load_end"] = _load()
     r["total_s"] = time.perf_counter() - t_start
     text = _markdown(r, args)
