@@ -22,7 +22,7 @@ delivered, so scripted outages and outliers never change the other samples' valu
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -39,9 +39,8 @@ __all__ = ["TruthEcef", "GnssOutput", "GnssModel"]
 _NAN3 = np.full(3, np.nan)
 
 
-@dataclass(frozen=True)
-class TruthEcef:
-    """True Earth-fixed states of both satellites at one time (m, m/s)."""
+class TruthEcef(NamedTuple):
+    """True Earth-fixed states of both satellites at one time (m, m/s); a named tuple (one per step)."""
 
     leader_r_ecef_m: np.ndarray
     leader_v_ecef_m_s: np.ndarray
@@ -49,13 +48,13 @@ class TruthEcef:
     chaser_v_ecef_m_s: np.ndarray
 
 
-@dataclass(frozen=True)
-class GnssOutput:
+class GnssOutput(NamedTuple):
     """What the chaser's flight software receives at one time (NaN values when invalid).
 
     ``leader_*`` is the leader's solution as delivered over the ISL; the ``*_err_*`` fields
     are diagnostics (the error actually applied, RTN of that satellite; NaN when the
-    receiver produced nothing) for tests, not FMU outputs.
+    receiver produced nothing) for tests, not FMU outputs.  Immutable; a named tuple rather
+    than a frozen dataclass because one is made at every step (built in about a tenth of the time).
     """
 
     leader_nav_r_ecef_m: np.ndarray

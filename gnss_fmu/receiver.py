@@ -17,8 +17,7 @@ Gauss-Markov position error (not defined for the continuous process; about 0.5 m
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -28,9 +27,8 @@ from gnss_fmu.frames import rtn_axes_ecef
 __all__ = ["Receiver", "ReceiverSample", "CorrelatedPairNormals"]
 
 
-@dataclass(frozen=True)
-class ReceiverSample:
-    """One receiver output: ECEF solution (m, m/s) and the errors that made it (RTN)."""
+class ReceiverSample(NamedTuple):
+    """One receiver output: ECEF solution (m, m/s) and the errors that made it (RTN); a named tuple (one per receiver and step)."""
 
     r_ecef_m: np.ndarray
     v_ecef_m_s: np.ndarray
@@ -114,6 +112,11 @@ class Receiver:
         return ReceiverSample(r_ecef_m=r_nav, v_ecef_m_s=v_nav, err_pos_rtn_m=errors[0], err_vel_rtn_m_s=errors[1])
 
 
+BLOCK_DRAWS = 1024
+"""Standard-normal numbers drawn from each stream in one generator call (about 85 steps of both
+receivers); the numbers, and their order, are those of drawing them step by step."""
+
+
 class CorrelatedPairNormals:
     """Standard-normal driving samples for two receivers with correlation ``rho`` (0 <= rho < 1).
 
@@ -121,6 +124,12 @@ class CorrelatedPairNormals:
     common, leader, chaser.  ``w_who = sqrt(rho) c + sqrt(1 - rho) u_who``, so each
     ``w`` is standard normal and corr(w_leader, w_chaser) = rho, component by component.
     Every call consumes ``n`` numbers from each stream whatever ``rho`` is.
+
+    The streams are read :data:`BLOCK_DRAWS` numbers at a time and handed out in order: a
+    generator fills its output value after value, so one call for ``k n`` numbers gives the
+    numbers of ``k`` calls for ``n``, and the combination above is elementwise (the same
+    rounding in numpy as in Python floats): the samples are those of step-by-step draws, bit
+    for bit (tests/test_gnss_model.py).  The unread part of a block is part of the state.
     """
 
     def __init__(self, seed: int, rho: float):
@@ -132,19 +141,31 @@ class CorrelatedPairNormals:
         self._chaser = np.random.Generator(np.random.PCG64(chaser))
         self._a = np.sqrt(rho)
         self._b = np.sqrt(1.0 - rho)
-        self._a_float, self._b_float = float(self._a), float(self._b)
+        self._w_leader: list[float] = []
+        self._w_chaser: list[float] = []
+        self._next = 0
+        """Index of the next unread sample in the current block."""
 
-    def draw(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """(w_leader, w_chaser), each of shape (n,)."""
-        c = self._common.standard_normal(n)
-        u_l = self._leader.standard_normal(n)
-        u_c = self._chaser.standard_normal(n)
-        return self._a * c + self._b * u_l, self._a * c + self._b * u_c
+    def _read_block(self, n: int) -> None:
+        """Keep the unread samples and append a block of at least ``n`` new ones."""
+        size = max(BLOCK_DRAWS, n)
+        c = self._common.standard_normal(size)
+        ac = self._a * c
+        w_l = (ac + self._b * self._leader.standard_normal(size)).tolist()
+        w_c = (ac + self._b * self._chaser.standard_normal(size)).tolist()
+        self._w_leader = self._w_leader[self._next:] + w_l
+        self._w_chaser = self._w_chaser[self._next:] + w_c
+        self._next = 0
 
     def draw_floats(self, n: int) -> tuple[list[float], list[float]]:
-        """:meth:`draw` as lists of floats (the same numbers)."""
-        a, b = self._a_float, self._b_float
-        c = self._common.standard_normal(n).tolist()
-        u_l = self._leader.standard_normal(n).tolist()
-        u_c = self._chaser.standard_normal(n).tolist()
-        return [a * x + b * y for x, y in zip(c, u_l)], [a * x + b * y for x, y in zip(c, u_c)]
+        """(w_leader, w_chaser), each a list of ``n`` floats."""
+        if self._next + n > len(self._w_leader):
+            self._read_block(n)
+        i, j = self._next, self._next + n
+        self._next = j
+        return self._w_leader[i:j], self._w_chaser[i:j]
+
+    def draw(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`draw_floats` as arrays of shape (n,)."""
+        w_l, w_c = self.draw_floats(n)
+        return np.array(w_l), np.array(w_c)

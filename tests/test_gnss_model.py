@@ -311,3 +311,21 @@ def test_relative_bias_is_carried_by_the_leader():
     for o0, o1 in zip(a, b):
         np.testing.assert_allclose(o1.leader_err_pos_rtn_m - o0.leader_err_pos_rtn_m, [0.0, 0.1, 0.1], atol=1e-12)
         np.testing.assert_array_equal(o1.chaser_err_pos_rtn_m, o0.chaser_err_pos_rtn_m)
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.3, 0.9])
+def test_block_draws_are_the_step_by_step_draws_bit_for_bit(rho):
+    """The receiver pair's noise read in blocks (BLOCK_DRAWS) equals drawing n numbers of each stream at
+    every call and combining them in Python floats, w = sqrt(rho) c + sqrt(1 - rho) u, whatever the
+    sequence of n (blocks crossed, a request larger than a block)."""
+    from gnss_fmu.receiver import BLOCK_DRAWS, CorrelatedPairNormals
+
+    seed = 42
+    streams = [np.random.Generator(np.random.PCG64(s)) for s in np.random.SeedSequence(seed).spawn(3)]
+    a, b = float(np.sqrt(rho)), float(np.sqrt(1.0 - rho))
+    pair = CorrelatedPairNormals(seed, rho)
+    sizes = [12] * (3 * BLOCK_DRAWS // 12 + 5) + [1, 7, BLOCK_DRAWS + 3, 12, 5]
+    for n in sizes:
+        c, u_l, u_c = (g.standard_normal(n).tolist() for g in streams)
+        expected = ([a * x + b * y for x, y in zip(c, u_l)], [a * x + b * y for x, y in zip(c, u_c)])
+        assert pair.draw_floats(n) == expected
