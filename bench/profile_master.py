@@ -7,7 +7,7 @@ then, on those rows and without the units:
 - ``csv row``: :meth:`master.results.TimeSeriesWriter.write` of the prepared values alone;
 - ``Recorder.write``: the whole row (recorded values + derive + CSV) as the run does it;
 
-each the median over ``--repeat`` passes of the mean per row.  ``--profile`` adds a cProfile of
+each the median over ``--repeat`` passes of the mean CPU time per row.  ``--profile`` adds a cProfile of
 ``derive`` (top ``--top`` by own time).  The SHA-256 printed at the end is that of the file
 ``Recorder`` wrote over the rows (``--repeat`` times): equal before and after a change means the same bytes.
 
@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import cProfile
 import hashlib
+import os
 import platform
 import pstats
 import statistics
@@ -56,14 +57,28 @@ def collect_rows(scenario: str, steps: int) -> tuple[list[tuple[float, dict]], l
 
 
 def per_row_us(fn, rows, repeat: int) -> float:
-    """Median over ``repeat`` passes of the mean wall time of ``fn(t, row)`` per row (us)."""
+    """Median over ``repeat`` passes of the mean CPU time of ``fn(t, row)`` per row (us).
+
+    CPU time of this process, not wall time: on a machine whose cores other processes share, the
+    wall time counts the waits for a core too (their cache pressure still shows)."""
     passes = []
     for _ in range(repeat):
-        c0 = time.perf_counter()
+        c0 = time.process_time()
         for t, row in rows:
             fn(t, row)
-        passes.append((time.perf_counter() - c0) / len(rows) * 1e6)
+        passes.append((time.process_time() - c0) / len(rows) * 1e6)
     return statistics.median(passes)
+
+
+def _cpu() -> str:
+    try:
+        return next(ln.split(":", 1)[1].strip() for ln in Path("/proc/cpuinfo").read_text().splitlines() if ln.startswith("model name"))
+    except (OSError, StopIteration):
+        return platform.processor() or "cpu unknown"
+
+
+def _load() -> str:
+    return " / ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def main(argv=None) -> int:
@@ -77,8 +92,8 @@ def main(argv=None) -> int:
 
     rows, recorded, roe_nominal = collect_rows(args.scenario, args.steps)
     truth = TruthGeometry(roe_nominal_m=np.array(roe_nominal))
-    print(f"{platform.node()} {platform.machine()} Python {platform.python_version()}, numpy {np.__version__}; "
-          f"{len(rows)} rows of {args.scenario}, {len(recorded)} recorded columns")
+    print(f"{platform.node()} {platform.machine()} {_cpu()}, Python {platform.python_version()}, numpy {np.__version__}; "
+          f"{len(rows)} rows of {args.scenario}, {len(recorded)} recorded columns; load {_load()}")
 
     derive_us = per_row_us(truth.derive, rows, args.repeat)
     values = [[t, *map(row.__getitem__, recorded), *truth.derive(t, row)] for t, row in rows]
@@ -94,7 +109,7 @@ def main(argv=None) -> int:
     print(f"derive          {derive_us:7.1f} us per row")
     print(f"csv row         {csv_us:7.1f} us per row ({len(values[0])} values)")
     print(f"Recorder.write  {record_us:7.1f} us per row")
-    print(f"sha256 of the rows Recorder wrote: {digest}")
+    print(f"sha256 of the rows Recorder wrote: {digest}; load {_load()}")
 
     if args.profile:
         prof = cProfile.Profile()
