@@ -232,12 +232,12 @@ def mean_elements(osculating, *, iterations: int = MEAN_ELEMENT_ITERATIONS, j2: 
 
 def _mean_floats(osc: tuple, *, iterations: int, j2: float, r_earth_m: float) -> list:
     """:func:`mean_elements` of one state's elements, in floats."""
-    mean = list(osc)
+    a, ex, ey, inc, raan, u = osc
+    mean = osc
     for _ in range(iterations):
-        mean = [o - d for o, d in zip(osc, _j2_terms(*mean, j2=j2, r_earth_m=r_earth_m, f=FLOAT_FUNCTIONS))]
-    mean[RAAN] %= TWO_PI
-    mean[U] %= TWO_PI
-    return mean
+        da, dex, dey, di, draan, du = _j2_terms(*mean, j2=j2, r_earth_m=r_earth_m, f=FLOAT_FUNCTIONS)
+        mean = (a - da, ex - dex, ey - dey, inc - di, raan - draan, u - du)
+    return [*mean[:RAAN], mean[RAAN] % TWO_PI, mean[U] % TWO_PI]
 
 
 def _mean_array(osculating, *, iterations: int, j2: float, r_earth_m: float) -> np.ndarray:
