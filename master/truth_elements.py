@@ -1,8 +1,10 @@
 """Truth-side orbital elements: nonsingular elements, their first-order J2 mean, the mean ROE.
 
 The testbed's reference for the observer (Table 1).  Independent of the flight software (no
-``taff_fmu`` import): plain numpy on the orbit unit's true states, constants from brahe (the
-truth model's own).  Every function works on one state or on arrays of states (leading axes).
+``taff_fmu`` import): the orbit unit's true states, constants from brahe (the truth model's
+own).  Every function works on one state or on arrays of states (leading axes): one state in
+float arithmetic (the time series computes one pair per step), arrays in numpy, the same
+formulas and, for one state, the same bits as numpy scalars (bench/profile-master.md).
 
 Elements are the nonsingular set of near-circular orbits, in this order (SI units, rad):
 ``(a, ex, ey, i, raan, u)`` with ex = e cos(argp), ey = e sin(argp) and u = argp + M the *mean*
