@@ -9,6 +9,7 @@ they download.
 
 from __future__ import annotations
 
+import math
 import os
 
 import brahe as bh
@@ -91,16 +92,24 @@ class EarthOrientation:
     """GCRF -> ITRF transformation, the same IAU 2006/2000A model and EOP as the force model.
 
     R(t) = W(t) E(t) Q(t) (brahe's polar_motion, earth_rotation, bias_precession_nutation).
-    Q, which costs ~45 us an evaluation, is taken at nodes every ``BPN_NODE_S`` s and
+    Q, which costs ~35 us an evaluation, is taken at nodes every ``BPN_NODE_S`` s and
     interpolated linearly (error < 1e-12 rad, a few micrometres at the orbit radius;
-    tests check against ``brahe.state_gcrf_to_itrf``); E and W are evaluated at each epoch.
-    v_itrf = W (E Q v - omega x E Q r), omega = (0, 0, OMEGA_EARTH) (brahe's convention).
+    tests check against ``brahe.state_gcrf_to_itrf``); E and W (~1 us together) are evaluated
+    at each epoch.  v_itrf = W (E Q v - omega x E Q r), omega = (0, 0, OMEGA_EARTH) (brahe's
+    convention).
+
+    Per epoch the products are formed once: E Q and W (E Q), then one matrix product rotates
+    every position and velocity into the pseudo-Earth-fixed frame, one more the positions
+    into ITRF, and one the corrected velocities (numpy's matrix products of small arrays cost
+    ~1 us a call, whatever their size; bench/profile-orbit.md).
     """
 
     def __init__(self, epoch0: "bh.Epoch") -> None:
         self._epoch0 = epoch0
         self._nodes: dict[int, np.ndarray] = {}
         self._omega_z = float(bh.OMEGA_EARTH)
+        self._interval: tuple[int, np.ndarray, np.ndarray] | None = None
+        """(k, Q_k, Q_k+1 - Q_k) of the node interval last used."""
 
     def _bpn_node(self, k: int) -> np.ndarray:
         q = self._nodes.get(k)
@@ -111,27 +120,37 @@ class EarthOrientation:
             self._nodes[k] = q
         return q
 
+    def _bpn(self, t_s: float) -> np.ndarray:
+        """Q at t_s: Q_k + f (Q_k+1 - Q_k), f the fraction of the node interval k."""
+        k = math.floor(t_s / BPN_NODE_S)
+        f = t_s / BPN_NODE_S - k
+        interval = self._interval
+        if interval is None or interval[0] != k:
+            q0 = self._bpn_node(k)
+            interval = self._interval = (k, q0, self._bpn_node(k + 1) - q0)
+        return interval[1] if f == 0.0 else interval[1] + f * interval[2]
+
     def rotation(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(E, W, Q) at t_s seconds after epoch0; R_gcrf_to_itrf = W E Q."""
-        k = int(np.floor(t_s / BPN_NODE_S))
-        f = t_s / BPN_NODE_S - k
-        q0 = self._bpn_node(k)
-        q = q0 if f == 0.0 else q0 + f * (self._bpn_node(k + 1) - q0)
         epc = self._epoch0 + t_s
-        return np.asarray(bh.earth_rotation(epc)), np.asarray(bh.polar_motion(epc)), q
+        return np.asarray(bh.earth_rotation(epc)), np.asarray(bh.polar_motion(epc)), self._bpn(t_s)
+
+    def gcrf_to_itrf_rows(self, t_s: float, states_gcrf: np.ndarray) -> tuple[list[list[float]], list[list[float]]]:
+        """ITRF positions (m) and velocities (m/s), each a list of [x, y, z] lists, of the rows of
+        ``states_gcrf`` (n x 6 GCRF states, C-contiguous) at t_s seconds after epoch0."""
+        e, w, q = self.rotation(t_s)
+        eq = e.dot(q)
+        x = states_gcrf
+        n = x.shape[0]
+        pef = x.reshape(2 * n, 3).dot(eq.T).tolist()   # rows r_1, v_1, r_2, v_2, ... (E Q)
+        om = self._omega_z
+        # v_pef - omega x r_pef, omega x r = (-om r_y, om r_x, 0); operations as numpy did them element-wise
+        dv = np.array([(v0 - -om * r1, v1 - om * r0, v2 - 0.0)
+                       for (r0, r1, _), (v0, v1, v2) in zip(pef[0::2], pef[1::2])])
+        return x[:, :3].dot(w.dot(eq).T).tolist(), dv.dot(w.T).tolist()
 
     def gcrf_to_itrf(self, t_s: float, states_gcrf: np.ndarray) -> np.ndarray:
-        """ITRF states (n x 6, m, m/s) of GCRF states (n x 6) at t_s seconds after epoch0."""
-        e, w, q = self.rotation(t_s)
-        weq = w @ (e @ q)
-        x = np.atleast_2d(states_gcrf)
-        r_pef = x[:, :3] @ (e @ q).T
-        # omega x r_pef, omega = (0, 0, OMEGA_EARTH)
-        wxr = np.empty_like(r_pef)
-        wxr[:, 0] = -self._omega_z * r_pef[:, 1]
-        wxr[:, 1] = self._omega_z * r_pef[:, 0]
-        wxr[:, 2] = 0.0
-        out = np.empty((x.shape[0], 6))
-        out[:, :3] = x[:, :3] @ weq.T
-        out[:, 3:] = (x[:, 3:6] @ (e @ q).T - wxr) @ w.T
-        return out
+        """ITRF states (n x 6, m, m/s) of GCRF states (n x 6, or one 6-vector) at t_s seconds after epoch0."""
+        x = np.ascontiguousarray(np.atleast_2d(states_gcrf), dtype=float)
+        r, v = self.gcrf_to_itrf_rows(t_s, x)
+        return np.hstack((r, v))

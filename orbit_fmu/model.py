@@ -89,6 +89,7 @@ class OrbitModel:
                 lookahead_s=cfg.lookahead_s)
             for who, x in zip(WHO, (x_l, x_c))
         }
+        self._sat_list = tuple(self.sats[who] for who in WHO)
         self.rngs = spawn_streams(cfg.seed)
         self.last_cmd_id = 0
         self.pending: list[Burn] = []
@@ -96,6 +97,7 @@ class OrbitModel:
         self.executed: list[Burn] = []
         self.refusals: list[Refusal] = []
         self._ground_next = {who: 1 for who in WHO}
+        self._ground_due = self._next_ground_start()
         self.t = 0.0
         self.out: dict[str, float | int] = {name: 0.0 for name in STATE_OUTPUTS + REPORT_OUTPUTS_REAL}
         self.out.update({name: 0 for name in REPORT_OUTPUTS_INT})
@@ -119,6 +121,7 @@ class OrbitModel:
             sat.restore(sats[who])
         for name in self._STATE_FIELDS:
             setattr(self, name, state[name])
+        self._ground_due = self._next_ground_start()
 
     # -- inputs ----------------------------------------------------------------------
     def _take_command(self, t_start: float, cmd: Command) -> None:
@@ -151,6 +154,8 @@ class OrbitModel:
     def _plan_ground(self, t_start: float, t_end: float) -> None:
         # Schedule each planned maneuver well before the integration reaches it (no cut-back).
         reach = t_end + 2.0 * self.cfg.lookahead_s + 60.0
+        if reach < self._ground_due:
+            return
         for who in WHO:
             while True:
                 burn = plan_ground_burn(who=who, ordinal=self._ground_next[who], cfg=self.cfg,
@@ -160,6 +165,11 @@ class OrbitModel:
                     break
                 self._ground_next[who] += 1
                 self._schedule(burn, t_start)
+        self._ground_due = self._next_ground_start()
+
+    def _next_ground_start(self) -> float:
+        """Start (s) of the earliest ground maneuver not yet scheduled (inf: none planned)."""
+        return min(self._peek_ground_start(who) for who in WHO)
 
     def _peek_ground_start(self, who: str) -> float:
         cfg = self.cfg
@@ -170,15 +180,15 @@ class OrbitModel:
 
     # -- outputs ---------------------------------------------------------------------
     def _write_states(self, t: float) -> None:
-        x = np.vstack([self.sats[who].state(t) for who in WHO])
-        xe = self.earth.gcrf_to_itrf(t, x)
-        out = self.out
-        for i, who in enumerate(WHO):
-            for j, axis in enumerate("xyz"):
-                out[f"{who}_r_eci_{axis}"] = float(x[i, j])
-                out[f"{who}_v_eci_{axis}"] = float(x[i, 3 + j])
-                out[f"{who}_r_ecef_{axis}"] = float(xe[i, j])
-                out[f"{who}_v_ecef_{axis}"] = float(xe[i, 3 + j])
+        """The state outputs at t: GCRF from the propagators, ITRF of both in one transformation."""
+        x = np.concatenate([sat.state(t) for sat in self._sat_list]).reshape(len(WHO), 6)
+        r_itrf, v_itrf = self.earth.gcrf_to_itrf_rows(t, x)
+        values: list[float] = []
+        for eci, r, v in zip(x.tolist(), r_itrf, v_itrf):
+            values += eci
+            values += r
+            values += v
+        self.out.update(zip(STATE_OUTPUTS, values))  # STATE_OUTPUTS: per satellite r, v GCRF, r, v ITRF
 
     def _report(self, burn: Burn) -> None:
         out = self.out
