@@ -9,7 +9,7 @@ they download.
 
 from __future__ import annotations
 
-import math
+import functools
 import os
 
 import brahe as bh
@@ -24,16 +24,25 @@ BPN_NODE_S = 600.0
 """Spacing of the cached bias-precession-nutation matrices, s (see EarthOrientation)."""
 
 
+@functools.cache
+def _bundled_providers() -> tuple["bh.FileEOPProvider", "bh.FileSpaceWeatherProvider"]:
+    """brahe's bundled EOP (held beyond its end) and space-weather files, parsed once per
+    process (~40 ms; installing the parsed providers costs ~4 ms)."""
+    return (bh.FileEOPProvider.from_default_standard(True, "Hold"),
+            bh.FileSpaceWeatherProvider.from_default_file())
+
+
 def use_bundled_data() -> None:
     """Point brahe at the EOP and space-weather files shipped in its wheel.
 
     Sets ``BRAHE_NETWORK_MODE=offline`` unless the caller chose a mode, so that no
-    brahe call of this process can download anything. Idempotent; cheap.
+    brahe call of this process can download anything. Idempotent; the files are read once
+    per process, the global providers installed again at each call.
     """
     os.environ.setdefault("BRAHE_NETWORK_MODE", "offline")
-    bh.set_global_eop_provider_from_file_provider(
-        bh.FileEOPProvider.from_default_standard(True, "Hold"))
-    bh.set_global_space_weather_provider(bh.FileSpaceWeatherProvider.from_default_file())
+    eop, space_weather = _bundled_providers()
+    bh.set_global_eop_provider_from_file_provider(eop)
+    bh.set_global_space_weather_provider(space_weather)
 
 
 def spacecraft_params(sc: SpacecraftConfig) -> np.ndarray:
@@ -98,18 +107,16 @@ class EarthOrientation:
     at each epoch.  v_itrf = W (E Q v - omega x E Q r), omega = (0, 0, OMEGA_EARTH) (brahe's
     convention).
 
-    Per epoch the products are formed once: E Q and W (E Q), then one matrix product rotates
-    every position and velocity into the pseudo-Earth-fixed frame, one more the positions
-    into ITRF, and one the corrected velocities (numpy's matrix products of small arrays cost
-    ~1 us a call, whatever their size; bench/profile-orbit.md).
+    Many epochs at once (:meth:`gcrf_to_itrf_batch`): numpy's operations on small arrays cost
+    ~0.5-1 us a call whatever their size, so the products of all epochs are formed together
+    (stacked matrix products: numpy calls the same BLAS product for each epoch as for one, the
+    same bits; bench/profile-orbit.md).
     """
 
     def __init__(self, epoch0: "bh.Epoch") -> None:
         self._epoch0 = epoch0
         self._nodes: dict[int, np.ndarray] = {}
         self._omega_z = float(bh.OMEGA_EARTH)
-        self._interval: tuple[int, np.ndarray, np.ndarray] | None = None
-        """(k, Q_k, Q_k+1 - Q_k) of the node interval last used."""
 
     def _bpn_node(self, k: int) -> np.ndarray:
         q = self._nodes.get(k)
@@ -120,37 +127,44 @@ class EarthOrientation:
             self._nodes[k] = q
         return q
 
-    def _bpn(self, t_s: float) -> np.ndarray:
-        """Q at t_s: Q_k + f (Q_k+1 - Q_k), f the fraction of the node interval k."""
-        k = math.floor(t_s / BPN_NODE_S)
-        f = t_s / BPN_NODE_S - k
-        interval = self._interval
-        if interval is None or interval[0] != k:
-            q0 = self._bpn_node(k)
-            interval = self._interval = (k, q0, self._bpn_node(k + 1) - q0)
-        return interval[1] if f == 0.0 else interval[1] + f * interval[2]
+    def _bpn(self, times_s: np.ndarray) -> np.ndarray:
+        """Q at ascending epochs (K x 3 x 3): Q_k + f (Q_k+1 - Q_k), f the fraction of node interval k
+        (Q_k itself where f = 0)."""
+        k = np.floor(times_s / BPN_NODE_S)
+        f = (times_s / BPN_NODE_S - k)[:, None, None]
+        first = int(k[0])
+        idx = (k - first).astype(int)
+        nodes = np.array([self._bpn_node(first + i) for i in range(int(idx[-1]) + 2)])
+        q0 = nodes[idx]
+        return np.where(f == 0.0, q0, q0 + f * (nodes[1:] - nodes[:-1])[idx])
 
-    def rotation(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(E, W, Q) at t_s seconds after epoch0; R_gcrf_to_itrf = W E Q."""
-        epc = self._epoch0 + t_s
-        return np.asarray(bh.earth_rotation(epc)), np.asarray(bh.polar_motion(epc)), self._bpn(t_s)
+    def rotations(self, times_s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(E, W, Q), each K x 3 x 3, at K ascending epochs (s after epoch0); R_gcrf_to_itrf = W E Q."""
+        e, w = [], []
+        for t in times_s:
+            epc = self._epoch0 + t
+            e.append(bh.earth_rotation(epc))
+            w.append(bh.polar_motion(epc))
+        return np.array(e), np.array(w), self._bpn(np.asarray(times_s, dtype=float))
 
-    def gcrf_to_itrf_rows(self, t_s: float, states_gcrf: np.ndarray) -> tuple[list[list[float]], list[list[float]]]:
-        """ITRF positions (m) and velocities (m/s), each a list of [x, y, z] lists, of the rows of
-        ``states_gcrf`` (n x 6 GCRF states, C-contiguous) at t_s seconds after epoch0."""
-        e, w, q = self.rotation(t_s)
-        eq = e.dot(q)
+    def gcrf_to_itrf_batch(self, times_s, states_gcrf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """ITRF positions (m) and velocities (m/s), each K x n x 3, of GCRF states (K x n x 6,
+        C-contiguous: n satellites at each of K ascending epochs, s after epoch0)."""
+        e, w, q = self.rotations(times_s)
+        eq = e @ q
         x = states_gcrf
-        n = x.shape[0]
-        pef = x.reshape(2 * n, 3).dot(eq.T).tolist()   # rows r_1, v_1, r_2, v_2, ... (E Q)
+        k, n = x.shape[:2]
+        pef = x.reshape(k, 2 * n, 3) @ eq.transpose(0, 2, 1)   # rows r_1, v_1, r_2, v_2, ... (E Q)
+        r_pef, v_pef = pef[:, 0::2], pef[:, 1::2]
         om = self._omega_z
-        # v_pef - omega x r_pef, omega x r = (-om r_y, om r_x, 0); operations as numpy did them element-wise
-        dv = np.array([(v0 - -om * r1, v1 - om * r0, v2 - 0.0)
-                       for (r0, r1, _), (v0, v1, v2) in zip(pef[0::2], pef[1::2])])
-        return x[:, :3].dot(w.dot(eq).T).tolist(), dv.dot(w.T).tolist()
+        dv = np.empty((k, n, 3))  # v_pef - omega x r_pef, omega x r = (-om r_y, om r_x, 0)
+        dv[..., 0] = v_pef[..., 0] - -om * r_pef[..., 1]
+        dv[..., 1] = v_pef[..., 1] - om * r_pef[..., 0]
+        dv[..., 2] = v_pef[..., 2] - 0.0
+        return x[..., :3] @ (w @ eq).transpose(0, 2, 1), dv @ w.transpose(0, 2, 1)
 
     def gcrf_to_itrf(self, t_s: float, states_gcrf: np.ndarray) -> np.ndarray:
         """ITRF states (n x 6, m, m/s) of GCRF states (n x 6, or one 6-vector) at t_s seconds after epoch0."""
         x = np.ascontiguousarray(np.atleast_2d(states_gcrf), dtype=float)
-        r, v = self.gcrf_to_itrf_rows(t_s, x)
-        return np.hstack((r, v))
+        r, v = self.gcrf_to_itrf_batch([t_s], x[None])
+        return np.concatenate((r[0], v[0]), axis=1)

@@ -27,6 +27,10 @@ log = logging.getLogger(__name__)
 
 WHO = ("leader", "chaser")
 
+MAX_STEPS_AHEAD = 128
+"""Most epochs whose state outputs are computed in one batch (:meth:`OrbitModel._states_ahead`;
+61 with the default 600 s look-ahead and 10 s steps)."""
+
 GM_EARTH = bh.GM_EARTH
 """Earth's gravitational parameter used by brahe's point-mass term, m^3/s^2 (the interface's
 ``GM_EARTH_M3_S2`` is the same number for those who do not import brahe; tested equal)."""
@@ -101,6 +105,10 @@ class OrbitModel:
         self.t = 0.0
         self.out: dict[str, float | int] = {name: 0.0 for name in STATE_OUTPUTS + REPORT_OUTPUTS_REAL}
         self.out.update({name: 0 for name in REPORT_OUTPUTS_INT})
+        self._ahead: dict[float, list[float]] = {}
+        """State output values already computed for the steps ahead, by step end (s)."""
+        self._foresee = True
+        """False once a step ended where none was foreseen: each step's states computed alone."""
         self._write_states(0.0)
 
     # -- state (FMU get/set state) ----------------------------------------------------
@@ -122,6 +130,7 @@ class OrbitModel:
         for name in self._STATE_FIELDS:
             setattr(self, name, state[name])
         self._ground_due = self._next_ground_start()
+        self._ahead, self._foresee = {}, True
 
     # -- inputs ----------------------------------------------------------------------
     def _take_command(self, t_start: float, cmd: Command) -> None:
@@ -147,6 +156,7 @@ class OrbitModel:
         self._schedule(result, t_start)
 
     def _schedule(self, burn: Burn, keep_from: float) -> None:
+        self._ahead.clear()
         self.sats[burn.who].schedule(burn, keep_from=keep_from)
         self.pending.append(burn)
         self.pending.sort(key=lambda b: b.t_end)
@@ -179,16 +189,38 @@ class OrbitModel:
         return epoch - 0.5 * cfg.ground_man_dv * getattr(cfg, who).mass / cfg.ground_thrust_n
 
     # -- outputs ---------------------------------------------------------------------
-    def _write_states(self, t: float) -> None:
-        """The state outputs at t: GCRF from the propagators, ITRF of both in one transformation."""
-        x = np.concatenate([sat.state(t) for sat in self._sat_list]).reshape(len(WHO), 6)
-        r_itrf, v_itrf = self.earth.gcrf_to_itrf_rows(t, x)
-        values: list[float] = []
-        for eci, r, v in zip(x.tolist(), r_itrf, v_itrf):
-            values += eci
-            values += r
-            values += v
-        self.out.update(zip(STATE_OUTPUTS, values))  # STATE_OUTPUTS: per satellite r, v GCRF, r, v ITRF
+    def _write_states(self, t: float, h: float = 0.0) -> None:
+        """The state outputs at t (GCRF and ITRF of both satellites), from the states ahead when
+        they hold t, else computed for t and the steps of length h (s) that follow it within the
+        integrated span (:meth:`_states_ahead`)."""
+        values = self._ahead.pop(t, None)
+        if values is None:
+            if self._ahead:  # the steps were not those foreseen: compute each step alone from now on
+                self._ahead.clear()
+                self._foresee = False
+            values = self._states_ahead(t, h if self._foresee else 0.0)
+        self.out.update(zip(STATE_OUTPUTS, values))
+
+    def _states_ahead(self, t: float, h: float) -> list[float]:
+        """The state output values at t; those at t + h, t + 2h, ... up to the end of the span
+        both satellites are integrated over are kept in ``_ahead`` (by time, s).
+
+        The states there are final once integrated: only a newly scheduled burn changes them
+        (it cuts the span back), and :meth:`_schedule` then forgets ``_ahead``.  Computing many
+        epochs in one batch costs ~4 us an epoch instead of ~14 (bench/profile-orbit.md); the
+        values are the same bits.
+        """
+        times = [t]
+        if h > 0.0:
+            horizon = min(sat.horizon for sat in self._sat_list)
+            while times[-1] + h <= horizon and len(times) < MAX_STEPS_AHEAD:
+                times.append(times[-1] + h)
+        x = np.stack([sat.states(times) for sat in self._sat_list], axis=1)
+        r_itrf, v_itrf = self.earth.gcrf_to_itrf_batch(times, x)
+        # per epoch and satellite: r, v GCRF, r, v ITRF, the order of STATE_OUTPUTS
+        rows = np.concatenate((x, r_itrf, v_itrf), axis=2).reshape(len(times), -1).tolist()
+        self._ahead = dict(zip(times[1:], rows[1:]))
+        return rows[0]
 
     def _report(self, burn: Burn) -> None:
         out = self.out
@@ -218,7 +250,7 @@ class OrbitModel:
         self._take_command(t_start, cmd)
         for sat in self.sats.values():
             sat.advance_to(t_end)
-        self._write_states(t_end)
+        self._write_states(t_end, t_end - t_start)
         while self.pending and self.pending[0].t_end <= t_end:
             self._report(self.pending.pop(0))
         self.t = t_end

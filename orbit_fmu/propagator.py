@@ -153,6 +153,17 @@ class SatellitePropagator:
                 return np.asarray(seg.prop.state_eci(self._epoch0 + t))
         raise RuntimeError(f"orbit: state at t={t} s outside the integrated span")
 
+    def states(self, times: list[float]) -> np.ndarray:
+        """GCRF states (K x 6, m, m/s) at K ascending times, each as :meth:`state` gives it (one
+        brahe call when they all lie in the last segment)."""
+        seg = self._segments[-1]
+        if not seg.t_start <= times[0] <= times[-1] <= seg.horizon:
+            return np.array([self.state(t) for t in times])
+        x = np.array(seg.prop.states_eci([self._epoch0 + t for t in times]))
+        if times[-1] == seg.horizon:
+            x[-1] = seg.prop.current_state()
+        return x
+
     # -- burns -----------------------------------------------------------------------
     def schedule(self, burn: Burn, *, keep_from: float) -> None:
         """Add a burn; cut the integrated span back if it already passed the burn start.
