@@ -241,6 +241,35 @@ def test_command_arriving_inside_integrated_span_cuts_back():
     assert np.linalg.norm(_state(out_late, "chaser")[:3] - _state(out_early, "chaser")[:3]) < 1e-3
 
 
+def _outputs_each_step(model, h, steps, commands):
+    cmd, rows, ahead = Command(), [], 0
+    for k in range(steps):
+        cmd = commands.get(k, cmd)
+        rows.append(dict(model.update(k * h, (k + 1) * h, cmd)))
+        ahead = max(ahead, len(model._ahead))
+    return rows, ahead
+
+
+@pytest.mark.parametrize("h", [10.0, 3.3])
+def test_outputs_computed_ahead_are_those_of_one_epoch_at_a_time(h):
+    """The state outputs of the steps ahead, formed in one batch per integrated span, are the
+    bits of one epoch at a time (docs/orbit.md, Numerics): with a command cutting the span back
+    and a ground maneuver. With 3.3 s steps (ends not exactly t + h) the model falls back to
+    one epoch at a time and still gives the same bits."""
+    cfg = OrbitConfig(ground_man_first=900.0, ground_man_interval=5000.0, seed=5)
+    # issued at ~650 s for a burn starting at 747 s, inside the span integrated to ~866 s (the ground burn's start)
+    commands = {int(650.0 / h): Command(cmd_id=1, cmd_epoch=800.0, cmd_dv_rtn=(0.0, 0.003, 0.001))}
+    single = OrbitModel(cfg)
+    single._foresee = False
+    steps = int(1500.0 / h)
+    ahead_rows, ahead = _outputs_each_step(OrbitModel(cfg), h, steps, commands)
+    single_rows, _ = _outputs_each_step(single, h, steps, commands)
+    assert ahead_rows[-1]["chaser_cmd_exec_id"] == 1 and ahead_rows[-1]["leader_ground_man_count"] == 1
+    assert ahead_rows == single_rows
+    if h == 10.0:
+        assert ahead > 50  # the batches did serve the outputs (600 s look-ahead: ~60 steps each)
+
+
 def test_refused_command_is_reported_and_not_executed():
     cfg = OrbitConfig(ground_man_interval=0.0)
     model, ref = OrbitModel(cfg), OrbitModel(cfg)
