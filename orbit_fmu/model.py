@@ -27,6 +27,10 @@ log = logging.getLogger(__name__)
 
 WHO = ("leader", "chaser")
 
+MAX_STEPS_AHEAD = 128
+"""Most epochs whose state outputs are computed in one batch (:meth:`OrbitModel._states_ahead`;
+61 with the default 600 s look-ahead and 10 s steps)."""
+
 GM_EARTH = bh.GM_EARTH
 """Earth's gravitational parameter used by brahe's point-mass term, m^3/s^2 (the interface's
 ``GM_EARTH_M3_S2`` is the same number for those who do not import brahe; tested equal)."""
@@ -89,6 +93,7 @@ class OrbitModel:
                 lookahead_s=cfg.lookahead_s)
             for who, x in zip(WHO, (x_l, x_c))
         }
+        self._sat_list = tuple(self.sats[who] for who in WHO)
         self.rngs = spawn_streams(cfg.seed)
         self.last_cmd_id = 0
         self.pending: list[Burn] = []
@@ -96,9 +101,14 @@ class OrbitModel:
         self.executed: list[Burn] = []
         self.refusals: list[Refusal] = []
         self._ground_next = {who: 1 for who in WHO}
+        self._ground_due = self._next_ground_start()
         self.t = 0.0
         self.out: dict[str, float | int] = {name: 0.0 for name in STATE_OUTPUTS + REPORT_OUTPUTS_REAL}
         self.out.update({name: 0 for name in REPORT_OUTPUTS_INT})
+        self._ahead: dict[float, list[float]] = {}
+        """State output values already computed for the steps ahead, by step end (s)."""
+        self._foresee = True
+        """False once a step ended where none was foreseen: each step's states computed alone."""
         self._write_states(0.0)
 
     # -- state (FMU get/set state) ----------------------------------------------------
@@ -119,6 +129,8 @@ class OrbitModel:
             sat.restore(sats[who])
         for name in self._STATE_FIELDS:
             setattr(self, name, state[name])
+        self._ground_due = self._next_ground_start()
+        self._ahead, self._foresee = {}, True
 
     # -- inputs ----------------------------------------------------------------------
     def _take_command(self, t_start: float, cmd: Command) -> None:
@@ -144,6 +156,7 @@ class OrbitModel:
         self._schedule(result, t_start)
 
     def _schedule(self, burn: Burn, keep_from: float) -> None:
+        self._ahead.clear()
         self.sats[burn.who].schedule(burn, keep_from=keep_from)
         self.pending.append(burn)
         self.pending.sort(key=lambda b: b.t_end)
@@ -151,6 +164,8 @@ class OrbitModel:
     def _plan_ground(self, t_start: float, t_end: float) -> None:
         # Schedule each planned maneuver well before the integration reaches it (no cut-back).
         reach = t_end + 2.0 * self.cfg.lookahead_s + 60.0
+        if reach < self._ground_due:
+            return
         for who in WHO:
             while True:
                 burn = plan_ground_burn(who=who, ordinal=self._ground_next[who], cfg=self.cfg,
@@ -160,6 +175,11 @@ class OrbitModel:
                     break
                 self._ground_next[who] += 1
                 self._schedule(burn, t_start)
+        self._ground_due = self._next_ground_start()
+
+    def _next_ground_start(self) -> float:
+        """Start (s) of the earliest ground maneuver not yet scheduled (inf: none planned)."""
+        return min(self._peek_ground_start(who) for who in WHO)
 
     def _peek_ground_start(self, who: str) -> float:
         cfg = self.cfg
@@ -169,16 +189,38 @@ class OrbitModel:
         return epoch - 0.5 * cfg.ground_man_dv * getattr(cfg, who).mass / cfg.ground_thrust_n
 
     # -- outputs ---------------------------------------------------------------------
-    def _write_states(self, t: float) -> None:
-        x = np.vstack([self.sats[who].state(t) for who in WHO])
-        xe = self.earth.gcrf_to_itrf(t, x)
-        out = self.out
-        for i, who in enumerate(WHO):
-            for j, axis in enumerate("xyz"):
-                out[f"{who}_r_eci_{axis}"] = float(x[i, j])
-                out[f"{who}_v_eci_{axis}"] = float(x[i, 3 + j])
-                out[f"{who}_r_ecef_{axis}"] = float(xe[i, j])
-                out[f"{who}_v_ecef_{axis}"] = float(xe[i, 3 + j])
+    def _write_states(self, t: float, h: float = 0.0) -> None:
+        """The state outputs at t (GCRF and ITRF of both satellites), from the states ahead when
+        they hold t, else computed for t and the steps of length h (s) that follow it within the
+        integrated span (:meth:`_states_ahead`)."""
+        values = self._ahead.pop(t, None)
+        if values is None:
+            if self._ahead:  # the steps were not those foreseen: compute each step alone from now on
+                self._ahead.clear()
+                self._foresee = False
+            values = self._states_ahead(t, h if self._foresee else 0.0)
+        self.out.update(zip(STATE_OUTPUTS, values))
+
+    def _states_ahead(self, t: float, h: float) -> list[float]:
+        """The state output values at t; those at t + h, t + 2h, ... up to the end of the span
+        both satellites are integrated over are kept in ``_ahead`` (by time, s).
+
+        The states there are final once integrated: only a newly scheduled burn changes them
+        (it cuts the span back), and :meth:`_schedule` then forgets ``_ahead``.  Computing many
+        epochs in one batch costs ~4 us an epoch instead of ~14 (bench/profile-orbit.md); the
+        values are the same bits.
+        """
+        times = [t]
+        if h > 0.0:
+            horizon = min(sat.horizon for sat in self._sat_list)
+            while times[-1] + h <= horizon and len(times) < MAX_STEPS_AHEAD:
+                times.append(times[-1] + h)
+        x = np.stack([sat.states(times) for sat in self._sat_list], axis=1)
+        r_itrf, v_itrf = self.earth.gcrf_to_itrf_batch(times, x)
+        # per epoch and satellite: r, v GCRF, r, v ITRF, the order of STATE_OUTPUTS
+        rows = np.concatenate((x, r_itrf, v_itrf), axis=2).reshape(len(times), -1).tolist()
+        self._ahead = dict(zip(times[1:], rows[1:]))
+        return rows[0]
 
     def _report(self, burn: Burn) -> None:
         out = self.out
@@ -208,7 +250,7 @@ class OrbitModel:
         self._take_command(t_start, cmd)
         for sat in self.sats.values():
             sat.advance_to(t_end)
-        self._write_states(t_end)
+        self._write_states(t_end, t_end - t_start)
         while self.pending and self.pending[0].t_end <= t_end:
             self._report(self.pending.pop(0))
         self.t = t_end
