@@ -58,7 +58,7 @@ def _verdict(ok: bool) -> str:
 
 def _git(*args: str) -> str:
     try:
-        return subprocess.run(["git", "-C", str(ROOT), *args], capture_output=True, text=True, check=True).stdout.strip()
+        return subprocess.run(["git", "-C", str(ROOT), *args], capture_output=True, text=True, check=True).stdout.rstrip()
     except (OSError, subprocess.CalledProcessError):
         return ""
 
@@ -126,16 +126,22 @@ def bench_gnss(days: float, repeats: int) -> dict:
 
 
 def bench_orbit(days: float) -> dict:
+    """bench_orbit's bare / unit / fmu after a warm-up (a cold first propagation costs ~1.5x), [wall, CPU] s each."""
     import bench_orbit
     from orbit_fmu.config import OrbitConfig
 
-    load0 = _load()
-    probe = CpuProbe()
     cfg = OrbitConfig()
     n = int(round(days * 86400.0 / bench_orbit.H))
-    t_bare = bench_orbit.bare(cfg, n * bench_orbit.H)
-    t_unit = bench_orbit.unit(cfg, n)
-    t_fmu = bench_orbit.fmu(n)
+    warm = max(1, n // 100)
+    bench_orbit.bare(cfg, warm * bench_orbit.H)
+    bench_orbit.unit(cfg, warm)
+    bench_orbit.fmu(warm)
+    load0 = _load()
+    probe = CpuProbe()
+    clock = bench_orbit.wall_and_cpu
+    t_bare = bench_orbit.bare(cfg, n * bench_orbit.H, clock=clock).tolist()
+    t_unit = bench_orbit.unit(cfg, n, clock=clock).tolist()
+    t_fmu = bench_orbit.fmu(n, clock=clock).tolist()
     return {"days": days, "steps": n, "bare_s": t_bare, "unit_s": t_unit, "fmu_s": t_fmu, "load_before": load0, "load_after": _load(), "cpu": probe.stop()}
 
 
@@ -149,17 +155,19 @@ def bench_closed_loop(days: float, work: Path) -> dict:
 
     scenario = load_scenario("tandemx_n3").with_days(days)
     cfg = OrbitConfig.from_fmu_values(RunPlan.from_scenario(scenario).start_values["orbit"])
+    bench_orbit.bare(cfg, 600.0)  # warm-up: brahe's first propagation of a process is slower
     load0 = _load()
     probe = CpuProbe()
-    bare_s = bench_orbit.bare(cfg, days * 86400.0)
+    bare_s, bare_cpu_s = bench_orbit.bare(cfg, days * 86400.0, clock=bench_orbit.wall_and_cpu).tolist()
     bare_cpu = probe.stop()
     probe = CpuProbe()
-    t0 = time.perf_counter()
-    result = run_scenario(scenario, work / "closed_loop", quiet=True, checkpoints=False)
-    wall = time.perf_counter() - t0
+    t0, c0 = time.perf_counter(), time.process_time()
+    result = run_scenario(scenario, work / "closed_loop", quiet=True)
+    wall, cpu_s = time.perf_counter() - t0, time.process_time() - c0
     cpu = probe.stop()
     s = result.summary
-    return {"days": days, "status": result.status, "bare_s": bare_s, "wall_s": wall, "ratio": wall / bare_s,
+    return {"days": days, "status": result.status, "bare_s": bare_s, "bare_cpu_s": bare_cpu_s, "wall_s": wall, "cpu_s": cpu_s,
+            "ratio": wall / bare_s, "cpu_ratio": cpu_s / bare_cpu_s,
             "run_wall_time_s": s.get("wall_time_s"), "unit_time_s": s.get("unit_time_s", {}),
             "load_before": load0, "load_after": _load(), "cpu": cpu, "bare_cpu": bare_cpu}
 
@@ -204,17 +212,18 @@ def goals(r: dict) -> list[tuple[str, str, str, str]]:
     """(figure, measured, goal, verdict) of every goal."""
     fc, gn, orb, loop, camp, mc = r["flight_core"], r["gnss"], r["orbit"], r["closed_loop"], r["campaign"], r["montecarlo"]
     speedup = camp[1]["throughput_runs_per_min"] / camp[0]["throughput_runs_per_min"]
-    fmu_ratio = orb["fmu_s"] / orb["bare_s"]
+    fmu_ratio = orb["fmu_s"][1] / orb["bare_s"][1]
     rows = [
         ("flight-core call, median", f"{fc['median_us']:.1f} us", f"<= {GOAL_FLIGHT_CORE_US:g} us", _verdict(fc["median_us"] <= GOAL_FLIGHT_CORE_US)),
         ("gnss unit (statistical), GnssModel.update per step", f"{gn['model_us'][0]:.1f} us", f"<= {GOAL_GNSS_US:g} us",
          _verdict(gn["model_us"][0] <= GOAL_GNSS_US)),
         ("gnss unit (statistical), fmus/gnss.fmu through fmpy per step", f"{gn['fmu_us'][0]:.1f} us", f"<= {GOAL_GNSS_US:g} us",
          _verdict(gn["fmu_us"][0] <= GOAL_GNSS_US)),
-        ("orbit unit, fmus/orbit.fmu through fmpy / bare brahe", f"{fmu_ratio:.2f}x", f"<= {GOAL_ORBIT_RATIO:g}x", _verdict(fmu_ratio <= GOAL_ORBIT_RATIO)),
-        (f"closed loop tandemx_n3 {loop['days']:g} d / bare brahe, same run", f"{loop['ratio']:.2f}x ({loop['wall_s']:.1f} s / {loop['bare_s']:.1f} s)",
+        ("orbit unit, fmus/orbit.fmu through fmpy / bare brahe (CPU time)", f"{fmu_ratio:.2f}x (wall {orb['fmu_s'][0] / orb['bare_s'][0]:.2f}x)", f"<= {GOAL_ORBIT_RATIO:g}x", _verdict(fmu_ratio <= GOAL_ORBIT_RATIO)),
+        (f"closed loop tandemx_n3 {loop['days']:g} d / bare brahe, same run (CPU time)",
+         f"{loop['cpu_ratio']:.2f}x ({loop['cpu_s']:.1f} s / {loop['bare_cpu_s']:.1f} s; wall {loop['ratio']:.2f}x)",
          f"<= {GOAL_LOOP_RATIO:g}x (stretch {STRETCH_LOOP_RATIO:g}x)",
-         _verdict(loop["ratio"] <= GOAL_LOOP_RATIO) + (" (stretch met)" if loop["ratio"] <= STRETCH_LOOP_RATIO else "")),
+         _verdict(loop["cpu_ratio"] <= GOAL_LOOP_RATIO) + (" (stretch met)" if loop["cpu_ratio"] <= STRETCH_LOOP_RATIO else "")),
         ("campaign throughput, 1 -> 2 workers", f"{speedup:.2f}x", f">= {GOAL_SCALING:g}x", _verdict(speedup >= GOAL_SCALING)),
     ]
     if mc is None:
@@ -264,20 +273,20 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         "",
         f"## 3. Orbit unit against bare brahe (`bench/bench_orbit.py`), {orb['days']:g} day, {orb['steps']} steps of 10 s",
         "",
-        "| what | wall (s) | ratio to bare |",
-        "|---|---:|---:|",
-        f"| brahe bare propagation, 2 satellites | {orb['bare_s']:.2f} | 1.00 |",
-        f"| orbit model, update every 10 s | {orb['unit_s']:.2f} | {orb['unit_s'] / orb['bare_s']:.2f} |",
-        f"| fmus/orbit.fmu through fmpy | {orb['fmu_s']:.2f} | {orb['fmu_s'] / orb['bare_s']:.2f} |",
+        "| what | wall (s) | CPU (s) | ratio to bare, wall | ratio to bare, CPU |",
+        "|---|---:|---:|---:|---:|",
+        *(f"| {label} | {orb[k][0]:.2f} | {orb[k][1]:.2f} | {orb[k][0] / orb['bare_s'][0]:.2f} | {orb[k][1] / orb['bare_s'][1]:.2f} |"
+          for label, k in (("brahe bare propagation, 2 satellites", "bare_s"), ("orbit model, update every 10 s", "unit_s"),
+                           ("fmus/orbit.fmu through fmpy", "fmu_s"))),
         "",
         f"Other processes kept {orb['cpu']['other_cores']:.2f} cores busy meanwhile.",
         "",
         f"## 4. Closed loop against the physics, tandemx_n3, {loop['days']:g} days, side by side",
         "",
-        "| what | wall (s) | ratio | other processes' cores |",
-        "|---|---:|---:|---:|",
-        f"| brahe bare propagation of the scenario's two orbits, {loop['days']:g} days | {loop['bare_s']:.1f} | 1.00 | {loop['bare_cpu']['other_cores']:.2f} |",
-        f"| closed loop, `run_scenario` whole call (status {loop['status']}) | {loop['wall_s']:.1f} | {loop['ratio']:.2f} | {loop['cpu']['other_cores']:.2f} |",
+        "| what | wall (s) | CPU (s) | ratio, wall | ratio, CPU | other processes' cores |",
+        "|---|---:|---:|---:|---:|---:|",
+        f"| brahe bare propagation of the scenario's two orbits, {loop['days']:g} days | {loop['bare_s']:.1f} | {loop['bare_cpu_s']:.1f} | 1.00 | 1.00 | {loop['bare_cpu']['other_cores']:.2f} |",
+        f"| closed loop, `run_scenario` whole call, as `taff run` (checkpoints, CSV, summary; status {loop['status']}) | {loop['wall_s']:.1f} | {loop['cpu_s']:.1f} | {loop['ratio']:.2f} | {loop['cpu_ratio']:.2f} | {loop['cpu']['other_cores']:.2f} |",
         "",
     ]
     ut = loop["unit_time_s"] or {}
@@ -287,7 +296,7 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         "| part | time (s) | share | us per step |",
         "|---|---:|---:|---:|",
         *(f"| {k} | {v:.1f} | {100 * v / total:.0f} % | {1e6 * v / steps:.0f} |" for k, v in ut.items()),
-        f"| bare brahe (for comparison) | {loop['bare_s']:.1f} | | {1e6 * loop['bare_s'] / steps:.0f} |",
+        f"| bare brahe (for comparison, wall) | {loop['bare_s']:.1f} | | {1e6 * loop['bare_s'] / steps:.0f} |",
         "",
         "(`unit_time_s` of summary.json: each unit's set-inputs + doStep + get-outputs through FMI; master = the rest:"
         " FMU loading, time-series row, truth geometry, CSV writing, summary.)",
@@ -335,6 +344,8 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         f"- The machine has {os.cpu_count()} logical CPUs shared with other sessions. \"Other processes' cores\" is the machine's"
         " busy CPU time minus this benchmark's process tree's, over the part's wall time (psutil): the average number of cores"
         " others took meanwhile. Where it is not near 0 the part competed for the cores and its figures are pessimistic.",
+        "- Ratios are judged on the CPU time of this process (the FMUs run in it; the machine is shared, and CPU time"
+        " is what another process's load disturbs least); wall-time ratios are given beside them.",
         "- The gnss goal is judged on both figures: the model's own work per step, and the FMU's through fmpy (the model plus"
         " pythonfmu's and fmpy's per-call and per-variable costs).",
         "- How each part was profiled and sped up: bench/*profile*.md.",
@@ -387,10 +398,10 @@ def main(argv=None) -> int:
         r["gnss"] = bench_gnss(args.gnss_days, args.gnss_repeats)
         say(f"    model {r['gnss']['model_us'][0]:.1f} us, fmu {r['gnss']['fmu_us'][0]:.1f} us\n3/5 orbit unit vs bare brahe ({args.orbit_days:g} day) ...")
         r["orbit"] = bench_orbit(args.orbit_days)
-        say(f"    bare {r['orbit']['bare_s']:.2f} s, unit {r['orbit']['unit_s']:.2f} s, fmu {r['orbit']['fmu_s']:.2f} s\n"
+        say(f"    CPU: bare {r['orbit']['bare_s'][1]:.2f} s, unit {r['orbit']['unit_s'][1]:.2f} s, fmu {r['orbit']['fmu_s'][1]:.2f} s\n"
             f"4/5 bare brahe and closed loop ({args.loop_days:g} days) ...")
         r["closed_loop"] = bench_closed_loop(args.loop_days, work)
-        say(f"    bare {r['closed_loop']['bare_s']:.1f} s, loop {r['closed_loop']['wall_s']:.1f} s ({r['closed_loop']['ratio']:.2f}x)\n"
+        say(f"    bare {r['closed_loop']['bare_cpu_s']:.1f} s, loop {r['closed_loop']['cpu_s']:.1f} s CPU ({r['closed_loop']['cpu_ratio']:.2f}x)\n"
             f"5/5 campaign of {args.campaign_runs} x {args.campaign_days:g} day on 1 and 2 workers ...")
         # interleaved 1, 2, 1, 2 ... workers: contention by other sessions drifts over minutes, and the
         # best of each count is the least disturbed measurement of it
