@@ -54,12 +54,16 @@ def du_drift_from_da_m(*, da_m: float, n_rad_s: float, dt_s: float) -> float:
     return -1.5 * n_rad_s * dt_s * da_m
 
 
+_IDENTITY_6 = np.eye(6)
+"""The 6x6 identity, formed once: copying it costs a tenth of ``np.eye(6)``."""
+
+
 def state_transition_matrix(*, dt_s: float, n_rad_s: float, a_m: float, i_rad: float) -> np.ndarray:
     """State transition matrix Phi(t, t0) of the ROE, Eqs. (49)-(50), with u - u0 = n (t - t0)."""
     g = j2_gamma(a_m)
     phi_dt = eccentricity_phase_rate_rad_s(n_rad_s=n_rad_s, a_m=a_m, i_rad=i_rad) * dt_s
     du = n_rad_s * dt_s
-    stm = np.eye(6)
+    stm = _IDENTITY_6.copy()
     stm[DEX, DEY] = -phi_dt
     stm[DEY, DEX] = phi_dt
     stm[DIY, DIX] = 3.0 * g * math.sin(i_rad) ** 2 * du

@@ -107,8 +107,8 @@ class FlightOutput:
 def _plausible_values(nav: NavSolution) -> tuple[float, float, float, float, float, float] | None:
     """The six floats (r m, v m/s) of a flagged-valid solution when finite and of a low-Earth orbit's size, else None."""
     try:
-        rx, ry, rz = (float(x) for x in nav.r_ecef_m)
-        vx, vy, vz = (float(x) for x in nav.v_ecef_m_s)
+        rx, ry, rz = map(float, nav.r_ecef_m)
+        vx, vy, vz = map(float, nav.v_ecef_m_s)
     except (TypeError, ValueError):
         return None
     # a sum of finite values that is not finite holds a value far beyond the bounds below
@@ -134,11 +134,16 @@ _EVENT_FLAGS = tuple(
 """The flag of each side result of the state machines (``StepEvents`` field)."""
 
 
+_FILTER_REINITIALIZED = int(Flag.FILTER_REINITIALIZED)
+"""The bit as a plain int, tested at every update."""
+
+
 def _event_flags(events: StepEvents) -> int:
     """The flags of the state machines' side results at one update."""
+    raised = vars(events)
     flags = 0
     for name, flag in _EVENT_FLAGS:
-        if getattr(events, name):
+        if raised[name]:
             flags |= flag
     return flags
 
@@ -187,7 +192,7 @@ class TaffFlightSoftware:
             flags |= self._accept_apriori(apriori)
             nav_flags, fresh = self._navigate(float(t_s), chaser, leader)
             flags |= nav_flags
-            flags |= self._control(float(t_s), fresh, filter_reset=bool(nav_flags & Flag.FILTER_REINITIALIZED))
+            flags |= self._control(float(t_s), fresh, filter_reset=bool(nav_flags & _FILTER_REINITIALIZED))
         except Exception as exc:  # noqa: BLE001 - flight software must never raise
             flags |= Flag.INTERNAL_ERROR
             self.out.new_command = None
@@ -197,7 +202,7 @@ class TaffFlightSoftware:
 
     # -- telecommands and a-priori information -------------------------------------------
     def _accept_telecommands(self, tc: Telecommands | None) -> Flag | int:
-        if tc is None or tc == self._last_seen_tc:
+        if tc is None or tc is self._last_seen_tc or tc == self._last_seen_tc:
             return 0
         self._last_seen_tc = tc
         problems = telecommand_problems(tc)

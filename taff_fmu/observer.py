@@ -33,8 +33,13 @@ def root_of_sum(root: np.ndarray, other: np.ndarray) -> np.ndarray:
     Both are exact roots of a positive semi-definite matrix; the second cannot fail.
     """
     diagonal = other.ndim == 1
+    total = root @ root.T
+    if diagonal:
+        total.reshape(-1)[:: total.shape[0] + 1] += other  # the diagonal, in place (a view of it)
+    else:
+        total += other @ other.T
     try:
-        return np.linalg.cholesky(root @ root.T + (np.diag(other) if diagonal else other @ other.T))
+        return np.linalg.cholesky(total)
     except np.linalg.LinAlgError:
         return np.linalg.qr(np.hstack((root, np.diag(np.sqrt(other)) if diagonal else other)).T, mode="r").T
 
@@ -226,7 +231,7 @@ class RelativeNavigationFilter:
         sigmas = self.config.measurement_sigma_rtn_m
         gate2 = self.config.gate_sigma**2
         root = self.sqrt_p_m
-        measured = dr_rtn_m.tolist()
+        measured = [float(v) for v in dr_rtn_m]
         for k in range(3):
             g = g_all[k]
             f = g @ root
