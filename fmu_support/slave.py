@@ -12,7 +12,10 @@
 - :class:`PickledInternalState`: pythonfmu's default FMU state holds the registered variables
   only; a filter's covariance, a state machine or a random generator behind them would be
   silently lost.  Mixed in before ``Fmi2Slave`` with the attributes listed in
-  ``_INTERNAL_STATE``, they are pickled with the variables (get/set state and serialisation).
+  ``_INTERNAL_STATE``, they are pickled with the variables (get/set state and serialisation);
+- :class:`ValueTables`: ``fmi2Get*`` / ``fmi2Set*`` served from tables prepared once per list
+  of value references, instead of pythonfmu's loop of one lambda, one ``isinstance`` and one
+  conversion per variable and call.
 
 Imports pythonfmu (present wherever an FMU runs); the interface itself does not.
 """
@@ -20,7 +23,8 @@ Imports pythonfmu (present wherever an FMU runs); the interface itself does not.
 from __future__ import annotations
 
 import pickle
-from typing import Any
+from operator import itemgetter
+from typing import Any, Callable
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
@@ -109,4 +113,122 @@ class PickledInternalState:
     _fmu_state_from_bytes = staticmethod(pickle.loads)
 
 
-__all__ = ["GuardedLifecycle", "PickledInternalState", "register_interface"]
+class ValueTables:
+    """Mixin before ``Fmi2Slave``: its ``get_*`` / ``set_*`` (Real, Integer, Boolean) by prepared tables.
+
+    The values stay where pythonfmu's own getters find them: one instance attribute per variable
+    (:func:`register_interface`), so the slave's code, pythonfmu's FMU state, the start values of
+    the modelDescription and the tests see the same attributes.  What changes is the way there.
+    pythonfmu 0.7 answers ``fmi2GetReal(vr[0..n])`` by a Python loop over the references: a dict
+    look-up, an ``isinstance``, a lambda calling ``getattr`` and a ``float()`` per variable; a
+    master asks for the same lists of references at every step.  Here the first call with a list
+    checks it as pythonfmu does (every reference of the asked type, settable for a set) and keeps
+    an ``operator.itemgetter`` over the instance's ``__dict__`` for it; every later call is one
+    look-up of the list and one C-level gather (a set: one ``dict.update``).
+
+    The same bits as pythonfmu's: its C layer turns each item of the returned list into the FMI
+    value with ``PyFloat_AsDouble`` (Real), ``PyLong_AsLong`` (Integer) and ``PyObject_IsTrue``
+    (Boolean).  ``PyFloat_AsDouble(x)`` is ``float(x)`` for a float, a numpy float, an int or a
+    bool, so a Real is returned as it is stored; so is a Boolean (``PyObject_IsTrue`` is
+    ``bool()``).  An Integer keeps pythonfmu's ``int()``: ``PyLong_AsLong`` refuses a float.
+    Values set by the master arrive as pythonfmu builds them (Python float, int, bool) and are
+    stored as its setters stored them.  A variable that is not a plain instance attribute (a
+    dotted, nested name or a class-level descriptor) keeps pythonfmu's own path.
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._get_real: dict[tuple[int, ...], Callable[[], list]] = {}
+        self._get_integer: dict[tuple[int, ...], Callable[[], list]] = {}
+        self._get_boolean: dict[tuple[int, ...], Callable[[], list]] = {}
+        self._set_real: dict[tuple[int, ...], tuple[str, ...] | None] = {}
+        self._set_integer: dict[tuple[int, ...], tuple[str, ...] | None] = {}
+        self._set_boolean: dict[tuple[int, ...], tuple[str, ...] | None] = {}
+
+    # -- the tables, prepared at the first call with a list of references ------------------
+    def _plain_names(self, kind: type, vrs: tuple[int, ...], *, settable: bool) -> tuple[str, ...] | None:
+        """The attribute names of ``vrs`` (raising as pythonfmu does on a reference of another
+        type), or None when one of them is not a plain instance attribute."""
+        names = []
+        for vr in vrs:
+            var = self.vars[vr]
+            if not isinstance(var, kind):
+                raise TypeError(f"Variable with valueReference={vr} is not of type {kind.__name__}!")
+            if settable and var.setter is None:
+                raise TypeError(f"Variable with valueReference={vr} ({var.name}) cannot be set")
+            if "." in var.name or var.name not in self.__dict__ or hasattr(type(self), var.name):
+                return None
+            names.append(var.name)
+        return tuple(names)
+
+    def _getter(self, kind: type, table: dict, vrs: tuple[int, ...]) -> Callable[[], list]:
+        """The gather of ``vrs`` (entered in ``table``): a list of the stored values, the
+        Integers through ``int()``."""
+        names = self._plain_names(kind, vrs, settable=False)
+        d = self.__dict__
+        if names is None:
+            base = getattr(super(), f"get_{kind.__name__.lower()}")
+            getter = lambda: base(list(vrs))  # noqa: E731 - pythonfmu's own path
+        elif len(names) == 1:
+            one = itemgetter(names[0])
+            getter = (lambda: [int(one(d))]) if kind is Integer else (lambda: [one(d)])  # noqa: E731
+        elif names:
+            gather = itemgetter(*names)
+            getter = (lambda: list(map(int, gather(d)))) if kind is Integer else (lambda: list(gather(d)))  # noqa: E731
+        else:
+            getter = list
+        table[vrs] = getter
+        return getter
+
+    def _setter(self, kind: type, table: dict, vrs, values) -> None:
+        """Set ``vrs`` to ``values`` and enter their attribute names in ``table`` (None: pythonfmu's path)."""
+        key = tuple(vrs)
+        names = table[key] = self._plain_names(kind, key, settable=True)
+        if names is None:
+            getattr(super(), f"set_{kind.__name__.lower()}")(vrs, values)
+        else:
+            self.__dict__.update(zip(names, values))
+
+    # -- pythonfmu's entry points (called by its C layer at every fmi2Get*/fmi2Set*) --------
+    # A KeyError (a list not seen yet, or an attribute gone) prepares the table anew.
+    def get_real(self, vrs):
+        try:
+            return self._get_real[tuple(vrs)]()
+        except KeyError:
+            return self._getter(Real, self._get_real, tuple(vrs))()
+
+    def get_integer(self, vrs):
+        try:
+            return self._get_integer[tuple(vrs)]()
+        except KeyError:
+            return self._getter(Integer, self._get_integer, tuple(vrs))()
+
+    def get_boolean(self, vrs):
+        try:
+            return self._get_boolean[tuple(vrs)]()
+        except KeyError:
+            return self._getter(Boolean, self._get_boolean, tuple(vrs))()
+
+    def set_real(self, vrs, values):
+        names = self._set_real.get(tuple(vrs))
+        if names is None:
+            self._setter(Real, self._set_real, vrs, values)
+        else:
+            self.__dict__.update(zip(names, values))
+
+    def set_integer(self, vrs, values):
+        names = self._set_integer.get(tuple(vrs))
+        if names is None:
+            self._setter(Integer, self._set_integer, vrs, values)
+        else:
+            self.__dict__.update(zip(names, values))
+
+    def set_boolean(self, vrs, values):
+        names = self._set_boolean.get(tuple(vrs))
+        if names is None:
+            self._setter(Boolean, self._set_boolean, vrs, values)
+        else:
+            self.__dict__.update(zip(names, values))
+
+
+__all__ = ["GuardedLifecycle", "PickledInternalState", "ValueTables", "register_interface"]

@@ -15,19 +15,24 @@ Variables: :data:`gnss_fmu.interface.INTERFACE` (docs/interfaces.md, docs/gnss.m
 
 from __future__ import annotations
 
+from operator import itemgetter
+
 import numpy as np
 from pythonfmu import Fmi2Slave
 
-from fmu_support.slave import GuardedLifecycle, PickledInternalState, register_interface
+from fmu_support.slave import GuardedLifecycle, PickledInternalState, ValueTables, register_interface
 from gnss_fmu.config import GnssConfig
 from gnss_fmu.interface import INTERFACE, names
 from gnss_fmu.model import GnssModel, TruthEcef
 
-_NAMES = {(who, q): names(who, q) for who in ("leader", "chaser") for q in ("r", "v", "nav_r", "nav_v")}
-"""The variable names of each copied 3-vector, formed once."""
+_TRUTH = tuple(itemgetter(*names(who, q)) for who in ("leader", "chaser") for q in ("r", "v"))
+"""The gathers of the four truth 3-vectors (leader r, v; chaser r, v) from the slave's attributes."""
+_VECTOR_OUTPUTS = tuple(n for who in ("leader", "chaser") for q in ("nav_r", "nav_v") for n in names(who, q))
+_SCALAR_OUTPUTS = ("leader_nav_valid", "chaser_nav_valid", "isl_range", "leader_sats_used", "chaser_sats_used",
+                   "shared_sats", "leader_pdop", "chaser_pdop")
 
 
-class Gnss(GuardedLifecycle, PickledInternalState, Fmi2Slave):
+class Gnss(GuardedLifecycle, PickledInternalState, ValueTables, Fmi2Slave):
     """GNSS receivers of leader (TSX) and chaser (TDX) and the ISL: ECEF truth in, navigation solutions out."""
 
     author = "TAFF co-simulation project"
@@ -57,29 +62,16 @@ class Gnss(GuardedLifecycle, PickledInternalState, Fmi2Slave):
         self._compute(t_s + h_s)
 
     # ------------------------------------------------------------------ copy in / out
-    def _read(self, who: str, quantity: str) -> np.ndarray:
-        return np.array([getattr(self, n) for n in _NAMES[who, quantity]], dtype=float)
-
-    def _write(self, who: str, quantity: str, values: np.ndarray) -> None:
-        for n, x in zip(_NAMES[who, quantity], np.asarray(values, dtype=float).tolist()):
-            setattr(self, n, x)
-
     def _compute(self, t_s: float) -> None:
-        truth = TruthEcef(self._read("leader", "r"), self._read("leader", "v"),
-                          self._read("chaser", "r"), self._read("chaser", "v"))
+        """Truth in from the attributes, the model's update, the outputs out in one ``dict.update``."""
+        d = self.__dict__
+        truth = TruthEcef(*(np.array(gather(d), dtype=float) for gather in _TRUTH))
         out = self._model.update(t_s, truth)
-        self._write("leader", "nav_r", out.leader_nav_r_ecef_m)
-        self._write("leader", "nav_v", out.leader_nav_v_ecef_m_s)
-        self._write("chaser", "nav_r", out.chaser_nav_r_ecef_m)
-        self._write("chaser", "nav_v", out.chaser_nav_v_ecef_m_s)
-        self.leader_nav_valid = bool(out.leader_nav_valid)
-        self.chaser_nav_valid = bool(out.chaser_nav_valid)
-        self.isl_range = float(out.isl_range_m)
-        self.leader_sats_used = int(out.leader_sats_used)
-        self.chaser_sats_used = int(out.chaser_sats_used)
-        self.shared_sats = int(out.shared_sats)
-        self.leader_pdop = float(out.leader_pdop)
-        self.chaser_pdop = float(out.chaser_pdop)
+        vectors = (out.leader_nav_r_ecef_m, out.leader_nav_v_ecef_m_s, out.chaser_nav_r_ecef_m, out.chaser_nav_v_ecef_m_s)
+        d.update(zip(_VECTOR_OUTPUTS, [x for v in vectors for x in np.asarray(v, dtype=float).tolist()]))
+        d.update(zip(_SCALAR_OUTPUTS, (bool(out.leader_nav_valid), bool(out.chaser_nav_valid), float(out.isl_range_m),
+                                       int(out.leader_sats_used), int(out.chaser_sats_used), int(out.shared_sats),
+                                       float(out.leader_pdop), float(out.chaser_pdop))))
 
     # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate): the model behind the variables
     # (error processes, random generators, ...) is pickled with them (fmu_support.slave).

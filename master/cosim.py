@@ -22,6 +22,7 @@ import signal
 import sys
 import time
 from collections.abc import Mapping
+from operator import itemgetter
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -81,16 +82,33 @@ def _outputs(unit: FmuUnit) -> list[str]:
     return [v.name for v in unit.md.modelVariables if v.causality == "output" and v.name in interface]
 
 
+def _gather(names: tuple[str, ...]):
+    """``values -> tuple of values[name] for name in names`` (one C-level itemgetter)."""
+    if len(names) == 1:
+        name = names[0]
+        return lambda values: (values[name],)
+    return itemgetter(*names)
+
+
 class _Wiring:
-    """Ports of one unit: its inputs (grouped by type, fed from the latest values) and its outputs."""
+    """Ports of one unit: its inputs (one port per type, fed from the latest values) and its outputs.
+
+    An input port's variables are ordered by source unit (the order of setting distinct
+    variables is immaterial in FMI), so that a step gathers each source's values with one
+    itemgetter per source: ``push`` reads ``latest[unit][name]`` for every connected input,
+    ``pull`` takes every output (all are recorded) into ``latest[unit]``.
+    """
 
     def __init__(self, unit: FmuUnit, table):
         self.unit = unit
         feeds = inputs_of(unit.name, table)
-        by_kind: dict[str, list] = {}
+        by_kind: dict[str, dict[str, list]] = {}
         for c in feeds:
-            by_kind.setdefault(unit.variables[c.dst].type, []).append(c)
-        self.inputs = [(unit.port([c.dst for c in cs]), [(c.src_unit, c.src) for c in cs]) for cs in by_kind.values()]
+            by_kind.setdefault(unit.variables[c.dst].type, {}).setdefault(c.src_unit, []).append(c)
+        self.inputs = []
+        for by_src in by_kind.values():
+            port = unit.port([c.dst for cs in by_src.values() for c in cs])
+            self.inputs.append((port, tuple((src, _gather(tuple(c.src for c in cs))) for src, cs in by_src.items())))
         names = _outputs(unit)
         by_kind_out: dict[str, list[str]] = {}
         for n in names:
@@ -99,12 +117,18 @@ class _Wiring:
         self.output_names = [n for p in self.outputs for n in p.names]
 
     def push(self, latest: dict[str, dict[str, float]]) -> None:
+        unit = self.unit
         for port, sources in self.inputs:
-            self.unit.set(port, [latest[u][n] for u, n in sources])
+            if len(sources) == 1:
+                src, gather = sources[0]
+                unit.set(port, gather(latest[src]))
+            else:
+                unit.set(port, [x for src, gather in sources for x in gather(latest[src])])
 
     def pull(self, into: dict[str, float]) -> None:
+        unit = self.unit
         for port in self.outputs:
-            into.update(zip(port.names, self.unit.get(port)))
+            into.update(zip(port.names, unit.get(port)))
 
 
 def _progress(total_steps: int, quiet: bool):
@@ -171,8 +195,11 @@ class CoSimulation:
         return t_next
 
     def row(self) -> dict[str, Any]:
-        """The latest outputs of all units, by name."""
-        return {k: v for name in UNIT_ORDER for k, v in self.latest[name].items()}
+        """The latest outputs of all units, by name (unit order, each unit's in its order)."""
+        row: dict[str, Any] = {}
+        for name in UNIT_ORDER:
+            row.update(self.latest[name])
+        return row
 
     def state(self) -> tuple[dict[str, bytes], dict[str, Any]]:
         """(each unit's serialized FMU state, the master's own state) for a checkpoint."""

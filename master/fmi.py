@@ -1,10 +1,10 @@
 """One FMU instance of the testbed, and the one place every FMI call goes through.
 
 :class:`FmuUnit` wraps fmpy's ``FMU2Slave``: variables are addressed by name, values move
-through pre-allocated ctypes arrays (:class:`Port`), and every call is made by
-:meth:`FmuUnit.call`, which turns a status above Warning into a :class:`UnitError` naming
-the unit, the FMI function, the simulation time, the variables involved and the last
-messages the FMU logged.  :meth:`FmuUnit.close` always terminates and frees the instance.
+through pre-allocated ctypes arrays (:class:`Port`, whose fmi2Get*/fmi2Set* functions are
+looked up once), and every call is checked as :meth:`FmuUnit.call` checks it: a status above
+Warning becomes a :class:`UnitError` naming the unit, the FMI function, the simulation time,
+the variables involved and the last messages the FMU logged.  :meth:`FmuUnit.close` always terminates and frees the instance.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import ctypes
 import shutil
 from collections import deque
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Mapping
 
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2Boolean, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Integer, fmi2Real, fmi2String, fmi2ValueReference
@@ -40,14 +40,17 @@ class UnitError(RuntimeError):
 
 
 class Port:
-    """A fixed group of variables of one type, with its ctypes arrays allocated once."""
+    """A fixed group of variables of one type, with its ctypes arrays allocated once and its
+    FMI functions (``fmi2Get<kind>``, ``fmi2Set<kind>`` of ``functions``) looked up once."""
 
-    def __init__(self, names: tuple[str, ...], vrs: list[int], kind: str):
+    def __init__(self, names: tuple[str, ...], vrs: list[int], kind: str, functions: Mapping[str, Any]):
         self.names = names
         self.kind = kind
         self.n = len(names)
         self.vr = (fmi2ValueReference * self.n)(*vrs)
         self.values = (_CTYPE[kind] * self.n)()
+        self.get_name, self.set_name = f"fmi2Get{kind}", f"fmi2Set{kind}"
+        self.get_fn, self.set_fn = functions[self.get_name], functions[self.set_name]
 
 
 class FmuUnit:
@@ -88,7 +91,11 @@ class FmuUnit:
     def call(self, fname: str, *args: Any, variables: Iterable[str] = ()) -> None:
         status = self._fn[fname](self.fmu.component, *args)
         if status > 1:
-            raise UnitError(self.name, fname, self.time_s, STATUS_NAMES[status] if status < 6 else str(status), variables, list(self.messages))
+            raise self.failed(fname, status, variables)
+
+    def failed(self, fname: str, status: int, variables: Iterable[str] = ()) -> UnitError:
+        """The error of a call of ``fname`` that answered ``status`` (above Warning)."""
+        return UnitError(self.name, fname, self.time_s, STATUS_NAMES[status] if status < 6 else str(status), variables, list(self.messages))
 
     # -- lifecycle --------------------------------------------------------------------------
     def instantiate(self, *, start_time_s: float, stop_time_s: float) -> None:
@@ -127,15 +134,20 @@ class FmuUnit:
         kinds = {self.variables[n].type for n in names}
         if len(kinds) != 1:
             raise ValueError(f"{self.name}: a port holds one type, got {kinds} for {names}")
-        return Port(names, [self.variables[n].valueReference for n in names], kinds.pop())
+        return Port(names, [self.variables[n].valueReference for n in names], kinds.pop(), self._fn)
 
+    # -- the per-step exchange: the port's own function, checked as call() checks ----------
     def get(self, port: Port) -> list:
-        self.call(f"fmi2Get{port.kind}", port.vr, port.n, port.values, variables=port.names)
+        status = port.get_fn(self.fmu.component, port.vr, port.n, port.values)
+        if status > 1:
+            raise self.failed(port.get_name, status, port.names)
         return port.values[:]
 
     def set(self, port: Port, values) -> None:
         port.values[:] = values
-        self.call(f"fmi2Set{port.kind}", port.vr, port.n, port.values, variables=port.names)
+        status = port.set_fn(self.fmu.component, port.vr, port.n, port.values)
+        if status > 1:
+            raise self.failed(port.set_name, status, port.names)
 
     def get_state_bytes(self) -> bytes:
         """The instance's whole state, serialized (fmi2GetFMUstate, fmi2SerializeFMUstate)."""

@@ -2,7 +2,8 @@
 
 Variables: :data:`orbit_fmu.interface.INTERFACE` (docs/interfaces.md, docs/orbit.md).
 ``do_step`` copies the command inputs in, calls :meth:`orbit_fmu.model.OrbitModel.update`, and
-copies the outputs out.  Lifecycle (:class:`fmu_support.slave.GuardedLifecycle`): it never
+copies the outputs out (one ``dict.update`` of the dict it returns into the slave's attributes);
+the values cross FMI through :class:`fmu_support.slave.ValueTables`.  Lifecycle (:class:`fmu_support.slave.GuardedLifecycle`): it never
 raises; a bad parameter or an internal failure is logged and every ``do_step`` answers False,
 which pythonfmu reports as fmi2Discard.
 """
@@ -13,13 +14,13 @@ import pickle
 
 from pythonfmu import Fmi2Slave
 
-from fmu_support.slave import GuardedLifecycle, register_interface
+from fmu_support.slave import GuardedLifecycle, ValueTables, register_interface
 from orbit_fmu.config import OrbitConfig
 from orbit_fmu.interface import INTERFACE
 from orbit_fmu.model import Command, OrbitModel
 
 
-class Orbit(GuardedLifecycle, Fmi2Slave):
+class Orbit(GuardedLifecycle, ValueTables, Fmi2Slave):
     """Truth orbits of leader (TSX) and chaser (TDX) in GCRF/ITRF, thrusters, ground plan."""
 
     author = "TAFF co-simulation project"
@@ -43,8 +44,8 @@ class Orbit(GuardedLifecycle, Fmi2Slave):
         return model
 
     def _copy_outputs(self, out: dict) -> None:
-        for name, value in out.items():
-            setattr(self, name, value)
+        """The model's outputs (keys: output names) into the slave's attributes, in one update."""
+        self.__dict__.update(out)
 
     def _step(self, t_s: float, h_s: float) -> None:
         cmd = Command(cmd_id=int(self.cmd_id), cmd_epoch=float(self.cmd_epoch),

@@ -1,7 +1,9 @@
 """FMI 2.0 co-simulation adapter of the TAFF flight software (``fmus/taff.fmu``).
 
 A thin shell over :class:`taff_fmu.flight.TaffFlightSoftware`: ``do_step`` copies the inputs
-in, calls the flight software once (the 10 s update), and copies the outputs out.
+in, calls the flight software once (the 10 s update), and copies the outputs out (one
+``dict.update`` into the slave's attributes); the values cross FMI through
+:class:`fmu_support.slave.ValueTables`.
 
 Timing: at ``do_step(t, h)`` the inputs hold the navigation solutions of ``t + h`` (the master
 steps orbit, gnss, then taff); the outputs are the flight software's answer at ``t + h``.
@@ -17,9 +19,11 @@ machines: docs/taff.md.
 
 from __future__ import annotations
 
+from operator import itemgetter
+
 from pythonfmu import Fmi2Slave
 
-from fmu_support.slave import GuardedLifecycle, PickledInternalState, register_interface
+from fmu_support.slave import GuardedLifecycle, PickledInternalState, ValueTables, register_interface
 from taff_fmu.flight import AprioriManeuver, ControllerConfig, NavSolution, TaffFlightSoftware
 from taff_fmu.interface import INTERFACE, RTN, TELECOMMANDS, WHO, nav_names
 from taff_fmu.observer import ObserverConfig
@@ -27,9 +31,19 @@ from taff_fmu.roe import ROE_NAMES
 from taff_fmu.telecommands import Telecommands
 
 _TC_INPUTS = tuple(v.name for v in TELECOMMANDS)
+_TC_GATHER = itemgetter(*_TC_INPUTS)
+_NAV_GATHER = {who: (itemgetter(*nav_names(who, "r")), itemgetter(*nav_names(who, "v")), f"{who}_nav_valid") for who in WHO}
+"""Per satellite: the gathers of its navigation position and velocity, the name of its valid flag."""
+_APRIORI = {who: (f"apriori_{who}_man_count", f"apriori_{who}_man_epoch", tuple(f"apriori_{who}_man_dv_rtn_{c}" for c in RTN))
+            for who in WHO}
+"""Per satellite: the names of its a-priori maneuver inputs (count, epoch, RTN increment)."""
+_OUTPUTS = (*(f"roe_est_{c}" for c in ROE_NAMES), *(f"roe_sigma_{c}" for c in ROE_NAMES), "cmd_epoch",
+            *(f"cmd_dv_rtn_{c}" for c in RTN), "min_rn_separation", "da_drift_rate_est", "fsm_inplane_state",
+            "fsm_outofplane_state", "cmd_id", "nav_flags", "tc_refused_count", "filter_converged", "safety_alarm")
+"""The outputs in the order :meth:`Taff._write` gives their values."""
 
 
-class Taff(GuardedLifecycle, PickledInternalState, Fmi2Slave):
+class Taff(GuardedLifecycle, PickledInternalState, ValueTables, Fmi2Slave):
     """TAFF flight software: navigation solutions and telecommands in; estimate, state machines,
     safety monitor and maneuver commands out (D'Amico et al., Sec. II)."""
 
@@ -60,50 +74,37 @@ class Taff(GuardedLifecycle, PickledInternalState, Fmi2Slave):
 
     # ------------------------------------------------------------------ copy in / out
     def _nav(self, who: str) -> NavSolution:
-        return NavSolution(
-            tuple(getattr(self, n) for n in nav_names(who, "r")),
-            tuple(getattr(self, n) for n in nav_names(who, "v")),
-            bool(getattr(self, f"{who}_nav_valid")),
-        )
+        d = self.__dict__
+        r, v, valid = _NAV_GATHER[who]
+        return NavSolution(r(d), v(d), bool(d[valid]))
 
     def _telecommands(self) -> Telecommands | None:
         """The telecommand inputs as one set (:meth:`Telecommands.from_inputs`), or None when
         unchanged since the last step.  A value out of range is passed on as it is and refused
         by the flight software."""
-        raw = tuple(getattr(self, n) for n in _TC_INPUTS)
+        raw = _TC_GATHER(self.__dict__)
         if raw == self._last_tc_inputs:
             return None
         self._last_tc_inputs = raw
         return Telecommands.from_inputs(dict(zip(_TC_INPUTS, raw)))
 
     def _apriori(self) -> tuple[AprioriManeuver, ...]:
+        d = self.__dict__
         return tuple(
-            AprioriManeuver(
-                by_leader=who == "leader",
-                count=int(getattr(self, f"apriori_{who}_man_count")),
-                epoch_s=float(getattr(self, f"apriori_{who}_man_epoch")),
-                dv_rtn_m_s=tuple(float(getattr(self, f"apriori_{who}_man_dv_rtn_{c}")) for c in RTN),
-            )
-            for who in WHO
-            if getattr(self, f"apriori_{who}_man_count") > 0
+            AprioriManeuver(by_leader=who == "leader", count=int(d[count]), epoch_s=float(d[epoch]),
+                            dv_rtn_m_s=tuple(float(d[n]) for n in dv))
+            for who, (count, epoch, dv) in _APRIORI.items()
+            if d[count] > 0
         )
 
     def _write(self, out) -> None:
-        for k, c in enumerate(ROE_NAMES):
-            setattr(self, f"roe_est_{c}", float(out.roe_est_m[k]))
-            setattr(self, f"roe_sigma_{c}", float(out.roe_sigma_m[k]))
-        self.cmd_epoch = float(out.cmd_epoch_s)
-        for k, c in enumerate(RTN):
-            setattr(self, f"cmd_dv_rtn_{c}", float(out.cmd_dv_rtn_m_s[k]))
-        self.min_rn_separation = float(out.min_rn_separation_m)
-        self.da_drift_rate_est = float(out.da_rate_m_s)
-        self.fsm_inplane_state = int(out.fsm_inplane_state)
-        self.fsm_outofplane_state = int(out.fsm_outofplane_state)
-        self.cmd_id = int(out.cmd_id)
-        self.nav_flags = int(out.flags)
-        self.tc_refused_count = int(out.tc_refused_count)
-        self.filter_converged = bool(out.filter_converged)
-        self.safety_alarm = bool(out.safety_alarm)
+        """The flight software's outputs into the slave's attributes, in one update (order: ``_OUTPUTS``)."""
+        est, sigma, dv = out.roe_est_m, out.roe_sigma_m, out.cmd_dv_rtn_m_s
+        self.__dict__.update(zip(_OUTPUTS, (
+            *(float(est[k]) for k in range(len(ROE_NAMES))), *(float(sigma[k]) for k in range(len(ROE_NAMES))),
+            float(out.cmd_epoch_s), *(float(dv[k]) for k in range(len(RTN))), float(out.min_rn_separation_m),
+            float(out.da_rate_m_s), int(out.fsm_inplane_state), int(out.fsm_outofplane_state), int(out.cmd_id),
+            int(out.flags), int(out.tc_refused_count), bool(out.filter_converged), bool(out.safety_alarm))))
 
     # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate): the model behind the variables
     # (filter, state machines, random generators, ...) is pickled with them (fmu_support.slave).

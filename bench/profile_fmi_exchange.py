@@ -1,0 +1,84 @@
+"""The per-step cost of moving values across the FMI boundary (bench/profile-fmi-exchange.md).
+
+Runs ``tandemx_n3`` for half a day (4320 steps) through ``master.cosim.run_scenario`` twice:
+
+1. unprofiled: wall time and ``unit_time_s`` per unit, as microseconds per step;
+2. under cProfile (the slaves' Python runs on the master's thread, inside the FMUs' C layer, so
+   the profiler sees both sides): per step, the calls and the cumulative time of the exchange
+   functions -- the slaves' value getters/setters, ``setattr``, the master's FMI calls
+   (``FmuUnit.call``), its ports' get/set, the wiring's push/pull and the row.
+
+    python bench/profile_fmi_exchange.py [--days 0.5] [--top 0]
+
+``--top N`` also prints the N functions with the most own time.  Profiled times are inflated by
+the profiler; the unprofiled figures are the ones to compare.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import pstats
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from master.cosim import run_scenario  # noqa: E402
+from master.scenario import load_scenario  # noqa: E402
+
+EXCHANGE = (
+    # (file suffix, function name): the slaves' side
+    ("pythonfmu/fmi2slave.py", "get_real"), ("pythonfmu/fmi2slave.py", "get_integer"),
+    ("pythonfmu/fmi2slave.py", "get_boolean"), ("pythonfmu/fmi2slave.py", "set_real"),
+    ("pythonfmu/fmi2slave.py", "set_integer"), ("pythonfmu/fmi2slave.py", "set_boolean"),
+    ("pythonfmu/fmi2slave.py", "<lambda>"),
+    ("fmu_support/slave.py", "get_real"), ("fmu_support/slave.py", "get_integer"),
+    ("fmu_support/slave.py", "get_boolean"), ("fmu_support/slave.py", "set_real"),
+    ("fmu_support/slave.py", "set_integer"), ("fmu_support/slave.py", "set_boolean"),
+    ("~", "<built-in method builtins.setattr>"), ("~", "<built-in method builtins.getattr>"),
+    # the master's side
+    ("master/fmi.py", "call"), ("master/fmi.py", "get"), ("master/fmi.py", "set"),
+    ("master/cosim.py", "push"), ("master/cosim.py", "pull"), ("master/cosim.py", "row"),
+    ("master/cosim.py", "step"),
+)
+
+
+def _run(scenario, out: Path) -> dict:
+    return run_scenario(scenario, out, quiet=True, checkpoints=False).summary
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--days", type=float, default=0.5)
+    ap.add_argument("--top", type=int, default=0)
+    args = ap.parse_args(argv)
+    scenario = load_scenario("tandemx_n3").with_days(args.days)
+    steps = scenario.steps
+    with tempfile.TemporaryDirectory() as tmp:
+        _run(scenario, Path(tmp) / "warm")  # builds stale FMUs, warms the caches
+        summary = _run(scenario, Path(tmp) / "plain")
+        print(f"tandemx_n3, {args.days} day ({steps} steps), unprofiled: wall {summary['wall_time_s']:.2f} s")
+        for unit, s in summary["unit_time_s"].items():
+            print(f"  {unit:7s} {s:6.2f} s  {1e6 * s / steps:7.1f} us/step")
+        prof = cProfile.Profile()
+        prof.enable()
+        _run(scenario, Path(tmp) / "profiled")
+        prof.disable()
+    stats = pstats.Stats(prof)
+    print(f"\nprofiled (x profiler overhead), per step of {steps}:")
+    print(f"  {'function':58s} {'calls':>7s} {'cum us':>8s}")
+    for (path, _line, func), (_cc, ncalls, _tt, ct, _callers) in sorted(stats.stats.items()):
+        for suffix, name in EXCHANGE:
+            if func == name and path.replace("\\", "/").endswith(suffix):
+                where = "builtins" if suffix == "~" else suffix
+                print(f"  {where + ' ' + func:58s} {ncalls / steps:7.1f} {1e6 * ct / steps:8.1f}")
+    if args.top:
+        stats.sort_stats("tottime").print_stats(args.top)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
