@@ -95,8 +95,10 @@ class _Wiring:
 
     An input port's variables are ordered by source unit (the order of setting distinct
     variables is immaterial in FMI), so that a step gathers each source's values with one
-    itemgetter per source: ``push`` reads ``latest[unit][name]`` for every connected input,
-    ``pull`` takes every output (all are recorded) into ``latest[unit]``.
+    itemgetter per source: ``push`` reads ``latest[unit][name]`` for every connected input and
+    sets the port when a value changed (:meth:`FmuUnit.set_changed`: the command and a-priori
+    ports change a few times a day), ``pull`` takes every output (all are recorded) into
+    ``latest[unit]``.
     """
 
     def __init__(self, unit: FmuUnit, table):
@@ -121,9 +123,9 @@ class _Wiring:
         for port, sources in self.inputs:
             if len(sources) == 1:
                 src, gather = sources[0]
-                unit.set(port, gather(latest[src]))
+                unit.set_changed(port, gather(latest[src]))
             else:
-                unit.set(port, [x for src, gather in sources for x in gather(latest[src])])
+                unit.set_changed(port, [x for src, gather in sources for x in gather(latest[src])])
 
     def pull(self, into: dict[str, float]) -> None:
         unit = self.unit

@@ -51,6 +51,8 @@ class Port:
         self.values = (_CTYPE[kind] * self.n)()
         self.get_name, self.set_name = f"fmi2Get{kind}", f"fmi2Set{kind}"
         self.get_fn, self.set_fn = functions[self.get_name], functions[self.set_name]
+        self.sent: bytes | None = None
+        """The bits of the values last set through :meth:`FmuUnit.set_changed` (None: unknown)."""
 
 
 class FmuUnit:
@@ -71,6 +73,7 @@ class FmuUnit:
             instanceName=name,
         )
         self._fn = self.fmu._functions
+        self._ports: list[Port] = []
         self._instantiated = self._initialized = False
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
@@ -121,6 +124,7 @@ class FmuUnit:
             else:
                 arr = (_CTYPE[var.type] * 1)(value if var.type == "Real" else int(value))
                 self.call(f"fmi2Set{var.type}", vr, 1, arr, variables=[name])
+        self._forget_sent()
 
     def exit_initialization(self) -> None:
         self.call("fmi2ExitInitializationMode")
@@ -134,7 +138,14 @@ class FmuUnit:
         kinds = {self.variables[n].type for n in names}
         if len(kinds) != 1:
             raise ValueError(f"{self.name}: a port holds one type, got {kinds} for {names}")
-        return Port(names, [self.variables[n].valueReference for n in names], kinds.pop(), self._fn)
+        port = Port(names, [self.variables[n].valueReference for n in names], kinds.pop(), self._fn)
+        self._ports.append(port)
+        return port
+
+    def _forget_sent(self) -> None:
+        """The instance's inputs may differ from what the ports last set (a state restored, a value set by name)."""
+        for port in self._ports:
+            port.sent = None
 
     # -- the per-step exchange: the port's own function, checked as call() checks ----------
     def get(self, port: Port) -> list:
@@ -148,6 +159,20 @@ class FmuUnit:
         status = port.set_fn(self.fmu.component, port.vr, port.n, port.values)
         if status > 1:
             raise self.failed(port.set_name, status, port.names)
+
+    def set_changed(self, port: Port, values) -> None:
+        """:meth:`set`, unless the values have the very bits of the port's last ``set_changed``:
+        an FMU keeps an input's value until it is set again (FMI 2.0 co-simulation), so setting it
+        again would move nothing.  Bits, not ``==``: -0.0 and 0.0 differ, a NaN equals itself."""
+        port.values[:] = values
+        bits = bytes(port.values)
+        if bits == port.sent:
+            return
+        port.sent = None
+        status = port.set_fn(self.fmu.component, port.vr, port.n, port.values)
+        if status > 1:
+            raise self.failed(port.set_name, status, port.names)
+        port.sent = bits
 
     def get_state_bytes(self) -> bytes:
         """The instance's whole state, serialized (fmi2GetFMUstate, fmi2SerializeFMUstate)."""
@@ -166,6 +191,7 @@ class FmuUnit:
         """Restore a state of :meth:`get_state_bytes` (fmi2DeSerializeFMUstate, fmi2SetFMUstate)."""
         state = ctypes.c_void_p()
         buf = ctypes.create_string_buffer(data, len(data))
+        self._forget_sent()
         self.call("fmi2DeSerializeFMUstate", buf, ctypes.c_size_t(len(data)), ctypes.byref(state))
         try:
             self.call("fmi2SetFMUstate", state)
