@@ -5,7 +5,8 @@
   which the slave's registration, the modelDescription post-processing, the scenario schema,
   the Monte Carlo defaults and clips and docs/interfaces.md are all generated;
 - :mod:`fmu_support.slave`: registering an interface on a pythonfmu slave, the guarded
-  lifecycle ("never raise through FMI") and the whole-FMU-state mixin.
+  lifecycle ("never raise through FMI"), the whole-FMU-state mixin and the value tables that
+  answer fmi2Get*/fmi2Set*.
 
 The build bundles this package into every FMU beside the unit's own package.
 """
