@@ -22,8 +22,8 @@ import signal
 import sys
 import time
 from collections.abc import Mapping
-from operator import itemgetter
 from dataclasses import dataclass
+from operator import itemgetter
 from pathlib import Path
 from typing import Any
 

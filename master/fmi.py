@@ -4,7 +4,8 @@
 through pre-allocated ctypes arrays (:class:`Port`, whose fmi2Get*/fmi2Set* functions are
 looked up once), and every call is checked as :meth:`FmuUnit.call` checks it: a status above
 Warning becomes a :class:`UnitError` naming the unit, the FMI function, the simulation time,
-the variables involved and the last messages the FMU logged.  :meth:`FmuUnit.close` always terminates and frees the instance.
+the variables involved and the last messages the FMU logged.  :meth:`FmuUnit.close` always
+terminates and frees the instance.
 """
 
 from __future__ import annotations
