@@ -120,7 +120,8 @@ def _run(args: argparse.Namespace) -> int:
     except CheckpointError as exc:
         print(f"taff run: cannot resume: {exc}", file=sys.stderr)
         return 2
-    report = write_report(result.out_dir, command=" ".join(["taff", "run", *(sys.argv[2:] if len(sys.argv) > 2 else [])]))
+    report = write_report(result.out_dir, command=" ".join(["taff", "run", *(sys.argv[2:] if len(sys.argv) > 2 else [])]),
+                          series=result.series)
     s = result.summary
     if result.status != "completed":
         print(f"taff run: {s.get('message')}", file=sys.stderr)

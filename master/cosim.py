@@ -23,7 +23,7 @@ import signal
 import sys
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +49,8 @@ class RunResult:
     out_dir: Path
     summary: dict
     status: str
+    series: dict[str, np.ndarray] | None = field(default=None, repr=False)
+    """The time series as :func:`master.results.read_time_series` reads it from ``out_dir`` (None: no time series)."""
 
 
 class _StopRequest:
@@ -193,8 +195,9 @@ class Recorder:
     """The time series of a run: per step the time, every unit's outputs and the truth-derived
     columns (:class:`master.results.TruthGeometry`, whose state it carries)."""
 
-    def __init__(self, path: Path, recorded: list[str], truth: TruthGeometry):
+    def __init__(self, path: Path, recorded: list[str], truth: TruthGeometry, *, rows_expected: int = 0):
         self.path = Path(path)
+        self.rows_expected = rows_expected
         self.recorded = list(recorded)
         self._recorded_of = (operator.itemgetter(*self.recorded) if len(self.recorded) > 1  # row -> their values, a tuple
                              else lambda row: tuple(map(row.__getitem__, self.recorded)))
@@ -204,13 +207,17 @@ class Recorder:
 
     def open(self, *, resume: Checkpoint | None = None) -> None:
         """Start the file; on resumption, with the rows up to the checkpoint as they were."""
-        self._writer = TimeSeriesWriter(self.path, self.columns)
+        self._writer = TimeSeriesWriter(self.path, self.columns, rows_expected=self.rows_expected)
         if resume is not None:
             self.truth = resume.master["truth"]
             self._writer.append_rows(resume.csv, rows=resume.k_next)
 
     def write(self, t_s: float, row: Mapping[str, Any]) -> None:
-        self._writer.write([t_s, *self._recorded_of(row), *self.truth.derive(t_s, row)])
+        self._writer.write((t_s, *self._recorded_of(row), *self.truth.derive(t_s, row)))
+
+    def series(self) -> dict[str, np.ndarray] | None:
+        """The rows of the file as columns of floats, from memory (None before :meth:`open`)."""
+        return self._writer.series() if self._writer is not None else None
 
     def flush(self) -> int:
         """Flush to disk; returns the file's size (bytes)."""
@@ -265,7 +272,8 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
     bar = None
     try:
         sim.setup()
-        recorder = Recorder(out_dir / "timeseries.csv", sim.recorded, TruthGeometry(roe_nominal_m=np.array(plan.roe_nominal_m)))
+        recorder = Recorder(out_dir / "timeseries.csv", sim.recorded, TruthGeometry(roe_nominal_m=np.array(plan.roe_nominal_m)),
+                            rows_expected=steps)
         k_first = 0
         if resumed is not None:
             if resumed.master["columns"] != recorder.columns:
@@ -326,12 +334,14 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
     summary = {"scenario": plan.name, "status": status, "message": message, "stopped_at_s": t_reached, "wall_time_s": wall,
                "units": units, "checkpoints": checkpoint_note}
     csv_path = out_dir / "timeseries.csv"
-    if csv_path.exists():
+    # the rows as the file holds them, from memory; read back only when the recorder never opened it (a file of another run)
+    series = recorder.series() if recorder is not None else None
+    if series is None and csv_path.exists():
         series = read_time_series(csv_path)
-        if series["time"].size:
-            summary = summarize(series, info)
+    if series is not None and series["time"].size:
+        summary = summarize(series, info)
     write_summary(out_dir / "summary.json", summary)
-    return RunResult(out_dir, summary, status)
+    return RunResult(out_dir, summary, status, series)
 
 
 __all__ = ["CheckpointError", "CoSimulation", "Recorder", "RunResult", "RunStopped", "run_scenario"]

@@ -6,6 +6,8 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
+
 from master.plan import orbit_steps
 from master.plots import plot_errors, plot_fig7
 from master.results import RTN, RunInfo, read_time_series, summarize
@@ -53,11 +55,16 @@ def _units_section(units: dict, checkpoints: str) -> list[str]:
     return lines + ([""] + notes if notes else [])
 
 
-def write_report(run_dir: Path, *, command: str = "") -> Path:
-    """Write report.md and the plots (fig7.png, errors.png) of a run directory; returns the report path."""
+def write_report(run_dir: Path, *, command: str = "", series: dict[str, np.ndarray] | None = None) -> Path:
+    """Write report.md and the plots (fig7.png, errors.png) of a run directory; returns the report path.
+
+    ``series``: the run's time series if the caller has it (:attr:`master.cosim.RunResult.series`),
+    else read from ``run_dir``/timeseries.csv.
+    """
     run_dir = Path(run_dir)
     run_info = json.loads((run_dir / "summary.json").read_text())
-    series = read_time_series(run_dir / "timeseries.csv")
+    if series is None:
+        series = read_time_series(run_dir / "timeseries.csv")
     # every figure is recomputed from the time series; summary.json gives only the run's facts
     summary = summarize(series, RunInfo(
         scenario=run_info.get("scenario", ""),

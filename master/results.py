@@ -1,5 +1,6 @@
 """What a run leaves: the time series (CSV, written as it goes) and ``summary.json`` computed
-from it.  The truth-derived columns are :mod:`master.truth_geometry`'s.
+from it (from the values the writer kept, not from the file read back).  The truth-derived
+columns are :mod:`master.truth_geometry`'s.
 """
 
 from __future__ import annotations
@@ -22,32 +23,66 @@ FLUSH_EVERY_ROWS = 360
 class TimeSeriesWriter:
     """CSV time series, one row per communication step, flushed every simulated hour.
 
-    Numbers only (Booleans as 0/1, missing as nan), so that numpy reads it back directly.
+    Numbers only (Booleans as 0/1, missing as nan), so that numpy reads it back directly.  The
+    writer also keeps every row as float64 (:meth:`series`): the values :func:`read_time_series`
+    parses back from the file, without reading it.
     """
 
-    def __init__(self, path: Path, columns: list[str]):
+    def __init__(self, path: Path, columns: list[str], *, rows_expected: int = 0):
         self.path = Path(path)
         self.columns = columns
         self._fh = self.path.open("w", newline="", buffering=1 << 20)
         self._fh.write(",".join(columns) + "\n")
         self._fh.flush()
         self.rows = 0
+        self._values = np.empty((max(rows_expected, 1), len(columns)))
+        """Row k: the k-th row of the file as floats (only the first ``_kept`` rows are set)."""
+        self._kept = 0
 
     def append_rows(self, csv_bytes: bytes, *, rows: int) -> None:
         """Copy ``rows`` rows of an earlier file (``csv_bytes``, header included) as they were."""
         header_end = csv_bytes.index(b"\n") + 1
-        self._fh.write(csv_bytes[header_end:].decode())
+        text = csv_bytes[header_end:].decode()
+        self._fh.write(text)
         self.rows = rows
+        self._keep(_rows_of(text.splitlines(), len(self.columns)))
 
     def flush(self) -> None:
         self._fh.flush()
 
-    def write(self, values: list) -> None:
-        """One row of floats and ints (shortest round-trip repr: the values are exact on reading)."""
+    def write(self, values) -> None:
+        """One row of floats and ints (shortest round-trip repr: the values are exact on reading).
+
+        ``values``: a tuple is the fastest to keep (numpy copies a tuple into a row faster than a list).
+        """
         self._fh.write(",".join(map(repr, values)) + "\n")
         self.rows += 1
+        if self._kept == len(self._values):
+            self._grow(self._kept + 1)
+        self._values[self._kept] = values
+        self._kept += 1
         if self.rows % FLUSH_EVERY_ROWS == 0:
             self._fh.flush()
+
+    def _keep(self, rows: np.ndarray) -> None:
+        self._grow(self._kept + len(rows))
+        self._values[self._kept:self._kept + len(rows)] = rows
+        self._kept += len(rows)
+
+    def _grow(self, rows: int) -> None:
+        if rows > len(self._values):
+            values = np.empty((max(rows, 2 * len(self._values)), len(self.columns)))
+            values[:self._kept] = self._values[:self._kept]
+            self._values = values
+
+    def series(self) -> dict[str, np.ndarray]:
+        """The rows written so far as columns of floats: what :func:`read_time_series` gives of the file
+        (a value is the float its repr parses to; every nan the one numpy parses)."""
+        data = self._values[:self._kept]
+        np.copyto(data, np.nan, where=np.isnan(data))
+        if not self._kept:
+            return {h: np.zeros(0) for h in self.columns}
+        return {h: data[:, k] for k, h in enumerate(self.columns)}
 
     def close(self) -> None:
         if not self._fh.closed:
@@ -55,15 +90,21 @@ class TimeSeriesWriter:
             self._fh.close()
 
 
+def _rows_of(lines: list[str], n_columns: int) -> np.ndarray:
+    """CSV lines as a (rows, ``n_columns``) float array; a row cut short by a killed process is dropped."""
+    body = [ln for ln in lines if ln.count(",") == n_columns - 1]
+    if not body:
+        return np.zeros((0, n_columns))
+    return np.loadtxt(io.StringIO("\n".join(body)), delimiter=",", ndmin=2)
+
+
 def read_time_series(path: Path) -> dict[str, np.ndarray]:
     """The CSV back as columns of floats (a row cut short by a killed process is dropped)."""
-    text = Path(path).read_text()
-    lines = text.splitlines()
+    lines = Path(path).read_text().splitlines()
     header = lines[0].split(",")
-    body = [ln for ln in lines[1:] if ln.count(",") == len(header) - 1]
-    if not body:
+    data = _rows_of(lines[1:], len(header))
+    if not data.shape[0]:
         return {h: np.zeros(0) for h in header}
-    data = np.loadtxt(io.StringIO("\n".join(body)), delimiter=",", ndmin=2)
     return {h: data[:, k] for k, h in enumerate(header)}
 
 

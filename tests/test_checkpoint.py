@@ -14,6 +14,7 @@ from master.faults import parse_faults
 from master.plan import RunPlan
 from master.results import read_time_series
 from master.scenario import load_scenario
+from series_check import assert_series_is_the_files
 
 
 @pytest.fixture(scope="module")
@@ -47,6 +48,11 @@ def test_resume_from_the_last_completed_orbit_is_bit_for_bit(tmp_path, built):
     a = (tmp_path / "whole" / "timeseries.csv").read_bytes()
     b = (tmp_path / "run" / "timeseries.csv").read_bytes()
     assert a == b
+    # summary.json from the rows in memory, the resumed run's first 569 parsed from the checkpoint: as from the file
+    assert_series_is_the_files(whole)
+    assert_series_is_the_files(resumed)
+    wall = ("wall_time_s", "unit_time_s")
+    assert {k: v for k, v in resumed.summary.items() if k not in wall} == {k: v for k, v in whole.summary.items() if k not in wall}
     series = read_time_series(tmp_path / "run" / "timeseries.csv")
     # the faults were exercised after the checkpoint: maneuvers executed at half their size, a refusal
     assert series["tc_refused_count"][-1] == 1 and resumed.summary["telecommands_refused"]["at_s"] == [7000.0]

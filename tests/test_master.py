@@ -17,6 +17,7 @@ from master.cli import main as taff_main
 from master.connections import CONNECTIONS, UNIT_ORDER
 from master.cosim import run_scenario
 from master.results import read_time_series
+from series_check import assert_series_is_the_files
 from master.plan import RunPlan
 from master.scenario import ScenarioError, load_scenario
 from master.schema import SCHEMA
@@ -77,6 +78,7 @@ def test_a_failing_unit_stops_the_run_naming_it_and_keeps_the_rows(tmp_path, bui
     assert "unit 'taff'" in result.summary["message"] and "t = 4000.0 s" in result.summary["message"]
     series = read_time_series(tmp_path / "timeseries.csv")
     assert series["time"].size == 400 and series["time"][-1] == 4000.0
+    assert_series_is_the_files(result)  # summary.json's figures: from the 400 rows kept in memory
     assert json.loads((tmp_path / "summary.json").read_text())["stopped_at_s"] == 4000.0
 
 
