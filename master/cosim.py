@@ -52,6 +52,10 @@ class RunResult:
     series: dict[str, np.ndarray] | None = field(default=None, repr=False)
     """The time series as :func:`master.results.read_time_series` reads it from ``out_dir`` (None: no time series)."""
 
+    def time_series(self) -> dict[str, np.ndarray]:
+        """:attr:`series`, else ``out_dir``/timeseries.csv read back."""
+        return self.series if self.series is not None else read_time_series(self.out_dir / "timeseries.csv")
+
 
 class _StopRequest:
     """Ctrl-C and SIGTERM only set a flag, checked between steps.

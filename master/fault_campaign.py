@@ -35,7 +35,6 @@ import numpy as np
 from master.cosim import run_scenario
 from master.faults import Fault
 from master.plan import RunPlan
-from master.results import read_time_series
 from master.scenario import SCENARIO_DIR, Scenario, load_scenario
 from taff_fmu.interface import Flag, InPlaneState
 
@@ -333,12 +332,11 @@ def run_campaign(out_dir: Path, *, days: float | None = None, paths: list[Path] 
         if key not in nominal_cache:
             w0 = time.perf_counter()
             ref_dir = out_dir / f"nominal_{len(nominal_cache)}"
-            run_scenario(reference, ref_dir, quiet=quiet)
-            nominal_cache[key] = read_time_series(ref_dir / "timeseries.csv")
+            nominal_cache[key] = run_scenario(reference, ref_dir, quiet=quiet).time_series()
             log(f"taff faults: fault-free reference {ref_dir.name} ({time.perf_counter() - w0:.1f} s)")
         w0 = time.perf_counter()
         result = run_scenario(plan, out_dir / path.stem, quiet=quiet)
-        series = read_time_series(out_dir / path.stem / "timeseries.csv")
+        series = result.time_series()
         for fault in scenario.faults:
             rows.append(assess(path.stem, series, fault, status=result.status, orbit_s=plan.orbit_s, nominal=nominal_cache[key]))
         log(f"taff faults: {path.stem}: {result.status}, {sum(not r.passed for r in rows if r.scenario == path.stem)} failed check(s) ({time.perf_counter() - w0:.1f} s)")
