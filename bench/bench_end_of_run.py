@@ -10,6 +10,14 @@ wall time of each, of the run and of the whole command, and the SHA-256 of times
 of summary.json without its wall-time keys (equal before and after a change: same bytes).
 
     python bench/bench_end_of_run.py [--scenario tandemx_n3] [--days 2] [--out DIR]
+
+``--rows N --from-csv FILE`` instead times, without a run, the two ways to the series of an
+N-row file (FILE's rows repeated: e.g. 86 400 rows, a 10-day run): ``read_time_series`` of the
+file, against :class:`master.results.TimeSeriesWriter` writing the rows and keeping them
+(``write``, less the same rows written as bare CSV lines, is the cost of keeping them) and its
+``series()``; and checks that both give the same bits.
+
+    python bench/bench_end_of_run.py --rows 86400 --from-csv RUN/timeseries.csv
 """
 
 from __future__ import annotations
@@ -63,12 +71,60 @@ def _patch(spent: dict[str, list[float]]) -> None:
             setattr(module, name, timed)
 
 
+def _typed(text: str):
+    """A CSV cell as the value the master had: an int when written as one (repr), else a float."""
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
+def series_without_a_run(csv: Path, n_rows: int) -> int:
+    """CPU time of the series of an ``n_rows`` file: read back, or kept while writing (see the module doc)."""
+    lines = csv.read_text().splitlines()
+    header, body = lines[0].split(","), lines[1:]
+    rows = [tuple(map(_typed, body[k % len(body)].split(","))) for k in range(n_rows)]
+    print(f"{n_rows} rows of {len(header)} columns (from {len(body)} rows of {csv.name}); load "
+          + " / ".join(f"{x:.2f}" for x in os.getloadavg()))
+    with tempfile.TemporaryDirectory() as tmp:
+        bare = Path(tmp) / "bare.csv"
+        c0 = time.process_time()
+        with bare.open("w", buffering=1 << 20) as fh:
+            for values in rows:
+                fh.write(",".join(map(repr, values)) + "\n")
+        bare_s = time.process_time() - c0
+        c0 = time.process_time()
+        writer = master.results.TimeSeriesWriter(Path(tmp) / "kept.csv", header, rows_expected=n_rows)
+        for values in rows:
+            writer.write(values)
+        writer.close()
+        write_s = time.process_time() - c0
+        c0 = time.process_time()
+        kept = writer.series()
+        series_s = time.process_time() - c0
+        c0 = time.process_time()
+        read = master.results.read_time_series(Path(tmp) / "kept.csv")
+        read_s = time.process_time() - c0
+        size = (Path(tmp) / "kept.csv").stat().st_size
+    same = list(kept) == list(read) and all(kept[h].tobytes() == read[h].tobytes() for h in header)
+    print(f"read_time_series of the file ({size / 1e6:.0f} MB)  CPU {read_s:7.3f} s")
+    print(f"keeping the rows while writing          CPU {write_s - bare_s:7.3f} s ({(write_s - bare_s) / n_rows * 1e6:.1f} us per row; "
+          f"write {write_s:.3f} s, bare CSV lines {bare_s:.3f} s)")
+    print(f"TimeSeriesWriter.series()               CPU {series_s:7.3f} s")
+    print(f"same bits: {same}")
+    return 0 if same else 1
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="tandemx_n3")
     ap.add_argument("--days", type=float, default=2.0)
     ap.add_argument("--out", type=Path, default=None, help="run directory (default: a temporary one)")
+    ap.add_argument("--rows", type=int, default=0, help="with --from-csv: time the series of a file of this many rows, no run")
+    ap.add_argument("--from-csv", type=Path, default=None)
     args = ap.parse_args(argv)
+    if args.rows:
+        return series_without_a_run(args.from_csv, args.rows)
     spent: dict[str, list[float]] = defaultdict(list)
     _patch(spent)
     with tempfile.TemporaryDirectory() as tmp:

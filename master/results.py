@@ -36,16 +36,19 @@ class TimeSeriesWriter:
         self._fh.flush()
         self.rows = 0
         self._values = np.empty((max(rows_expected, 1), len(columns)))
-        """Row k: the k-th row of the file as floats (only the first ``_kept`` rows are set)."""
-        self._kept = 0
+        """Row k: the k-th row of the file as floats (the first ``rows`` are set)."""
 
     def append_rows(self, csv_bytes: bytes, *, rows: int) -> None:
         """Copy ``rows`` rows of an earlier file (``csv_bytes``, header included) as they were."""
         header_end = csv_bytes.index(b"\n") + 1
         text = csv_bytes[header_end:].decode()
+        kept = _rows_of(text.splitlines(), len(self.columns))
+        if len(kept) != rows:
+            raise ValueError(f"{rows} rows expected of the earlier file, {len(kept)} whole ones in it")
         self._fh.write(text)
+        self._grow(rows)
+        self._values[:rows] = kept
         self.rows = rows
-        self._keep(_rows_of(text.splitlines(), len(self.columns)))
 
     def flush(self) -> None:
         self._fh.flush()
@@ -56,31 +59,27 @@ class TimeSeriesWriter:
         ``values``: a tuple is the fastest to keep (numpy copies a tuple into a row faster than a list).
         """
         self._fh.write(",".join(map(repr, values)) + "\n")
+        try:
+            self._values[self.rows] = values
+        except IndexError:  # more rows than expected
+            self._grow(self.rows + 1)
+            self._values[self.rows] = values
         self.rows += 1
-        if self._kept == len(self._values):
-            self._grow(self._kept + 1)
-        self._values[self._kept] = values
-        self._kept += 1
         if self.rows % FLUSH_EVERY_ROWS == 0:
             self._fh.flush()
-
-    def _keep(self, rows: np.ndarray) -> None:
-        self._grow(self._kept + len(rows))
-        self._values[self._kept:self._kept + len(rows)] = rows
-        self._kept += len(rows)
 
     def _grow(self, rows: int) -> None:
         if rows > len(self._values):
             values = np.empty((max(rows, 2 * len(self._values)), len(self.columns)))
-            values[:self._kept] = self._values[:self._kept]
+            values[:self.rows] = self._values[:self.rows]
             self._values = values
 
     def series(self) -> dict[str, np.ndarray]:
         """The rows written so far as columns of floats: what :func:`read_time_series` gives of the file
         (a value is the float its repr parses to; every nan the one numpy parses)."""
-        data = self._values[:self._kept]
+        data = self._values[:self.rows]
         np.copyto(data, np.nan, where=np.isnan(data))
-        if not self._kept:
+        if not self.rows:
             return {h: np.zeros(0) for h in self.columns}
         return {h: data[:, k] for k, h in enumerate(self.columns)}
 
