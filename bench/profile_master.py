@@ -37,7 +37,7 @@ from master.cosim import CoSimulation, Recorder  # noqa: E402
 from master.plan import RunPlan  # noqa: E402
 from master.results import TimeSeriesWriter  # noqa: E402
 from master.scenario import load_scenario  # noqa: E402
-from master.truth_geometry import TruthGeometry  # noqa: E402
+from master.truth_geometry import DERIVED_COLUMNS, TruthGeometry  # noqa: E402
 
 
 def collect_rows(scenario: str, steps: int) -> tuple[list[tuple[float, dict]], list[str], tuple[float, ...]]:
@@ -98,7 +98,7 @@ def main(argv=None) -> int:
     derive_us = per_row_us(truth.derive, rows, args.repeat)
     values = [[t, *map(row.__getitem__, recorded), *truth.derive(t, row)] for t, row in rows]
     with tempfile.TemporaryDirectory() as tmp:
-        writer = TimeSeriesWriter(Path(tmp) / "w.csv", ["time", *recorded])
+        writer = TimeSeriesWriter(Path(tmp) / "w.csv", ["time", *recorded, *DERIVED_COLUMNS])
         csv_us = per_row_us(lambda t, row, it=iter(values * args.repeat): writer.write(next(it)), rows, args.repeat)
         writer.close()
         rec = Recorder(Path(tmp) / "timeseries.csv", recorded, truth)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -37,6 +38,10 @@ class TimeSeriesWriter:
         self.rows = 0
         self._values = np.empty((max(rows_expected, 1), len(columns)))
         """Row k: the k-th row of the file as floats (the first ``rows`` are set)."""
+        self._bytes = memoryview(self._values).cast("B")
+        self._pack_row = struct.Struct(f"{len(columns)}d").pack_into
+        self._row_bytes = self._values.itemsize * len(columns)
+        """Writes a row's floats into ``_bytes`` (ints and floats as numpy would, faster than ``_values[k] = row``)."""
 
     def append_rows(self, csv_bytes: bytes, *, rows: int) -> None:
         """Copy ``rows`` rows of an earlier file (``csv_bytes``, header included) as they were."""
@@ -54,16 +59,15 @@ class TimeSeriesWriter:
         self._fh.flush()
 
     def write(self, values) -> None:
-        """One row of floats and ints (shortest round-trip repr: the values are exact on reading).
-
-        ``values``: a tuple is the fastest to keep (numpy copies a tuple into a row faster than a list).
-        """
+        """One row of floats and ints (shortest round-trip repr: the values are exact on reading)."""
         self._fh.write(",".join(map(repr, values)) + "\n")
         try:
-            self._values[self.rows] = values
-        except IndexError:  # more rows than expected
+            self._pack_row(self._bytes, self.rows * self._row_bytes, *values)
+        except struct.error:
+            if self.rows < len(self._values):  # not the rows expected being exceeded: a row of other values
+                raise
             self._grow(self.rows + 1)
-            self._values[self.rows] = values
+            self._pack_row(self._bytes, self.rows * self._row_bytes, *values)
         self.rows += 1
         if self.rows % FLUSH_EVERY_ROWS == 0:
             self._fh.flush()
@@ -73,6 +77,7 @@ class TimeSeriesWriter:
             values = np.empty((max(rows, 2 * len(self._values)), len(self.columns)))
             values[:self.rows] = self._values[:self.rows]
             self._values = values
+            self._bytes = memoryview(values).cast("B")
 
     def series(self) -> dict[str, np.ndarray]:
         """The rows written so far as columns of floats: what :func:`read_time_series` gives of the file

@@ -112,6 +112,7 @@ def test_interrupted_run_keeps_its_rows_and_says_where_it_stopped(tmp_path, buil
     assert summary["status"] == "interrupted"
     series = read_time_series(csv)
     assert series["time"].size > 100 and summary["stopped_at_s"] == series["time"][-1]
+    assert summary["days"] == series["time"][-1] / 86400.0  # summary.json from the rows kept in memory: the file's
     assert "stopped at t =" in err and "timeseries.csv" in err
 
 
