@@ -15,7 +15,10 @@ of summary.json without its wall-time keys (equal before and after a change: sam
 N-row file (FILE's rows repeated: e.g. 86 400 rows, a 10-day run): ``read_time_series`` of the
 file, against :class:`master.results.TimeSeriesWriter` writing the rows and keeping them
 (``write``, less the same rows written as bare CSV lines, is the cost of keeping them) and its
-``series()``; and checks that both give the same bits.
+``series()``; and checks that both give the same bits.  It also times the CSV line itself against
+one that reuses the previous row's text of a column whose value is unchanged (the same type, equal
+and non-zero: no 0.0 / -0.0 or nan question), a variant measured and not taken (it costs more
+than the reprs it saves).
 
     python bench/bench_end_of_run.py --rows 86400 --from-csv RUN/timeseries.csv
 """
@@ -112,7 +115,33 @@ def series_without_a_run(csv: Path, n_rows: int) -> int:
           f"write {write_s:.3f} s, bare CSV lines {bare_s:.3f} s)")
     print(f"TimeSeriesWriter.series()               CPU {series_s:7.3f} s")
     print(f"same bits: {same}")
+    plain_us, reuse_us = _csv_line_us(rows[:min(n_rows, 20000)])
+    print(f"CSV line: join of reprs {plain_us:.1f} us per row; reusing unchanged columns' text {reuse_us:.1f} us per row")
     return 0 if same else 1
+
+
+def _csv_line_us(rows: list[tuple], repeat: int = 5) -> tuple[float, float]:
+    """Median CPU time per row (us) of the CSV line as written, and with the unchanged columns' text reused."""
+    def plain():
+        return [",".join(map(repr, values)) for values in rows]
+
+    def reuse():
+        out, prev, prev_text = [], rows[0], list(map(repr, rows[0]))
+        out.append(",".join(prev_text))
+        for values in rows[1:]:
+            text = [pt if (x == p and x and type(x) is type(p)) else repr(x) for x, p, pt in zip(values, prev, prev_text)]
+            out.append(",".join(text))
+            prev, prev_text = values, text
+        return out
+
+    assert plain() == reuse()
+    passes = {plain: [], reuse: []}
+    for _ in range(repeat):  # interleaved: both see the same load
+        for fn, spent in passes.items():
+            c0 = time.process_time()
+            fn()
+            spent.append((time.process_time() - c0) / len(rows) * 1e6)
+    return tuple(sorted(spent)[repeat // 2] for spent in passes.values())
 
 
 def main(argv=None) -> int:
