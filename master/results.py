@@ -40,8 +40,8 @@ class TimeSeriesWriter:
         """Row k: the k-th row of the file as floats (the first ``rows`` are set)."""
         self._bytes = memoryview(self._values).cast("B")
         self._pack_row = struct.Struct(f"{len(columns)}d").pack_into
+        """Writes a row's floats into ``_bytes`` at an offset (ints and floats as numpy would, faster than ``_values[k] = row``)."""
         self._row_bytes = self._values.itemsize * len(columns)
-        """Writes a row's floats into ``_bytes`` (ints and floats as numpy would, faster than ``_values[k] = row``)."""
 
     def append_rows(self, csv_bytes: bytes, *, rows: int) -> None:
         """Copy ``rows`` rows of an earlier file (``csv_bytes``, header included) as they were."""
