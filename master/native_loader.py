@@ -60,8 +60,21 @@ def hash_inputs() -> bytes:
 
 
 def recorded_python() -> str:
-    """The interpreter recorded in the loader: the one running this build (unresolved, so a venv stays a venv)."""
-    return os.path.abspath(sys.executable)
+    """The interpreter recorded in the loader: the one running this build (unresolved, so a venv stays a venv).
+
+    One name per environment: a venv's ``python`` and ``python3`` are the same interpreter, and
+    ``taff`` runs under one while Dask's worker processes (multiprocessing) run under the other;
+    recorded as they come, each would see the other's FMUs as stale and rebuild them.  So the
+    environment's ``bin/python3`` is recorded whenever it is the running interpreter's file.
+    """
+    running = os.path.abspath(sys.executable)
+    canonical = os.path.join(sys.prefix, "bin", "python3")
+    try:
+        if canonical != running and os.path.samefile(canonical, running):
+            return canonical
+    except OSError:
+        pass
+    return running
 
 
 def find_c_compiler() -> list[str]:

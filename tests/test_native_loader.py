@@ -97,3 +97,20 @@ def test_recorded_path_survives_any_characters(tmp_path):
     odd = '/opt/my "py" dir/ünï\\cöde?/bin/python3'
     out = native_loader.compile_loader(tmp_path / "X.so", model_identifier="X", recorded=odd)
     assert odd.encode() + b"\0" in out.read_bytes()
+
+
+def test_recorded_python_is_one_name_per_environment(monkeypatch):
+    """python and python3 of one venv record the same interpreter (else `taff` and Dask's workers,
+    started under the other name, rebuild each other's FMUs)."""
+    import os
+    import sys
+
+    names = [os.path.join(sys.prefix, "bin", n) for n in ("python", "python3")]
+    names = [n for n in names if os.path.exists(n)]
+    if len(names) < 2 or not os.path.samefile(*names):
+        pytest.skip("this environment has no python / python3 pair of one interpreter")
+    recorded = set()
+    for name in names:
+        monkeypatch.setattr(sys, "executable", name)
+        recorded.add(native_loader.recorded_python())
+    assert recorded == {os.path.join(sys.prefix, "bin", "python3")}
