@@ -50,6 +50,7 @@ def now_utc() -> str:
 
 METRICS: tuple[tuple[str, tuple[str, ...], str], ...] = (
     *((f"navigation_rms.{c}", ("navigation_rms", c), "m") for c in ("da", "de", "di", "du")),
+    *((f"navigation_rms_mean_truth.{c}", ("navigation_rms_mean_truth", c), "m") for c in ("da", "de", "di", "du")),
     *((f"{row}.{c}.{stat}", ("relative_position_error", row, c, k), "m")
       for row in ("gps", "filtered", "control") for c in _RTN for k, stat in ((0, "mean"), (1, "std"))),
     *((f"maneuvers.{k}", ("maneuvers", k), u) for k, u in (("count", "1"), ("dv_mean", "m/s"), ("dv_max", "m/s"), ("dv_total", "m/s"), ("dv_per_day", "m/s/day"))),
@@ -151,7 +152,8 @@ def summarize_campaign(out_dir: str | Path, *, runs: int, plan: RunPlan, command
 
 
 _HIST_FIGURES = (
-    ("hist_table1.png", "Table 1: navigation RMS (m)", [[f"navigation_rms.{c}" for c in ("da", "de", "di", "du")]]),
+    ("hist_table1.png", "Table 1: navigation RMS (m); top: against the osculating truth, bottom: against the mean truth",
+     [[f"{table}.{c}" for c in ("da", "de", "di", "du")] for table in ("navigation_rms", "navigation_rms_mean_truth")]),
     ("hist_table2_std.png", "Table 2: relative-position error, 1-sigma of each run (m)",
      [[f"{row}.{c}.std" for c in _RTN] for row in ("gps", "filtered", "control")]),
     ("hist_table2_mean.png", "Table 2: relative-position error, mean of each run (m)",
@@ -205,7 +207,7 @@ def _fmt(v, scale=1.0, digits=2) -> str:
 
 def _campaign_markdown(c: dict, plots: list[str]) -> str:
     n_orb = c["control_period_orbits"]
-    paper = {f"navigation_rms.{k}": f"{v}" for k, v in PAPER["navigation_rms"].items()}
+    paper = {f"{table}.{k}": f"{v}" for k, v in PAPER["navigation_rms"].items() for table in ("navigation_rms", "navigation_rms_mean_truth")}
     for row, table in (("gps", PAPER["gps"]), ("filtered", PAPER["filtered"]), ("control", PAPER["control"].get(n_orb, {}))):
         for axis, (mean, std) in table.items():
             paper[f"{row}.{axis}.mean"], paper[f"{row}.{axis}.std"] = f"{mean}", f"{std}"
