@@ -245,7 +245,10 @@ def run_campaign(
             bar.close()
         write_json(index_path, index)
     t0 = time.perf_counter()
-    result.campaign = summarize_campaign(out, runs=runs, plan=plan, command=command, execution=execution_record(result, workers_used))
+    execution = execution_record(result, workers_used)
+    if not result.executed:  # nothing run by this call: the record of the call that ran the runs stays
+        execution = (read_json(out / "campaign.json") or {}).get("execution") or execution
+    result.campaign = summarize_campaign(out, runs=runs, plan=plan, command=command, execution=execution)
     result.summary_phase_s = time.perf_counter() - t0
     return result
 
@@ -258,7 +261,8 @@ def _worker_count(client: Any) -> int | str:
 
 
 def execution_record(result: CampaignResult, workers: int | str) -> dict:
-    """How this call ran, for campaign.json: runs executed and kept, wall time, workers, machine."""
+    """How this call ran, for campaign.json: runs executed and kept, wall time, workers, machine
+    (a call that runs nothing, e.g. to rewrite the summary, keeps the record of the one that ran them)."""
     import platform
 
     cpu = platform.processor() or "unknown CPU"

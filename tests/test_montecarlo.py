@@ -200,8 +200,12 @@ def test_resume_redoes_only_unfinished_runs(campaign, scenario, client):
     assert c["completed"] == 4 and c["failed"] == []
     assert {k: v["seed"] for k, v in _summaries(out).items()} == {run_name(i): run_seed(scenario.seed, i) for i in range(4)}
     # nothing left to do: a third call runs nothing
+    ran = c["execution"]
+    assert ran["runs_executed"] == 3 and ran["runs_skipped"] == 1 and ran["runs_phase_s"] > 0.0 and ran["workers"] >= 1
     again = run_campaign(scenario, out, runs=4, client=client, progress=False)
     assert again.executed == [] and len(again.skipped) == 4
+    # the summary rewritten by a call that ran nothing keeps the record of the call that ran the runs
+    assert json.loads((out / "campaign.json").read_text())["execution"] == ran
 
 
 def test_resume_refuses_a_directory_of_another_campaign(campaign, scenario, client):
