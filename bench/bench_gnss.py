@@ -107,6 +107,35 @@ def fmu_us(model_name: str, truth: list[TruthEcef]) -> float:
     return 1e6 * elapsed / (len(rows) - 1)
 
 
+def master_fmu_us(model_name: str, truth: list[TruthEcef]) -> float:
+    """us per step of fmus/gnss.fmu as the testbed's master drives it (master.fmi.FmuUnit: fmpy's FMI
+    functions on ctypes arrays prepared once): set the truth, doStep, read every output by type."""
+    from master.build import ensure_built
+    from master.fmi import FmuUnit
+
+    unit = FmuUnit("gnss", ensure_built("gnss"))
+    rows = [np.concatenate((tr.leader_r_ecef_m, tr.leader_v_ecef_m_s, tr.chaser_r_ecef_m, tr.chaser_v_ecef_m_s)).tolist()
+            for tr in truth]
+    try:
+        unit.instantiate(start_time_s=0.0, stop_time_s=len(rows) * H)
+        unit.set_parameters({"model": model_name})
+        inputs = unit.port([f"{w}_{q}_ecef_{a}" for w in ("leader", "chaser") for q in "rv" for a in "xyz"])
+        unit.set(inputs, rows[0])
+        unit.exit_initialization()
+        outs = [v for v in unit.md.modelVariables if v.causality == "output"]
+        ports = [unit.port([v.name for v in outs if v.type == kind]) for kind in ("Real", "Integer", "Boolean")]
+        t0 = time.perf_counter()
+        for k in range(1, len(rows)):
+            unit.set(inputs, rows[k])
+            unit.do_step((k - 1) * H, H)
+            for port in ports:
+                unit.get(port)
+        elapsed = time.perf_counter() - t0
+    finally:
+        unit.close()
+    return 1e6 * elapsed / (len(rows) - 1)
+
+
 def repeated(fn, model_name: str, truth: list[TruthEcef], repeats: int) -> tuple[float, float]:
     """(median, minimum) of ``repeats`` runs of ``fn``, us per step."""
     runs = [fn(model_name, truth) for _ in range(repeats)]

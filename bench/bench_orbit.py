@@ -6,8 +6,10 @@ shadow, Sun/Moon, relativity), default scenario, one simulated day:
     same integrator settings (orbit_fmu.forces.propagation_config);
   - unit: orbit_fmu.model.OrbitModel.update at 10 s communication steps (all outputs, ECEF
     included, the default ground plan);
-  - fmu (unless --no-fmu): fmus/orbit.fmu through fmpy's FMU2Slave, 10 s doStep, reading
-    every output after each step, as the master does.
+  - fmu (unless --no-fmu): fmus/orbit.fmu through fmpy's FMU2Slave API, 10 s doStep, reading
+    every output after each step (the API builds its ctypes arrays at every call);
+  - master_fmu (unless --no-fmu): the same FMU as the testbed's master drives it,
+    master.fmi.FmuUnit: fmpy's FMI functions on ctypes arrays prepared once.
 Writes bench/orbit-results.md.
 
     python bench/bench_orbit.py [--days 1] [--no-fmu]
@@ -95,6 +97,29 @@ def fmu(n: int, *, clock=time.perf_counter):
     return elapsed
 
 
+def master_fmu(n: int, *, clock=time.perf_counter):
+    """Time of n steps of fmus/orbit.fmu as the testbed's master drives it: master.fmi.FmuUnit (fmpy's
+    FMI functions on ctypes arrays prepared once), doStep, then every output read by type (as
+    master.cosim does at every step); instantiate and initialise included."""
+    from master.build import ensure_built
+    from master.fmi import FmuUnit
+
+    unit = FmuUnit("orbit", ensure_built("orbit"))
+    outs = [v for v in unit.md.modelVariables if v.causality == "output"]
+    t = clock()
+    try:
+        unit.instantiate(start_time_s=0.0, stop_time_s=n * H)
+        unit.exit_initialization()
+        ports = [unit.port([v.name for v in outs if v.type == kind]) for kind in ("Real", "Integer")]
+        for k in range(n):
+            unit.do_step(k * H, H)
+            for port in ports:
+                unit.get(port)
+        return clock() - t
+    finally:
+        unit.close()
+
+
 def cpu_name() -> str:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -110,7 +135,7 @@ def _rounds(cfg: OrbitConfig, n: int, repeat: int, with_fmu: bool) -> tuple[dict
     processes' cores (average busy cores not ours) of each round."""
     from run_all import CpuProbe
 
-    times: dict[str, list[np.ndarray]] = {"bare": [], "unit": [], **({"fmu": []} if with_fmu else {})}
+    times: dict[str, list[np.ndarray]] = {"bare": [], "unit": [], **({"fmu": [], "master_fmu": []} if with_fmu else {})}
     other: list[float] = []
     for _ in range(repeat):
         probe = CpuProbe()
@@ -118,6 +143,7 @@ def _rounds(cfg: OrbitConfig, n: int, repeat: int, with_fmu: bool) -> tuple[dict
         times["unit"].append(unit(cfg, n, clock=wall_and_cpu))
         if with_fmu:
             times["fmu"].append(fmu(n, clock=wall_and_cpu))
+            times["master_fmu"].append(master_fmu(n, clock=wall_and_cpu))
         other.append(probe.stop()["other_cores"])
     return times, other
 
@@ -136,6 +162,7 @@ def main(argv=None) -> int:
     unit(cfg, warm)
     if not args.no_fmu:
         fmu(warm)
+        master_fmu(warm)
     load0 = os.getloadavg()
     times, other = _rounds(cfg, n, args.repeat, not args.no_fmu)
     load1 = os.getloadavg()
@@ -145,7 +172,8 @@ def main(argv=None) -> int:
     cpu = {k: [float(x[1]) for x in v] for k, v in times.items()}
     names = {"bare": "brahe bare propagation, 2 satellites, one propagate_to each",
              "unit": "orbit model, OrbitModel.update every 10 s",
-             "fmu": "fmus/orbit.fmu through fmpy, doStep every 10 s + all outputs read"}
+             "fmu": "fmus/orbit.fmu through fmpy's FMU2Slave API, doStep every 10 s + all outputs read",
+             "master_fmu": "fmus/orbit.fmu through fmpy as the master drives it (master.fmi.FmuUnit, prepared ports)"}
     lines = [
         "# Orbit unit benchmark",
         "",
@@ -172,10 +200,10 @@ def main(argv=None) -> int:
     lines += ["", "Ratios: fastest round against the fastest bare round (wall clock, and CPU time of this process, which"
               " other processes disturb less). Rounds, wall (s): "
               + "; ".join(f"{k} " + ", ".join(f"{x:.3f}" for x in v) for k, v in wall.items()) + ".", ""]
-    for k, label in (("unit", "Model"), ("fmu", "FMU through fmpy")):
+    for k, label in (("unit", "Model"), ("fmu", "FMU through fmpy's FMU2Slave API"), ("master_fmu", "FMU as the master drives it")):
         if k in times:
             rw, rc = min(wall[k]) / min(wall["bare"]), min(cpu[k]) / min(cpu["bare"])
-            verdict = f": {'meets' if max(rw, rc) <= GOAL_FMU else 'MISSES'} the {GOAL_FMU:g}x goal" if k == "fmu" else ""
+            verdict = f": {'meets' if max(rw, rc) <= GOAL_FMU else 'MISSES'} the {GOAL_FMU:g}x goal" if k != "unit" else ""
             lines += [f"{label}: {rw:.2f}x bare (wall), {rc:.2f}x (CPU){verdict}."]
     text = "\n".join(lines) + "\n"
     args.out.write_text(text)

@@ -7,10 +7,12 @@ campaign scaling, the earlier Monte Carlo issue's:
 
 1. flight-core call: ``bench_flight_core.measure`` (median and p95 of one TaffFlightSoftware.step
    with a measurement update); goal median <= 50 us;
-2. gnss unit, statistical model: ``bench_gnss`` (``GnssModel.update`` and ``fmus/gnss.fmu``
-   through fmpy, us per step, median of repeats); goal <= 40 us per step;
-3. orbit unit against bare brahe: ``bench_orbit.bare`` / ``unit`` / ``fmu``, one simulated day;
-   goal FMU through fmpy <= 1.15x bare;
+2. gnss unit, statistical model: ``bench_gnss`` (``GnssModel.update``, ``fmus/gnss.fmu`` through
+   fmpy's FMU2Slave API and as the master drives it; us per step, median of repeats); goal <= 40 us
+   per step;
+3. orbit unit against bare brahe: ``bench_orbit.bare`` / ``unit`` / ``fmu`` / ``master_fmu``, one
+   simulated day; goal FMU through fmpy <= 1.15x bare (judged both through fmpy's FMU2Slave API and
+   as the master drives it);
 4. the closed loop against the physics, side by side in this run: brahe's bare propagation of
    the scenario's two orbits over the loop's days (``bench_orbit.bare`` with the scenario's orbit
    parameters), then the closed loop of tandemx_n3 (``master.cosim.run_scenario``, whole call:
@@ -121,7 +123,8 @@ def bench_gnss(days: float, repeats: int) -> dict:
     probe = CpuProbe()
     model = bench_gnss.repeated(bench_gnss.model_us, "statistical", truth, repeats)
     fmu = bench_gnss.repeated(bench_gnss.fmu_us, "statistical", truth, repeats)
-    return {"days": days, "steps": len(truth), "repeats": repeats, "model_us": model, "fmu_us": fmu,
+    master = bench_gnss.repeated(bench_gnss.master_fmu_us, "statistical", truth, repeats)
+    return {"days": days, "steps": len(truth), "repeats": repeats, "model_us": model, "fmu_us": fmu, "master_fmu_us": master,
             "load_before": load0, "load_after": _load(), "cpu": probe.stop()}
 
 
@@ -136,13 +139,15 @@ def bench_orbit(days: float) -> dict:
     bench_orbit.bare(cfg, warm * bench_orbit.H)
     bench_orbit.unit(cfg, warm)
     bench_orbit.fmu(warm)
+    bench_orbit.master_fmu(warm)
     load0 = _load()
     probe = CpuProbe()
     clock = bench_orbit.wall_and_cpu
     t_bare = bench_orbit.bare(cfg, n * bench_orbit.H, clock=clock).tolist()
     t_unit = bench_orbit.unit(cfg, n, clock=clock).tolist()
     t_fmu = bench_orbit.fmu(n, clock=clock).tolist()
-    return {"days": days, "steps": n, "bare_s": t_bare, "unit_s": t_unit, "fmu_s": t_fmu, "load_before": load0, "load_after": _load(), "cpu": probe.stop()}
+    t_master = bench_orbit.master_fmu(n, clock=clock).tolist()
+    return {"days": days, "steps": n, "bare_s": t_bare, "unit_s": t_unit, "fmu_s": t_fmu, "master_fmu_s": t_master, "load_before": load0, "load_after": _load(), "cpu": probe.stop()}
 
 
 def bench_closed_loop(days: float, work: Path) -> dict:
@@ -213,13 +218,18 @@ def goals(r: dict) -> list[tuple[str, str, str, str]]:
     fc, gn, orb, loop, camp, mc = r["flight_core"], r["gnss"], r["orbit"], r["closed_loop"], r["campaign"], r["montecarlo"]
     speedup = camp[1]["throughput_runs_per_min"] / camp[0]["throughput_runs_per_min"]
     fmu_ratio = orb["fmu_s"][1] / orb["bare_s"][1]
+    master_ratio = orb["master_fmu_s"][1] / orb["bare_s"][1]
     rows = [
         ("flight-core call, median", f"{fc['median_us']:.1f} us", f"<= {GOAL_FLIGHT_CORE_US:g} us", _verdict(fc["median_us"] <= GOAL_FLIGHT_CORE_US)),
         ("gnss unit (statistical), GnssModel.update per step", f"{gn['model_us'][0]:.1f} us", f"<= {GOAL_GNSS_US:g} us",
          _verdict(gn["model_us"][0] <= GOAL_GNSS_US)),
-        ("gnss unit (statistical), fmus/gnss.fmu through fmpy per step", f"{gn['fmu_us'][0]:.1f} us", f"<= {GOAL_GNSS_US:g} us",
+        ("gnss unit (statistical), fmus/gnss.fmu through fmpy's FMU2Slave API per step", f"{gn['fmu_us'][0]:.1f} us", f"<= {GOAL_GNSS_US:g} us",
          _verdict(gn["fmu_us"][0] <= GOAL_GNSS_US)),
-        ("orbit unit, fmus/orbit.fmu through fmpy / bare brahe (CPU time)", f"{fmu_ratio:.2f}x (wall {orb['fmu_s'][0] / orb['bare_s'][0]:.2f}x)", f"<= {GOAL_ORBIT_RATIO:g}x", _verdict(fmu_ratio <= GOAL_ORBIT_RATIO)),
+        ("gnss unit (statistical), fmus/gnss.fmu as the master drives it per step", f"{gn['master_fmu_us'][0]:.1f} us", f"<= {GOAL_GNSS_US:g} us",
+         _verdict(gn["master_fmu_us"][0] <= GOAL_GNSS_US)),
+        ("orbit unit, fmus/orbit.fmu through fmpy's FMU2Slave API / bare brahe (CPU time)", f"{fmu_ratio:.2f}x (wall {orb['fmu_s'][0] / orb['bare_s'][0]:.2f}x)", f"<= {GOAL_ORBIT_RATIO:g}x", _verdict(fmu_ratio <= GOAL_ORBIT_RATIO)),
+        ("orbit unit, fmus/orbit.fmu through fmpy as the master drives it / bare brahe (CPU time)", f"{master_ratio:.2f}x (wall {orb['master_fmu_s'][0] / orb['bare_s'][0]:.2f}x)",
+         f"<= {GOAL_ORBIT_RATIO:g}x", _verdict(master_ratio <= GOAL_ORBIT_RATIO)),
         (f"closed loop tandemx_n3 {loop['days']:g} d / bare brahe, same run (CPU time)",
          f"{loop['cpu_ratio']:.2f}x ({loop['cpu_s']:.1f} s / {loop['bare_cpu_s']:.1f} s; wall {loop['ratio']:.2f}x)",
          f"<= {GOAL_LOOP_RATIO:g}x (stretch {STRETCH_LOOP_RATIO:g}x)",
@@ -267,7 +277,8 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         "| what | us per step |",
         "|---|---:|",
         f"| GnssModel.update (both receivers, the ISL) | {gn['model_us'][0]:.1f} ({gn['model_us'][1]:.1f}) |",
-        f"| fmus/gnss.fmu through fmpy (set truth, doStep, read every output) | {gn['fmu_us'][0]:.1f} ({gn['fmu_us'][1]:.1f}) |",
+        f"| fmus/gnss.fmu through fmpy's FMU2Slave API (set truth, doStep, read every output; ctypes arrays built at each call) | {gn['fmu_us'][0]:.1f} ({gn['fmu_us'][1]:.1f}) |",
+        f"| fmus/gnss.fmu as the master drives it (master.fmi.FmuUnit, ctypes arrays prepared once) | {gn['master_fmu_us'][0]:.1f} ({gn['master_fmu_us'][1]:.1f}) |",
         "",
         f"Other processes kept {gn['cpu']['other_cores']:.2f} cores busy meanwhile.",
         "",
@@ -277,7 +288,8 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         "|---|---:|---:|---:|---:|",
         *(f"| {label} | {orb[k][0]:.2f} | {orb[k][1]:.2f} | {orb[k][0] / orb['bare_s'][0]:.2f} | {orb[k][1] / orb['bare_s'][1]:.2f} |"
           for label, k in (("brahe bare propagation, 2 satellites", "bare_s"), ("orbit model, update every 10 s", "unit_s"),
-                           ("fmus/orbit.fmu through fmpy", "fmu_s"))),
+                           ("fmus/orbit.fmu through fmpy's FMU2Slave API (ctypes arrays built at each call)", "fmu_s"),
+                           ("fmus/orbit.fmu as the master drives it (master.fmi.FmuUnit, ctypes arrays prepared once)", "master_fmu_s"))),
         "",
         f"Other processes kept {orb['cpu']['other_cores']:.2f} cores busy meanwhile.",
         "",
@@ -346,8 +358,10 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         " others took meanwhile. Where it is not near 0 the part competed for the cores and its figures are pessimistic.",
         "- Ratios are judged on the CPU time of this process (the FMUs run in it; the machine is shared, and CPU time"
         " is what another process's load disturbs least); wall-time ratios are given beside them.",
-        "- The gnss goal is judged on both figures: the model's own work per step, and the FMU's through fmpy (the model plus"
-        " pythonfmu's and fmpy's per-call and per-variable costs).",
+        "- The gnss and orbit goals are judged on each figure: the model's own work, and the FMU's through fmpy (the model"
+        " plus pythonfmu's and fmpy's per-call and per-variable costs), both through fmpy's FMU2Slave API (which builds"
+        " its ctypes arrays at every call) and as the testbed's master drives the FMU (master.fmi.FmuUnit: fmpy's FMI"
+        " functions on arrays prepared once).",
         "- How each part was profiled and sped up: bench/*profile*.md.",
         "",
     ]
