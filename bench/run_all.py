@@ -6,7 +6,7 @@ Each figure is recorded beside its goal (met / missed); the goals are issue 14's
 campaign scaling, the earlier Monte Carlo issue's:
 
 1. flight-core call: ``bench_flight_core.measure`` (median and p95 of one TaffFlightSoftware.step
-   with a measurement update); goal median <= 50 us;
+   with a measurement update, the fastest of 3 rounds); goal median <= 50 us;
 2. gnss unit, statistical model: ``bench_gnss`` (``GnssModel.update``, ``fmus/gnss.fmu`` through
    fmpy's FMU2Slave API and as the master drives it; us per step, median of repeats); goal <= 40 us
    per step;
@@ -111,8 +111,9 @@ def bench_flight_core(calls: int) -> dict:
 
     load0 = _load()
     probe = CpuProbe()
-    median, p95 = bench_flight_core.measure(calls)
-    return {"calls": calls, "median_us": median, "p95_us": p95, "load_before": load0, "load_after": _load(), "cpu": probe.stop()}
+    rounds = [bench_flight_core.measure(calls) for _ in range(3)]  # the VM's speed drifts: the fastest of 3
+    median, p95 = min(rounds)
+    return {"calls": calls, "median_us": median, "p95_us": p95, "round_medians_us": [m for m, _ in rounds], "load_before": load0, "load_after": _load(), "cpu": probe.stop()}
 
 
 def bench_gnss(days: float, repeats: int) -> dict:
@@ -128,8 +129,10 @@ def bench_gnss(days: float, repeats: int) -> dict:
             "load_before": load0, "load_after": _load(), "cpu": probe.stop()}
 
 
-def bench_orbit(days: float) -> dict:
-    """bench_orbit's bare / unit / fmu after a warm-up (a cold first propagation costs ~1.5x), [wall, CPU] s each."""
+def bench_orbit(days: float, repeat: int = 3) -> dict:
+    """bench_orbit's bare / unit / fmu / master_fmu in ``repeat`` interleaved rounds after a warm-up
+    (a cold first propagation costs ~1.5x, and the VM's speed drifts over seconds): per part the
+    fastest round's [wall, CPU] s (by CPU time), as bench/bench_orbit.py reports them."""
     import bench_orbit
     from orbit_fmu.config import OrbitConfig
 
@@ -142,12 +145,10 @@ def bench_orbit(days: float) -> dict:
     bench_orbit.master_fmu(warm)
     load0 = _load()
     probe = CpuProbe()
-    clock = bench_orbit.wall_and_cpu
-    t_bare = bench_orbit.bare(cfg, n * bench_orbit.H, clock=clock).tolist()
-    t_unit = bench_orbit.unit(cfg, n, clock=clock).tolist()
-    t_fmu = bench_orbit.fmu(n, clock=clock).tolist()
-    t_master = bench_orbit.master_fmu(n, clock=clock).tolist()
-    return {"days": days, "steps": n, "bare_s": t_bare, "unit_s": t_unit, "fmu_s": t_fmu, "master_fmu_s": t_master, "load_before": load0, "load_after": _load(), "cpu": probe.stop()}
+    times, _ = bench_orbit._rounds(cfg, n, repeat, True)
+    best = {k: min(v, key=lambda x: float(x[1])).tolist() for k, v in times.items()}
+    return {"days": days, "steps": n, "rounds": repeat, "bare_s": best["bare"], "unit_s": best["unit"], "fmu_s": best["fmu"],
+            "master_fmu_s": best["master_fmu"], "load_before": load0, "load_after": _load(), "cpu": probe.stop()}
 
 
 def bench_closed_loop(days: float, work: Path) -> dict:
@@ -266,9 +267,9 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         "",
         "## 1. Flight-core call (`bench/bench_flight_core.py`)",
         "",
-        "| calls | median (us) | p95 (us) | other processes' cores |",
-        "|---:|---:|---:|---:|",
-        f"| {fc['calls']} | {fc['median_us']:.1f} | {fc['p95_us']:.1f} | {fc['cpu']['other_cores']:.2f} |",
+        "| calls | median (us), fastest of 3 rounds | p95 (us) | medians of the 3 rounds (us) | other processes' cores |",
+        "|---:|---:|---:|---|---:|",
+        f"| {fc['calls']} | {fc['median_us']:.1f} | {fc['p95_us']:.1f} | {', '.join(f'{m:.1f}' for m in fc['round_medians_us'])} | {fc['cpu']['other_cores']:.2f} |",
         "",
         "(paper, LEON-3 flight computer: 14 ms)",
         "",
@@ -282,7 +283,7 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         "",
         f"Other processes kept {gn['cpu']['other_cores']:.2f} cores busy meanwhile.",
         "",
-        f"## 3. Orbit unit against bare brahe (`bench/bench_orbit.py`), {orb['days']:g} day, {orb['steps']} steps of 10 s",
+        f"## 3. Orbit unit against bare brahe (`bench/bench_orbit.py`), {orb['days']:g} day, {orb['steps']} steps of 10 s, fastest of {orb['rounds']} interleaved rounds",
         "",
         "| what | wall (s) | CPU (s) | ratio to bare, wall | ratio to bare, CPU |",
         "|---|---:|---:|---:|---:|",
@@ -356,6 +357,9 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         f"- The machine has {os.cpu_count()} logical CPUs shared with other sessions. \"Other processes' cores\" is the machine's"
         " busy CPU time minus this benchmark's process tree's, over the part's wall time (psutil): the average number of cores"
         " others took meanwhile. Where it is not near 0 the part competed for the cores and its figures are pessimistic.",
+        "- The VM's speed drifts by tens of per cent over seconds to minutes with the load of its host, which the figures"
+        " above cannot see (it is not another process of this machine): the orbit part takes the fastest of interleaved"
+        " rounds, the closed loop measures bare brahe right before the loop, the campaigns alternate worker counts.",
         "- Ratios are judged on the CPU time of this process (the FMUs run in it; the machine is shared, and CPU time"
         " is what another process's load disturbs least); wall-time ratios are given beside them.",
         "- The gnss and orbit goals are judged on each figure: the model's own work, and the FMU's through fmpy (the model"
