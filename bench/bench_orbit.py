@@ -31,6 +31,7 @@ from pathlib import Path
 import brahe as bh
 import numpy as np
 
+from master.machine import cpu_name  # noqa: F401 - also imported from here by the other benches
 from orbit_fmu import forces
 from orbit_fmu.config import OrbitConfig
 from orbit_fmu.model import OrbitModel, brahe_epoch, initial_states
@@ -120,21 +121,22 @@ def master_fmu(n: int, *, clock=time.perf_counter):
         unit.close()
 
 
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+def warm_up(cfg: OrbitConfig, n: int, with_fmu: bool) -> None:
+    """Run each part on 1 % of ``n`` steps first: brahe's first propagation of a process is ~1.5x slower."""
+    warm = max(1, n // 100)
+    bare(cfg, warm * H)
+    unit(cfg, warm)
+    if with_fmu:
+        fmu(warm)
+        master_fmu(warm)
 
 
 def _rounds(cfg: OrbitConfig, n: int, repeat: int, with_fmu: bool) -> tuple[dict[str, list[np.ndarray]], list[float]]:
-    """[wall, CPU] times of each part over ``repeat`` interleaved rounds, and the other
-    processes' cores (average busy cores not ours) of each round."""
+    """[wall, CPU] times of each part over ``repeat`` interleaved rounds (after :func:`warm_up`), and
+    the other processes' cores (average busy cores not ours) of each round."""
     from run_all import CpuProbe
 
+    warm_up(cfg, n, with_fmu)
     times: dict[str, list[np.ndarray]] = {"bare": [], "unit": [], **({"fmu": [], "master_fmu": []} if with_fmu else {})}
     other: list[float] = []
     for _ in range(repeat):
@@ -157,12 +159,6 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     cfg = OrbitConfig()
     n = int(round(args.days * 86400.0 / H))
-    warm = max(1, n // 100)
-    bare(cfg, warm * H)
-    unit(cfg, warm)
-    if not args.no_fmu:
-        fmu(warm)
-        master_fmu(warm)
     load0 = os.getloadavg()
     times, other = _rounds(cfg, n, args.repeat, not args.no_fmu)
     load1 = os.getloadavg()

@@ -66,8 +66,9 @@ def _git(*args: str) -> str:
 
 
 def _load() -> str:
-    one, five, fifteen = os.getloadavg()
-    return f"{one:.2f} / {five:.2f} / {fifteen:.2f}"
+    from master.machine import load_averages
+
+    return load_averages()
 
 
 class CpuProbe:
@@ -130,7 +131,7 @@ def bench_gnss(days: float, repeats: int) -> dict:
 
 
 def bench_orbit(days: float, repeat: int = 3) -> dict:
-    """bench_orbit's bare / unit / fmu / master_fmu in ``repeat`` interleaved rounds after a warm-up
+    """bench_orbit's bare / unit / fmu / master_fmu in ``repeat`` interleaved rounds after its warm-up
     (a cold first propagation costs ~1.5x, and the VM's speed drifts over seconds): per part the
     fastest round's [wall, CPU] s (by CPU time), as bench/bench_orbit.py reports them."""
     import bench_orbit
@@ -138,11 +139,6 @@ def bench_orbit(days: float, repeat: int = 3) -> dict:
 
     cfg = OrbitConfig()
     n = int(round(days * 86400.0 / bench_orbit.H))
-    warm = max(1, n // 100)
-    bench_orbit.bare(cfg, warm * bench_orbit.H)
-    bench_orbit.unit(cfg, warm)
-    bench_orbit.fmu(warm)
-    bench_orbit.master_fmu(warm)
     load0 = _load()
     probe = CpuProbe()
     times, _ = bench_orbit._rounds(cfg, n, repeat, True)
@@ -391,7 +387,7 @@ def main(argv=None) -> int:
 
     for name in UNITS:  # built before any timing
         ensure_built(name)
-    from bench_orbit import cpu_name
+    from master.machine import cpu_name
 
     t_start = time.perf_counter()
     dirty = _git("status", "--porcelain", "--untracked-files=no")
