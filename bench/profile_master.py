@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import cProfile
 import hashlib
-import os
 import platform
 import pstats
 import statistics
@@ -34,6 +33,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from master.cosim import CoSimulation, Recorder  # noqa: E402
+from master.machine import cpu_name, load_averages  # noqa: E402
 from master.plan import RunPlan  # noqa: E402
 from master.results import TimeSeriesWriter  # noqa: E402
 from master.scenario import load_scenario  # noqa: E402
@@ -70,17 +70,6 @@ def per_row_us(fn, rows, repeat: int) -> float:
     return statistics.median(passes)
 
 
-def _cpu() -> str:
-    try:
-        return next(ln.split(":", 1)[1].strip() for ln in Path("/proc/cpuinfo").read_text().splitlines() if ln.startswith("model name"))
-    except (OSError, StopIteration):
-        return platform.processor() or "cpu unknown"
-
-
-def _load() -> str:
-    return " / ".join(f"{x:.2f}" for x in os.getloadavg())
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="scenarios/tandemx_n3.toml")
@@ -92,8 +81,8 @@ def main(argv=None) -> int:
 
     rows, recorded, roe_nominal = collect_rows(args.scenario, args.steps)
     truth = TruthGeometry(roe_nominal_m=np.array(roe_nominal))
-    print(f"{platform.node()} {platform.machine()} {_cpu()}, Python {platform.python_version()}, numpy {np.__version__}; "
-          f"{len(rows)} rows of {args.scenario}, {len(recorded)} recorded columns; load {_load()}")
+    print(f"{platform.node()} {platform.machine()} {cpu_name()}, Python {platform.python_version()}, numpy {np.__version__}; "
+          f"{len(rows)} rows of {args.scenario}, {len(recorded)} recorded columns; load {load_averages()}")
 
     derive_us = per_row_us(truth.derive, rows, args.repeat)
     values = [[t, *map(row.__getitem__, recorded), *truth.derive(t, row)] for t, row in rows]
@@ -109,7 +98,7 @@ def main(argv=None) -> int:
     print(f"derive          {derive_us:7.1f} us per row")
     print(f"csv row         {csv_us:7.1f} us per row ({len(values[0])} values)")
     print(f"Recorder.write  {record_us:7.1f} us per row")
-    print(f"sha256 of the rows Recorder wrote: {digest}; load {_load()}")
+    print(f"sha256 of the rows Recorder wrote: {digest}; load {load_averages()}")
 
     if args.profile:
         prof = cProfile.Profile()

@@ -46,6 +46,7 @@ from master.build import UNITS, ensure_built
 from master.campaign_report import INDEX_NAME, RUNS_SUBDIR, now_utc, read_json, run_name, summarize_campaign, write_json
 from master.cosim import run_scenario
 from master.dispersion import disperse
+from master.machine import cpu_name
 from master.plan import RunPlan
 from master.scenario import Scenario
 
@@ -265,12 +266,7 @@ def execution_record(result: CampaignResult, workers: int | str) -> dict:
     (a call that runs nothing, e.g. to rewrite the summary, keeps the record of the one that ran them)."""
     import platform
 
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as fh:
-            cpu = next((line.split(":", 1)[1].strip() for line in fh if line.startswith("model name")), cpu)
-    except OSError:
-        pass
+    cpu = cpu_name()
     return {"runs_executed": len(result.executed), "runs_skipped": len(result.skipped), "runs_phase_s": result.runs_phase_s,
             "workers": workers, "machine": f"{cpu}, {os.cpu_count()} logical CPUs, {platform.system()} {platform.release()}"}
 
