@@ -6,7 +6,10 @@ communication step costs ~8x a bare propagation (each stop truncates a step of
 beyond the step end, 600 s by default, in one ``propagate_to``) with brahe's RKF78
 integrator storing every accepted step with its acceleration, and the states at the
 communication points are taken from brahe's quintic Hermite interpolation of that
-trajectory (error < 1 mm, measured in the tests and docs/orbit-convergence.md).
+trajectory (error < 1 mm, measured in the tests and docs/orbit-convergence.md). Not inside
+a burn: brahe stores the force model's accelerations without the control input, so there the
+interpolation would miss the thrust (3 cm, 2 mm/s inside a 1 N burn); a burn segment is
+integrated to each communication point instead (burns are short: a few stops each).
 (brahe 1.8's ``step()`` / ``step_past()`` are not used: they took ~1000x more
 trajectory points than ``propagate_to`` and slowed down quadratically when measured.) Burn start/end epochs are hard boundaries: the integrator
 lands exactly on them and a new *segment* (a fresh brahe propagator with the burns
@@ -130,7 +133,13 @@ class SatellitePropagator:
         return self._segments[-1].horizon
 
     def advance_to(self, t: float) -> None:
-        """Integrate at least to t (and up to ``lookahead_s`` beyond, never across a boundary)."""
+        """Integrate at least to t (and up to ``lookahead_s`` beyond, never across a boundary).
+
+        Inside a burn the integration stops at t itself: brahe's stored accelerations leave the
+        control input out, so its Hermite interpolation there would miss the thrust (3 cm and
+        2 mm/s inside a 1 N burn; tests/test_orbit_model.py); the state at t is then the
+        integrator's own.
+        """
         while self._segments[-1].horizon < t:
             seg = self._segments[-1]
             if seg.horizon >= seg.t_end:
@@ -139,7 +148,7 @@ class SatellitePropagator:
                 if len(self._segments) > 4:
                     del self._segments[:-4]
                 continue
-            target = min(seg.t_end, t + self._lookahead_s)
+            target = min(seg.t_end, t if seg.burns else t + self._lookahead_s)
             seg.targets.append(target)
             seg.prop.propagate_to(self._epoch0 + target)
             seg.horizon = target

@@ -202,6 +202,40 @@ def test_interpolated_outputs_match_exact_propagation():
     assert worst < 1e-3  # 1 mm: interpolation + step-sequence difference
 
 
+@pytest.mark.parametrize("kind", ["ground", "command"])
+def test_outputs_inside_a_burn_are_exact_states(kind):
+    """Step ends inside a finite burn: the outputs against brahe integrated exactly to each of
+    them from the burn's start state with the burn's acceleration (a fresh propagator, no
+    interpolation).  brahe's stored accelerations leave the control input out, so a Hermite
+    interpolation inside a burn is off by the thrust (5 cm and 4 mm/s for 1e-3 m/s^2 over a
+    35 s step); the model integrates to every step end inside a burn instead."""
+    if kind == "ground":   # 1 N, 5 cm/s on both satellites: a 65 s burn centred at 1000 s
+        cfg, commands = OrbitConfig(ground_man_first=1000.0, ground_man_interval=1.0e7, seed=5), {}
+    else:                  # 40 mN, 2 mm/s: a 65 s burn centred at 1000 s
+        cfg = OrbitConfig(ground_man_interval=0.0, seed=5)
+        commands = {0: Command(cmd_id=1, cmd_epoch=1000.0, cmd_dv_rtn=(0.0, 0.002, 0.0))}
+    model = OrbitModel(cfg)
+    outputs, cmd = {}, Command()
+    for k in range(0, 120):
+        cmd = commands.get(k, cmd)
+        outputs[(k + 1) * 10.0] = _state(model.update(k * 10.0, (k + 1) * 10.0, cmd), "chaser")
+    sat = model.sats["chaser"]
+    (burn,) = [b for b in model.executed if b.who == "chaser"]
+    (seg,) = [s for s in sat._segments if s.burns == (burn,)]
+    inside = [t for t in outputs if burn.t_start < t < burn.t_end]
+    assert len(inside) >= 5
+    worst_r = worst_v = 0.0
+    for t in inside:
+        ref = sat._propagator(seg.t_start, seg.state0, seg.burns)
+        ref.propagate_to(model.epoch0 + t)
+        x = np.asarray(ref.current_state())
+        worst_r = max(worst_r, np.linalg.norm(outputs[t][:3] - x[:3]))
+        worst_v = max(worst_v, np.linalg.norm(outputs[t][3:] - x[3:]))
+    # integration noise only (6e-9 m, 8e-12 m/s); interpolated, as before, 3e-2 m and 2e-3 m/s
+    # inside the ground burn, 1e-3 m and 9e-5 m/s inside the command burn
+    assert worst_r < 1e-6 and worst_v < 1e-9
+
+
 def test_burn_changes_velocity_by_the_reported_dv():
     """Burn through the model vs. the same model without it: the velocity difference right
     after the burn, in the chaser's RTN frame, equals the reported actual dv (to 1 %
