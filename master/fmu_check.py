@@ -107,7 +107,7 @@ class FmuCheck:
 
     def identity(self) -> dict[str, Any]:
         """Which FMU this is: path, GUID, sha256, model name, generation tool."""
-        return {"fmu": str(self.path), "guid": self.guid, "sha256": self.sha256, "model_name": self.model_name,
+        return {"fmu": shown_path(self.path), "guid": self.guid, "sha256": self.sha256, "model_name": self.model_name,
                 "generation_tool": self.generation_tool}
 
     def checkpoint_blocker(self) -> str:
@@ -140,12 +140,22 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+def shown_path(path: Path) -> str:
+    """A path as records show it: relative to the working directory when it lies below it (a
+    run's summary then names ``fmus/taff.fmu``, not the machine's directories), else absolute."""
+    path = Path(path).absolute()
+    try:
+        return str(path.relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
 def fmu_identity(path: Path) -> dict[str, Any]:
-    """Path, GUID, sha256, model name and generation tool of an FMU (the project's own included)."""
+    """Path (:func:`shown_path`), GUID, sha256, model name and generation tool of an FMU (the project's own included)."""
     from fmpy import read_model_description
 
     md = read_model_description(str(path), validate=False)
-    return {"fmu": str(path), "guid": md.guid, "sha256": file_sha256(Path(path)), "model_name": md.modelName,
+    return {"fmu": shown_path(path), "guid": md.guid, "sha256": file_sha256(Path(path)), "model_name": md.modelName,
             "generation_tool": md.generationTool or ""}
 
 
@@ -422,4 +432,4 @@ def check_fmu(unit: str, path: str | Path, *, start_values: Mapping[str, Any] | 
     )
 
 
-__all__ = ["FITS", "NOTE", "PROBLEM", "FmuCheck", "Row", "UnitRefused", "check_fmu", "file_sha256", "fmu_identity", "same_unit"]
+__all__ = ["FITS", "NOTE", "PROBLEM", "FmuCheck", "Row", "UnitRefused", "check_fmu", "file_sha256", "fmu_identity", "same_unit", "shown_path"]

@@ -37,7 +37,7 @@ from master.cli import main as taff_main
 from master.connections import UNIT_ORDER
 from master.cosim import run_scenario
 from master.fmi import FmuUnit
-from master.fmu_check import check_fmu, file_sha256
+from master.fmu_check import check_fmu, file_sha256, shown_path
 from master.plan import RunPlan
 from master.results import read_time_series
 from master.scenario import ScenarioError, load_scenario
@@ -396,3 +396,14 @@ def test_a_campaign_with_a_foreign_unit_does_not_build_the_projects_one(built):
     from master.montecarlo import prepare_worker
 
     assert set(prepare_worker(("taff",))) == {"orbit", "gnss"}
+
+
+def test_records_name_an_fmu_below_the_working_directory_relative_to_it(tmp_path, monkeypatch):
+    """summary.json and report.md name the FMUs that ran without the machine's directories when
+    they lie below the directory the run was started in; elsewhere, by their absolute path."""
+    (tmp_path / "fmus").mkdir()
+    elsewhere = tmp_path.parent / "elsewhere.fmu"
+    monkeypatch.chdir(tmp_path)
+    assert shown_path(Path("fmus/taff.fmu")) == "fmus/taff.fmu"
+    assert shown_path(tmp_path / "fmus" / "taff.fmu") == "fmus/taff.fmu"
+    assert shown_path(elsewhere) == str(elsewhere)
