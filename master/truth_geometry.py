@@ -119,6 +119,12 @@ DERIVED = {
 DERIVED_COLUMNS = tuple(DERIVED)
 
 
+def _gps_error(rows: np.ndarray, baseline_ecef_m: tuple[float, float, float], dr_rtn_m: np.ndarray) -> list[float]:
+    """The GPS relative position error in the chaser's RTN frame, m: the navigation baseline
+    (leader - chaser, ECEF) rotated by the Hill axes ``rows``, less the true one ``dr_rtn_m``."""
+    return (rows @ np.array(baseline_ecef_m, dtype=float) - dr_rtn_m).tolist()
+
+
 @dataclass
 class TruthGeometry:
     """Truth-side quantities of one row against the nominal formation ``roe_nominal_m`` (m)."""
@@ -144,7 +150,12 @@ class TruthGeometry:
         roe_true = roe_from_elements(_koe(row, "leader"), _koe(row, "chaser"))
         if row.get("leader_nav_valid") and row.get("chaser_nav_valid"):
             xl, yl, zl, xc_nav, yc_nav, zc_nav = _NAV_POSITIONS(row)
-            gps = (rows @ np.array((xl - xc_nav, yl - yc_nav, zl - zc_nav), dtype=float) - dr).tolist()
+            baseline = (xl - xc_nav, yl - yc_nav, zl - zc_nav)
+            if math.isfinite(baseline[0]) and math.isfinite(baseline[1]) and math.isfinite(baseline[2]):
+                gps = _gps_error(rows, baseline, dr)
+            else:  # a NaN or inf solution flagged valid (a fault): its NaN/inf error, without numpy's warning
+                with np.errstate(invalid="ignore"):
+                    gps = _gps_error(rows, baseline, dr)
         else:
             gps = [math.nan] * 3
         position = position_matrix(u, inc)  # (Eq. 8 @ x)[:3] = Eq. 8's first rows @ x, bit for bit (bench/profile-master.md)

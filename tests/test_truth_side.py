@@ -124,3 +124,30 @@ def test_roe_true_against_an_independent_definition():
     np.testing.assert_allclose(got, roe, rtol=0, atol=1e-3)  # 1 mm: the state round trip through brahe
     with pytest.raises(AssertionError):
         np.testing.assert_allclose(-got, roe, rtol=0, atol=1e-3)  # the sign convention is not symmetric
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_a_non_finite_solution_flagged_valid_gives_its_error_without_a_warning(bad):
+    """The nan_solution fault hands taff a NaN or inf position flagged valid: the row's GPS
+    error is then non-finite, as it is, and numpy prints no 'invalid value' warning; a finite
+    row gives the same bits with and without the check."""
+    import warnings
+
+    from master.truth_geometry import TruthGeometry
+    from orbit_fmu.model import OrbitModel
+
+    truth = dict(OrbitModel().update(0.0, 10.0))
+    row = {**truth, "leader_nav_valid": True, "chaser_nav_valid": True, **{f"roe_est_{c}": 0.0 for c in fsw_roe.ROE_NAMES}}
+    for who in ("leader", "chaser"):
+        for a in "xyz":
+            row[f"{who}_nav_r_ecef_{a}"] = truth[f"{who}_r_ecef_{a}"] + (1.5 if who == "leader" else -0.5)
+    geometry = TruthGeometry(roe_nominal_m=np.zeros(6))
+    finite = geometry.derive(10.0, row)
+    for a in "xyz":   # as the fault sets it: every component (inf - inf inside the rotation: numpy's 'invalid')
+        row[f"chaser_nav_r_ecef_{a}"] = bad
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        faulty = geometry.derive(10.0, row)
+    gps = slice(6, 9)   # DERIVED_COLUMNS: roe_true (6), gps_err_rtn (3), ...
+    assert not any(map(math.isfinite, faulty[gps])) and all(map(math.isfinite, finite[gps]))
+    assert faulty[:6] == finite[:6] and faulty[9:] == finite[9:]
