@@ -14,7 +14,6 @@ import datetime
 import pathlib
 import platform
 import statistics
-import subprocess
 import sys
 import time
 
@@ -25,6 +24,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "bench"))
 
 from synthetic import default_formation, run_flight  # noqa: E402
+from master import machine as machine_record  # noqa: E402
 from taff_fmu.flight import NavSolution, TaffFlightSoftware  # noqa: E402
 from taff_fmu.telecommands import Telecommands  # noqa: E402
 
@@ -34,13 +34,6 @@ def machine() -> str:
 
     cpu = cpu_name()
     return f"{platform.node()} {platform.machine()} {cpu}, Python {platform.python_version()}, numpy {np.__version__}"
-
-
-def commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def prepared_calls(calls: int = 5000) -> tuple[TaffFlightSoftware, Telecommands, list[tuple[float, NavSolution, NavSolution]]]:
@@ -77,7 +70,7 @@ def main() -> None:
     ap.add_argument("--write", action="store_true", help="append the result to bench/flight-core-results.md")
     args = ap.parse_args()
     median, p95 = measure(args.calls)
-    line = f"| {datetime.date.today()} | {commit()} | {machine()} | {args.calls} | {median:.1f} | {p95:.1f} |"
+    line = f"| {datetime.date.today()} | {machine_record.commit()} | {machine()} | {args.calls} | {median:.1f} | {p95:.1f} |"
     print(f"flight-core call: median {median:.1f} us, p95 {p95:.1f} us over {args.calls} calls")
     if args.write:
         out = ROOT / "bench" / "flight-core-results.md"

@@ -18,7 +18,6 @@ import math
 import os
 import platform
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -31,6 +30,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 from bench_orbit import cpu_name  # noqa: E402
 from gnss_fmu.config import GnssConfig  # noqa: E402
+from master import machine  # noqa: E402
 from gnss_fmu.model import GnssModel, TruthEcef  # noqa: E402
 from gnss_fmu.constants import GM_EARTH_M3_S2, OMEGA_EARTH_RAD_S  # noqa: E402
 
@@ -156,11 +156,7 @@ def main(argv=None) -> int:
     res = {m: repeated(model_us, m, truth, args.repeats) for m in args.models}
     fmu = {} if args.no_fmu else {m: repeated(fmu_us, m, truth, args.repeats) for m in args.models}
     load1 = os.getloadavg()
-    try:
-        commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        commit = "unknown"
+    commit = machine.commit()
     lines = [
         "# gnss unit: cost per solution epoch (both receivers)",
         "",

@@ -29,6 +29,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
+
+from master import machine  # noqa: E402
+
 UNITS = ("orbit", "gnss", "taff")
 
 
@@ -102,8 +105,7 @@ def main(argv=None) -> int:
         ratios = _pair_ratios(runs, key)
         rows.append(f"| {key.replace('_us_per_step', '')} | {med['loader']:.1f} | {med['bare']:.1f} | "
                     f"{statistics.median(ratios):.3f} | {min(ratios):.3f} - {max(ratios):.3f} |")
-    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True).stdout.strip()
+    commit = machine.commit()
     steps = runs[0]["steps"]
     text = f"""# Native loader: cost per step in the fmpy master
 

@@ -23,7 +23,6 @@ import os
 import platform
 import shutil
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -31,6 +30,7 @@ from pathlib import Path
 import brahe as bh
 import numpy as np
 
+from master import machine
 from master.machine import cpu_name  # noqa: F401 - also imported from here by the other benches
 from orbit_fmu import forces
 from orbit_fmu.config import OrbitConfig
@@ -162,8 +162,7 @@ def main(argv=None) -> int:
     load0 = os.getloadavg()
     times, other = _rounds(cfg, n, args.repeat, not args.no_fmu)
     load1 = os.getloadavg()
-    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
-                            capture_output=True, text=True).stdout.strip()
+    commit = machine.commit()
     wall = {k: [float(x[0]) for x in v] for k, v in times.items()}
     cpu = {k: [float(x[1]) for x in v] for k, v in times.items()}
     names = {"bare": "brahe bare propagation, 2 satellites, one propagate_to each",

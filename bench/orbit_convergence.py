@@ -14,7 +14,6 @@ from __future__ import annotations
 import datetime as dt
 import math
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -22,6 +21,7 @@ from pathlib import Path
 import brahe as bh
 import numpy as np
 
+from master import machine
 from orbit_fmu.config import OrbitConfig
 from orbit_fmu.elements import chaser_elements_from_roe
 from orbit_fmu.model import OrbitModel
@@ -69,8 +69,7 @@ def main() -> int:
     kep = kepler(base.replace(**TWO_BODY))
     default = (base.abs_tol, base.rel_tol)
     change = {who: float(np.linalg.norm(full[default][0][who] - full[ref_tol][0][who])) for who in full[default][0]}
-    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
-                            capture_output=True, text=True).stdout.strip()
+    commit = machine.commit()
     lines = [
         "# Orbit unit: convergence study of the integrator settings",
         "",

@@ -36,7 +36,6 @@ import json
 import os
 import platform
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -44,6 +43,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
+
+from master import machine  # noqa: E402
 
 GOAL_FLIGHT_CORE_US = 50.0
 GOAL_GNSS_US = 40.0
@@ -56,13 +57,6 @@ MC_EVIDENCE = ROOT / "validation" / "montecarlo_n3" / "campaign.json"
 
 def _verdict(ok: bool) -> str:
     return "met" if ok else "MISSED"
-
-
-def _git(*args: str) -> str:
-    try:
-        return subprocess.run(["git", "-C", str(ROOT), *args], capture_output=True, text=True, check=True).stdout.rstrip()
-    except (OSError, subprocess.CalledProcessError):
-        return ""
 
 
 def _load() -> str:
@@ -390,11 +384,11 @@ def main(argv=None) -> int:
     from master.machine import cpu_name
 
     t_start = time.perf_counter()
-    dirty = _git("status", "--porcelain", "--untracked-files=no")
+    dirty = machine.git("status", "--porcelain", "--untracked-files=no")
     r = {
         "command": " ".join(["python bench/run_all.py", *(argv if argv is not None else sys.argv[1:])]),
         "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-        "commit": _git("rev-parse", "--short", "HEAD") or "unknown",
+        "commit": machine.commit(),
         "dirty": ", ".join(line[3:] for line in dirty.splitlines()),
         "uname": " ".join(platform.uname()),
         "cpu": cpu_name(),

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import os
 import platform
+import subprocess
 from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 def cpu_name() -> str:
@@ -23,4 +26,18 @@ def load_averages() -> str:
     return " / ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-__all__ = ["cpu_name", "load_averages"]
+def git(*args: str, repo: Path = REPO_ROOT) -> str:
+    """The output of ``git -C repo ARGS`` without its trailing newline ("" when git or the
+    repository is missing)."""
+    try:
+        return subprocess.run(["git", "-C", str(repo), *args], capture_output=True, text=True, check=True).stdout.rstrip()
+    except (OSError, subprocess.CalledProcessError):
+        return ""
+
+
+def commit(repo: Path = REPO_ROOT) -> str:
+    """The short hash of the checked-out commit ("unknown" outside a git checkout)."""
+    return git("rev-parse", "--short", "HEAD", repo=repo) or "unknown"
+
+
+__all__ = ["REPO_ROOT", "commit", "cpu_name", "git", "load_averages"]
