@@ -19,7 +19,7 @@ import numpy as np
 
 from master.plan import RunPlan
 from master.report import PAPER
-from master.results import write_summary
+from master.results import shown_path, write_summary
 
 RUNS_SUBDIR = "runs"
 INDEX_NAME = "campaign_index.json"
@@ -128,7 +128,7 @@ def summarize_campaign(out_dir: str | Path, *, runs: int, plan: RunPlan, command
     scenario = plan.scenario
     campaign = {
         "scenario": scenario.name,
-        "source": scenario.source,
+        "source": shown_path(scenario.source) if scenario.source else "",
         "base_seed": scenario.seed,
         "days": scenario.days,
         "control_period_orbits": plan.control_period_orbits,

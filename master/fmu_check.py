@@ -46,6 +46,7 @@ from fmu_support.interface import INPUT, OUTPUT, PARAMETER, REAL, Var
 from master.build import REPO_ROOT, SHARED_PACKAGE, UNITS, files_of
 from master.connections import CONNECTIONS
 from master.model_description import BASE_UNITS, parse_unit
+from master.results import shown_path
 from master.schema import INTERFACES, STEP_S
 
 FITS, PROBLEM, NOTE = "fits", "PROBLEM", "note"
@@ -138,16 +139,6 @@ def file_sha256(path: Path) -> str:
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
-
-
-def shown_path(path: Path) -> str:
-    """A path as records show it: relative to the working directory when it lies below it (a
-    run's summary then names ``fmus/taff.fmu``, not the machine's directories), else absolute."""
-    path = Path(path).absolute()
-    try:
-        return str(path.relative_to(Path.cwd()))
-    except ValueError:
-        return str(path)
 
 
 def fmu_identity(path: Path) -> dict[str, Any]:
@@ -432,4 +423,4 @@ def check_fmu(unit: str, path: str | Path, *, start_values: Mapping[str, Any] | 
     )
 
 
-__all__ = ["FITS", "NOTE", "PROBLEM", "FmuCheck", "Row", "UnitRefused", "check_fmu", "file_sha256", "fmu_identity", "same_unit", "shown_path"]
+__all__ = ["FITS", "NOTE", "PROBLEM", "FmuCheck", "Row", "UnitRefused", "check_fmu", "file_sha256", "fmu_identity", "same_unit"]

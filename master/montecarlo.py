@@ -48,6 +48,7 @@ from master.cosim import run_scenario
 from master.dispersion import disperse
 from master.machine import cpu_name
 from master.plan import RunPlan
+from master.results import shown_path
 from master.scenario import Scenario
 
 
@@ -200,7 +201,7 @@ def run_campaign(
         raise CampaignError(f"{out} holds a campaign of another scenario or dispersion ({index.get('fingerprint', {}).get('scenario')}); "
                             "use another --out, or delete it")
     if index is None:
-        index = {"fingerprint": fingerprint, "source": scenario.source, "created_utc": now_utc(), "runs": {}}
+        index = {"fingerprint": fingerprint, "source": shown_path(scenario.source) if scenario.source else "", "created_utc": now_utc(), "runs": {}}
     index["runs_requested"] = max(int(index.get("runs_requested", 0)), runs)
     index["command"] = command or index.get("command", "")
 

@@ -21,6 +21,16 @@ FLUSH_EVERY_ROWS = 360
 """Rows between flushes of the time series (one simulated hour)."""
 
 
+def shown_path(path: Path) -> str:
+    """A path as records show it: relative to the working directory when it lies below it (a
+    run's summary then names ``fmus/taff.fmu``, not the machine's directories), else absolute."""
+    path = Path(path).absolute()
+    try:
+        return str(path.relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
 class TimeSeriesWriter:
     """CSV time series, one row per communication step, flushed every simulated hour.
 

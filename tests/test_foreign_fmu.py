@@ -37,7 +37,8 @@ from master.cli import main as taff_main
 from master.connections import UNIT_ORDER
 from master.cosim import run_scenario
 from master.fmi import FmuUnit
-from master.fmu_check import check_fmu, file_sha256, shown_path
+from master.fmu_check import check_fmu, file_sha256
+from master.results import shown_path
 from master.plan import RunPlan
 from master.results import read_time_series
 from master.scenario import ScenarioError, load_scenario
