@@ -41,7 +41,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 import bench_orbit  # noqa: E402
 from gnss_fmu.model import GnssModel  # noqa: E402
 from master.cosim import run_scenario  # noqa: E402
-from master.machine import cpu_name, load_averages  # noqa: E402
+from master.machine import commit, cpu_name, git, load_averages  # noqa: E402
 from master.results import TimeSeriesWriter  # noqa: E402
 from master.scenario import load_scenario  # noqa: E402
 from master.truth_geometry import TruthGeometry  # noqa: E402
@@ -137,8 +137,9 @@ def main(argv=None) -> int:
     unit = {k: min(r["units_s"][k] for r in runs) * us for k in runs[0]["units_s"]}
     bare = min(bares) * us
     run = min(runs, key=lambda r: r["cpu_s"])
-    print(f"tandemx_n3, {args.days:g} day ({n} steps), fastest of {args.repeat} interleaved rounds; "
-          f"CPU {cpu_name()}; load {load0} -> {load_averages()}")
+    dirty = git("status", "--porcelain", "--untracked-files=no")
+    print(f"tandemx_n3, {args.days:g} day ({n} steps), fastest of {args.repeat} interleaved rounds; commit {commit()}"
+          f"{' (uncommitted changes)' if dirty else ''}; CPU {cpu_name()}; load {load0} -> {load_averages()}")
     print(f"  bare brahe, two orbits        {bare:7.1f} us/step (CPU)")
     print(f"  closed loop, process CPU      {run['cpu_s'] * us:7.1f} us/step  (wall {run['wall_s'] * us:.1f}); "
           f"ratio {run['cpu_s'] * us / bare:.2f}x")

@@ -22,7 +22,9 @@ from master.plan import RunPlan
 from master.schema import STEP_S
 
 CHECKPOINT_DIR = "checkpoint"
-CHECKPOINT_VERSION = 2
+CHECKPOINT_VERSION = 3
+"""3 since the orbit unit integrates its states inside a burn (a version-2 checkpoint taken inside a
+burn would replay its old look-ahead there and interpolate: read_checkpoint refuses it)."""
 
 
 class CheckpointError(ValueError):

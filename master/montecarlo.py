@@ -218,7 +218,7 @@ def run_campaign(
             continue
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "summary.json").unlink(missing_ok=True)
-        (run_dir / "scenario.toml").write_text(replay_file(run_scn, campaign_of=scenario.source or scenario.name, path=run_dir / "scenario.toml"))
+        (run_dir / "scenario.toml").write_text(replay_file(run_scn, campaign_of=shown_path(scenario.source) if scenario.source else scenario.name, path=run_dir / "scenario.toml"))
         specs.append(RunSpec(index=i, name=name, seed=run_scn.seed, scenario=run_scn, out_dir=str(run_dir.resolve()), dispersed=dispersed))
 
     result = CampaignResult(out_dir=out, runs=runs, status="completed", skipped=skipped)

@@ -24,7 +24,7 @@ FLUSH_EVERY_ROWS = 360
 def shown_path(path: Path) -> str:
     """A path as records show it: relative to the working directory when it lies below it (a
     run's summary then names ``fmus/taff.fmu``, not the machine's directories), else absolute."""
-    path = Path(path).absolute()
+    path = Path(path).resolve()
     try:
         return str(path.relative_to(Path.cwd()))
     except ValueError:

@@ -116,7 +116,7 @@ def test_the_testbed_runs_the_hold_fmu_and_says_which_fmu_ran(hold_run, hold_fmu
     rc, out, summary, series = hold_run
     assert rc == 0 and summary["status"] == "completed"
     taff = summary["units"]["taff"]
-    assert taff["foreign"] is True and taff["fmu"] == str(out.parent / "hold.fmu")
+    assert taff["foreign"] is True and taff["fmu"] == shown_path(out.parent / "hold.fmu")
     assert taff["sha256"] == file_sha256(hold_fmu) and taff["guid"] == read_model_description(str(hold_fmu)).guid
     assert taff["inputs_not_fed"] == NOT_REQUIRED_TAFF_INPUTS  # said once, in the summary
     assert not summary["units"]["orbit"]["foreign"] and summary["units"]["orbit"]["fmu"].endswith("fmus/orbit.fmu")
@@ -240,7 +240,7 @@ def test_the_own_fmus_copied_elsewhere_give_the_same_bytes_and_resume(capsys, tm
     assert (tmp_path / "default" / "timeseries.csv").read_bytes() == (tmp_path / "copy" / "timeseries.csv").read_bytes()
     units = json.loads((tmp_path / "copy" / "summary.json").read_text())["units"]
     for unit, copy in copies.items():
-        assert units[unit]["foreign"] and units[unit]["fmu"] == str(copy) and units[unit]["sha256"] == file_sha256(built[unit])
+        assert units[unit]["foreign"] and units[unit]["fmu"] == shown_path(copy) and units[unit]["sha256"] == file_sha256(built[unit])
     assert not units["orbit"]["foreign"]
     # it can get and set its state: checkpoints, and a resumed run gives the same bytes
     assert (tmp_path / "copy" / "checkpoint" / "taff.fmustate").is_file()
@@ -408,3 +408,4 @@ def test_records_name_an_fmu_below_the_working_directory_relative_to_it(tmp_path
     assert shown_path(Path("fmus/taff.fmu")) == "fmus/taff.fmu"
     assert shown_path(tmp_path / "fmus" / "taff.fmu") == "fmus/taff.fmu"
     assert shown_path(elsewhere) == str(elsewhere)
+    assert shown_path(Path("../elsewhere.fmu")) == str(elsewhere)   # above it: absolute, without ".."

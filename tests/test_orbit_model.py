@@ -202,38 +202,82 @@ def test_interpolated_outputs_match_exact_propagation():
     assert worst < 1e-3  # 1 mm: interpolation + step-sequence difference
 
 
+def _burn_case(kind: str):
+    """A config and commands with one chaser burn of about 67 s centred at 1000 s: the ground
+    plan's (1 N, 5 cm/s, both satellites) or a TAFF command's (40 mN, 2 mm/s)."""
+    if kind == "ground":
+        return OrbitConfig(ground_man_first=1000.0, ground_man_interval=1.0e7, seed=5), {}
+    return (OrbitConfig(ground_man_interval=0.0, seed=5),
+            {0: Command(cmd_id=1, cmd_epoch=1000.0, cmd_dv_rtn=(0.0, 0.002, 0.0))})
+
+
+def _constant_rtn_thrust(a_rtn_m_s2: np.ndarray):
+    """brahe control input: a constant acceleration in the satellite's own RTN frame (R = r/|r|,
+    N = r x v/|r x v|, T = N x R), written here apart from the orbit unit's."""
+    def control(_t, x, _params):
+        r, v = np.asarray(x[:3]), np.asarray(x[3:6])
+        e_r = r / np.linalg.norm(r)
+        h = np.cross(r, v)
+        e_n = h / np.linalg.norm(h)
+        out = np.zeros(6)
+        out[3:6] = np.column_stack((e_r, np.cross(e_n, e_r), e_n)) @ a_rtn_m_s2
+        return out
+    return control
+
+
 @pytest.mark.parametrize("kind", ["ground", "command"])
 def test_outputs_inside_a_burn_are_exact_states(kind):
     """Step ends inside a finite burn: the outputs against brahe integrated exactly to each of
-    them from the burn's start state with the burn's acceleration (a fresh propagator, no
-    interpolation).  brahe's stored accelerations leave the control input out, so a Hermite
-    interpolation inside a burn is off by the thrust (5 cm and 4 mm/s for 1e-3 m/s^2 over a
-    35 s step); the model integrates to every step end inside a burn instead."""
-    if kind == "ground":   # 1 N, 5 cm/s on both satellites: a 65 s burn centred at 1000 s
-        cfg, commands = OrbitConfig(ground_man_first=1000.0, ground_man_interval=1.0e7, seed=5), {}
-    else:                  # 40 mN, 2 mm/s: a 65 s burn centred at 1000 s
-        cfg = OrbitConfig(ground_man_interval=0.0, seed=5)
-        commands = {0: Command(cmd_id=1, cmd_epoch=1000.0, cmd_dv_rtn=(0.0, 0.002, 0.0))}
+    them, by fresh propagators of this test's own (no interpolation): from the initial state to
+    the burn's start without thrust, then with the burn's constant RTN acceleration.  brahe's
+    stored accelerations leave the control input out, so a Hermite interpolation inside a burn
+    is off by the thrust (3 cm and 2 mm/s inside the 7.4e-4 m/s^2 ground burn); the model
+    integrates to every step end inside a burn instead."""
+    cfg, commands = _burn_case(kind)
     model = OrbitModel(cfg)
     outputs, cmd = {}, Command()
     for k in range(0, 120):
         cmd = commands.get(k, cmd)
         outputs[(k + 1) * 10.0] = _state(model.update(k * 10.0, (k + 1) * 10.0, cmd), "chaser")
-    sat = model.sats["chaser"]
     (burn,) = [b for b in model.executed if b.who == "chaser"]
-    (seg,) = [s for s in sat._segments if s.burns == (burn,)]
     inside = [t for t in outputs if burn.t_start < t < burn.t_end]
     assert len(inside) >= 5
+
+    def propagator(t0, x0, control=None):
+        return bh.NumericalOrbitPropagator(model.epoch0 + t0, x0, forces.propagation_config(cfg), forces.force_model(cfg),
+                                           forces.spacecraft_params(cfg.chaser), control_input=control)
+    before = propagator(0.0, initial_states(cfg)[1])
+    before.propagate_to(model.epoch0 + burn.t_start)
+    x_start = np.asarray(before.current_state())
+    thrust = _constant_rtn_thrust(np.asarray(burn.dv_act_rtn) / (burn.t_end - burn.t_start))
     worst_r = worst_v = 0.0
     for t in inside:
-        ref = sat._propagator(seg.t_start, seg.state0, seg.burns)
+        ref = propagator(burn.t_start, x_start, thrust)
         ref.propagate_to(model.epoch0 + t)
         x = np.asarray(ref.current_state())
         worst_r = max(worst_r, np.linalg.norm(outputs[t][:3] - x[:3]))
         worst_v = max(worst_v, np.linalg.norm(outputs[t][3:] - x[3:]))
-    # integration noise only (6e-9 m, 8e-12 m/s); interpolated, as before, 3e-2 m and 2e-3 m/s
-    # inside the ground burn, 1e-3 m and 9e-5 m/s inside the command burn
+    # integration noise only; interpolated, as before, 3e-2 m and 2e-3 m/s inside the ground burn,
+    # 1e-3 m and 9e-5 m/s inside the command burn
     assert worst_r < 1e-6 and worst_v < 1e-9
+
+
+@pytest.mark.parametrize("kind", ["ground", "command"])
+def test_a_state_taken_inside_a_burn_continues_bit_for_bit(kind):
+    """OrbitModel.snapshot at a step end inside a burn, restored into a fresh model: the steps
+    after it give the same bits as the model that went on (the FMU state and the checkpoints)."""
+    cfg, commands = _burn_case(kind)
+    going, cmd = OrbitModel(cfg), Command()
+    for k in range(0, 99):   # t = 990 s: inside the burn
+        cmd = commands.get(k, cmd)
+        going.update(k * 10.0, (k + 1) * 10.0, cmd)
+    assert any(b.t_start < 990.0 < b.t_end for b in going.pending)
+    restored = OrbitModel(cfg)
+    restored.restore(going.snapshot())
+    for k in range(99, 130):
+        a = dict(going.update(k * 10.0, (k + 1) * 10.0, cmd))
+        b = dict(restored.update(k * 10.0, (k + 1) * 10.0, cmd))
+        assert a == b, f"step {k}"
 
 
 def test_burn_changes_velocity_by_the_reported_dv():
