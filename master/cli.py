@@ -284,14 +284,15 @@ def _add_check_fmu(subparsers: argparse._SubParsersAction) -> None:
 def _montecarlo(args: argparse.Namespace) -> int:
     from master.montecarlo import CampaignError, run_campaign
 
-    scenario = _scenario_or_none("montecarlo", args.scenario, args.days)
-    if scenario is None or _plan_or_none("montecarlo", scenario) is None:  # its [units] checked before any worker starts
+    scenario = _scenario_or_none("montecarlo", args.scenario, args.days, args.fmu)
+    if scenario is None or _plan_or_none("montecarlo", scenario) is None:  # its [units] and --fmu checked before any worker starts
         return 2
     where = f"scheduler {args.scheduler}" if args.scheduler else f"local cluster of {args.workers} worker processes"
     print(f"taff montecarlo: {scenario.name}, {args.runs} runs of {scenario.days:g} days on a {where} -> {args.out}", file=sys.stderr)
     command = " ".join(["taff montecarlo", *([args.scenario] if args.scenario else []), f"--runs {args.runs}",
                         *([f"--scheduler {args.scheduler}"] if args.scheduler else [f"--workers {args.workers}"]),
-                        *([f"--days {args.days:g}"] if args.days is not None else []), f"--out {args.out}"])
+                        *([f"--days {args.days:g}"] if args.days is not None else []), *(f"--fmu {f}" for f in args.fmu),
+                        f"--out {args.out}"])
     try:
         result = run_campaign(scenario, args.out, runs=args.runs, workers=args.workers, scheduler=args.scheduler,
                               progress=not args.quiet, command=command)
@@ -321,9 +322,13 @@ def _add_montecarlo(subparsers: argparse._SubParsersAction) -> None:
             "DIR/runs/run_XXXX/ as it finishes; a run that fails is reported with its seed and the others go on;\n"
             "the same command again resumes (runs whose summary.json says completed are not redone).  Writes\n"
             "DIR/campaign.json, campaign.md and hist_*.png: distributions of Tables 1 and 2 and of the dv budget,\n"
-            "the worst runs.  Workers of a remote cluster need this project installed (they build the FMUs)."),
+            "the worst runs.  Workers of a remote cluster need this project installed (they build the FMUs).\n"
+            "--fmu UNIT=FILE.fmu (or the scenario's [units]) runs FILE.fmu in the unit's place in every run,\n"
+            "after checking it against the unit's interface before any worker starts; on a remote cluster\n"
+            "FILE must be readable at the same path on every worker."),
         epilog="example: taff montecarlo tandemx_n3 --runs 50 --days 2 --out runs/mc_n3\n"
-               "         taff montecarlo tandemx_n3 --runs 200 --scheduler tcp://10.0.0.5:8786 --out /shared/mc",
+               "         taff montecarlo tandemx_n3 --runs 200 --scheduler tcp://10.0.0.5:8786 --out /shared/mc\n"
+               "         taff montecarlo tandemx_n3 --runs 20 --days 1 --fmu taff=my_flight_software.fmu --out runs/mc_mine",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("scenario", nargs="?", default=None, help="scenario name in scenarios/ or a .toml path (default: tandemx_n3)")
@@ -333,6 +338,7 @@ def _add_montecarlo(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--days", type=float, default=None, help="simulated days of each run, overriding the scenario's")
     parser.add_argument("--out", required=True, metavar="DIR", help="campaign directory (resumed if it holds this campaign)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_fmu_option(parser)  # the FILE must be readable at the same path on every worker
     parser.set_defaults(handler=_montecarlo)
 
 

@@ -227,3 +227,41 @@ def test_command_on_an_existing_scheduler(tmp_path, client, built_fmu, capsys):
     assert c["command"] == f"taff montecarlo tandemx_n3 --runs 2 --scheduler {address} --days 0.02 --out {out}"
     assert "2 of 2 runs completed" in capsys.readouterr().err
     assert os.path.exists(out / "campaign.md")
+
+
+def test_a_campaign_runs_the_fmu_given_with_fmu_in_every_run(tmp_path, client, built_fmu, capsys):
+    """``taff montecarlo --fmu taff=FILE``: every run's summary names FILE as the taff unit that ran;
+    with the project's own taff.fmu copied elsewhere, the runs' time series are byte for byte those
+    of the same campaign on the project's build."""
+    import shutil
+
+    from master.results import shown_path
+
+    for name in ("orbit", "gnss", "taff"):
+        built_fmu(name)
+    copy = tmp_path / "elsewhere" / "taff.fmu"
+    copy.parent.mkdir()
+    shutil.copyfile(built_fmu("taff"), copy)
+    address = client.scheduler.address
+    common = ["montecarlo", "tandemx_n3", "--runs", "2", "--days", "0.02", "--scheduler", address, "--quiet"]
+    assert taff_main([*common, "--out", str(tmp_path / "own")]) == 0
+    assert taff_main([*common, "--fmu", f"taff={copy}", "--out", str(tmp_path / "given")]) == 0
+    c = json.loads((tmp_path / "given" / "campaign.json").read_text())
+    assert c["completed"] == 2 and f"--fmu taff={copy}" in c["command"]
+    for i in range(2):
+        run = f"runs/{run_name(i)}"
+        units = json.loads((tmp_path / "given" / run / "summary.json").read_text())["units"]
+        assert units["taff"]["foreign"] is True and units["taff"]["fmu"] == shown_path(copy)
+        assert not units["orbit"]["foreign"] and not units["gnss"]["foreign"]
+        assert (tmp_path / "given" / run / "timeseries.csv").read_bytes() == (tmp_path / "own" / run / "timeseries.csv").read_bytes()
+
+
+def test_a_campaign_with_an_fmu_that_does_not_fit_starts_nothing(tmp_path, capsys):
+    """``--fmu`` with a file that is no FMU: exit 2, the problem said, no campaign directory made."""
+    bad = tmp_path / "not_an.fmu"
+    bad.write_text("not a zip")
+    out = tmp_path / "mc"
+    assert taff_main(["montecarlo", "tandemx_n3", "--runs", "2", "--days", "0.02", "--fmu", f"taff={bad}", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "taff montecarlo:" in err and "nothing was started" in err
+    assert not out.exists()
