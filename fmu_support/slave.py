@@ -113,6 +113,33 @@ class PickledInternalState:
     _fmu_state_from_bytes = staticmethod(pickle.loads)
 
 
+def _get_entry(kind: type, table_name: str) -> Callable:
+    """``ValueTables.get_<kind>``: the prepared gather of a list of references (its table in the
+    instance attribute ``table_name``), prepared at the first call with that list."""
+    def get(self, vrs):
+        table = self.__dict__[table_name]
+        try:
+            return table[tuple(vrs)]()
+        except KeyError:
+            return self._getter(kind, table, tuple(vrs))()
+    get.__name__ = get.__qualname__ = f"get_{kind.__name__.lower()}"
+    return get
+
+
+def _set_entry(kind: type, table_name: str) -> Callable:
+    """``ValueTables.set_<kind>``: the values into the attributes of a list of references (its
+    names in the instance attribute ``table_name``), the list checked at its first call."""
+    def set_(self, vrs, values):
+        table = self.__dict__[table_name]
+        names = table.get(tuple(vrs))
+        if names is None:
+            self._setter(kind, table, vrs, values)
+        else:
+            self.__dict__.update(zip(names, values))
+    set_.__name__ = set_.__qualname__ = f"set_{kind.__name__.lower()}"
+    return set_
+
+
 class ValueTables:
     """Mixin before ``Fmi2Slave``: its ``get_*`` / ``set_*`` (Real, Integer, Boolean) by prepared tables.
 
@@ -190,45 +217,13 @@ class ValueTables:
             self.__dict__.update(zip(names, values))
 
     # -- pythonfmu's entry points (called by its C layer at every fmi2Get*/fmi2Set*) --------
-    # A KeyError (a list not seen yet, or an attribute gone) prepares the table anew.
-    def get_real(self, vrs):
-        try:
-            return self._get_real[tuple(vrs)]()
-        except KeyError:
-            return self._getter(Real, self._get_real, tuple(vrs))()
-
-    def get_integer(self, vrs):
-        try:
-            return self._get_integer[tuple(vrs)]()
-        except KeyError:
-            return self._getter(Integer, self._get_integer, tuple(vrs))()
-
-    def get_boolean(self, vrs):
-        try:
-            return self._get_boolean[tuple(vrs)]()
-        except KeyError:
-            return self._getter(Boolean, self._get_boolean, tuple(vrs))()
-
-    def set_real(self, vrs, values):
-        names = self._set_real.get(tuple(vrs))
-        if names is None:
-            self._setter(Real, self._set_real, vrs, values)
-        else:
-            self.__dict__.update(zip(names, values))
-
-    def set_integer(self, vrs, values):
-        names = self._set_integer.get(tuple(vrs))
-        if names is None:
-            self._setter(Integer, self._set_integer, vrs, values)
-        else:
-            self.__dict__.update(zip(names, values))
-
-    def set_boolean(self, vrs, values):
-        names = self._set_boolean.get(tuple(vrs))
-        if names is None:
-            self._setter(Boolean, self._set_boolean, vrs, values)
-        else:
-            self.__dict__.update(zip(names, values))
-
+    # One body for the three types of each (_get_entry, _set_entry below); a KeyError (a list not
+    # seen yet, or an attribute gone) prepares the table anew.
+    get_real = _get_entry(Real, "_get_real")
+    get_integer = _get_entry(Integer, "_get_integer")
+    get_boolean = _get_entry(Boolean, "_get_boolean")
+    set_real = _set_entry(Real, "_set_real")
+    set_integer = _set_entry(Integer, "_set_integer")
+    set_boolean = _set_entry(Boolean, "_set_boolean")
 
 __all__ = ["GuardedLifecycle", "PickledInternalState", "ValueTables", "register_interface"]
