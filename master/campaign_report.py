@@ -128,7 +128,7 @@ def summarize_campaign(out_dir: str | Path, *, runs: int, plan: RunPlan, command
     scenario = plan.scenario
     campaign = {
         "scenario": scenario.name,
-        "source": shown_path(scenario.source) if scenario.source else "",
+        "source": shown_path(scenario.source),
         "base_seed": scenario.seed,
         "days": scenario.days,
         "control_period_orbits": plan.control_period_orbits,

@@ -201,7 +201,7 @@ def run_campaign(
         raise CampaignError(f"{out} holds a campaign of another scenario or dispersion ({index.get('fingerprint', {}).get('scenario')}); "
                             "use another --out, or delete it")
     if index is None:
-        index = {"fingerprint": fingerprint, "source": shown_path(scenario.source) if scenario.source else "", "created_utc": now_utc(), "runs": {}}
+        index = {"fingerprint": fingerprint, "source": shown_path(scenario.source), "created_utc": now_utc(), "runs": {}}
     index["runs_requested"] = max(int(index.get("runs_requested", 0)), runs)
     index["command"] = command or index.get("command", "")
 
@@ -218,7 +218,7 @@ def run_campaign(
             continue
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "summary.json").unlink(missing_ok=True)
-        (run_dir / "scenario.toml").write_text(replay_file(run_scn, campaign_of=shown_path(scenario.source) if scenario.source else scenario.name, path=run_dir / "scenario.toml"))
+        (run_dir / "scenario.toml").write_text(replay_file(run_scn, campaign_of=shown_path(scenario.source) or scenario.name, path=run_dir / "scenario.toml"))
         specs.append(RunSpec(index=i, name=name, seed=run_scn.seed, scenario=run_scn, out_dir=str(run_dir.resolve()), dispersed=dispersed))
 
     result = CampaignResult(out_dir=out, runs=runs, status="completed", skipped=skipped)

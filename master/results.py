@@ -21,9 +21,12 @@ FLUSH_EVERY_ROWS = 360
 """Rows between flushes of the time series (one simulated hour)."""
 
 
-def shown_path(path: Path) -> str:
+def shown_path(path: str | Path) -> str:
     """A path as records show it: relative to the working directory when it lies below it (a
-    run's summary then names ``fmus/taff.fmu``, not the machine's directories), else absolute."""
+    run's summary then names ``fmus/taff.fmu``, not the machine's directories), else absolute;
+    no path ("", a scenario made in code) stays ""."""
+    if not str(path):
+        return ""
     path = Path(path).resolve()
     try:
         return str(path.relative_to(Path.cwd()))

@@ -409,3 +409,4 @@ def test_records_name_an_fmu_below_the_working_directory_relative_to_it(tmp_path
     assert shown_path(tmp_path / "fmus" / "taff.fmu") == "fmus/taff.fmu"
     assert shown_path(elsewhere) == str(elsewhere)
     assert shown_path(Path("../elsewhere.fmu")) == str(elsewhere)   # above it: absolute, without ".."
+    assert shown_path("") == ""   # no file (a scenario made in code)
