@@ -113,6 +113,8 @@ def _run(args: argparse.Namespace) -> int:
     print(f"taff run: {scenario.name}, {scenario.days:g} days ({scenario.steps} steps of 10 s) -> {out}", file=sys.stderr)
     if plan.checkpoint_blocker():
         print(f"taff run: checkpoints off: {plan.checkpoint_blocker()}", file=sys.stderr)
+    for note in scenario.data_notes():
+        print(f"taff run: {note} (summary.json data_notes)", file=sys.stderr)
     from master.cosim import CheckpointError
 
     try:

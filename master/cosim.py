@@ -363,9 +363,10 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
         message=message,
         units=units,
         checkpoints=checkpoint_note,
+        data_notes=plan.scenario.data_notes(),
     )
     summary = {"scenario": plan.name, "status": status, "message": message, "stopped_at_s": t_reached, "wall_time_s": wall,
-               "units": units, "checkpoints": checkpoint_note}
+               "units": units, "checkpoints": checkpoint_note, "data_notes": list(info.data_notes)}
     csv_path = out_dir / "timeseries.csv"
     # the rows as the file holds them, from memory; read back only when the recorder never opened it (a file of another run)
     series = recorder.series() if recorder is not None else None

@@ -153,6 +153,8 @@ class RunInfo:
     units: dict[str, dict] = field(default_factory=dict)
     """Per unit, which FMU ran (``units`` of summary.json)."""
     checkpoints: str = ""
+    data_notes: tuple[str, ...] = ()
+    """Where Earth orientation or space weather come from the bundled files' predictions."""
 
 
 SUMMARY_KEYS = {
@@ -177,6 +179,7 @@ SUMMARY_KEYS = {
              "--fmu or [units]); for a foreign one inputs_not_fed, parameters_not_set (master-derived) and defaults_set "
              "(interface defaults its start values differ from)",
     "checkpoints": "whether checkpoints were written (at every completed orbit; off, and why, when a foreign FMU cannot get and set its state)",
+    "data_notes": "where the run takes Earth orientation or space weather from the predictions of the files brahe ships (empty: all measured)",
 }
 """Every key of summary.json, with its meaning (docs/interfaces.md is generated from it)."""
 
@@ -241,6 +244,7 @@ def summarize(series: dict[str, np.ndarray], info: RunInfo) -> dict:
         "telecommands_refused": telecommand_refusals(series),
         "units": info.units,
         "checkpoints": info.checkpoints,
+        "data_notes": list(info.data_notes),
     }
 
 

@@ -21,6 +21,7 @@ after the base's.  :meth:`Scenario.to_toml` writes a scenario back (resolved, wi
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import json
 import math
 import sys
@@ -29,7 +30,8 @@ from pathlib import Path
 from typing import Any
 
 from master.faults import Fault, parse_faults
-from master.schema import INT_MAX, SCHEMA, STEP_S, ScenarioError, check_section, check_value
+from fmu_support.interface import utc_epoch
+from master.schema import INT_MAX, INTERFACES, SCHEMA, STEP_S, ScenarioError, check_section, check_value
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -79,7 +81,14 @@ class Scenario:
 
     def with_days(self, days: float) -> "Scenario":
         check_value(self.source, "scenario", "days", days)
+        _check_data_span(self.source, self.orbit, float(days))
         return dataclasses.replace(self, days=float(days))
+
+    def data_notes(self) -> tuple[str, ...]:
+        """Where the run takes Earth orientation or space weather from the bundled files' predictions."""
+        from orbit_fmu.forces import bundled_data_span
+
+        return bundled_data_span().notes(*_run_span(self.orbit, self.days))
 
     def with_units(self, units: dict[str, str], *, source: str = "--fmu") -> "Scenario":
         """The scenario with these FMUs in the units' places (added to, or replacing, its ``[units]``);
@@ -172,6 +181,21 @@ def _units(source: str, units: dict[str, Any]) -> dict[str, str]:
     return checked
 
 
+def _run_span(orbit: dict[str, Any], days: float) -> tuple[datetime.datetime, datetime.datetime]:
+    """First and last UTC instant of a run of ``days`` from the scenario's (or the unit's default) epoch."""
+    start = utc_epoch(orbit.get("epoch_utc", INTERFACES["orbit"]["epoch_utc"].default))
+    return start, start + datetime.timedelta(days=days)
+
+
+def _check_data_span(source: str, orbit: dict[str, Any], days: float) -> None:
+    """Refuse a run outside the Earth-orientation and space-weather data brahe ships."""
+    from orbit_fmu.forces import bundled_data_span
+
+    problem = bundled_data_span().problem(*_run_span(orbit, days))
+    if problem:
+        raise ScenarioError(f"{source}: [orbit] epoch_utc: the run {problem}")
+
+
 def load_scenario(name_or_path: str | Path | None = None) -> Scenario:
     """Read and validate a scenario; raises :class:`ScenarioError` with a one-line message."""
     path = scenario_path(name_or_path)
@@ -191,6 +215,7 @@ def load_scenario(name_or_path: str | Path | None = None) -> Scenario:
     for required in ("name", "days"):
         if required not in head:
             raise ScenarioError(f"{source}: [scenario] {required}: missing (expected {SCHEMA['scenario'][required].describe()})")
+    _check_data_span(source, sections.get("orbit", {}), float(head["days"]))
     faults: tuple[Fault, ...] = ()
     if faults_raw is not None:
         faults = parse_faults(source, faults_raw, telecommands=sections.get("telecommands", {}))

@@ -9,8 +9,10 @@ they download.
 
 from __future__ import annotations
 
+import datetime as _dt
 import functools
 import os
+from dataclasses import dataclass
 
 import brahe as bh
 import numpy as np
@@ -43,6 +45,64 @@ def use_bundled_data() -> None:
     eop, space_weather = _bundled_providers()
     bh.set_global_eop_provider_from_file_provider(eop)
     bh.set_global_space_weather_provider(space_weather)
+
+
+MJD_EPOCH_UTC = _dt.datetime(1858, 11, 17, tzinfo=_dt.timezone.utc)
+"""Modified Julian Date 0 (the bundled files' time scale), UTC."""
+
+
+def _utc_of_mjd(mjd: float) -> _dt.datetime:
+    return MJD_EPOCH_UTC + _dt.timedelta(days=float(mjd))
+
+
+@dataclass(frozen=True)
+class DataSpan:
+    """What the bundled Earth-orientation and space-weather files cover, as UTC dates.
+
+    ``*_first`` .. ``*_last``: the whole file (observed and predicted values); ``*_observed``:
+    the last day of measured values, beyond which the file holds predictions.
+    """
+
+    eop_first: _dt.datetime
+    eop_observed: _dt.datetime
+    eop_last: _dt.datetime
+    space_weather_first: _dt.datetime
+    space_weather_observed: _dt.datetime
+    space_weather_last: _dt.datetime
+
+    def problem(self, start: _dt.datetime, end: _dt.datetime) -> str | None:
+        """Why a run from ``start`` to ``end`` (UTC) cannot use the files, or None when it can."""
+        for what, first, last in (("Earth orientation", self.eop_first, self.eop_last),
+                                  ("space weather", self.space_weather_first, self.space_weather_last)):
+            if start < first or end > last:
+                return (f"({_day(start)} to {_day(end)}) lies outside the {what} data brahe ships "
+                        f"({_day(first)} to {_day(last)}): choose an epoch inside it")
+        return None
+
+    def notes(self, start: _dt.datetime, end: _dt.datetime) -> tuple[str, ...]:
+        """What a run from ``start`` to ``end`` takes from predictions rather than measurements."""
+        out = []
+        if end > self.eop_observed:
+            out.append(f"Earth orientation after {_day(self.eop_observed)} is the bundled file's prediction")
+        if end > self.space_weather_observed:
+            out.append(f"space weather after {_day(self.space_weather_observed)} is the bundled file's prediction")
+        return tuple(out)
+
+
+def _day(t: _dt.datetime) -> str:
+    return t.strftime("%Y-%m-%d")
+
+
+@functools.cache
+def bundled_data_span() -> DataSpan:
+    """The span of brahe's bundled EOP (IERS finals, observed then predicted) and CSSI space-weather files."""
+    eop, sw = _bundled_providers()
+    return DataSpan(
+        eop_first=_utc_of_mjd(eop.mjd_min()), eop_observed=_utc_of_mjd(eop.mjd_last_lod()),
+        eop_last=_utc_of_mjd(eop.mjd_max()),
+        space_weather_first=_utc_of_mjd(sw.mjd_min()), space_weather_observed=_utc_of_mjd(sw.mjd_last_observed()),
+        space_weather_last=_utc_of_mjd(sw.mjd_max()),
+    )
 
 
 def spacecraft_params(sc: SpacecraftConfig) -> np.ndarray:

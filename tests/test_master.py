@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from datetime import timedelta
 from pathlib import Path
 
 import numpy as np
@@ -141,6 +142,10 @@ BAD_SCENARIOS = {
     "missing days": ("[scenario]\nname='x'\n", "[scenario] days: missing"),
     "broken toml": ("[orbit\nleader_a = 1\n", "not valid TOML"),
     "float for int": ("[orbit]\ngravity_degree = 30.5\n", "[orbit] gravity_degree: expected integer in [0, 120]"),
+    "epoch before the data": ("[orbit]\nepoch_utc = '1900-01-01T00:00:00Z'\n",
+                              "[orbit] epoch_utc: the run (1900-01-01 to 1900-01-01) lies outside the Earth orientation data brahe ships"),
+    "epoch after the data": ("[orbit]\nepoch_utc = '2035-01-01T00:00:00Z'\n",
+                             "[orbit] epoch_utc: the run (2035-01-01 to 2035-01-01) lies outside the Earth orientation data brahe ships"),
 }
 
 
@@ -158,6 +163,24 @@ def test_bad_scenario_stops_with_one_line_naming_the_key(tmp_path, case, capsys)
     assert taff_main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
     assert expected in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_run_lengthened_beyond_the_data_is_refused_and_predictions_are_named(tmp_path, capsys):
+    from orbit_fmu.forces import bundled_data_span
+
+    span = bundled_data_span()
+    last_day = span.eop_last - timedelta(days=2)
+    path = tmp_path / "late.toml"
+    path.write_text(f"extends = 'tandemx_n3'\n[scenario]\nname = 'late'\ndays = 1.0\n"
+                    f"[orbit]\nepoch_utc = '{last_day.strftime('%Y-%m-%dT%H:%M:%SZ')}'\n")
+    scenario = load_scenario(path)  # 1 day fits
+    assert any(n.startswith("Earth orientation after") for n in scenario.data_notes())
+    with pytest.raises(ScenarioError, match=r"\[orbit\] epoch_utc: the run .* lies outside the Earth orientation data"):
+        scenario.with_days(5.0)
+    assert taff_main(["run", str(path), "--days", "5", "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    assert "lies outside the Earth orientation data brahe ships" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+    assert load_scenario("tandemx_n3").data_notes() == ()  # the paper's epoch lies in the measured data
 
 
 def test_missing_scenario_lists_the_known_ones():
