@@ -258,8 +258,13 @@ def build_fmu(spec: FmuSpec, *, fmu_dir: Path = FMU_DIR, log=None) -> Path:
         _rewrite_zip(built, final_tmp, {"modelDescription.xml": new_xml})
         # the native loader (master/native_loader.py) becomes binaries/linux64/<id>.so
         try:
-            loader_info = native_loader.install(final_tmp, package_dir=spec.package_dir, package=spec.package,
-                                                work_dir=tmp, bundled=(SHARED_PACKAGE,))
+            if native_loader.will_pack():
+                loader_info = native_loader.install(final_tmp, package_dir=spec.package_dir, package=spec.package,
+                                                    work_dir=tmp, bundled=(SHARED_PACKAGE,))
+            else:
+                loader_info = {"packed": False, "why": native_loader.NOT_PACKED}
+                if log:
+                    log(f"{spec.name}: {native_loader.NOT_PACKED}")
         except native_loader.LoaderBuildError as e:
             raise BuildError(f"{spec.name}: native loader: {e}") from None
         fmutool_ok = fmutool_available()

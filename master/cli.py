@@ -424,7 +424,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "handler", None) is None:
         parser.print_help(sys.stderr)
         return 2
-    return int(args.handler(args) or 0)
+    from master.build import BuildError
+
+    try:
+        return int(args.handler(args) or 0)
+    except BuildError as exc:  # a unit's FMU cannot be built here: what is missing, in one line
+        print(f"taff {args.command}: cannot build the FMUs: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ast
 import hashlib
+import importlib.util
 import os
 import shlex
 import shutil
@@ -51,11 +52,13 @@ class LoaderBuildError(RuntimeError):
 
 
 def hash_inputs() -> bytes:
-    """What the loader of a build depends on: its source, this file and the recorded interpreter."""
+    """What the loader of a build depends on: its source, this file, the recorded interpreter and
+    whether a compiler is there (an FMU built without one is rebuilt with the loader once there is)."""
     h = hashlib.sha256()
     for path in (LOADER_SOURCE, Path(__file__)):
         h.update(path.name.encode() + b"\0" + hashlib.sha256(path.read_bytes()).digest())
     h.update(recorded_python().encode())
+    h.update(b"packed" if will_pack() else b"no compiler: pythonfmu's binary alone")
     return h.digest()
 
 
@@ -77,8 +80,16 @@ def recorded_python() -> str:
     return running
 
 
+def zig_cc() -> list[str] | None:
+    """``python -m ziglang cc`` when the ``ziglang`` wheel is installed (``pip install -e '.[native]'``),
+    else None: a complete C toolchain from PyPI, for a machine without a system compiler."""
+    if importlib.util.find_spec("ziglang") is None:
+        return None
+    return [sys.executable, "-m", "ziglang", "cc"]
+
+
 def find_c_compiler() -> list[str]:
-    """The compiler command: ``$CC`` if set, else the first of :data:`COMPILERS` on PATH."""
+    """The compiler command: ``$CC`` if set, else the first of :data:`COMPILERS` on PATH, else :func:`zig_cc`."""
     if os.environ.get("CC"):
         cmd = shlex.split(os.environ["CC"])
         if shutil.which(cmd[0]):
@@ -88,9 +99,40 @@ def find_c_compiler() -> list[str]:
         path = shutil.which(name)
         if path:
             return [path]
+    zig = zig_cc()
+    if zig:
+        return zig
     raise LoaderBuildError(
-        "no C compiler found (CC is not set and none of " + ", ".join(COMPILERS) + " is on PATH); the FMUs' "
-        "native loader is compiled at build time: install one (Debian/Ubuntu: apt-get install gcc) or set CC")
+        "no C compiler found (CC is not set, none of " + ", ".join(COMPILERS) + " is on PATH and the ziglang "
+        "wheel is not installed); the FMUs' native loader is compiled at build time: install one (Debian/Ubuntu: "
+        "apt-get install gcc; or pip install -e '.[native]') or set CC")
+
+
+def compiler_or_none() -> list[str] | None:
+    """:func:`find_c_compiler`, or None when there is none (a ``CC`` that is not executable stays an error)."""
+    try:
+        return find_c_compiler()
+    except LoaderBuildError:
+        if os.environ.get("CC"):
+            raise
+        return None
+
+
+def will_pack() -> bool:
+    """Whether a build here packs the loader: ``CC`` is set (checked when compiling) or a compiler is found."""
+    return bool(os.environ.get("CC")) or compiler_or_none() is not None
+
+
+NOT_PACKED = ("no C compiler: built without the native loader (pythonfmu's binary alone); the FMU runs in "
+              "Python hosts (taff, fmpy) but not in native hosts (docs/build.md); install gcc or "
+              "pip install -e '.[native]' and the next build packs it")
+"""Said once per build made without a compiler, and recorded in its stamp."""
+
+
+def is_packed(fmu: Path) -> bool:
+    """Whether ``fmu`` carries the loader (pythonfmu's binary moved beside it)."""
+    with zipfile.ZipFile(fmu) as zf:
+        return f"{PLATFORM_DIR}/{PYTHONFMU_BINARY}" in zf.namelist()
 
 
 def compiler_version(cc: Sequence[str]) -> str:
@@ -193,6 +235,7 @@ def install(fmu: Path, *, package_dir: Path, package: str, work_dir: Path, bundl
     loader = compile_loader(Path(work_dir) / f"{ident}.so", model_identifier=ident, required_modules=modules, cc=cc)
     pack(fmu, loader)
     return {
+        "packed": True,
         "source": LOADER_SOURCE.relative_to(LOADER_SOURCE.parents[2]).as_posix(),
         "source_sha256": hashlib.sha256(LOADER_SOURCE.read_bytes()).hexdigest(),
         "source_text": LOADER_SOURCE.read_text(),

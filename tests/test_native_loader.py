@@ -75,9 +75,15 @@ def test_a_changed_loader_source_makes_the_fmus_stale(tmp_path, monkeypatch):
     assert build.sources_hash(build.UNITS["taff"]) != before
 
 
-def test_no_c_compiler_is_a_clear_error(monkeypatch):
+def _no_compiler(monkeypatch):
     monkeypatch.delenv("CC", raising=False)
     monkeypatch.setenv("PATH", "")
+    monkeypatch.setattr(native_loader, "zig_cc", lambda: None)
+
+
+def test_no_c_compiler_is_a_clear_error(monkeypatch):
+    _no_compiler(monkeypatch)
+    assert native_loader.compiler_or_none() is None and not native_loader.will_pack()
     with pytest.raises(native_loader.LoaderBuildError, match="no C compiler found .*apt-get install gcc"):
         native_loader.find_c_compiler()
     monkeypatch.setenv("CC", "/no/such/cc -O2")
@@ -85,10 +91,35 @@ def test_no_c_compiler_is_a_clear_error(monkeypatch):
         native_loader.find_c_compiler()
 
 
-def test_build_without_compiler_names_the_unit(tmp_path, monkeypatch):
+def test_the_ziglang_wheel_is_the_last_compiler_looked_for(monkeypatch):
     monkeypatch.delenv("CC", raising=False)
     monkeypatch.setenv("PATH", "")
-    with pytest.raises(BuildError, match="^probe: native loader: no C compiler found"):
+    monkeypatch.setattr(native_loader, "zig_cc", lambda: ["python3", "-m", "ziglang", "cc"])
+    assert native_loader.find_c_compiler() == ["python3", "-m", "ziglang", "cc"]
+
+
+def test_without_a_compiler_the_fmu_is_built_without_the_loader_and_runs_in_fmpy(tmp_path, monkeypatch):
+    """The testbed is a Python host: it needs no loader, so a machine without a compiler still builds and runs."""
+    from fmpy import simulate_fmu
+
+    _no_compiler(monkeypatch)
+    said = []
+    fmu = build.build_fmu(PROBE, fmu_dir=tmp_path, log=said.append)
+    assert not native_loader.is_packed(fmu)
+    assert any(native_loader.NOT_PACKED in line for line in said)
+    stamp = json.loads(build.stamp_path("probe", tmp_path).read_text())["native_loader"]
+    assert stamp == {"packed": False, "why": native_loader.NOT_PACKED}
+    assert build.stale_reason(PROBE, tmp_path) is None  # still no compiler: up to date
+    monkeypatch.undo()
+    if native_loader.will_pack():  # a compiler came: the next build packs the loader
+        assert "native loader" in build.stale_reason(PROBE, tmp_path)
+    result = simulate_fmu(str(fmu), stop_time=1.0, step_size=0.5, start_values={"gain": 3.0}, output=["y_m"])
+    assert result["y_m"][-1] == 1.0  # y = gain * u + offset with u = 0 (exact by construction)
+
+
+def test_a_bad_cc_names_the_unit(tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", "/no/such/cc")
+    with pytest.raises(BuildError, match="^probe: native loader: CC='/no/such/cc' is not an executable"):
         build.build_fmu(PROBE, fmu_dir=tmp_path)
     assert not (tmp_path / "probe.fmu").exists()
 
