@@ -3,8 +3,8 @@
 The testbed's reference for the observer (Table 1).  Independent of the flight software (no
 ``taff_fmu`` import): the orbit unit's true states, constants from brahe (the truth model's
 own).  Every function works on one state or on arrays of states (leading axes): one state in
-float arithmetic (the time series computes one pair per step), arrays in numpy, the same
-formulas and, for one state, the same bits as numpy scalars (bench/profile-master.md).
+float arithmetic (the time series computes one pair per step), arrays in numpy: the same
+formulas, the same numbers to rounding (bench/profile-master.md).
 
 Elements are the nonsingular set of near-circular orbits, in this order (SI units, rad):
 ``(a, ex, ey, i, raan, u)`` with ex = e cos(argp), ey = e sin(argp) and u = argp + M the *mean*
@@ -65,8 +65,8 @@ def _numpy_atan2_of_floats(y: float, x: float) -> float:
 
     Not ``math.atan2``: on CPUs with AVX-512 numpy's arctan2 is its own SIMD implementation, which
     rounds otherwise than the C library's in a few per cent of cases.  ``math.sqrt`` is correctly
-    rounded as numpy's is, and ``math.sin`` / ``math.cos`` are the C library's as numpy's are here;
-    tests/test_truth_elements.py checks that both paths give the same bits.
+    rounded as numpy's is; ``math.sin`` / ``math.cos`` are the C library's, which numpy's SIMD
+    versions may round otherwise; tests/test_truth_elements.py checks that both paths agree to a few ulp.
     """
     return float(np.arctan2(y, x))
 
@@ -280,7 +280,8 @@ def mean_roe_from_ecef(*, chaser_r_ecef_m, chaser_v_ecef_m_s, leader_r_ecef_m, l
     """Mean ROE (m) of two true ECEF states: Eq. (4) on the first-order J2 mean elements.
 
     One pair of states (3-vectors) in float arithmetic (:func:`mean_roe_of_state_pair`), arrays of
-    pairs in numpy: the same bits.
+    pairs in numpy: the same numbers to rounding (a few ulp; other bits on machines whose numpy
+    SIMD sine differs from the C library's).
     """
     if _one_state(chaser_r_ecef_m, chaser_v_ecef_m_s, leader_r_ecef_m, leader_v_ecef_m_s):
         return np.array(mean_roe_of_state_pair((*map(float, chaser_r_ecef_m), *map(float, chaser_v_ecef_m_s)),

@@ -263,7 +263,8 @@ def test_outages_give_nan_and_invalid_never_stale(gnss_fmu_path):
     np.testing.assert_array_equal(flags[:, 1], ~chaser_gap)
     assert np.isnan(y[leader_gap, 0:6]).all() and np.isfinite(y[~leader_gap, 0:6]).all()
     assert np.isnan(y[chaser_gap, 6:12]).all() and np.isfinite(y[~chaser_gap, 6:12]).all()
-    # outside the gaps the values are those of the run without outages (streams unaffected)
+    # outside the gaps the values are those of the run without outages, bit for bit: the same code and
+    # seed on one machine, and an outage draws nothing from the streams
     y0, _ = run_fmu(gnss_fmu_path, truth, integers={"seed": 5})
     np.testing.assert_array_equal(y[~leader_gap, 0:6], y0[~leader_gap, 0:6])
     np.testing.assert_array_equal(y[~chaser_gap, 6:12], y0[~chaser_gap, 6:12])
@@ -282,6 +283,7 @@ def test_outlier_jump_in_its_window_only(gnss_fmu_path):
     m = rtn_matrices(cr[1:], cv[1:])
     d_rtn = np.einsum("kij,kj->ki", m, y1[:, 6:9] - y0[:, 6:9])
     np.testing.assert_allclose(d_rtn[inside], np.tile([0.0, 50.0, -30.0], (inside.sum(), 1)), atol=1e-6)
+    # the same code and seed: outside its window the outlier leaves every bit (it draws no random number)
     np.testing.assert_array_equal(y1[~inside], y0[~inside])
     np.testing.assert_array_equal(y1[:, 0:6], y0[:, 0:6])  # the leader is untouched
 

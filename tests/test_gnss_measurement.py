@@ -289,7 +289,7 @@ def test_outages_and_outliers_act_on_the_measured_solutions_too():
         a, b = plain.update(t, tr), faulty.update(t, tr)
         if 100 <= t < 200:
             assert not b.chaser_nav_valid and b.chaser_sats_used == 0 and math.isnan(b.chaser_nav_r_ecef_m[0])
-        else:
+        else:  # the same code and seed: outside its window a fault leaves every bit
             np.testing.assert_array_equal(a.chaser_nav_r_ecef_m, b.chaser_nav_r_ecef_m)
         if 300 <= t < 400:
             np.testing.assert_allclose(b.leader_err_pos_rtn_m - a.leader_err_pos_rtn_m, [500.0, 0.0, 0.0], atol=1e-6)

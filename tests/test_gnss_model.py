@@ -228,7 +228,7 @@ def test_outlier_jump_in_rtn_within_its_window():
     for k, (o0, o1) in enumerate(zip(base, hit)):
         expected = [100.0, 0.0, 0.0] if 20 <= k * H_S < 40 else [0.0, 0.0, 0.0]
         np.testing.assert_allclose(o1.leader_err_pos_rtn_m - o0.leader_err_pos_rtn_m, expected, atol=1e-12)
-        np.testing.assert_array_equal(o1.chaser_nav_r_ecef_m, o0.chaser_nav_r_ecef_m)
+        np.testing.assert_array_equal(o1.chaser_nav_r_ecef_m, o0.chaser_nav_r_ecef_m)  # same code and seed: the chaser's bits
 
 
 def test_time_rules():
@@ -310,7 +310,7 @@ def test_relative_bias_is_carried_by_the_leader():
     b = run_model(GnssConfig(seed=13), 5)
     for o0, o1 in zip(a, b):
         np.testing.assert_allclose(o1.leader_err_pos_rtn_m - o0.leader_err_pos_rtn_m, [0.0, 0.1, 0.1], atol=1e-12)
-        np.testing.assert_array_equal(o1.chaser_err_pos_rtn_m, o0.chaser_err_pos_rtn_m)
+        np.testing.assert_array_equal(o1.chaser_err_pos_rtn_m, o0.chaser_err_pos_rtn_m)  # same code and seed: the chaser's bits
 
 
 @pytest.mark.parametrize("rho", [0.0, 0.3, 0.9])

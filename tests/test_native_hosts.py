@@ -44,7 +44,11 @@ REPO = Path(__file__).resolve().parents[1]
 C_HOST_SOURCE = REPO / "docs" / "examples" / "fmi2_c_host.c"
 SSP_HOST_SOURCE = Path(__file__).with_name("native") / "libcosim_ssp_host.c"
 PY_SSP_HOST = Path(__file__).with_name("libcosim_ssp_host.py")
-EMPTY_ENV = {"PATH": "/usr/bin:/bin"}  # env -i PATH=/usr/bin:/bin
+ARITHMETIC_VARIABLES = ("OPENBLAS_CORETYPE", "OPENBLAS_NUM_THREADS", "NPY_DISABLE_CPU_FEATURES")
+"""What selects the FMU's kernels: the host passes them on, so that it computes with the arithmetic of the
+run it is compared with bit for bit (the same FMU code on the same machine)."""
+EMPTY_ENV = {"PATH": "/usr/bin:/bin", **{k: os.environ[k] for k in ARITHMETIC_VARIABLES if k in os.environ}}
+"""env -i PATH=/usr/bin:/bin, but for the kernel-selecting variables."""
 REPLAY_RUNS = 3
 SSP_STEPS = int(os.environ.get("TAFF_TEST_SSP_STEPS", "100"))  # 1000 s in CI; longer by hand (docs/build.md)
 HOST_TIMEOUT_S = 300

@@ -7,6 +7,7 @@ import math
 import brahe as bh
 import numpy as np
 import pytest
+import tolerances as tol
 
 from orbit_fmu import forces
 from orbit_fmu.config import OrbitConfig, OrbitConfigError, SpacecraftConfig
@@ -330,10 +331,12 @@ def _outputs_each_step(model, h, steps, commands):
 
 @pytest.mark.parametrize("h", [10.0, 3.3])
 def test_outputs_computed_ahead_are_those_of_one_epoch_at_a_time(h):
-    """The state outputs of the steps ahead, formed in one batch per integrated span, are the
-    bits of one epoch at a time (docs/orbit.md, Numerics): with a command cutting the span back
-    and a ground maneuver. With 3.3 s steps (ends not exactly t + h) the model falls back to
-    one epoch at a time and still gives the same bits."""
+    """The state outputs of the steps ahead, formed in one batch per integrated span, are those of
+    one epoch at a time (docs/orbit.md, Numerics) to rounding: positions within 1e-8 m and velocities
+    within 1e-11 m/s (~10 ulp, tests/tolerances.py; the stacked products may round otherwise than
+    one at a time on other BLAS kernels), every event output identical: with a command cutting
+    the span back and a ground maneuver. With 3.3 s steps (ends not exactly t + h) the model
+    falls back to one epoch at a time."""
     cfg = OrbitConfig(ground_man_first=900.0, ground_man_interval=5000.0, seed=5)
     # issued at ~650 s for a burn starting at 747 s, inside the span integrated to ~866 s (the ground burn's start)
     commands = {int(650.0 / h): Command(cmd_id=1, cmd_epoch=800.0, cmd_dv_rtn=(0.0, 0.003, 0.001))}
@@ -343,7 +346,11 @@ def test_outputs_computed_ahead_are_those_of_one_epoch_at_a_time(h):
     ahead_rows, ahead = _outputs_each_step(OrbitModel(cfg), h, steps, commands)
     single_rows, _ = _outputs_each_step(single, h, steps, commands)
     assert ahead_rows[-1]["chaser_cmd_exec_id"] == 1 and ahead_rows[-1]["leader_ground_man_count"] == 1
-    assert ahead_rows == single_rows
+    assert [sorted(r) for r in ahead_rows] == [sorted(r) for r in single_rows]
+    for k, (got, want) in enumerate(zip(ahead_rows, single_rows)):
+        for name, value in want.items():
+            atol = tol.ORBIT_RADIUS_M if "_r_ec" in name else tol.ORBIT_SPEED_M_S if "_v_ec" in name else 0.0
+            assert abs(got[name] - value) <= atol, f"step {k}: {name} {got[name]!r} != {value!r}"
     if h == 10.0:
         assert ahead > 50  # the batches did serve the outputs (600 s look-ahead: ~60 steps each)
 

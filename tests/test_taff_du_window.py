@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+import tolerances as tol
 
 from du_band import NOMINAL_M, measure_du_band
 from synthetic import secular_j2_rates_rad_s
@@ -133,16 +134,17 @@ def test_the_papers_law_is_the_printed_eq38_and_eq43():
     dphi = guidance.eccentricity_phase_drift_rad(n_rad_s=N_RAD_S, a_m=A_M, i_rad=I_RAD, period_s=g.period_s)
     du_dv = guidance.du_excursion_maneuver_pair_m(ade_nominal_m=nominal[[DEX, DEY]], phase_drift_rad=dphi)
     du_j2 = guidance.du_drift_j2_m(adix_m=20.0, n_rad_s=N_RAD_S, a_m=A_M, i_rad=I_RAD, period_s=g.period_s)
-    assert g.adu_target_m == 65.0 - 0.5 * (du_dv + du_j2) and g.du_drift_other_m == 0.0
+    assert g.adu_target_m == pytest.approx(65.0 - 0.5 * (du_dv + du_j2), abs=tol.GUIDANCE_M) and g.du_drift_other_m == 0.0
     rate = 1e-7
     gc = guidance.plan_cycle(
         roe_nominal_m=nominal, n_orbits=3, n_rad_s=N_RAD_S, a_m=A_M, i_rad=I_RAD, da_rate_m_s=rate, compensate_drift=True, paper_du_law=True
     )
     drag = guidance.du_drift_differential_drag_m(da_rate_m_s=rate, n_rad_s=N_RAD_S, period_s=gc.period_s)
-    assert gc.adu_target_m == 65.0 - 0.5 * du_dv and gc.du_drift_other_m == du_j2 + drag
+    assert gc.adu_target_m == pytest.approx(65.0 - 0.5 * du_dv, abs=tol.GUIDANCE_M)
+    assert gc.du_drift_other_m == pytest.approx(du_j2 + drag, abs=tol.GUIDANCE_M)
     # the default law: J2 always in Eq. (43), drag only when compensating
     d = guidance.plan_cycle(roe_nominal_m=nominal, n_orbits=3, n_rad_s=N_RAD_S, a_m=A_M, i_rad=I_RAD, da_rate_m_s=rate)
-    assert d.du_drift_other_m == du_j2 and d.adu_target_m == pytest.approx(65.0 - 0.5 * du_dv * (1 - 1 / 6), abs=1e-12)
+    assert d.du_drift_other_m == pytest.approx(du_j2, abs=tol.GUIDANCE_M) and d.adu_target_m == pytest.approx(65.0 - 0.5 * du_dv * (1 - 1 / 6), abs=1e-12)
 
 
 CLOSED_LOOP_ALLOWANCE_M = 1.0

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+import tolerances as tol
 
 from synthetic import LEADER_DEFAULT, elements_to_state, eci_to_ecef, propagate
 from taff_fmu import control, dynamics, guidance, roe, safety
@@ -262,7 +263,7 @@ def test_eq22_guidance_window_edges():
     du_dv = guidance.du_excursion_maneuver_pair_m(ade_nominal_m=nominal[[DEX, DEY]], phase_drift_rad=dphi)
     du_j2 = guidance.du_drift_j2_m(adix_m=20.0, n_rad_s=n, a_m=a, i_rad=i, period_s=g.period_s)
     assert g.adu_target_m == pytest.approx(65.0 - 0.5 * (1.0 - 1.0 / 6.0) * du_dv)
-    assert g.du_drift_other_m == du_j2
+    assert g.du_drift_other_m == pytest.approx(du_j2, abs=tol.GUIDANCE_M)  # the code's du_j2 * (T / T)
 
 
 def test_eq56_min_separation_limits_and_brute_force():

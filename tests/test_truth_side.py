@@ -3,8 +3,8 @@ truth geometry import nothing of ``taff_fmu`` (its spec aside), and their own co
 with the flight software's, so a convention error in either would show here.
 
 The truth-side functions are written from the paper's definitions (Eqs. 4, 5, 8, 45, 47-48);
-over random near-circular formations they agree with ``taff_fmu``'s to the last bits or to
-rounding (1e-12 relative), and with an outside reference where one exists (brahe's Keplerian
+over random near-circular formations they agree with ``taff_fmu``'s to rounding (a few ulp of
+each quantity, tests/tolerances.py), and with an outside reference where one exists (brahe's Keplerian
 elements, its rotation rate and GM).
 """
 
@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import tolerances as tol
 
 from taff_fmu import frames as fsw_frames
 from taff_fmu import roe as fsw_roe
@@ -49,10 +50,10 @@ def test_orbit_units_eq4_and_its_inverse_agree_with_the_flight_softwares():
     for leader, roe in _formations(200):
         chaser = chaser_elements_from_roe(leader, roe)
         fsw_chaser = fsw_roe.chaser_elements_from_roe(fsw_roe.KeplerianElements(*leader), roe)
-        np.testing.assert_array_equal(chaser, np.array(fsw_chaser))
+        tol.assert_keplerian_close(chaser, np.array(fsw_chaser))
         truth = roe_from_elements(leader, chaser)
         fsw = fsw_roe.roe_from_elements(fsw_roe.KeplerianElements(*chaser), fsw_roe.KeplerianElements(*leader))
-        np.testing.assert_array_equal(truth, fsw)
+        np.testing.assert_allclose(truth, fsw, rtol=0, atol=tol.ROE_FROM_ELEMENTS_M)
         np.testing.assert_allclose(truth, roe, rtol=0, atol=1e-6)  # the inverse is exact up to rounding (m)
 
 
@@ -73,11 +74,13 @@ def test_the_units_hill_frames_agree_with_the_flight_softwares():
 
     for r, v in _states(200):
         fsw_rows = fsw_frames.hill_frame(r, v)
-        np.testing.assert_array_equal(rtn_basis(np.concatenate((r, v))), fsw_rows.T)
-        np.testing.assert_array_equal(hill_rows(r, v), fsw_rows)
-        np.testing.assert_array_equal(inertial_velocity_ecef(r, v), fsw_frames.inertial_velocity_from_ecef(r, v))
-        np.testing.assert_array_equal(rtn_basis_ecef(r, v), fsw_frames.hill_frame(r, fsw_frames.inertial_velocity_from_ecef(r, v)).T)
-        np.testing.assert_allclose(hill_rows(r, v) @ hill_rows(r, v).T, np.eye(3), atol=1e-15)  # orthonormal
+        np.testing.assert_allclose(rtn_basis(np.concatenate((r, v))), fsw_rows.T, rtol=0, atol=tol.UNIT_VECTOR)
+        np.testing.assert_allclose(hill_rows(r, v), fsw_rows, rtol=0, atol=tol.UNIT_VECTOR)
+        np.testing.assert_allclose(inertial_velocity_ecef(r, v), fsw_frames.inertial_velocity_from_ecef(r, v),
+                                   rtol=0, atol=tol.ORBIT_SPEED_M_S)
+        np.testing.assert_allclose(rtn_basis_ecef(r, v), fsw_frames.hill_frame(r, fsw_frames.inertial_velocity_from_ecef(r, v)).T,
+                                   rtol=0, atol=tol.UNIT_VECTOR)
+        np.testing.assert_allclose(hill_rows(r, v) @ hill_rows(r, v).T, np.eye(3), rtol=0, atol=tol.UNIT_VECTOR)  # orthonormal
 
 
 def test_the_masters_truth_geometry_agrees_with_the_flight_softwares():
@@ -86,9 +89,10 @@ def test_the_masters_truth_geometry_agrees_with_the_flight_softwares():
     for (r, v), (_, roe) in zip(_states(100), _formations(100)):
         e_n = hill_rows(r, v)[2]
         u, i = argument_of_latitude_rad(r, e_n), fsw_frames.inclination_rad(e_n)
-        assert u == fsw_frames.argument_of_latitude_rad(r, e_n)
-        np.testing.assert_array_equal(hill_state_matrix(u, i), fsw_roe.hill_state_matrix(u, i))
-        np.testing.assert_array_equal(hill_state_matrix(u, i)[:3] @ roe, fsw_roe.position_jacobian(u, i) @ roe)
+        tol.assert_angles_close(u, fsw_frames.argument_of_latitude_rad(r, e_n))
+        np.testing.assert_allclose(hill_state_matrix(u, i), fsw_roe.hill_state_matrix(u, i), rtol=0, atol=tol.SMALL_MATRIX)
+        np.testing.assert_allclose(hill_state_matrix(u, i)[:3] @ roe, fsw_roe.position_jacobian(u, i) @ roe,
+                                   rtol=0, atol=tol.FORMATION_M)
 
 
 def test_the_truth_sides_constants_are_brahes():
