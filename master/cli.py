@@ -64,6 +64,14 @@ def _fmu_units(fmus: Sequence[str]) -> dict[str, str]:
     return units
 
 
+def _build_project_units(command: str, plan) -> None:
+    """Build the project's FMUs the plan runs where stale, saying so (raises BuildError: main's one line)."""
+    from master.build import ensure_built
+
+    for unit in plan.project_units():
+        ensure_built(unit, log=lambda line: print(f"taff {command}: {line}", file=sys.stderr))
+
+
 def _plan_or_none(command: str, scenario):
     """The run plan of a scenario, or None after printing one line per problem of an FMU given
     for a unit (nothing is instantiated)."""
@@ -115,6 +123,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"taff run: checkpoints off: {plan.checkpoint_blocker()}", file=sys.stderr)
     for note in scenario.data_notes():
         print(f"taff run: {note} (summary.json data_notes)", file=sys.stderr)
+    _build_project_units("run", plan)
     from master.cosim import CheckpointError
 
     try:

@@ -125,6 +125,10 @@ class RunPlan:
         table = connections(announce_leader=self.scenario.announces("leader"), announce_chaser=self.scenario.announces("chaser"))
         return tuple(c for c in table if c.dst_unit not in self.foreign or c.dst in self.foreign[c.dst_unit].variables)
 
+    def project_units(self) -> tuple[str, ...]:
+        """The units that run the project's own FMU (not a foreign one)."""
+        return tuple(unit for unit in UNIT_ORDER if unit not in self.foreign)
+
     def fmu_paths(self) -> dict[str, Path]:
         """The FMU of each unit: the foreign one, else the project's (built if stale)."""
         return {unit: self.foreign[unit].path if unit in self.foreign else ensure_built(unit) for unit in UNIT_ORDER}

@@ -114,3 +114,39 @@ def recorded_taff_run(tmp_path_factory):
         rows = list(csv.DictReader(f))
     assert len(rows) == scenario.steps
     return scenario, out / "timeseries.csv", rows
+
+
+# --------------------------------------------------------------------------- test tiers
+
+TIERS = ("unit", "fmu", "closedloop")
+"""The tiers, fastest first (pyproject.toml registers them): ``pytest -m unit`` runs the fast tier."""
+
+FIXTURE_TIERS = {"built_fmu": "fmu", "hold_fmu": "fmu", "probe_fmu": "fmu", "master_start_values": "closedloop",
+                 "recorded_taff_run": "closedloop", "inplane_run": "closedloop"}
+"""Fixtures that put a test in at least this tier."""
+
+
+def _file_tiers(module) -> set[str]:
+    """The tiers a test file declares in ``pytestmark``."""
+    marks = getattr(module, "pytestmark", [])
+    return {m.name for m in (marks if isinstance(marks, list) else [marks]) if m.name in TIERS}
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Give every test exactly one tier: the highest of its file's (``pytestmark``), its own marks and
+    what its fixtures imply, so that ``-m unit`` selects the unit tier and nothing slower.  A test
+    file without a tier is a usage error."""
+    untiered = sorted({item.path.name for item in items if not _file_tiers(getattr(item, "module", None))})
+    if untiered:
+        raise pytest.UsageError(f"test files without a tier (pytestmark = pytest.mark.unit, fmu or closedloop): {', '.join(untiered)}")
+    tiers = {}
+    for item in items:
+        marks = {m.name for m in item.iter_markers() if m.name in TIERS}
+        marks |= {FIXTURE_TIERS[f] for f in getattr(item, "fixturenames", ()) if f in FIXTURE_TIERS}
+        tiers[item] = max(marks, key=TIERS.index)
+    for item in items:
+        for node in item.listchain():
+            node.own_markers[:] = [m for m in node.own_markers if m.name not in TIERS]
+    for item, tier in tiers.items():
+        item.add_marker(tier)

@@ -28,6 +28,8 @@ from master.cli import main as taff_main
 from master.fmu_validation import validate_fmu
 from master.model_description import ModelDescriptionError, postprocess_model_description, read_model_structure
 
+pytestmark = pytest.mark.unit
+
 DATA = Path(__file__).parent / "data"
 PROBE = FmuSpec("probe", "tbuild_probe_fmu", "tbuild_probe_slave", "TbuildProbe", source_root=DATA,
                 self_contained=True, requirements=("numpy",))
@@ -190,6 +192,7 @@ def probe_fmu(probe_copy, tmp_path_factory) -> Path:
     return ensure_built(probe_copy, fmu_dir=tmp_path_factory.mktemp("probe-fmus"))
 
 
+@pytest.mark.fmu
 def test_probe_fmu_is_valid(probe_fmu):
     assert validate_fmu(probe_fmu) == []
 
@@ -227,6 +230,7 @@ def test_probe_fmu_runs_bundled_code(probe_fmu, tmp_path):
     assert "/resources/tbuild_probe_fmu/" in out["module"], out["module"]
 
 
+@pytest.mark.fmu
 def test_ensure_built_rebuilds_only_when_stale(probe_copy, probe_fmu):
     fmu_dir = probe_fmu.parent
     stamp = build.stamp_path("probe", fmu_dir)

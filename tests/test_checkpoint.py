@@ -16,6 +16,8 @@ from master.results import read_time_series
 from master.scenario import load_scenario
 from series_check import assert_series_is_the_files
 
+pytestmark = pytest.mark.closedloop
+
 
 @pytest.fixture(scope="module")
 def built(built_fmu):

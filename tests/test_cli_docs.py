@@ -8,6 +8,9 @@ import re
 from pathlib import Path
 
 from master.cli import make_parser
+import pytest
+
+pytestmark = pytest.mark.unit
 
 REPO = Path(__file__).resolve().parents[1]
 DOCS = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md")), REPO / "fmus" / "README.md"]

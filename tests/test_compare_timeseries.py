@@ -8,6 +8,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "validation"))
 
 from compare_timeseries import compare, failures, main  # noqa: E402
+import pytest
+
+pytestmark = pytest.mark.unit
 
 HEADER = "time,roe_est_da,cmd_epoch,cmd_id,nav_flags\n"
 

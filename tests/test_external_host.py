@@ -32,6 +32,8 @@ from master.connections import connections, inputs_of  # noqa: E402
 from master.plan import RunPlan  # noqa: E402
 from master.scenario import STEP_S  # noqa: E402
 
+pytestmark = pytest.mark.closedloop
+
 HOST = Path(__file__).with_name("libcosim_taff_host.py")
 ROE = ("da", "dex", "dey", "dix", "diy", "du")
 ESTIMATES = tuple(f"roe_est_{c}" for c in ROE)

@@ -15,6 +15,8 @@ from master.faults import FaultInjector, parse_faults
 from master.plan import RunPlan
 from master.scenario import ScenarioError, load_scenario
 
+pytestmark = pytest.mark.unit
+
 HEAD = textwrap.dedent("""\
     [scenario]
     name = "t"

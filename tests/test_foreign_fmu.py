@@ -45,6 +45,8 @@ from master.scenario import ScenarioError, load_scenario
 from master.schema import INTERFACES
 from orbit_fmu.forces import use_bundled_data
 
+pytestmark = pytest.mark.fmu
+
 ORBIT_STEPS = 569
 """Steps in one orbit of the default leader (2 pi sqrt(a^3 / GM) = 5693 s at a = 6892 km)."""
 NOT_REQUIRED_TAFF_INPUTS = [v.name for v in INTERFACES["taff"].of("input") if not v.required]

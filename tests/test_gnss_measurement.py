@@ -37,6 +37,8 @@ from synthetic import elements_to_state
 from taff_fmu.constants import GM_EARTH_M3_S2
 from test_gnss_model import circular_truth
 
+pytestmark = pytest.mark.unit
+
 H_S = 10.0
 SPS_EPOCH = "1993-07-01T00:00:00Z"
 
@@ -202,6 +204,7 @@ def _run_pair(config: MeasurementConfig, n_steps: int, *, seed: int = 1, **truth
     return out
 
 
+@pytest.mark.closedloop
 def test_channels_limit_the_satellites_and_rising_ones_wait_for_their_ephemeris():
     cfg = MeasurementConfig(channels=6)
     m = MeasurementReceivers(cfg, seed=4)
@@ -250,6 +253,7 @@ def test_pdop_above_the_limit_gives_invalid():
         assert not o.chaser_nav_valid and np.all(np.isnan(o.chaser_nav_r_ecef_m))
 
 
+@pytest.mark.closedloop
 def test_common_errors_cancel_when_both_receivers_use_the_same_satellites():
     """Receiver noise and multipath (nearly) off: what is left of each receiver's error is the
     ionosphere and the broadcast orbit and clock, the same for both -- so on epochs where both

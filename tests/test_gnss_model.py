@@ -21,6 +21,8 @@ from gnss_fmu.isl import IslLink, separation_m
 from gnss_fmu.model import GnssModel, TruthEcef
 from taff_fmu.constants import GM_EARTH_M3_S2, OMEGA_EARTH_RAD_S
 
+pytestmark = pytest.mark.unit
+
 H_S = 10.0
 A_M = 6892e3
 
@@ -167,6 +169,7 @@ def test_errors_are_applied_in_each_satellites_rtn_frame():
         np.testing.assert_allclose(m.T @ (nav_v - v), ev, atol=1e-10)
 
 
+@pytest.mark.closedloop
 @pytest.mark.parametrize("rho", [0.0, 0.6])
 def test_one_day_relative_error_std_and_inter_receiver_correlation(rho):
     # Each receiver's sigma is sigma_rel / sqrt(2 (1 - rho)); the difference keeps Table 2's

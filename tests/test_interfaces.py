@@ -24,6 +24,8 @@ from master.connections import CONNECTIONS, Connection, ConnectionTableError, ch
 from master.schema import INTERFACES, SCHEMA, SECTION_UNIT
 from master.scenario import ScenarioError, load_scenario
 
+pytestmark = pytest.mark.unit
+
 SLAVES = {
     "orbit": ("orbit_fmu.orbit_slave", "Orbit"),
     "gnss": ("gnss_fmu.gnss_slave", "Gnss"),

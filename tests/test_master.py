@@ -23,6 +23,8 @@ from master.plan import RunPlan
 from master.scenario import ScenarioError, load_scenario
 from master.schema import SCHEMA
 
+pytestmark = pytest.mark.closedloop
+
 ORBIT_DAYS = 5690.0 / 86400.0
 REPO = Path(__file__).resolve().parents[1]
 

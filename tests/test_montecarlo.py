@@ -22,6 +22,8 @@ from master.dispersion import disperse, run_seed
 from master.montecarlo import run_campaign
 from master.scenario import ScenarioError, load_scenario
 
+pytestmark = pytest.mark.closedloop
+
 DAYS = 0.08
 """1.2 orbits: long enough for the filter to converge and for control figures (taken after the
 first orbit, master/results.py), short enough for CI (~2 s a run)."""

@@ -40,6 +40,8 @@ from master.scenario import STEP_S
 from master.plan import RunPlan
 from master.ssp import export_ssp
 
+pytestmark = pytest.mark.closedloop
+
 REPO = Path(__file__).resolve().parents[1]
 C_HOST_SOURCE = REPO / "docs" / "examples" / "fmi2_c_host.c"
 SSP_HOST_SOURCE = Path(__file__).with_name("native") / "libcosim_ssp_host.c"

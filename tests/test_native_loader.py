@@ -20,6 +20,8 @@ import pytest
 from master import build, native_loader
 from master.build import BuildError, FmuSpec
 
+pytestmark = pytest.mark.unit
+
 PYTHONFMU_BINARIES = Path(__import__("pythonfmu").__file__).parent / "resources" / "binaries"
 DATA = Path(__file__).parent / "data"
 PROBE = FmuSpec("probe", "tbuild_probe_fmu", "tbuild_probe_slave", "TbuildProbe", source_root=DATA,
@@ -98,6 +100,7 @@ def test_the_ziglang_wheel_is_the_last_compiler_looked_for(monkeypatch):
     assert native_loader.find_c_compiler() == ["python3", "-m", "ziglang", "cc"]
 
 
+@pytest.mark.fmu
 def test_without_a_compiler_the_fmu_is_built_without_the_loader_and_runs_in_fmpy(tmp_path, monkeypatch):
     """The testbed is a Python host: it needs no loader, so a machine without a compiler still builds and runs."""
     from fmpy import simulate_fmu

@@ -16,6 +16,8 @@ from orbit_fmu.model import Command, OrbitModel, brahe_epoch, initial_states
 from orbit_fmu.thrusters import (Refusal, RefusalReason, plan_command_burn, plan_ground_burn,
                                  spawn_streams, tilt)
 
+pytestmark = pytest.mark.unit
+
 D2R = math.pi / 180.0
 CONSERVATIVE_OFF = dict(drag_enabled=False, srp_enabled=False, third_body_enabled=False,
                         relativity_enabled=False, ground_man_interval=0.0)
@@ -128,6 +130,7 @@ def test_burn_timing_centred_on_epoch(default_cfg):
     assert burn.t_start == pytest.approx(1000.0 - duration / 2) and burn.t_end == pytest.approx(1000.0 + duration / 2)
 
 
+@pytest.mark.closedloop
 def test_command_error_statistics(default_cfg):
     """2 % magnitude and 1 deg per-axis direction errors: sample statistics of 4000 draws."""
     rng = np.random.default_rng(123)

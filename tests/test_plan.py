@@ -25,6 +25,8 @@ from master.plan import RunPlan, gnss_seed
 from master.scenario import SCENARIO_DIR, ScenarioError, load_scenario
 from master.schema import INTERFACES
 
+pytestmark = pytest.mark.unit
+
 REPO = Path(__file__).resolve().parents[1]
 SHIPPED = [*sorted(SCENARIO_DIR.glob("*.toml")), *fault_scenarios()]
 

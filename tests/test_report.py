@@ -11,6 +11,8 @@ from master.cosim import run_scenario
 from master.results import read_time_series
 from master.scenario import load_scenario
 
+pytestmark = pytest.mark.closedloop
+
 
 def _table2_cell(report: str, row: str, column: int) -> tuple[float, float]:
     line = next(ln for ln in report.splitlines() if ln.startswith(f"| {row}"))

@@ -13,6 +13,9 @@ import ast
 import re
 import subprocess
 from pathlib import Path
+import pytest
+
+pytestmark = pytest.mark.unit
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ("fmu_support", "orbit_fmu", "gnss_fmu", "taff_fmu", "master")
@@ -76,16 +79,18 @@ def test_every_public_name_is_used_somewhere():
     from master.build import UNITS
 
     entry_points = {spec.slave_class for spec in UNITS.values()}  # named by the registry, imported by pythonfmu
-    trees = {p: ast.parse(p.read_text(encoding="utf-8")) for p in REPO.rglob("*.py") if ".venv" not in p.parts}
+    files = [p for p in REPO.glob("*/**/*.py") if not p.relative_to(REPO).parts[0].startswith((".", "runs", "fmus"))]
+    trees = {p: ast.parse(p.read_text(encoding="utf-8")) for p in files}
     uses = {p: _uses(t) for p, t in trees.items()}
+    attribute_calls = {n.func.attr for t in trees.values() for n in ast.walk(t)
+                       if isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute)}
     unused = []
     for pkg in PACKAGES:
         for path in sorted((REPO / pkg).glob("*.py")):
             for name, callable_ in _definitions(trees[path]):
                 read = any(name in uses[p][0] or (not callable_ and name in uses[p][1]) for p in trees)
-                called_as_attribute = any(name in uses[p][1] for p in trees if p != path) and callable_ and any(
-                    isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute) and n.func.attr == name
-                    for p in trees for n in ast.walk(trees[p]))
+                called_as_attribute = callable_ and name in attribute_calls and any(
+                    name in uses[p][1] for p in trees if p != path)
                 if not (read or called_as_attribute or name in entry_points):
                     unused.append(f"{path.relative_to(REPO)}: {name}")
     assert unused == []

@@ -34,6 +34,8 @@ from master.plan import RunPlan
 from master.scenario import SCENARIO_DIR, load_scenario
 from master.ssp import SspExportError, export_ssp, system_structure
 
+pytestmark = pytest.mark.fmu
+
 SSP_HOST = Path(__file__).with_name("libcosim_ssp_host.py")
 
 

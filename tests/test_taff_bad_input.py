@@ -15,6 +15,8 @@ from synthetic import default_formation, run_flight
 from taff_fmu.flight import AprioriManeuver, Flag, NavSolution, TaffFlightSoftware
 from taff_fmu.telecommands import Telecommands, telecommand_problems
 
+pytestmark = pytest.mark.unit
+
 ORBIT_STEPS = 569
 TAFF_DIR = pathlib.Path(__file__).resolve().parents[1] / "taff_fmu"
 
@@ -76,6 +78,7 @@ def test_bad_solution_is_flagged_and_propagated(converged_state, who, kind):
     assert np.max(np.abs(out.roe_est_m - x_before)) < 5.0
 
 
+@pytest.mark.closedloop
 def test_long_leader_outage_stops_control_then_it_reconverges_and_resumes(converged_state):
     """No ISL for 40 minutes: estimate stale after 10 min, no command until it has converged again."""
     fsw, truth, tc = _fresh(converged_state)
@@ -170,6 +173,7 @@ vec3 = st.tuples(finite, finite, finite)
 solution = st.builds(NavSolution, vec3, vec3, st.booleans())
 
 
+@pytest.mark.closedloop
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(steps=st.lists(st.tuples(st.floats(allow_nan=True, allow_infinity=True), solution, solution), min_size=1, max_size=8))
 def test_fuzz_entry_point_never_raises_and_never_commands_from_garbage(converged_state, steps):
@@ -217,6 +221,7 @@ def commanded_from_good_data(out) -> bool:
     return c.source == "inplane-2" and bool(out.flags & (Flag.SECOND_FROM_PREDICTION | Flag.SECOND_PLANNED))
 
 
+@pytest.mark.closedloop
 @pytest.mark.parametrize("frozen", ["both", "chaser", "leader"])
 def test_frozen_solution_is_flagged_stale_used_as_missing_and_control_resumes(converged_state, frozen):
     """Issue 7, stuck receiver: a pair frozen in ECEF keeps a constant relative position and a constant
@@ -245,6 +250,7 @@ def test_frozen_solution_is_flagged_stale_used_as_missing_and_control_resumes(co
     assert records[-1][1].filter_converged and any(o.new_command for t, o, _ in records if t > 10.0 * end)
 
 
+@pytest.mark.closedloop
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(faults=st.lists(st.tuples(st.sampled_from(["good", "freeze", "jump", "swap", "nan", "invalid", "far", "time"]), st.sampled_from(["chaser", "leader", "both"]), st.floats(-5e3, 5e3)), min_size=20, max_size=60))
 def test_fuzz_plausible_but_wrong_inputs_never_command_from_invalid_data(converged_state, faults):

@@ -21,6 +21,8 @@ from taff_fmu.control import along_track_pair_at_latitude, second_maneuver_dv_t
 from taff_fmu.roe import DA, DEX, DEY, DU
 from taff_fmu.telecommands import Telecommands
 
+pytestmark = pytest.mark.unit
+
 A_M = LEADER_DEFAULT["a"]
 I_RAD = LEADER_DEFAULT["i"]
 N_RAD_S = math.sqrt(GM_EARTH_M3_S2 / A_M**3)
@@ -155,6 +157,7 @@ def within_promise(band) -> bool:
     return band.peak_m <= 1.05 * band.promised_half_width_m + CLOSED_LOOP_ALLOWANCE_M
 
 
+@pytest.mark.closedloop
 @pytest.mark.parametrize("compensate", [False, True])
 @pytest.mark.parametrize("adix_m", [120.0, -120.0])
 def test_closed_loop_du_band_keeps_its_promised_window_with_a_differential_inclination(adix_m, compensate):
@@ -169,6 +172,7 @@ def test_closed_loop_du_band_keeps_its_promised_window_with_a_differential_incli
     assert abs(band.centre_m) < 1.0, band
 
 
+@pytest.mark.closedloop
 def test_closed_loop_with_the_papers_law_breaks_its_promise():
     """The same closed loop with tc_paper_du_law: the band runs dDu_J2 = 5.4 m past the promised
     4.4 m (main before issue 11: [-2.4, +10.1] m noise-free) and is off-centre by ~3 m."""

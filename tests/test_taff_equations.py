@@ -12,6 +12,8 @@ from taff_fmu.constants import GM_EARTH_M3_S2, J2, R_EARTH_M
 from taff_fmu.frames import argument_of_latitude_rad, hill_frame, inclination_rad, inertial_velocity_from_ecef, relative_state_hill
 from taff_fmu.roe import DA, DEX, DEY, DIX, DIY, DU, KeplerianElements
 
+pytestmark = pytest.mark.unit
+
 RNG = np.random.default_rng(20121)
 
 # The paper's worked examples (Sec. II.D-E): a = 6878 km (500 km), i = 98 deg, T = 5 orbits.

@@ -13,6 +13,8 @@ from taff_fmu.roe import DA, DIX, DIY, DU
 from taff_fmu.state_machine import InPlaneState, OutOfPlaneState
 from taff_fmu.telecommands import Telecommands
 
+pytestmark = pytest.mark.unit
+
 ORBIT_S = 5690.0
 ORBIT_STEPS = int(ORBIT_S // 10)
 
@@ -35,6 +37,7 @@ def inplane_run():
     return run_flight(fsw, truth, steps=10 * ORBIT_STEPS, rng=np.random.default_rng(5), tc=tc), fsw
 
 
+@pytest.mark.closedloop
 def test_inplane_full_cycle_visits_every_state_in_order(inplane_run):
     records, _ = inplane_run
     seq = states_visited(records, "fsm_inplane_state")
@@ -77,6 +80,7 @@ def test_the_pair_reaches_the_targeted_da_and_keeps_du_near_nominal(inplane_run)
     assert abs(late.mean() - 65.0) < 10.0 and late.std() < 15.0
 
 
+@pytest.mark.closedloop
 def test_out_of_plane_maneuver_corrects_di():
     tc = Telecommands(outofplane_enabled=True, oop_tolerance_m=5.0)
     truth = default_formation(roe0_m=(0.0, -150.0, -259.0, 15.0, 490.0, 65.0), mean_anomaly_rad=1.1)
@@ -91,6 +95,7 @@ def test_out_of_plane_maneuver_corrects_di():
     assert np.hypot(x_end[DIX] - 0.0, x_end[DIY] - 500.0) < 5.0
 
 
+@pytest.mark.closedloop
 def test_exclusion_window_postpones_the_pair_to_the_same_orbit_location():
     """A window over the first maneuver's epoch: the pair moves by whole orbits, nothing in the window."""
     base_tc = Telecommands(inplane_enabled=True)
@@ -110,6 +115,7 @@ def test_exclusion_window_postpones_the_pair_to_the_same_orbit_location():
     assert orbits_later == pytest.approx(round(orbits_later), abs=0.05) and round(orbits_later) >= 1
 
 
+@pytest.mark.closedloop
 def test_safety_alarm_is_raised_and_the_controller_works_towards_safety():
     """A formation with De rotated 60 deg from the nominal (Eq. 56: 65 m) and a safe nominal: the alarm is
     raised from the first converged estimate, and control brings the separation up."""
@@ -142,6 +148,7 @@ def test_under_alarm_a_command_that_reduces_the_separation_is_inhibited():
     assert _check_and_command(ctx, better, 0.0, -worse_sign * dv, "test") is not None and not better.inhibited_by_safety
 
 
+@pytest.mark.closedloop
 def test_drift_compensation_learns_the_differential_drag_and_removes_the_du_bias():
     """A constant differential along-track acceleration on the leader (drag-like, 10x TanDEM-X's
     so that a day shows it) makes Da drift at 2 f / n (Gauss) and biases Du under the paper's law.

@@ -11,6 +11,8 @@ from taff_fmu.flight import AprioriManeuver, Flag, TaffFlightSoftware
 from taff_fmu.observer import ObserverConfig, RelativeNavigationFilter
 from taff_fmu.roe import DA
 
+pytestmark = pytest.mark.unit
+
 ORBIT_S = 5690.0  # 514 km
 ORBIT_STEPS = int(ORBIT_S // 10)
 
@@ -25,6 +27,7 @@ J2_TRUTH_BOUNDS_M = (3.0, 3.0, 3.0, 4.0)
 """RMS bounds of Da, a|De|, a|Di|, aDu errors against the Eq. (23) truth under J2 (see below)."""
 
 
+@pytest.mark.closedloop
 @pytest.mark.parametrize("j2_on,bounds_m", [(False, (1.0, 1.5, 1.0, 2.0)), (True, J2_TRUTH_BOUNDS_M)])
 def test_converges_within_one_orbit_with_table2_noise(j2_on, bounds_m):
     """White relative-position noise of Table 2 (13.3/5.6/5.1 m); start 10 m / 50 m off nominal.
@@ -44,6 +47,7 @@ def test_converges_within_one_orbit_with_table2_noise(j2_on, bounds_m):
     assert np.all(rms < np.array(bounds_m)), rms
 
 
+@pytest.mark.closedloop
 def test_covariance_stays_positive_definite_over_a_day():
     """A day of closed loop (8640 updates): at every sampled epoch the covariance S S^T is positive
     definite (Cholesky succeeds) and its diagonal matches the reported sigmas."""
@@ -171,6 +175,7 @@ def test_root_of_sum_is_a_root_of_the_sum_and_survives_a_singular_one():
         np.testing.assert_allclose(s @ s.T, r @ r.T, rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.closedloop
 def test_a_priori_ground_maneuvers_of_both_satellites_are_applied_by_eq24():
     """The scenario's absolute maneuver: 5 cm/s along-track on both, the chaser's 2 % larger, both
     announced as 5 cm/s.  The 2 % (1.8 m of Da) is the only surprise: no rejection, and the filter
@@ -198,6 +203,7 @@ def test_a_priori_ground_maneuvers_of_both_satellites_are_applied_by_eq24():
     assert np.all(rms < np.array(J2_TRUTH_BOUNDS_M)), rms
 
 
+@pytest.mark.closedloop
 def test_unannounced_maneuver_is_rejected_by_the_gate_then_the_filter_recovers():
     """A 10 cm/s radial impulse of the leader nobody announced: 90 m of a De and 180 m of a Du at once
     (Eq. 24; radial, so no Da and a bounded formation).  The gate rejects the measurements, the
@@ -222,6 +228,7 @@ def test_unannounced_maneuver_is_rejected_by_the_gate_then_the_filter_recovers()
     assert np.all(rms < np.array(J2_TRUTH_BOUNDS_M)), rms
 
 
+@pytest.mark.closedloop
 @pytest.mark.parametrize("axis,size_m", [("R", 500.0), ("T", 500.0), ("N", 200.0), ("ECEF", 500.0)])
 def test_a_persistently_biased_solution_does_not_become_the_state(axis, size_m):
     """One orbit of the leader's position biased (in the chaser's Hill frame, or fixed in ECEF) from a

@@ -20,6 +20,8 @@ from taff_fmu.safety import min_rn_separation_m
 from taff_fmu.state_machine import ControlContext, InPlaneState, InPlaneStateMachine, StepEvents, pair_blocked
 from taff_fmu.telecommands import Telecommands
 
+pytestmark = pytest.mark.unit
+
 DA_AIM_TOLERANCE_M = 0.05
 """|Da| after an M2 aimed at Da = 0: a sixth of the Da^t (-0.3 m at N = 3 and 15) the pair would
 otherwise leave, with room for the centimetre-level Da error of the noise-free loop."""
@@ -39,6 +41,7 @@ def second_burn(run):
     return next((t, o) for t, o, _ in run.records if o.new_command is not None and o.new_command.source == "inplane-2")
 
 
+@pytest.mark.closedloop
 def test_reference_pair_keeps_the_promised_window(base):
     """Without an event the loop keeps the window the guidance promises + 1 m + 5 % (measured 4.20 m
     against 3.53 m promised at N = 3, 21.09 m against 20.46 m at N = 15: the first pair starts from
@@ -48,6 +51,7 @@ def test_reference_pair_keeps_the_promised_window(base):
     assert peak_du_error_m(run) <= bound_m(base)
 
 
+@pytest.mark.closedloop
 @pytest.mark.parametrize("event", ["ground", "isl_outage", "outlier"])
 def test_event_between_the_burns_keeps_the_window_and_the_pair(base, event):
     run = play(base, event)
@@ -68,6 +72,7 @@ def test_event_between_the_burns_keeps_the_window_and_the_pair(base, event):
     assert peak_du_error_m(run) <= bound_m(base)
 
 
+@pytest.mark.closedloop
 def test_disabled_between_the_burns_the_pair_is_completed_to_da_zero_then_off(base):
     """tc_inplane_enabled = false between M1 and M2: M2 is still commanded at its epoch, aimed at
     Da = 0 (no next pair will stop a drift), then the machine is OFF and commands nothing."""
@@ -81,6 +86,7 @@ def test_disabled_between_the_burns_the_pair_is_completed_to_da_zero_then_off(ba
     assert peak_du_error_m(run) <= bound_m(base)
 
 
+@pytest.mark.closedloop
 def test_exclusion_window_over_the_second_burn_moves_it_by_whole_orbits(base):
     """A window telecommanded over M2's slot after M1: M2 one orbit later (same location, so the De
     correction of the pair holds), flagged; Da^t re-aimed (Eq. 19) so that Du is back in its window
@@ -143,6 +149,7 @@ def test_second_burn_under_a_safety_alarm_raised_between_the_burns_is_not_inhibi
     assert orphaned_first_burns(run) == 0
 
 
+@pytest.mark.closedloop
 def test_a_pair_is_not_planned_across_an_announced_ground_maneuver():
     """A ground maneuver announced before the plan at the middle of where the first pair would fall:
     the pair is moved by whole orbits until [t_M1 - lead, t_M2] is clear of it, and says so."""

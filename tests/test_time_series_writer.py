@@ -10,6 +10,8 @@ import pytest
 
 from master.results import TimeSeriesWriter, read_time_series
 
+pytestmark = pytest.mark.unit
+
 COLUMNS = ["time", "a", "b", "count", "flag"]
 
 

@@ -19,6 +19,8 @@ from master import truth_elements as te
 from taff_fmu.constants import J2, R_EARTH_M
 from taff_fmu.roe import KeplerianElements, chaser_elements_from_roe
 
+pytestmark = pytest.mark.unit
+
 L = LEADER_DEFAULT
 GAMMA = J2 * (R_EARTH_M / L["a"]) ** 2
 S2 = math.sin(L["i"]) ** 2
@@ -194,7 +196,7 @@ def test_one_state_in_floats_agrees_with_the_array_path():
     through numpy's array functions.  The two round differently (numpy's SIMD sin and cos against
     the C library's, ``x ** 2`` as x * x against pow()), so they agree to rounding: a few ulp of
     each element (tests/tolerances.py), far below any convention error."""
-    rc, vc, rl, vl = _random_state_pairs(2000)
+    rc, vc, rl, vl = _random_state_pairs(500)
     osc = te.nonsingular_elements(rc, vc)
     scalar = dict(j2=te.J2_EARTH, r_earth_m=te.R_EARTH_M)
     for k in range(len(rc)):

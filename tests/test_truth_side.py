@@ -21,6 +21,8 @@ import tolerances as tol
 from taff_fmu import frames as fsw_frames
 from taff_fmu import roe as fsw_roe
 
+pytestmark = pytest.mark.unit
+
 REPO = Path(__file__).resolve().parents[1]
 TRUTH_FILES = [*sorted((REPO / "orbit_fmu").glob("*.py")), *sorted((REPO / "gnss_fmu").glob("*.py")),
                REPO / "master" / "truth_geometry.py", REPO / "master" / "truth_elements.py", REPO / "master" / "results.py",

@@ -19,6 +19,8 @@ from pythonfmu.variables import Boolean, Integer, Real
 
 from master.fmi import FmuUnit, Port, UnitError
 
+pytestmark = pytest.mark.fmu
+
 _AS_DOUBLE = ctypes.pythonapi.PyFloat_AsDouble
 _AS_DOUBLE.restype, _AS_DOUBLE.argtypes = ctypes.c_double, (ctypes.py_object,)
 _AS_LONG = ctypes.pythonapi.PyLong_AsLong

@@ -1,7 +1,9 @@
-"""Does a change leave the figures alone?  The time series of a commit against the working tree's.
+"""Does a change leave the figures alone?  The runs of a commit against the working tree's.
 
-    python validation/same_timeseries.py BASE [--days 1] [SCENARIO ...]
+    python validation/same_timeseries.py BASE [--days 1] [SCENARIO ...]      # a refactor: the same bytes
+    python validation/same_timeseries.py BASE --equivalence                  # any other change: the same results
 
+Refactor mode (the default):
 For each scenario (default: every one in scenarios/ and scenarios/faults/), runs
 ``taff run SCENARIO --days D`` twice: in a scratch checkout of the git revision BASE (``git
 archive``, its own FMUs built there) and in this working tree, and compares the two
@@ -9,6 +11,14 @@ archive``, its own FMUs built there) and in this working tree, and compares the 
 when any pair differs.  A refactor must pass it against its merge base with main:
 
     python validation/same_timeseries.py "$(git merge-base HEAD main)"
+
+Equivalence mode (``--equivalence``): the numerical-equivalence rule of validation/equivalence.py,
+for a change that may move last bits.  (a) Open loop: BASE runs ``tandemx_n3`` for
+``--replay-days`` (default 1); this tree's taff.fmu replays that run's recorded inputs
+(validation/replay_taff.py) and its estimates, commands and discrete outputs are compared with the
+run's.  (b) Closed loop: both run ``tandemx_n3`` and ``tandemx_n15`` for ``--closed-days``
+(default 10) and their maneuver epochs and summary figures are compared.  The first line says
+which mode was applied; exit 1 when a check fails.
 """
 
 from __future__ import annotations
@@ -37,23 +47,75 @@ def _run(checkout: Path, scenario: str, days: float, out: Path) -> str:
     return hashlib.sha256((out / "timeseries.csv").read_bytes()).hexdigest()
 
 
+def _checkout(base_rev: str, where: Path) -> Path:
+    """A scratch copy of revision ``base_rev`` (git archive) in ``where``."""
+    where.mkdir(parents=True)
+    archive = subprocess.run(["git", "archive", base_rev], cwd=REPO, capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(where)], input=archive, check=True)
+    return where
+
+
+def equivalence(base_rev: str, tmp: Path, *, replay_days: float, closed_days: float) -> int:
+    """The numerical-equivalence rule (validation/equivalence.py) of this tree against ``base_rev``."""
+    sys.path.insert(0, str(REPO / "validation"))
+    from compare_timeseries import compare
+    from equivalence import epoch_differences, maneuver_epochs, read_summary, replay_differences, summary_differences
+
+    from master.results import read_time_series
+
+    base = _checkout(base_rev, tmp / "base")
+    failed = 0
+    run = tmp / "runs" / "base" / "replayed"
+    _run(base, "tandemx_n3", replay_days, run)
+    replayed = tmp / "replay.csv"
+    proc = subprocess.run([sys.executable, str(REPO / "validation" / "replay_taff.py"), str(run), "--out", str(replayed)],
+                          cwd=REPO, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise SystemExit(f"replay failed (exit {proc.returncode}):\n{proc.stderr[-2000:]}")
+    problems = replay_differences(compare(run / "timeseries.csv", replayed, common=True))
+    failed += bool(problems)
+    print(f"{'FAILS ' if problems else 'passes'} (a) open loop: this tree's taff.fmu on the inputs of base's tandemx_n3, "
+          f"{replay_days:g} day(s)", flush=True)
+    for line in problems:
+        print(f"    {line}")
+    for scenario in ("tandemx_n3", "tandemx_n15"):
+        a, b = tmp / "runs" / "base" / scenario, tmp / "runs" / "head" / scenario
+        _run(base, scenario, closed_days, a)
+        _run(REPO, scenario, closed_days, b)
+        problems = epoch_differences(maneuver_epochs(read_time_series(a / "timeseries.csv")),
+                                     maneuver_epochs(read_time_series(b / "timeseries.csv")))
+        problems += summary_differences(read_summary(a), read_summary(b))
+        failed += bool(problems)
+        print(f"{'FAILS ' if problems else 'passes'} (b) closed loop: {scenario}, {closed_days:g} day(s)", flush=True)
+        for line in problems:
+            print(f"    {line}")
+    print(f"numerical equivalence: {'FAILS' if failed else 'holds'} ({failed} of 3 checks fail)")
+    return 1 if failed else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("base", help="git revision to compare with (e.g. the merge base with main)")
     parser.add_argument("scenarios", nargs="*", help="scenario files relative to the repository root (default: all)")
     parser.add_argument("--days", type=float, default=1.0, help="simulated days of each run (default 1)")
+    parser.add_argument("--equivalence", action="store_true",
+                        help="apply the numerical-equivalence rule instead of byte identity (a change that moves last bits)")
+    parser.add_argument("--replay-days", type=float, default=1.0, help="--equivalence: days of the open-loop replay (default 1)")
+    parser.add_argument("--closed-days", type=float, default=10.0, help="--equivalence: days of the closed-loop runs (default 10)")
     args = parser.parse_args(argv)
     base_rev = subprocess.run(["git", "rev-parse", args.base], cwd=REPO, capture_output=True, text=True, check=True).stdout.strip()
     head_rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, check=True).stdout.strip()
     dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO, capture_output=True, text=True).stdout.strip()
-    print(f"base {base_rev[:12]} against the working tree at {head_rev[:12]}{' (with uncommitted changes)' if dirty else ''}, {args.days:g} day(s)")
+    against = f"base {base_rev[:12]} against the working tree at {head_rev[:12]}{' (with uncommitted changes)' if dirty else ''}"
+    if args.equivalence:
+        print(f"mode: numerical equivalence (validation/equivalence.py); {against}")
+        with tempfile.TemporaryDirectory(prefix="same-timeseries-") as tmp:
+            return equivalence(base_rev, Path(tmp), replay_days=args.replay_days, closed_days=args.closed_days)
+    print(f"mode: refactor, byte-identical time series; {against}, {args.days:g} day(s)")
     differ = 0
     with tempfile.TemporaryDirectory(prefix="same-timeseries-") as tmp:
         tmp = Path(tmp)
-        base = tmp / "base"
-        base.mkdir()
-        archive = subprocess.run(["git", "archive", base_rev], cwd=REPO, capture_output=True, check=True).stdout
-        subprocess.run(["tar", "-x", "-C", str(base)], input=archive, check=True)
+        base = _checkout(base_rev, tmp / "base")
         for scenario in args.scenarios or _scenarios(REPO):
             name = Path(scenario).stem
             a = _run(base, scenario, args.days, tmp / "runs" / "base" / name)
