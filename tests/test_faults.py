@@ -256,6 +256,7 @@ def fault_runs(tmp_path_factory, built_fmu):
     return tmp_path_factory.mktemp("faults")
 
 
+@pytest.mark.closedloop
 @pytest.mark.parametrize("path", fault_scenarios(), ids=lambda p: p.stem)
 def test_fault_scenario_behaves_as_documented(fault_runs, path):
     """Each fault scenario (half a day) through the master: docs/faults.md's checks all pass."""

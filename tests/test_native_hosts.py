@@ -49,7 +49,8 @@ PY_SSP_HOST = Path(__file__).with_name("libcosim_ssp_host.py")
 ARITHMETIC_VARIABLES = ("OPENBLAS_CORETYPE", "OPENBLAS_NUM_THREADS", "NPY_DISABLE_CPU_FEATURES")
 """What selects the FMU's kernels: the host passes them on, so that it computes with the arithmetic of the
 run it is compared with bit for bit (the same FMU code on the same machine)."""
-EMPTY_ENV = {"PATH": "/usr/bin:/bin", **{k: os.environ[k] for k in ARITHMETIC_VARIABLES if k in os.environ}}
+ARITHMETIC_ENV = {k: os.environ[k] for k in ARITHMETIC_VARIABLES if k in os.environ}
+EMPTY_ENV = {"PATH": "/usr/bin:/bin", **ARITHMETIC_ENV}
 """env -i PATH=/usr/bin:/bin, but for the kernel-selecting variables."""
 REPLAY_RUNS = 3
 SSP_STEPS = int(os.environ.get("TAFF_TEST_SSP_STEPS", "100"))  # 1000 s in CI; longer by hand (docs/build.md)
@@ -175,12 +176,12 @@ def test_without_variable_and_record_python3_on_path_decides(c_host, taff_dir, r
     replay = write_replay(tmp_path, moved, scenario, rows, steps)
 
     bad = _wrapper(tmp_path / "bin_without_numpy", no_numpy_python)
-    proc = _run([c_host, replay.plan, replay.inputs, tmp_path / "out.txt"], env={"PATH": f"{bad.parent}:/usr/bin:/bin"})
+    proc = _run([c_host, replay.plan, replay.inputs, tmp_path / "out.txt"], env={"PATH": f"{bad.parent}:/usr/bin:/bin", **ARITHMETIC_ENV})
     _expect_clean_failure(proc, f"{bad} (Python", f"at {no_numpy_python}; python3 on PATH", f"({gone}) does not exist",
                           "cannot import numpy")
 
     good = _wrapper(tmp_path / "bin_with_numpy", Path(sys.executable))
-    proc = _run([c_host, replay.plan, replay.inputs, tmp_path / "out.txt"], env={"PATH": f"{good.parent}:/usr/bin:/bin"})
+    proc = _run([c_host, replay.plan, replay.inputs, tmp_path / "out.txt"], env={"PATH": f"{good.parent}:/usr/bin:/bin", **ARITHMETIC_ENV})
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert compare(tmp_path / "out.txt", rows[:steps], replay.output_kinds) == []
 
