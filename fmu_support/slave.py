@@ -9,10 +9,10 @@
   build is logged (fmi2Error, the message naming the parameter) and every ``do_step`` then
   returns False, which pythonfmu reports as **fmi2Discard**; a step that fails inside the model
   is logged and returns False likewise;
-- :class:`PickledInternalState`: pythonfmu's default FMU state holds the registered variables
-  only; a filter's covariance, a state machine or a random generator behind them would be
-  silently lost.  Mixed in before ``Fmi2Slave`` with the attributes listed in
-  ``_INTERNAL_STATE``, they are pickled with the variables (get/set state and serialisation);
+- :class:`DataState`: the whole FMU state (the registered variables and the unit's internal
+  state: a filter's covariance, state machines, random generators) in the data-only format of
+  :mod:`fmu_support.state_format`, as the unit declares it in its ``STATE`` layout.  A state that
+  cannot be taken, read or applied is refused without raising (:class:`FmuState`);
 - :class:`ValueTables`: ``fmi2Get*`` / ``fmi2Set*`` served from tables prepared once per list
   of value references, instead of pythonfmu's loop of one lambda, one ``isinstance`` and one
   conversion per variable and call.
@@ -22,7 +22,6 @@ Imports pythonfmu (present wherever an FMU runs); the interface itself does not.
 
 from __future__ import annotations
 
-import pickle
 from operator import itemgetter
 from typing import Any, Callable
 
@@ -30,6 +29,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Variability, Integer, Real, St
 from pythonfmu.enums import Fmi2Status
 
 from fmu_support.interface import BOOLEAN, INTEGER, PARAMETER, REAL, STRING, Interface
+from fmu_support.state_format import BOOL, FLOAT, INT, STR, Keys, StateLayout, StateRefused, interface_variables
 
 _VARIABLE_CLASS = {REAL: Real, INTEGER: Integer, BOOLEAN: Boolean, STRING: String}
 
@@ -96,21 +96,108 @@ class GuardedLifecycle:
         raise NotImplementedError
 
 
-class PickledInternalState:
-    """get/set/serialise FMU state = registered variables + the attributes in ``_INTERNAL_STATE``."""
+_VARIABLE_SPEC = {REAL: FLOAT, INTEGER: INT, BOOLEAN: BOOL, STRING: STR}
 
-    _INTERNAL_STATE: tuple[str, ...] = ()
+
+def state_layout(interface: Interface, internal: Keys) -> StateLayout:
+    """The FMU state of a unit: every variable of ``interface`` by its type, and ``internal``
+    (one spec per slave attribute beside the variables)."""
+    return StateLayout(interface.unit, interface_variables(interface, types=_VARIABLE_SPEC), internal)
+
+
+class FmuState:
+    """What pythonfmu holds as one ``fmi2FMUstate``: the state's bytes in the data-only format
+    (taken at fmi2GetFMUstate: a copy that later steps cannot change), its checked tree once
+    read, or why it was refused.
+
+    ``refused`` is the one channel from a slave's state calls to their status: pythonfmu 0.7 turns
+    a Python exception in them into fmi2Fatal and drops the instance, so these calls never raise.
+    The FMU's native loader (master/native/fmi2_loader.c) answers fmi2Error for a state whose
+    ``refused`` is not empty after fmi2GetFMUstate, fmi2DeSerializeFMUstate and fmi2SetFMUstate.
+    """
+
+    __slots__ = ("data", "tree", "refused")
+
+    def __init__(self, data: bytes = b"", tree: dict | None = None, refused: str = ""):
+        self.data, self.tree, self.refused = data, tree, refused
+
+
+class DataState:
+    """Mixin before ``Fmi2Slave``: get/set/serialize the FMU state in the data-only format.
+
+    A subclass sets ``STATE`` (:func:`state_layout`: its interface and the slave attributes of
+    its internal state) and overrides :meth:`_fresh` for an attribute whose state is restored into
+    an object built from the parameters (its model).  Setting a state is a transaction: the
+    state's variables are set, fresh objects built and given the state's values, and on any
+    failure the slave's attributes are put back as they were (nothing of theirs was changed in
+    place): a refused state leaves the instance as it was, logged (fmi2Error, the line naming what
+    is wrong), and it can go on stepping or be freed.
+    """
+
+    STATE: StateLayout
+
+    def _fresh(self, name: str) -> Any:
+        """A new object for the internal attribute ``name`` to restore its state into, built from
+        the parameters just set (a unit's model); None when the state makes the value whole."""
+        return None
+
+    def _internal_values(self) -> dict[str, Any]:
+        """The live values of the internal state, by the names of ``STATE.internal``."""
+        return {name: getattr(self, name) for name in self.STATE.internal.fields}
+
+    def _restore_internal(self, tree: dict[str, Any]) -> None:
+        """The internal attributes from their checked tree (the variables are already set)."""
+        values = {name: spec.restore(None if tree[name] is None else self._fresh(name), tree[name], f"internal.{name}")
+                  for name, spec in self.STATE.internal.fields.items()}
+        self.__dict__.update(values)
+
+    # -- pythonfmu's state entry points ----------------------------------------------------------
+    def _variable_values(self) -> dict[str, Any]:
+        return {name: getattr(self, name) for name in self.STATE.variables.fields}
+
+    def _state_refused(self, what: str, why: str) -> None:
+        self.log(f"{self.STATE.unit}: {what}: {why}", Fmi2Status.error)
 
     def _get_fmu_state(self):
-        return {"variables": super()._get_fmu_state(), "internal": pickle.dumps({n: getattr(self, n) for n in self._INTERNAL_STATE})}
+        try:
+            return FmuState(self.STATE.encode(self._variable_values(), self._internal_values()))
+        except Exception as exc:  # never raise through FMI (FmuState)
+            reason = f"{type(exc).__name__}: {exc}"
+            self._state_refused("fmi2GetFMUstate failed", reason)
+            return FmuState(refused=reason)
 
     def _set_fmu_state(self, state):
-        super()._set_fmu_state(state["variables"])
-        for name, value in pickle.loads(state["internal"]).items():
-            setattr(self, name, value)
+        if not isinstance(state, FmuState):
+            self._state_refused("FMU state refused", f"{type(state).__name__} is not a state of this FMU")
+            return
+        if state.refused:
+            self._state_refused("FMU state refused", state.refused)
+            return
+        kept = dict(self.__dict__)
+        try:
+            tree = state.tree if state.tree is not None else self.STATE.decode(state.data)
+            self.__dict__.update(self.STATE.variables.restore(None, tree["variables"], "variables"))
+            self._restore_internal(tree["internal"])
+        except Exception as exc:  # never raise through FMI: the instance as it was
+            self.__dict__.clear()
+            self.__dict__.update(kept)
+            state.refused = f"{type(exc).__name__}: {exc}" if not isinstance(exc, StateRefused) else str(exc)
+            self._state_refused("FMU state refused", state.refused)
+            return
 
-    _fmu_state_to_bytes = staticmethod(pickle.dumps)
-    _fmu_state_from_bytes = staticmethod(pickle.loads)
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return state.data if isinstance(state, FmuState) else b""
+
+    @classmethod
+    def _fmu_state_from_bytes(cls, data) -> FmuState:
+        try:
+            data = bytes(data)
+            return FmuState(data, cls.STATE.decode(data))
+        except StateRefused as exc:
+            return FmuState(refused=str(exc))
+        except Exception as exc:  # never raise through FMI (FmuState)
+            return FmuState(refused=f"unreadable state: {type(exc).__name__}: {exc}")
 
 
 def _get_entry(kind: type, table_name: str) -> Callable:
@@ -226,4 +313,4 @@ class ValueTables:
     set_integer = _set_entry(Integer, "_set_integer")
     set_boolean = _set_entry(Boolean, "_set_boolean")
 
-__all__ = ["GuardedLifecycle", "PickledInternalState", "ValueTables", "register_interface"]
+__all__ = ["DataState", "FmuState", "GuardedLifecycle", "ValueTables", "register_interface", "state_layout"]

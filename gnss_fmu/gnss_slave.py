@@ -20,10 +20,11 @@ from operator import itemgetter
 import numpy as np
 from pythonfmu import Fmi2Slave
 
-from fmu_support.slave import GuardedLifecycle, PickledInternalState, ValueTables, register_interface
+from fmu_support.slave import DataState, GuardedLifecycle, ValueTables, register_interface, state_layout
 from gnss_fmu.config import GnssConfig
 from gnss_fmu.interface import INTERFACE, names
 from gnss_fmu.model import GnssModel, TruthEcef
+from gnss_fmu.state import INTERNAL
 
 _TRUTH = tuple(itemgetter(*names(who, q)) for who in ("leader", "chaser") for q in ("r", "v"))
 """The gathers of the four truth 3-vectors (leader r, v; chaser r, v) from the slave's attributes."""
@@ -32,7 +33,7 @@ _SCALAR_OUTPUTS = ("leader_nav_valid", "chaser_nav_valid", "isl_range", "leader_
                    "shared_sats", "leader_pdop", "chaser_pdop")
 
 
-class Gnss(GuardedLifecycle, PickledInternalState, ValueTables, Fmi2Slave):
+class Gnss(GuardedLifecycle, DataState, ValueTables, Fmi2Slave):
     """GNSS receivers of leader (TSX) and chaser (TDX) and the ISL: ECEF truth in, navigation solutions out."""
 
     author = "TAFF co-simulation project"
@@ -73,6 +74,10 @@ class Gnss(GuardedLifecycle, PickledInternalState, ValueTables, Fmi2Slave):
                                        int(out.leader_sats_used), int(out.chaser_sats_used), int(out.shared_sats),
                                        float(out.leader_pdop), float(out.chaser_pdop))))
 
-    # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate): the model behind the variables
-    # (error processes, random generators, ...) is pickled with them (fmu_support.slave).
-    _INTERNAL_STATE = ("_model", "_start_time", "_init_error")
+    # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate): the variables and the model
+    # behind them (error processes, random generators, ...) in the data-only format, as
+    # gnss_fmu/state.py declares them (fmu_support.slave.DataState).
+    STATE = state_layout(INTERFACE, INTERNAL)
+
+    def _fresh(self, name: str) -> GnssModel | None:
+        return GnssModel(GnssConfig.from_fmu_values(self.parameter_values())) if name == "_model" else None

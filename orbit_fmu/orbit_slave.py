@@ -10,17 +10,18 @@ which pythonfmu reports as fmi2Discard.
 
 from __future__ import annotations
 
-import pickle
+from typing import Any
 
 from pythonfmu import Fmi2Slave
 
-from fmu_support.slave import GuardedLifecycle, ValueTables, register_interface
+from fmu_support.slave import DataState, GuardedLifecycle, ValueTables, register_interface, state_layout
 from orbit_fmu.config import OrbitConfig
 from orbit_fmu.interface import INTERFACE
 from orbit_fmu.model import Command, OrbitModel
+from orbit_fmu.state import INTERNAL
 
 
-class Orbit(GuardedLifecycle, ValueTables, Fmi2Slave):
+class Orbit(GuardedLifecycle, DataState, ValueTables, Fmi2Slave):
     """Truth orbits of leader (TSX) and chaser (TDX) in GCRF/ITRF, thrusters, ground plan."""
 
     author = "TAFF co-simulation project"
@@ -53,22 +54,17 @@ class Orbit(GuardedLifecycle, ValueTables, Fmi2Slave):
         self._copy_outputs(self._model.update(t_s, t_s + h_s, cmd))
 
     # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate) --------------------------
-    # pythonfmu's default state holds the registered variables only; the model's integrator,
-    # burns and random generators are added (OrbitModel.snapshot: the propagation is replayed
-    # from exact segment start states, bit for bit).
-    def _get_fmu_state(self):
-        model = None if self._model is None else self._model.snapshot()
-        return {"variables": super()._get_fmu_state(), "model": model, "init_error": self._init_error}
+    # The variables and the model's snapshot in the data-only format, as orbit_fmu/state.py
+    # declares them (fmu_support.slave.DataState): the integrator, burns and random generators
+    # (OrbitModel.snapshot: the propagation is replayed from exact segment start states, bit for bit).
+    STATE = state_layout(INTERFACE, INTERNAL)
 
-    def _set_fmu_state(self, state):
-        super()._set_fmu_state(state["variables"])
-        self._init_error = state["init_error"]
-        if state["model"] is None:
-            self._model = None
-            return
-        if self._model is None:
-            self._model = OrbitModel(self._config())
-        self._model.restore(state["model"])
+    def _internal_values(self) -> dict[str, Any]:
+        return {"_model": None if self._model is None else self._model.snapshot(), "_init_error": self._init_error}
 
-    _fmu_state_to_bytes = staticmethod(pickle.dumps)
-    _fmu_state_from_bytes = staticmethod(pickle.loads)
+    def _restore_internal(self, tree: dict[str, Any]) -> None:
+        model = None
+        if tree["_model"] is not None:
+            model = OrbitModel(self._config())
+            model.restore(INTERNAL.fields["_model"].restore(None, tree["_model"], "internal._model"))
+        self._model, self._init_error = model, tree["_init_error"]

@@ -23,11 +23,12 @@ from operator import itemgetter
 
 from pythonfmu import Fmi2Slave
 
-from fmu_support.slave import GuardedLifecycle, PickledInternalState, ValueTables, register_interface
+from fmu_support.slave import DataState, GuardedLifecycle, ValueTables, register_interface, state_layout
 from taff_fmu.flight import AprioriManeuver, ControllerConfig, NavSolution, TaffFlightSoftware
 from taff_fmu.interface import INTERFACE, RTN, TELECOMMANDS, WHO, nav_names
 from taff_fmu.observer import ObserverConfig
 from taff_fmu.roe import ROE_NAMES
+from taff_fmu.state import INTERNAL
 from taff_fmu.telecommands import Telecommands
 
 _TC_INPUTS = tuple(v.name for v in TELECOMMANDS)
@@ -43,7 +44,7 @@ _OUTPUTS = (*(f"roe_est_{c}" for c in ROE_NAMES), *(f"roe_sigma_{c}" for c in RO
 """The outputs in the order :meth:`Taff._write` gives their values."""
 
 
-class Taff(GuardedLifecycle, PickledInternalState, ValueTables, Fmi2Slave):
+class Taff(GuardedLifecycle, DataState, ValueTables, Fmi2Slave):
     """TAFF flight software: navigation solutions and telecommands in; estimate, state machines,
     safety monitor and maneuver commands out (D'Amico et al., Sec. II)."""
 
@@ -106,6 +107,10 @@ class Taff(GuardedLifecycle, PickledInternalState, ValueTables, Fmi2Slave):
             float(out.da_rate_m_s), int(out.fsm_inplane_state), int(out.fsm_outofplane_state), int(out.cmd_id),
             int(out.flags), int(out.tc_refused_count), bool(out.filter_converged), bool(out.safety_alarm))))
 
-    # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate): the model behind the variables
-    # (filter, state machines, random generators, ...) is pickled with them (fmu_support.slave).
-    _INTERNAL_STATE = ("_model", "_last_tc_inputs", "_init_error")
+    # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate): the variables and the flight
+    # software behind them (filter, state machines, ...) in the data-only format, as
+    # taff_fmu/state.py declares them (fmu_support.slave.DataState).
+    STATE = state_layout(INTERFACE, INTERNAL)
+
+    def _fresh(self, name: str) -> TaffFlightSoftware | None:
+        return self._build() if name == "_model" else None

@@ -92,9 +92,10 @@ typedef struct {
     fmi2ComponentEnvironment componentEnvironment;
 } fmi2CallbackFunctions;
 
-/* Every fmi2 function that returns an fmi2Status: (name, parameters, arguments).  The other four
- * (fmi2GetTypesPlatform, fmi2GetVersion, fmi2Instantiate, fmi2FreeInstance) are written out below. */
-#define FMI2_STATUS_FUNCTIONS(X)                                                                                       \
+/* Every fmi2 function that returns an fmi2Status: (name, parameters, arguments), the three that take
+ * or make an FMU state apart (FMI2_STATE_FUNCTIONS, written out below: a refused state answers fmi2Error).
+ * The other four (fmi2GetTypesPlatform, fmi2GetVersion, fmi2Instantiate, fmi2FreeInstance) are written out below too. */
+#define FMI2_FORWARDED_FUNCTIONS(X)                                                                                    \
     X(fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String categories[]), (c, on, n, categories)) \
     X(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean tolDefined, fmi2Real tol, fmi2Real start, fmi2Boolean stopDefined, fmi2Real stop), \
       (c, tolDefined, tol, start, stopDefined, stop))                                                                  \
@@ -110,12 +111,9 @@ typedef struct {
     X(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]), (c, vr, n, v)) \
     X(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]), (c, vr, n, v)) \
     X(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]), (c, vr, n, v)) \
-    X(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))                                                    \
-    X(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))                                                     \
     X(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))                                                   \
     X(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *size), (c, s, size))                      \
     X(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte data[], size_t size), (c, s, data, size))     \
-    X(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte data[], size_t size, fmi2FMUstate *s), (c, data, size, s)) \
     X(fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[], \
                                      size_t nz, const fmi2Real dv[], fmi2Real dz[]), (c, u, nu, z, nz, dv, dz))        \
     X(fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer order[], \
@@ -129,6 +127,13 @@ typedef struct {
     X(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (c, k, v))                     \
     X(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (c, k, v))                     \
     X(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (c, k, v))
+
+#define FMI2_STATE_FUNCTIONS(X)                                                                                        \
+    X(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))                                                    \
+    X(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))                                                     \
+    X(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte data[], size_t size, fmi2FMUstate *s), (c, data, size, s))
+
+#define FMI2_STATUS_FUNCTIONS(X) FMI2_FORWARDED_FUNCTIONS(X) FMI2_STATE_FUNCTIONS(X)
 
 /* ------------------------------------------------------------------ state */
 
@@ -606,5 +611,86 @@ EXPORT void fmi2FreeInstance(fmi2Component c) {
 
 #define FORWARD(name, params, args)                                                                                \
     EXPORT fmi2Status name params { return inner.name ? inner.name args : fmi2Error; }
-FMI2_STATUS_FUNCTIONS(FORWARD)
+FMI2_FORWARDED_FUNCTIONS(FORWARD)
 #undef FORWARD
+
+/* ------------------------------------------------------------------ refused FMU states
+ *
+ * pythonfmu 0.7 turns a Python exception in any call into fmi2Fatal and drops the instance's Python
+ * object, and its state functions have no other way to fail.  So the slaves of this project never
+ * raise in them: a state they cannot take, read or apply is a state object whose attribute `refused`
+ * says why (fmu_support/slave.py, FmuState; pythonfmu's fmi2FMUstate is that Python object).  After
+ * fmi2GetFMUstate, fmi2DeSerializeFMUstate and fmi2SetFMUstate the loader looks at it, under the
+ * GIL, and answers fmi2Error for a refused state: Get and DeSerialize free it and return NULL
+ * (DeSerialize first hands it to fmi2SetFMUstate, where the instance logs why and stays as it was);
+ * a refused Set has left the instance as it was (the slave's transaction) and logged why. */
+
+static struct {
+    int (*gil_ensure)(void);
+    void (*gil_release)(int);
+    void *(*get_attr)(void *, const char *);
+    int (*is_true)(void *);
+    void (*dec_ref)(void *);
+    void (*err_clear)(void);
+    int resolved; /* 1 found, -1 missing (then no state is seen as refused) */
+} py_api;
+
+static int resolve_py_api(void) {
+    pthread_mutex_lock(&lock);
+    if (!py_api.resolved) {
+        *(void **)&py_api.gil_ensure = dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
+        *(void **)&py_api.gil_release = dlsym(RTLD_DEFAULT, "PyGILState_Release");
+        *(void **)&py_api.get_attr = dlsym(RTLD_DEFAULT, "PyObject_GetAttrString");
+        *(void **)&py_api.is_true = dlsym(RTLD_DEFAULT, "PyObject_IsTrue");
+        *(void **)&py_api.dec_ref = dlsym(RTLD_DEFAULT, "Py_DecRef");
+        *(void **)&py_api.err_clear = dlsym(RTLD_DEFAULT, "PyErr_Clear");
+        py_api.resolved = py_api.gil_ensure && py_api.gil_release && py_api.get_attr && py_api.is_true &&
+                                  py_api.dec_ref && py_api.err_clear ? 1 : -1;
+    }
+    pthread_mutex_unlock(&lock);
+    return py_api.resolved == 1;
+}
+
+/* 1 when the slave marked the state refused (a non-empty `refused`), else 0. */
+static int state_refused(fmi2FMUstate s) {
+    if (!s || !resolve_py_api()) return 0;
+    int gil = py_api.gil_ensure();
+    void *why = py_api.get_attr(s, "refused");
+    int refused = 0;
+    if (why) {
+        refused = py_api.is_true(why) == 1;
+        py_api.dec_ref(why);
+    }
+    py_api.err_clear(); /* no attribute (another slave's state) or an error in IsTrue: not refused */
+    py_api.gil_release(gil);
+    return refused;
+}
+
+EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) {
+    if (!inner.fmi2GetFMUstate) return fmi2Error;
+    fmi2Status status = inner.fmi2GetFMUstate(c, s);
+    if (status == fmi2OK && state_refused(*s)) { /* the slave logged why */
+        inner.fmi2FreeFMUstate(c, s);
+        *s = NULL;
+        return fmi2Error;
+    }
+    return status;
+}
+
+EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
+    if (!inner.fmi2SetFMUstate) return fmi2Error;
+    fmi2Status status = inner.fmi2SetFMUstate(c, s);
+    return status == fmi2OK && state_refused(s) ? fmi2Error : status;
+}
+
+EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte data[], size_t size, fmi2FMUstate *s) {
+    if (!inner.fmi2DeSerializeFMUstate) return fmi2Error;
+    fmi2Status status = inner.fmi2DeSerializeFMUstate(c, data, size, s);
+    if (status == fmi2OK && state_refused(*s)) {
+        inner.fmi2SetFMUstate(c, *s); /* a refused state changes nothing: the instance logs why */
+        inner.fmi2FreeFMUstate(c, s);
+        *s = NULL;
+        return fmi2Error;
+    }
+    return status;
+}
