@@ -455,6 +455,52 @@ class DictOf(Spec):
         return f"dict[{self.key.describe()}, {self.value.describe()}]"
 
 
+class Named(Spec):
+    """A dict of any string keys, every value of ``value``."""
+
+    def __init__(self, value: Spec):
+        self.value = value
+
+    def dump(self, value, path):
+        if not isinstance(value, Mapping) or not all(type(k) is str for k in value):
+            raise StateError(f"{path}: {type(value).__name__} is not a dict with string keys")
+        return {k: self.value.dump(v, f"{path}.{k}") for k, v in value.items()}
+
+    def check(self, tree, path):
+        _expect(tree, dict, path, "a dict")
+        for k, t in tree.items():
+            self.value.check(t, f"{path}.{k}")
+
+    def restore(self, live, tree, path):
+        return {k: self.value.restore(None, t, f"{path}.{k}") for k, t in tree.items()}
+
+    def describe(self):
+        return f"dict[str, {self.value.describe()}]"
+
+
+class Number(Spec):
+    """An int or a float, kept as the one it is (an FMI Integer or Boolean value as an int, a Real as a float)."""
+
+    def dump(self, value, path):
+        if isinstance(value, (bool, np.bool_)):
+            return int(value)
+        if isinstance(value, (int, np.integer)):
+            return int(value)
+        if isinstance(value, (float, np.floating)):
+            return float(value)
+        raise StateError(f"{path}: {type(value).__name__} is not a number")
+
+    def check(self, tree, path):
+        if type(tree) not in (int, float):
+            raise StateRefused(f"field {path!r} holds {_kind(tree)}, declared a number")
+
+    def describe(self):
+        return "number"
+
+
+NUMBER = Number()
+
+
 class EnumOf(Spec):
     """A member of the enum ``cls``, written as its name."""
 
@@ -684,5 +730,5 @@ def interface_variables(interface: Iterable[Any], *, types: Mapping[str, Spec]) 
 
 
 __all__ = ["ARRAY_DTYPES", "Array", "Attrs", "BOOL", "ByClass", "DictOf", "EnumOf", "FLOAT", "FORMAT_VERSION", "INT", "Keys",
-           "MAGIC", "Nullable", "RNG", "Record", "STR", "Seq", "SetOf", "Spec", "StateError", "StateLayout", "StateRefused",
+           "MAGIC", "NUMBER", "Named", "Nullable", "RNG", "Record", "STR", "Seq", "SetOf", "Spec", "StateError", "StateLayout", "StateRefused",
            "Tuple", "dataclass_fields", "decode_tree", "encode_tree", "f8", "floats", "interface_variables"]

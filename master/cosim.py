@@ -32,6 +32,7 @@ import numpy as np
 
 from master.checkpoint import Checkpoint, CheckpointError, Checkpointer, read_checkpoint
 from master.connections import UNIT_ORDER, inputs_of
+from master.faults import INJECTOR_STATE
 from master.fmi import FmuUnit, UnitError
 from master.fmu_check import fmu_identity
 from master.plan import RunPlan
@@ -214,10 +215,18 @@ class CoSimulation:
         """(each unit's serialized FMU state, the master's own state) for a checkpoint."""
         return {name: unit.get_state_bytes() for name, unit in self.units.items()}, {"latest": self.latest, "faults": self.faults}
 
-    def restore(self, checkpoint: Checkpoint) -> None:
+    def restore(self, checkpoint: Checkpoint, run_dir: Path) -> None:
+        """Every unit's state, the latest outputs and the fault hooks' state from ``checkpoint``
+        (of ``run_dir``); a unit that refuses its state is a :class:`CheckpointError`."""
         for name in UNIT_ORDER:
-            self.units[name].set_state_bytes(checkpoint.units[name])
-        self.latest, self.faults = checkpoint.master["latest"], checkpoint.master["faults"]
+            try:
+                self.units[name].set_state_bytes(checkpoint.units[name])
+            except UnitError as exc:
+                logged = " | ".join(exc.messages) or f"status {exc.status}"
+                raise CheckpointError(f"{checkpoint.unit_file(run_dir, name)}: the {name} unit refused it ({exc.call}): {logged}") from None
+        latest = checkpoint.master["latest"]
+        self.latest = {name: dict(latest[name]) for name in UNIT_ORDER}
+        INJECTOR_STATE.restore(self.faults, checkpoint.master["faults"], "faults")
 
     def close(self) -> None:
         for unit in self.units.values():
@@ -226,7 +235,7 @@ class CoSimulation:
 
 class Recorder:
     """The time series of a run: per step the time, every unit's outputs and the truth-derived
-    columns (:class:`master.results.TruthGeometry`, whose state it carries)."""
+    columns (:class:`master.truth_geometry.TruthGeometry`, made from the plan alone)."""
 
     def __init__(self, path: Path, recorded: list[str], truth: TruthGeometry, *, rows_expected: int = 0):
         self.path = Path(path)
@@ -242,7 +251,6 @@ class Recorder:
         """Start the file; on resumption, with the rows up to the checkpoint as they were."""
         self._writer = TimeSeriesWriter(self.path, self.columns, rows_expected=self.rows_expected)
         if resume is not None:
-            self.truth = resume.master["truth"]
             self._writer.append_rows(resume.csv, rows=resume.k_next)
 
     def write(self, t_s: float, row: Mapping[str, Any]) -> None:
@@ -311,7 +319,7 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
         if resumed is not None:
             if resumed.master["columns"] != recorder.columns:
                 raise CheckpointError(f"{resume_from}: the time-series columns changed since the checkpoint (FMUs rebuilt with other variables)")
-            sim.restore(resumed)
+            sim.restore(resumed, resume_from)
             k_first = resumed.k_next
             t_reached = sim.t0_s + k_first * sim.h_s
         recorder.open(resume=resumed)
@@ -328,7 +336,7 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
                 size = recorder.flush()
                 unit_states, master = sim.state()
                 checkpointer.write(k_next=k + 1, unit_states=unit_states, csv_bytes=size,
-                                   master={**master, "truth": recorder.truth, "columns": recorder.columns})
+                                   master={**master, "columns": recorder.columns})
             if stop.reason:
                 raise RunStopped(stop.reason)
             if bar is not None and (k + 1) % 360 == 0:

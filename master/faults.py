@@ -31,6 +31,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from fmu_support.state_format import INT, NUMBER, STR, Attrs, DictOf, Named, SetOf, Tuple
 from master.schema import SCHEMA, ScenarioError, check_type
 
 WHO = ("leader", "chaser")
@@ -369,3 +370,19 @@ class FaultInjector:
                 changes.update({k: self._tc_before[k] for k in f.telecommands})
             self._tc_next += 1
         return changes
+
+
+INJECTOR_STATE = Attrs(FaultInjector, {
+    "_tc_next": INT,
+    "_last_nav": Named(NUMBER),
+    "_frozen": DictOf(INT, Named(NUMBER)),
+    "_cmd_decision": DictOf(INT, NUMBER),
+    "_cmd_forwarded": Named(NUMBER),
+    "_apriori_forwarded": Named(Named(NUMBER)),
+    "_withheld": SetOf(Tuple(STR, INT)),
+    "commands_dropped": INT,
+    "commands_scaled": INT,
+    "announcements_withheld": INT,
+}, fixed=("faults", "_nav", "_thruster", "_unannounced", "_tc", "_tc_before", "_tc_events", "_views", "_corrupt", "_changes"))
+"""What a :class:`FaultInjector` decided and saw so far (its part of a checkpoint, as JSON); the
+rest is the plan's faults, rebuilt on resumption."""

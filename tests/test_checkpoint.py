@@ -3,7 +3,7 @@ time with every instance freed and the rows kept; a run resumed from the checkpo
 completed orbit gives the same time series, byte for byte, as an uninterrupted run."""
 
 import dataclasses
-import pickle
+import json
 
 import numpy as np
 import pytest
@@ -41,7 +41,7 @@ def test_resume_from_the_last_completed_orbit_is_bit_for_bit(tmp_path, built):
     assert whole.status == "completed"
     failed = run_scenario(scenario, tmp_path / "run", quiet=True, fail_at_step=1000)
     assert failed.status == "failed"
-    master = pickle.loads((tmp_path / "run" / "checkpoint" / "master.pkl").read_bytes())
+    master = json.loads((tmp_path / "run" / "checkpoint" / "master.json").read_text())
     assert master["k_next"] == 569
     resumed = run_scenario(scenario, tmp_path / "run", quiet=True, resume_from=tmp_path / "run")
     assert resumed.status == "completed"
