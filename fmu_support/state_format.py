@@ -706,7 +706,7 @@ class StateLayout:
         """The checked tree of a state file of this unit, or :class:`StateRefused` saying what is wrong."""
         data = bytes(data)
         if not data.startswith(MAGIC):
-            raise StateRefused(f"not a {self.unit} FMU state: the first bytes are {data[:len(MAGIC)]!r}, not the state format's")
+            raise StateRefused(f"not an FMU state of the {self.unit} unit: the first bytes are {data[:len(MAGIC)]!r}, not the state format's")
         reader = _Reader(data, len(MAGIC))
         version = _U16.unpack(reader.take(2))[0]
         if version != FORMAT_VERSION:

@@ -110,13 +110,15 @@ def _run(args: argparse.Namespace) -> int:
     if plan is None:
         return 2
     out = args.out or f"runs/{scenario.name}"
-    print(f"taff run: {scenario.name}, {scenario.days:g} days ({scenario.steps} steps of 10 s) -> {out}", file=sys.stderr)
-    if plan.checkpoint_blocker():
-        print(f"taff run: checkpoints off: {plan.checkpoint_blocker()}", file=sys.stderr)
+    def started() -> None:
+        print(f"taff run: {scenario.name}, {scenario.days:g} days ({scenario.steps} steps of 10 s) -> {out}", file=sys.stderr)
+        if plan.checkpoint_blocker():
+            print(f"taff run: checkpoints off: {plan.checkpoint_blocker()}", file=sys.stderr)
+
     from master.cosim import CheckpointError
 
     try:
-        result = run_scenario(plan, out, quiet=args.quiet, resume_from=args.resume)
+        result = run_scenario(plan, out, quiet=args.quiet, resume_from=args.resume, on_start=started)
     except CheckpointError as exc:
         print(f"taff run: cannot resume: {exc}", file=sys.stderr)
         return 2

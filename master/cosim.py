@@ -26,7 +26,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from operator import itemgetter
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -281,7 +281,7 @@ def _unit_record(plan: RunPlan, name: str, path: Path) -> dict[str, Any]:
 
 def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = False, fail_at_step: int | None = None,
                  resume_from: Path | None = None, checkpoints: bool = True,
-                 fmu_paths: Mapping[str, Path] | None = None) -> RunResult:
+                 fmu_paths: Mapping[str, Path] | None = None, on_start: Callable[[], None] | None = None) -> RunResult:
     """Run a scenario (or its plan) into ``out_dir``: timeseries.csv, summary.json (the plots: the caller).
 
     ``fail_at_step`` is a test hook: raise a UnitError as if the taff unit failed at that step.
@@ -290,8 +290,10 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
     ``fmu_paths``: the FMUs to run (default: the plan's, :meth:`RunPlan.fmu_paths`: a foreign FMU of
     the scenario's ``[units]``, else the project's, built if stale).  No checkpoint is written
     when a foreign FMU cannot get and set its state (:meth:`RunPlan.checkpoint_blocker`, said in
-    summary.json).  Raises :class:`CheckpointError` before starting when the checkpoint cannot be
-    used, :class:`master.fmu_check.UnitRefused` when a foreign FMU cannot run.
+    summary.json).  ``on_start``: called once the units are set up (and restored), before the
+    first step.  Raises :class:`CheckpointError` before starting when the checkpoint cannot be
+    used (the run directory left as it was), :class:`master.fmu_check.UnitRefused` when a foreign
+    FMU cannot run.
     """
     plan = scenario if isinstance(scenario, RunPlan) else RunPlan.from_scenario(scenario)
     out_dir = Path(out_dir)
@@ -323,6 +325,8 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
             k_first = resumed.k_next
             t_reached = sim.t0_s + k_first * sim.h_s
         recorder.open(resume=resumed)
+        if on_start is not None:
+            on_start()
         bar = _progress(steps, quiet)
         if bar is not None and k_first:
             bar.update(k_first)

@@ -11,7 +11,9 @@ terminates and frees the instance.
 from __future__ import annotations
 
 import ctypes
+import itertools
 import shutil
+import weakref
 from collections import deque
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -26,6 +28,19 @@ _calloc = ctypes.CDLL(None).calloc
 _calloc.restype, _calloc.argtypes = ctypes.c_void_p, (ctypes.c_size_t, ctypes.c_size_t)
 _free = ctypes.CDLL(None).free
 _free.argtypes = (ctypes.c_void_p,)
+
+
+_ENVIRONMENTS = itertools.count(1)
+_LOGGING_UNITS: "weakref.WeakValueDictionary[int, FmuUnit]" = weakref.WeakValueDictionary()
+"""Each instance's componentEnvironment -> its unit.  fmpy's logger proxy (which formats the
+variadic message) keeps one Python logger for the process, the last one given to it; the
+environment the FMU passes back says whose message it is."""
+
+
+def _route_log(env, _instance, status, _category, message) -> None:
+    unit = _LOGGING_UNITS.get(env or 0)
+    if unit is not None:
+        unit._log(status, message)
 
 
 class UnitError(RuntimeError):
@@ -77,7 +92,10 @@ class FmuUnit:
         self._ports: list[Port] = []
         self._instantiated = self._initialized = False
         self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(_route_log)
+        self._env = next(_ENVIRONMENTS)
+        self._callbacks.componentEnvironment = self._env
+        _LOGGING_UNITS[self._env] = self
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_free)
         try:
@@ -87,7 +105,7 @@ class FmuUnit:
         except Exception:  # noqa: BLE001 - fall back to unformatted messages
             pass
 
-    def _log(self, _env, _instance, status, _category, message) -> None:
+    def _log(self, status, message) -> None:
         text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
         self.messages.append(f"[{STATUS_NAMES[status] if 0 <= status < 6 else status}] {text}")
 

@@ -63,6 +63,22 @@ class _Segment:
         self.horizon = self.t_start
 
 
+def _check_segments(segments) -> None:
+    """Segments of a snapshot as :meth:`SatellitePropagator.advance_to` leaves them, else ValueError:
+    at least one, in ascending order of start, each with its targets ascending from its start to
+    its horizon, which does not pass its end; finite times and start states."""
+    if not segments:
+        raise ValueError("orbit: a satellite's snapshot has no segment")
+    t_prev = -math.inf
+    for t_start, t_end, _burns, state0, targets, horizon in segments:
+        times = [t_start, *targets, horizon]
+        if not all(math.isfinite(t) for t in times) or not np.all(np.isfinite(state0)):
+            raise ValueError(f"orbit: segment from t = {t_start!r} s: times or start state not finite")
+        if t_start < t_prev or any(b < a for a, b in zip(times, times[1:])) or not horizon <= t_end:
+            raise ValueError(f"orbit: segment from t = {t_start!r} s: not after the one before, or targets not ascending to its horizon within its end")
+        t_prev = t_start
+
+
 class SatellitePropagator:
     """One satellite: GCRF truth from brahe with scheduled finite burns.
 
@@ -116,6 +132,7 @@ class SatellitePropagator:
     def restore(self, snap: dict) -> None:
         """Rebuild the segments of a :meth:`snapshot` by replaying their integration from the
         exact start states (same calls, same adaptive steps: the same bits)."""
+        _check_segments(snap["segments"])
         self._burns = list(snap["burns"])
         segments = []
         for t_start, t_end, burns, state0, targets, horizon in snap["segments"]:
