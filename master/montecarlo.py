@@ -140,6 +140,26 @@ class CampaignResult:
     """Wall time of writing the campaign summary and its plots, s."""
 
 
+TLS_CLIENT_CONFIG = ("distributed.comm.tls.ca-file", "distributed.comm.tls.client.cert", "distributed.comm.tls.client.key")
+"""The Dask configuration a client needs to reach a ``tls://`` scheduler (file paths or PEM texts;
+from a Dask config file or the DASK_DISTRIBUTED__COMM__TLS__... environment variables)."""
+
+
+def scheduler_security(scheduler: str) -> Any:
+    """Dask's own security configuration for ``scheduler`` (``distributed.security.Security()``,
+    read from the Dask config); for a ``tls://`` address, :class:`CampaignError` naming the
+    settings that are missing.  Nothing of this project's: the cluster's certificates are Dask's."""
+    import dask
+    from distributed.security import Security
+
+    if scheduler.startswith("tls://"):
+        missing = [key for key in TLS_CLIENT_CONFIG if not dask.config.get(key, None)]
+        if missing:
+            raise CampaignError(f"scheduler {scheduler}: TLS needs Dask's configuration {', '.join(missing)} "
+                                "(a Dask config file or DASK_DISTRIBUTED__COMM__TLS__... variables; docs/montecarlo.md)")
+    return Security()
+
+
 @contextlib.contextmanager
 def dask_client(*, workers: int = 2, scheduler: str | None = None) -> Iterator[Any]:
     """A Dask client: on an existing scheduler, or on a new LocalCluster of ``workers`` processes."""
@@ -151,7 +171,7 @@ def dask_client(*, workers: int = 2, scheduler: str | None = None) -> Iterator[A
     # a run that kills its worker is retried at most once, then reported as failed
     with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
         if scheduler:
-            client = Client(scheduler, timeout="30s")
+            client = Client(scheduler, timeout="30s", security=scheduler_security(scheduler))
             try:
                 yield client
             finally:
@@ -190,6 +210,8 @@ def run_campaign(
     """
     if runs < 1:
         raise CampaignError(f"--runs must be >= 1, got {runs}")
+    if client is None and scheduler:
+        scheduler_security(scheduler)  # a tls:// scheduler without Dask's TLS settings: said before anything is written
     out = Path(out_dir)
     runs_dir = out / RUNS_SUBDIR
     runs_dir.mkdir(parents=True, exist_ok=True)
@@ -327,5 +349,5 @@ def _record(spec: RunSpec, record: dict, index: dict, index_path: Path, result: 
             print(line, file=sys.stderr)
 
 
-__all__ = ["CampaignError", "CampaignResult", "RunSpec", "campaign_fingerprint", "dask_client", "execute_run",
+__all__ = ["CampaignError", "CampaignResult", "RunSpec", "TLS_CLIENT_CONFIG", "campaign_fingerprint", "dask_client", "execute_run",
            "is_completed", "replay_file", "run_campaign"]

@@ -265,3 +265,42 @@ def test_a_campaign_with_an_fmu_that_does_not_fit_starts_nothing(tmp_path, capsy
     err = capsys.readouterr().err
     assert "taff montecarlo:" in err and "nothing was started" in err
     assert not out.exists()
+
+
+def test_command_on_a_tls_scheduler_with_dasks_own_security_configuration(tmp_path, built_fmu, capsys):
+    """``--scheduler tls://...``: a LocalCluster secured by ``Security.temporary()``; the command,
+    given the certificates only through Dask's configuration (as a Dask config file or the
+    environment would), connects and completes; without them it says what is missing and exits 2
+    before writing anything."""
+    import logging
+
+    import dask
+    from dask.distributed import LocalCluster
+    from distributed.security import Security
+
+    from master.montecarlo import TLS_CLIENT_CONFIG
+
+    for name in ("orbit", "gnss", "taff"):
+        built_fmu(name)
+    security = Security.temporary()
+    pem = {"distributed.comm.tls.ca-file": security.tls_ca_file, "distributed.comm.tls.client.cert": security.tls_client_cert,
+           "distributed.comm.tls.client.key": security.tls_client_key}
+    assert set(pem) == set(TLS_CLIENT_CONFIG)
+    files = {}
+    for key, text in pem.items():
+        files[key] = tmp_path / (key.rsplit(".", 2)[-2] + "-" + key.rsplit(".", 1)[-1] + ".pem")
+        files[key].write_text(text)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, protocol="tls", security=security,
+                      dashboard_address=None, silence_logs=logging.ERROR) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tls://")
+        argv = ["montecarlo", "tandemx_n3", "--runs", "1", "--days", "0.01", "--scheduler", address, "--quiet"]
+        capsys.readouterr()
+        assert taff_main([*argv, "--out", str(tmp_path / "refused")]) == 2
+        err = capsys.readouterr().err.splitlines()
+        assert "distributed.comm.tls.client.cert" in err[-1], err
+        assert not (tmp_path / "refused").exists()
+        with dask.config.set({key: str(path) for key, path in files.items()}):
+            assert taff_main([*argv, "--out", str(tmp_path / "mc")]) == 0
+    c = json.loads((tmp_path / "mc" / "campaign.json").read_text())
+    assert c["completed"] == 1
