@@ -30,8 +30,8 @@ from master.schema import STEP_S
 
 CHECKPOINT_DIR = "checkpoint"
 CHECKPOINT_VERSION = 4
-"""4 since the checkpoint is data only (master.json and the units' data-only states; 3 and before
-were pickles, which read_checkpoint refuses by not reading them)."""
+"""The layout of the checkpoints this master writes and reads (master.json and the units' data-only
+states); a checkpoint of any other version is refused."""
 MASTER_FILE = "master.json"
 
 MASTER_STATE = Keys({
