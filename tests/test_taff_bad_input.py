@@ -191,12 +191,15 @@ def _absolute_imports(path):
 
 def test_flight_core_imports_only_the_standard_library_and_numpy():
     """The flight core: stdlib and numpy; its interface (the FMU's metadata) and the neutral
-    spec helper it uses (bundled into the FMU): stdlib only."""
+    spec helper it uses (bundled into the FMU): stdlib only; its state declaration: stdlib, numpy
+    and the bundled interface and state-format helpers."""
     stdlib = set(sys.stdlib_module_names)
+    bundled = {"interface.py": {"fmu_support.interface"},
+               "state.py": {"numpy", "fmu_support.interface", "fmu_support.state_format"}}
     for path in TAFF_DIR.glob("*.py"):
         if path.name == "taff_slave.py":
             continue  # the FMI adapter imports pythonfmu and fmu_support.slave; the flight core does not
-        allowed = stdlib | ({"fmu_support.interface"} if path.name == "interface.py" else {"numpy"})
+        allowed = stdlib | bundled.get(path.name, {"numpy"})
         for name in _absolute_imports(path):
             assert name in allowed or name.split(".")[0] in allowed, f"{path.name} imports {name}"
     spec_helper = TAFF_DIR.parent / "fmu_support" / "interface.py"
