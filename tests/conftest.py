@@ -122,7 +122,8 @@ TIERS = ("unit", "fmu", "closedloop")
 """The tiers, fastest first (pyproject.toml registers them): ``pytest -m unit`` runs the fast tier."""
 
 FIXTURE_TIERS = {"built_fmu": "fmu", "hold_fmu": "fmu", "probe_fmu": "fmu", "master_start_values": "closedloop",
-                 "recorded_taff_run": "closedloop", "inplane_run": "closedloop"}
+                 "recorded_taff_run": "closedloop", "inplane_run": "closedloop", "checkpointed_run": "closedloop",
+                 "plan_and_paths": "closedloop"}
 """Fixtures that put a test in at least this tier."""
 
 

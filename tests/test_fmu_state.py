@@ -18,6 +18,8 @@ from master.faults import INJECTOR_STATE
 from master.plan import RunPlan
 from master.scenario import load_scenario
 
+pytestmark = pytest.mark.unit
+
 K_STATE, N_AFTER = 700, 150
 """The state is taken at t = 7000 s and the run goes on 1500 s: the first maneuver of the default
 scenario (~7740 s) is commanded, burnt and reported within them."""

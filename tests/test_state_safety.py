@@ -19,6 +19,8 @@ from master.cosim import CheckpointError, run_scenario
 from master.fmi import FmuUnit, UnitError
 from master.scenario import load_scenario
 
+pytestmark = pytest.mark.fmu
+
 CHECKPOINT_FILES = ("master.json", *(f"{name}.fmustate" for name in UNIT_ORDER))
 
 
