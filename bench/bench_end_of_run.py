@@ -13,7 +13,7 @@ of summary.json without its wall-time keys (equal before and after a change: sam
 
 ``--rows N --from-csv FILE`` instead times, without a run, the two ways to the series of an
 N-row file (FILE's rows repeated: e.g. 86 400 rows, a 10-day run): ``read_time_series`` of the
-file, against :class:`master.results.TimeSeriesWriter` writing the rows and keeping them
+file, against :class:`master.results.timeseries.TimeSeriesWriter` writing the rows and keeping them
 (``write``, less the same rows written as bare CSV lines, is the cost of keeping them) and its
 ``series()``; and checks that both give the same bits.  It also times the CSV line itself against
 one that reuses the previous row's text of a column whose value is unchanged (the same type, equal
@@ -40,15 +40,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import master.cosim  # noqa: E402
-import master.report  # noqa: E402
-import master.results  # noqa: E402
+import master.engine.cosim  # noqa: E402
+import master.reports.run_report  # noqa: E402
+import master.results.summary  # noqa: E402
 from master.cli import main as taff_main  # noqa: E402
 
 TIMED = {
-    master.cosim: ("read_time_series", "summarize", "write_summary", "run_scenario"),
-    master.report: ("read_time_series", "summarize", "plot_fig7", "plot_errors", "write_report"),
-    master.cosim.Recorder: ("series",),  # the series from memory (after issue 14's summary change)
+    master.engine.cosim: ("read_time_series", "summarize", "write_summary", "run_scenario"),
+    master.reports.run_report: ("read_time_series", "summarize", "plot_fig7", "plot_errors", "write_report"),
+    master.engine.cosim.Recorder: ("series",),  # the series from memory (after issue 14's summary change)
 }
 """Module -> the names it calls that are timed (patched where they are looked up)."""
 
@@ -97,7 +97,7 @@ def series_without_a_run(csv: Path, n_rows: int) -> int:
                 fh.write(",".join(map(repr, values)) + "\n")
         bare_s = time.process_time() - c0
         c0 = time.process_time()
-        writer = master.results.TimeSeriesWriter(Path(tmp) / "kept.csv", header, rows_expected=n_rows)
+        writer = master.results.timeseries.TimeSeriesWriter(Path(tmp) / "kept.csv", header, rows_expected=n_rows)
         for values in rows:
             writer.write(values)
         writer.close()
@@ -106,7 +106,7 @@ def series_without_a_run(csv: Path, n_rows: int) -> int:
         kept = writer.series()
         series_s = time.process_time() - c0
         c0 = time.process_time()
-        read = master.results.read_time_series(Path(tmp) / "kept.csv")
+        read = master.results.timeseries.read_time_series(Path(tmp) / "kept.csv")
         read_s = time.process_time() - c0
         size = (Path(tmp) / "kept.csv").stat().st_size
     same = list(kept) == list(read) and all(kept[h].tobytes() == read[h].tobytes() for h in header)

@@ -24,13 +24,13 @@ sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "bench"))
 
 from synthetic import default_formation, run_flight  # noqa: E402
-from master import machine as machine_record  # noqa: E402
+from master.results import provenance as machine_record  # noqa: E402
 from taff_fmu.flight import NavSolution, TaffFlightSoftware  # noqa: E402
 from taff_fmu.telecommands import Telecommands  # noqa: E402
 
 
 def machine() -> str:
-    from bench_orbit import cpu_name
+    from master.results.provenance import cpu_name
 
     cpu = cpu_name()
     return f"{platform.node()} {platform.machine()} {cpu}, Python {platform.python_version()}, numpy {np.__version__}"

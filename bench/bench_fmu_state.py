@@ -19,12 +19,12 @@ import platform
 import statistics
 import time
 
-from master.build import ensure_built
-from master.connections import UNIT_ORDER
-from master.cosim import CoSimulation
-from master.machine import commit, cpu_name, load_averages
-from master.plan import RunPlan
-from master.scenario import load_scenario
+from master.fmutools.build import ensure_built
+from master.experiment.connections import UNIT_ORDER
+from master.engine.cosim import CoSimulation
+from master.results.provenance import commit, cpu_name, load_averages
+from master.experiment.plan import RunPlan
+from master.experiment.scenario import load_scenario
 
 
 def _median_us(fn, reps: int) -> float:

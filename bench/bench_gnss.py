@@ -28,9 +28,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from bench_orbit import cpu_name  # noqa: E402
 from gnss_fmu.config import GnssConfig  # noqa: E402
-from master import machine  # noqa: E402
+from master.results import provenance as machine  # noqa: E402
+from master.results.provenance import cpu_name  # noqa: E402
 from gnss_fmu.model import GnssModel, TruthEcef  # noqa: E402
 from gnss_fmu.constants import GM_EARTH_M3_S2, OMEGA_EARTH_RAD_S  # noqa: E402
 
@@ -76,7 +76,7 @@ def fmu_us(model_name: str, truth: list[TruthEcef]) -> float:
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from master.build import ensure_built
+    from master.fmutools.build import ensure_built
 
     path = ensure_built("gnss")
     md = read_model_description(str(path))
@@ -108,10 +108,10 @@ def fmu_us(model_name: str, truth: list[TruthEcef]) -> float:
 
 
 def master_fmu_us(model_name: str, truth: list[TruthEcef]) -> float:
-    """us per step of fmus/gnss.fmu as the testbed's master drives it (master.fmi.FmuUnit: fmpy's FMI
+    """us per step of fmus/gnss.fmu as the testbed's master drives it (master.engine.fmi.FmuUnit: fmpy's FMI
     functions on ctypes arrays prepared once): set the truth, doStep, read every output by type."""
-    from master.build import ensure_built
-    from master.fmi import FmuUnit
+    from master.fmutools.build import ensure_built
+    from master.engine.fmi import FmuUnit
 
     unit = FmuUnit("gnss", ensure_built("gnss"))
     rows = [np.concatenate((tr.leader_r_ecef_m, tr.leader_v_ecef_m_s, tr.chaser_r_ecef_m, tr.chaser_v_ecef_m_s)).tolist()

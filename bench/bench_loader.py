@@ -1,7 +1,7 @@
 """Cost of the FMUs' native loader per step in the fmpy master: loader-packed against bare pythonfmu FMUs.
 
 The loader-packed FMUs are ``fmus/*.fmu`` as ``taff build`` makes them; the bare ones are the same
-files with pythonfmu's binary back as ``binaries/linux64/<id>.so`` (``master.native_loader.unpack``),
+files with pythonfmu's binary back as ``binaries/linux64/<id>.so`` (``master.fmutools.native_loader.unpack``),
 so the two differ only in the binary the master loads.  Each run is one ``run_scenario`` of
 tandemx_n3 for ``--days`` in a fresh process; the runs alternate loader, bare, loader, bare, ...
 (``--pairs``) so that a drift of the machine's speed hits both alike.  Per run: the loop's wall
@@ -30,30 +30,30 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
-from master import machine  # noqa: E402
+from master.results import provenance as machine  # noqa: E402
 
 UNITS = ("orbit", "gnss", "taff")
 
 
 def bare_copies(fmu_dir: Path) -> dict[str, Path]:
     """Bare pythonfmu copies of the built FMUs in ``fmu_dir``."""
-    from master.build import ensure_built
-    from master.native_loader import unpack
+    from master.fmutools.build import ensure_built
+    from master.fmutools.native_loader import unpack
 
     return {name: unpack(ensure_built(name), fmu_dir / f"{name}.fmu") for name in UNITS}
 
 
 def one_run(variant: str, days: float, out: Path) -> dict:
     """One master run on the ``variant`` FMUs; returns the per-step figures."""
-    import master.cosim
-    from master.build import ensure_built
-    from master.scenario import load_scenario
+    import master.engine.cosim
+    from master.fmutools.build import ensure_built
+    from master.experiment.scenario import load_scenario
 
     with tempfile.TemporaryDirectory(prefix="bench-loader-") as tmp:
         paths = {name: ensure_built(name) for name in UNITS} if variant == "loader" else bare_copies(Path(tmp))
-        master.cosim.ensure_built = lambda name: paths[name]  # the one difference between the variants
+        master.engine.cosim.ensure_built = lambda name: paths[name]  # the one difference between the variants
         scenario = load_scenario("tandemx_n3").with_days(days)
-        result = master.cosim.run_scenario(scenario, out, quiet=True, checkpoints=False)
+        result = master.engine.cosim.run_scenario(scenario, out, quiet=True, checkpoints=False)
     steps = scenario.steps
     summary = result.summary
     return {"variant": variant, "steps": steps, "status": result.status,
@@ -78,8 +78,8 @@ def main(argv=None) -> int:
         print(json.dumps(one_run(args.one, args.days, args.out)))
         return 0
 
-    from bench_orbit import cpu_name
-    from master.build import UNITS, ensure_built
+    from master.results.provenance import cpu_name
+    from master.fmutools.build import UNITS, ensure_built
 
     for name in UNITS:
         ensure_built(name)

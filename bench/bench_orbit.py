@@ -9,7 +9,7 @@ shadow, Sun/Moon, relativity), default scenario, one simulated day:
   - fmu (unless --no-fmu): fmus/orbit.fmu through fmpy's FMU2Slave API, 10 s doStep, reading
     every output after each step (the API builds its ctypes arrays at every call);
   - master_fmu (unless --no-fmu): the same FMU as the testbed's master drives it,
-    master.fmi.FmuUnit: fmpy's FMI functions on ctypes arrays prepared once.
+    master.engine.fmi.FmuUnit: fmpy's FMI functions on ctypes arrays prepared once.
 Writes bench/orbit-results.md.
 
     python bench/bench_orbit.py [--days 1] [--no-fmu]
@@ -30,8 +30,8 @@ from pathlib import Path
 import brahe as bh
 import numpy as np
 
-from master import machine
-from master.machine import cpu_name  # noqa: F401 - also imported from here by the other benches
+from master.results import provenance as machine
+from master.results.provenance import CpuProbe, cpu_name
 from orbit_fmu import forces
 from orbit_fmu.config import OrbitConfig
 from orbit_fmu.model import OrbitModel, brahe_epoch, initial_states
@@ -73,7 +73,7 @@ def fmu(n: int, *, clock=time.perf_counter):
     """Time of n steps of fmus/orbit.fmu through fmpy (instantiate and initialise included)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
-    from master.build import ensure_built
+    from master.fmutools.build import ensure_built
     path = ensure_built("orbit")
     md = read_model_description(str(path))
     unzipdir = extract(str(path))
@@ -99,11 +99,11 @@ def fmu(n: int, *, clock=time.perf_counter):
 
 
 def master_fmu(n: int, *, clock=time.perf_counter):
-    """Time of n steps of fmus/orbit.fmu as the testbed's master drives it: master.fmi.FmuUnit (fmpy's
+    """Time of n steps of fmus/orbit.fmu as the testbed's master drives it: master.engine.fmi.FmuUnit (fmpy's
     FMI functions on ctypes arrays prepared once), doStep, then every output read by type (as
-    master.cosim does at every step); instantiate and initialise included."""
-    from master.build import ensure_built
-    from master.fmi import FmuUnit
+    master.engine.cosim does at every step); instantiate and initialise included."""
+    from master.fmutools.build import ensure_built
+    from master.engine.fmi import FmuUnit
 
     unit = FmuUnit("orbit", ensure_built("orbit"))
     outs = [v for v in unit.md.modelVariables if v.causality == "output"]
@@ -134,8 +134,6 @@ def warm_up(cfg: OrbitConfig, n: int, with_fmu: bool) -> None:
 def _rounds(cfg: OrbitConfig, n: int, repeat: int, with_fmu: bool) -> tuple[dict[str, list[np.ndarray]], list[float]]:
     """[wall, CPU] times of each part over ``repeat`` interleaved rounds (after :func:`warm_up`), and
     the other processes' cores (average busy cores not ours) of each round."""
-    from run_all import CpuProbe
-
     warm_up(cfg, n, with_fmu)
     times: dict[str, list[np.ndarray]] = {"bare": [], "unit": [], **({"fmu": [], "master_fmu": []} if with_fmu else {})}
     other: list[float] = []
@@ -168,7 +166,7 @@ def main(argv=None) -> int:
     names = {"bare": "brahe bare propagation, 2 satellites, one propagate_to each",
              "unit": "orbit model, OrbitModel.update every 10 s",
              "fmu": "fmus/orbit.fmu through fmpy's FMU2Slave API, doStep every 10 s + all outputs read",
-             "master_fmu": "fmus/orbit.fmu through fmpy as the master drives it (master.fmi.FmuUnit, prepared ports)"}
+             "master_fmu": "fmus/orbit.fmu through fmpy as the master drives it (master.engine.fmi.FmuUnit, prepared ports)"}
     lines = [
         "# Orbit unit benchmark",
         "",

@@ -52,7 +52,7 @@ _EVALUATE = """
 import pickle, sys
 sys.path.insert(0, sys.argv[1])
 import numpy as np
-from master.truth_geometry import TruthGeometry
+from master.truth.geometry import TruthGeometry
 cases = pickle.loads(open(sys.argv[2], "rb").read())
 out = [",".join(map(repr, TruthGeometry(roe_nominal_m=np.array(nom)).derive(t, row))) for t, row, nom in cases]
 open(sys.argv[3], "wb").write(pickle.dumps(out))

@@ -21,7 +21,7 @@ from pathlib import Path
 import brahe as bh
 import numpy as np
 
-from master import machine
+from master.results import provenance as machine
 from orbit_fmu.config import OrbitConfig
 from orbit_fmu.elements import chaser_elements_from_roe
 from orbit_fmu.model import OrbitModel

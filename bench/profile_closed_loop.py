@@ -1,6 +1,6 @@
 """Where a closed-loop step goes: each unit's own work against its FMI shell, and the master's parts.
 
-Runs ``--days`` (default 0.5) of ``tandemx_n3`` through ``master.cosim.run_scenario`` (no
+Runs ``--days`` (default 0.5) of ``tandemx_n3`` through ``master.engine.cosim.run_scenario`` (no
 checkpoints, as ``bench/profile_fmi_exchange.py``) with thread-CPU timers around the pieces that
 are the units' and the master's own work:
 
@@ -40,11 +40,11 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 import bench_orbit  # noqa: E402
 from gnss_fmu.model import GnssModel  # noqa: E402
-from master.cosim import run_scenario  # noqa: E402
-from master.machine import commit, cpu_name, git, load_averages  # noqa: E402
-from master.results import TimeSeriesWriter  # noqa: E402
-from master.scenario import load_scenario  # noqa: E402
-from master.truth_geometry import TruthGeometry  # noqa: E402
+from master.engine.cosim import run_scenario  # noqa: E402
+from master.results.provenance import commit, cpu_name, git, load_averages  # noqa: E402
+from master.results.timeseries import TimeSeriesWriter  # noqa: E402
+from master.experiment.scenario import load_scenario  # noqa: E402
+from master.truth.geometry import TruthGeometry  # noqa: E402
 from orbit_fmu.config import OrbitConfig  # noqa: E402
 from orbit_fmu.model import OrbitModel  # noqa: E402
 from orbit_fmu.propagator import SatellitePropagator  # noqa: E402

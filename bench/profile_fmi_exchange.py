@@ -1,6 +1,6 @@
 """The per-step cost of moving values across the FMI boundary (bench/profile-fmi-exchange.md).
 
-Runs ``tandemx_n3`` for half a day (4320 steps) through ``master.cosim.run_scenario``:
+Runs ``tandemx_n3`` for half a day (4320 steps) through ``master.engine.cosim.run_scenario``:
 
 1. unprofiled, ``--repeat`` times (default 3; the fastest run is kept, the machine is shared):
    wall time and ``unit_time_s`` per unit, as microseconds per step;
@@ -33,9 +33,9 @@ sys.path.insert(0, str(ROOT))
 
 import time  # noqa: E402
 
-from master import cosim  # noqa: E402
-from master.cosim import run_scenario  # noqa: E402
-from master.scenario import load_scenario  # noqa: E402
+from master.engine import cosim  # noqa: E402
+from master.engine.cosim import run_scenario  # noqa: E402
+from master.experiment.scenario import load_scenario  # noqa: E402
 
 EXCHANGE = (
     # (file suffix, function name): the slaves' side
@@ -48,9 +48,9 @@ EXCHANGE = (
     ("fmu_support/slave.py", "set_integer"), ("fmu_support/slave.py", "set_boolean"),
     ("~", "<built-in method builtins.setattr>"), ("~", "<built-in method builtins.getattr>"),
     # the master's side
-    ("master/fmi.py", "call"), ("master/fmi.py", "get"), ("master/fmi.py", "set"), ("master/fmi.py", "set_changed"),
-    ("master/cosim.py", "push"), ("master/cosim.py", "pull"), ("master/cosim.py", "row"),
-    ("master/cosim.py", "step"),
+    ("master/engine/fmi.py", "call"), ("master/engine/fmi.py", "get"), ("master/engine/fmi.py", "set"), ("master/engine/fmi.py", "set_changed"),
+    ("master/engine/cosim.py", "push"), ("master/engine/cosim.py", "pull"), ("master/engine/cosim.py", "row"),
+    ("master/engine/cosim.py", "step"),
 )
 
 

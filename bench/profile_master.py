@@ -3,8 +3,8 @@
 Runs ``--steps`` steps of a scenario's closed loop (default tandemx_n3) to collect real rows,
 then, on those rows and without the units:
 
-- ``derive``: :meth:`master.truth_geometry.TruthGeometry.derive` alone, us per row;
-- ``csv row``: :meth:`master.results.TimeSeriesWriter.write` of the prepared values alone;
+- ``derive``: :meth:`master.truth.geometry.TruthGeometry.derive` alone, us per row;
+- ``csv row``: :meth:`master.results.timeseries.TimeSeriesWriter.write` of the prepared values alone;
 - ``Recorder.write``: the whole row (recorded values + derive + CSV) as the run does it;
 
 each the median over ``--repeat`` passes of the mean CPU time per row.  ``--profile`` adds a cProfile of
@@ -32,12 +32,12 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
-from master.cosim import CoSimulation, Recorder  # noqa: E402
-from master.machine import cpu_name, load_averages  # noqa: E402
-from master.plan import RunPlan  # noqa: E402
-from master.results import TimeSeriesWriter  # noqa: E402
-from master.scenario import load_scenario  # noqa: E402
-from master.truth_geometry import DERIVED_COLUMNS, TruthGeometry  # noqa: E402
+from master.engine.cosim import CoSimulation, Recorder  # noqa: E402
+from master.results.provenance import cpu_name, load_averages  # noqa: E402
+from master.experiment.plan import RunPlan  # noqa: E402
+from master.results.timeseries import TimeSeriesWriter  # noqa: E402
+from master.experiment.scenario import load_scenario  # noqa: E402
+from master.truth.geometry import DERIVED_COLUMNS, TruthGeometry  # noqa: E402
 
 
 def collect_rows(scenario: str, steps: int) -> tuple[list[tuple[float, dict]], list[str], tuple[float, ...]]:

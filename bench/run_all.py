@@ -15,7 +15,7 @@ campaign scaling, the earlier Monte Carlo issue's:
    as the master drives it);
 4. the closed loop against the physics, side by side in this run: brahe's bare propagation of
    the scenario's two orbits over the loop's days (``bench_orbit.bare`` with the scenario's orbit
-   parameters), then the closed loop of tandemx_n3 (``master.cosim.run_scenario``, whole call:
+   parameters), then the closed loop of tandemx_n3 (``master.engine.cosim.run_scenario``, whole call:
    FMU loading, stepping, CSV, summary); goal ratio <= 2.0 (stretch 1.5); the shares of
    ``unit_time_s`` (orbit, gnss, taff, master);
 5. a campaign of 8 short runs on a LocalCluster of 1 and of 2 worker processes: throughput,
@@ -44,7 +44,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
-from master import machine  # noqa: E402
+from master.results import provenance as machine  # noqa: E402
+from master.results.provenance import CpuProbe  # noqa: E402
 
 GOAL_FLIGHT_CORE_US = 50.0
 GOAL_GNSS_US = 40.0
@@ -60,45 +61,9 @@ def _verdict(ok: bool) -> str:
 
 
 def _load() -> str:
-    from master.machine import load_averages
+    from master.results.provenance import load_averages
 
     return load_averages()
-
-
-class CpuProbe:
-    """CPU used by the machine and by this process tree over a part of the benchmark (psutil).
-
-    ``other_cores``: the average number of cores that other processes kept busy meanwhile
-    (machine busy time minus this process tree's, over the wall time): 0 on an idle machine.
-    """
-
-    def __init__(self) -> None:
-        import psutil
-
-        self._psutil = psutil
-        self.t0 = time.perf_counter()
-        self.busy0, self.own0 = self._busy(), self._own()
-
-    def _busy(self) -> float:
-        c = self._psutil.cpu_times()
-        return c.user + c.nice + c.system + getattr(c, "irq", 0.0) + getattr(c, "softirq", 0.0)
-
-    def _own(self) -> float:
-        me = self._psutil.Process()
-        t = me.cpu_times()
-        total = t.user + t.system + t.children_user + t.children_system
-        for child in me.children(recursive=True):
-            try:
-                ct = child.cpu_times()
-                total += ct.user + ct.system
-            except self._psutil.Error:
-                pass
-        return total
-
-    def stop(self) -> dict:
-        wall = time.perf_counter() - self.t0
-        busy, own = self._busy() - self.busy0, self._own() - self.own0
-        return {"wall_s": wall, "own_cores": own / wall, "other_cores": max(0.0, busy - own) / wall}
 
 
 def bench_flight_core(calls: int) -> dict:
@@ -144,9 +109,9 @@ def bench_orbit(days: float, repeat: int = 3) -> dict:
 def bench_closed_loop(days: float, work: Path) -> dict:
     """brahe's bare propagation of the scenario's two orbits over ``days``, then the closed loop of the same days."""
     import bench_orbit
-    from master.cosim import run_scenario
-    from master.plan import RunPlan
-    from master.scenario import load_scenario
+    from master.engine.cosim import run_scenario
+    from master.experiment.plan import RunPlan
+    from master.experiment.scenario import load_scenario
     from orbit_fmu.config import OrbitConfig
 
     scenario = load_scenario("tandemx_n3").with_days(days)
@@ -169,8 +134,8 @@ def bench_closed_loop(days: float, work: Path) -> dict:
 
 
 def bench_campaign(runs: int, days: float, workers: int, work: Path) -> dict:
-    from master.montecarlo import dask_client, run_campaign
-    from master.scenario import load_scenario
+    from master.campaigns.montecarlo import dask_client, run_campaign
+    from master.experiment.scenario import load_scenario
 
     scenario = load_scenario("tandemx_n3").with_days(days)
     out = work / f"campaign_{workers}w"
@@ -269,7 +234,7 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         "|---|---:|",
         f"| GnssModel.update (both receivers, the ISL) | {gn['model_us'][0]:.1f} ({gn['model_us'][1]:.1f}) |",
         f"| fmus/gnss.fmu through fmpy's FMU2Slave API (set truth, doStep, read every output; ctypes arrays built at each call) | {gn['fmu_us'][0]:.1f} ({gn['fmu_us'][1]:.1f}) |",
-        f"| fmus/gnss.fmu as the master drives it (master.fmi.FmuUnit, ctypes arrays prepared once) | {gn['master_fmu_us'][0]:.1f} ({gn['master_fmu_us'][1]:.1f}) |",
+        f"| fmus/gnss.fmu as the master drives it (master.engine.fmi.FmuUnit, ctypes arrays prepared once) | {gn['master_fmu_us'][0]:.1f} ({gn['master_fmu_us'][1]:.1f}) |",
         "",
         f"Other processes kept {gn['cpu']['other_cores']:.2f} cores busy meanwhile.",
         "",
@@ -280,7 +245,7 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         *(f"| {label} | {orb[k][0]:.2f} | {orb[k][1]:.2f} | {orb[k][0] / orb['bare_s'][0]:.2f} | {orb[k][1] / orb['bare_s'][1]:.2f} |"
           for label, k in (("brahe bare propagation, 2 satellites", "bare_s"), ("orbit model, update every 10 s", "unit_s"),
                            ("fmus/orbit.fmu through fmpy's FMU2Slave API (ctypes arrays built at each call)", "fmu_s"),
-                           ("fmus/orbit.fmu as the master drives it (master.fmi.FmuUnit, ctypes arrays prepared once)", "master_fmu_s"))),
+                           ("fmus/orbit.fmu as the master drives it (master.engine.fmi.FmuUnit, ctypes arrays prepared once)", "master_fmu_s"))),
         "",
         f"Other processes kept {orb['cpu']['other_cores']:.2f} cores busy meanwhile.",
         "",
@@ -354,7 +319,7 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         " is what another process's load disturbs least); wall-time ratios are given beside them.",
         "- The gnss and orbit goals are judged on each figure: the model's own work, and the FMU's through fmpy (the model"
         " plus pythonfmu's and fmpy's per-call and per-variable costs), both through fmpy's FMU2Slave API (which builds"
-        " its ctypes arrays at every call) and as the testbed's master drives the FMU (master.fmi.FmuUnit: fmpy's FMI"
+        " its ctypes arrays at every call) and as the testbed's master drives the FMU (master.engine.fmi.FmuUnit: fmpy's FMI"
         " functions on arrays prepared once).",
         "- How each part was profiled and sped up: bench/*profile*.md.",
         "",
@@ -377,11 +342,11 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.quick:
         args.calls, args.gnss_days, args.orbit_days, args.loop_days, args.campaign_days = 500, 0.05, 0.1, 0.2, 0.05
-    from master.build import UNITS, ensure_built
+    from master.fmutools.build import UNITS, ensure_built
 
     for name in UNITS:  # built before any timing
         ensure_built(name)
-    from master.machine import cpu_name
+    from master.results.provenance import cpu_name
 
     t_start = time.perf_counter()
     dirty = machine.git("status", "--porcelain", "--untracked-files=no")

@@ -17,7 +17,7 @@ from pathlib import Path
 
 
 def _add_build(subparsers: argparse._SubParsersAction) -> None:
-    from master import build  # light: pythonfmu and fmpy are imported only when building
+    from master.fmutools import build  # light: pythonfmu and fmpy are imported only when building
 
     parser = subparsers.add_parser(
         "build",
@@ -39,7 +39,7 @@ def _add_build(subparsers: argparse._SubParsersAction) -> None:
 def _scenario_or_none(command: str, name: str | None, days: float | None = None, fmus: Sequence[str] = ()):
     """The validated scenario (with ``days`` and the ``--fmu UNIT=FILE`` given), or None after
     printing the one-line reason."""
-    from master.scenario import ScenarioError, load_scenario
+    from master.experiment.scenario import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(name)
@@ -53,7 +53,7 @@ def _scenario_or_none(command: str, name: str | None, days: float | None = None,
 
 def _fmu_units(fmus: Sequence[str]) -> dict[str, str]:
     """``--fmu UNIT=FILE.fmu`` options as ``{unit: path}`` (the paths checked by :meth:`Scenario.with_units`)."""
-    from master.scenario import ScenarioError
+    from master.experiment.scenario import ScenarioError
 
     units = {}
     for item in fmus:
@@ -66,7 +66,7 @@ def _fmu_units(fmus: Sequence[str]) -> dict[str, str]:
 
 def _build_project_units(command: str, plan) -> None:
     """Build the project's FMUs the plan runs where stale, saying so (raises BuildError: main's one line)."""
-    from master.build import ensure_built
+    from master.fmutools.build import ensure_built
 
     for unit in plan.project_units():
         ensure_built(unit, log=lambda line: print(f"taff {command}: {line}", file=sys.stderr))
@@ -75,8 +75,8 @@ def _build_project_units(command: str, plan) -> None:
 def _plan_or_none(command: str, scenario):
     """The run plan of a scenario, or None after printing one line per problem of an FMU given
     for a unit (nothing is instantiated)."""
-    from master.fmu_check import UnitRefused
-    from master.plan import RunPlan
+    from master.experiment.foreign import UnitRefused
+    from master.experiment.plan import RunPlan
 
     try:
         plan = RunPlan.from_scenario(scenario)
@@ -93,7 +93,7 @@ def _plan_or_none(command: str, scenario):
 
 
 def _print_refused(command: str, exc) -> None:
-    """One line per problem of a refused FMU (:class:`master.fmu_check.UnitRefused`), then the count."""
+    """One line per problem of a refused FMU (:class:`master.experiment.foreign.UnitRefused`), then the count."""
     for line in exc.problems:
         print(f"taff {command}: {line}", file=sys.stderr)
     print(f"taff {command}: {len(exc.problems)} problem(s): nothing was started (taff check-fmu UNIT FILE.fmu shows the whole table)",
@@ -108,8 +108,8 @@ def _add_fmu_option(parser: argparse.ArgumentParser) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from master.cosim import run_scenario
-    from master.report import write_report
+    from master.engine.cosim import run_scenario
+    from master.reports.run_report import write_report
 
     scenario = _scenario_or_none("run", args.scenario, args.days, args.fmu)
     if scenario is None:
@@ -127,7 +127,7 @@ def _run(args: argparse.Namespace) -> int:
         for note in scenario.data_notes():
             print(f"taff run: {note} (summary.json data_notes)", file=sys.stderr)
 
-    from master.cosim import CheckpointError
+    from master.engine.cosim import CheckpointError
 
     try:
         result = run_scenario(plan, out, quiet=args.quiet, resume_from=args.resume, on_start=started)
@@ -183,7 +183,7 @@ def _add_run(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from master.report import write_report
+    from master.reports.run_report import write_report
 
     try:
         path = write_report(args.run_dir)
@@ -205,7 +205,7 @@ def _add_report(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _export_ssp(args: argparse.Namespace) -> int:
-    from master.ssp import SspExportError, export_ssp
+    from master.export.ssp import SspExportError, export_ssp
 
     scenario = _scenario_or_none("export-ssp", args.scenario, fmus=args.fmu)
     if scenario is None:
@@ -229,7 +229,7 @@ def _add_export_ssp(subparsers: argparse._SubParsersAction) -> None:
         help="write the testbed of a scenario as an SSP 1.0 file (three FMUs, connections, parameters)",
         description=(
             "Write an SSP 1.0 file: SystemStructure.ssd with the components orbit, gnss, taff, their\n"
-            "connectors and the connections of master/connections.py; the FMUs under resources/; the\n"
+            "connectors and the connections of master/experiment/connections.py; the FMUs under resources/; the\n"
             "start values the fmpy master sets (the run plan: parameters, seeds, sensor faults, initial\n"
             "telecommands) as resources/<unit>.ssv parameter bindings.\n"
             "Validated against the SSP 1.0 schemas shipped with fmpy; readable by fmpy.ssp.ssd.read_ssd."),
@@ -244,15 +244,15 @@ def _add_export_ssp(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _check_fmu(args: argparse.Namespace) -> int:
-    from master.fmu_check import check_fmu
-    from master.schema import INTERFACES
+    from master.experiment.foreign import check_fmu
+    from master.experiment.schema import INTERFACES
 
     if args.unit not in INTERFACES:
         print(f"taff check-fmu: unknown unit {args.unit!r} (units: {', '.join(INTERFACES)})", file=sys.stderr)
         return 2
     start_values = {}
     if args.scenario is not None:
-        from master.plan import RunPlan
+        from master.experiment.plan import RunPlan
 
         scenario = _scenario_or_none("check-fmu", args.scenario)
         if scenario is None:
@@ -296,7 +296,7 @@ def _add_check_fmu(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _montecarlo(args: argparse.Namespace) -> int:
-    from master.montecarlo import CampaignError, run_campaign
+    from master.campaigns.montecarlo import CampaignError, run_campaign
 
     scenario = _scenario_or_none("montecarlo", args.scenario, args.days, args.fmu)
     if scenario is None or _plan_or_none("montecarlo", scenario) is None:  # its [units] and --fmu checked before any worker starts
@@ -331,7 +331,7 @@ def _add_montecarlo(subparsers: argparse._SubParsersAction) -> None:
         help="run a Monte Carlo campaign of a scenario on Dask (local cluster or --scheduler), resumable",
         description=(
             "Run M runs of a scenario with seeds derived from the scenario seed and the run number, and the\n"
-            "parameter dispersions of its [montecarlo] section (master/dispersion.py), on a Dask LocalCluster of\n"
+            "parameter dispersions of its [montecarlo] section (master/campaigns/dispersion.py), on a Dask LocalCluster of\n"
             "W single-threaded worker processes or on an existing scheduler.  Each run is written to\n"
             "DIR/runs/run_XXXX/ as it finishes; a run that fails is reported with its seed and the others go on;\n"
             "the same command again resumes (runs whose summary.json says completed are not redone).  Writes\n"
@@ -357,9 +357,9 @@ def _add_montecarlo(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _faults(args: argparse.Namespace) -> int:
-    from master.fault_campaign import FAULT_DIR, fault_scenarios, run_campaign, table_markdown
-    from master.fmu_check import UnitRefused
-    from master.scenario import ScenarioError
+    from master.campaigns.fault_campaign import FAULT_DIR, fault_scenarios, run_campaign, table_markdown
+    from master.experiment.foreign import UnitRefused
+    from master.experiment.scenario import ScenarioError
 
     paths = fault_scenarios()
     if args.only:
@@ -436,7 +436,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "handler", None) is None:
         parser.print_help(sys.stderr)
         return 2
-    from master.build import BuildError
+    from master.fmutools.build import BuildError
 
     try:
         return int(args.handler(args) or 0)

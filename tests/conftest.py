@@ -1,8 +1,8 @@
 """Shared fixtures of the test suite.
 
 ``built_fmu(name) -> Path`` gives the up-to-date ``fmus/<name>.fmu`` (``name`` in
-``master.build.UNITS``: orbit, gnss, taff), building it on first use in the session
-when its sources changed (``master.build.ensure_built``).  Nothing is skipped: a
+``master.fmutools.build.UNITS``: orbit, gnss, taff), building it on first use in the session
+when its sources changed (``master.fmutools.build.ensure_built``).  Nothing is skipped: a
 missing slave module or a failed build makes every test that asks for that FMU
 fail with the build's message.
 
@@ -31,8 +31,8 @@ from pathlib import Path
 
 import pytest
 
-from master.build import BuildError, ensure_built
-from master.fmi import FmuUnit
+from master.fmutools.build import BuildError, ensure_built
+from master.engine.fmi import FmuUnit
 
 
 @pytest.fixture(scope="session")
@@ -68,7 +68,7 @@ def hold_fmu(tmp_path_factory) -> Path:
 def master_start_values(built_fmu, monkeypatch):
     """Factory ``(scenario, out_dir) -> {unit: {name: value}}``: the values the master set on each
     unit in initialisation mode, recorded from its FMI calls in a 9-step run (the shortest a scenario may be)."""
-    from master.cosim import run_scenario
+    from master.engine.cosim import run_scenario
 
     def record(scenario, out_dir):
         seen: dict[str, dict] = {}
@@ -98,8 +98,8 @@ RECORDED_ISL_OUTAGE = "4000-4300"  # leader's solution missing: NaN inputs, lead
 @pytest.fixture(scope="session")
 def recorded_taff_run(tmp_path_factory):
     """(scenario, timeseries.csv path, its rows) of a short fmpy-master run (module docstring)."""
-    from master.cosim import run_scenario
-    from master.scenario import load_scenario
+    from master.engine.cosim import run_scenario
+    from master.experiment.scenario import load_scenario
 
     base = load_scenario("tandemx_n3").with_days(0.1)
     scenario = dataclasses.replace(

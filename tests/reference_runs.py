@@ -76,14 +76,14 @@ def case_file(name: str, days: float) -> Path:
 def discrete_columns() -> set[str]:
     """``time`` and every integer or boolean output of the three units."""
     from fmu_support.interface import BOOLEAN, INTEGER
-    from master.schema import INTERFACES
+    from master.experiment.schema import INTERFACES
 
     return {"time", *(n for iface in INTERFACES.values() for n in iface.names("output", INTEGER, BOOLEAN))}
 
 
 def column_units() -> dict[str, str]:
     """The physical unit of each column the units declare (the master's truth geometry: by its name)."""
-    from master.schema import INTERFACES
+    from master.experiment.schema import INTERFACES
 
     units = {}
     for iface in INTERFACES.values():
@@ -112,8 +112,8 @@ def family(column: str) -> str:
 
 def run_cases(work: Path) -> dict[str, Path]:
     """Run every case into ``work``; the path of each one's ``timeseries.csv``."""
-    from master.cosim import run_scenario
-    from master.scenario import load_scenario
+    from master.engine.cosim import run_scenario
+    from master.experiment.scenario import load_scenario
 
     out = {}
     for name, days in CASES:
@@ -126,7 +126,7 @@ def run_cases(work: Path) -> dict[str, Path]:
 
 def read_series(path: Path) -> dict[str, np.ndarray]:
     """A time series (``.csv`` or ``.csv.gz``) as columns of floats."""
-    from master.results import read_time_series
+    from master.results.timeseries import read_time_series
 
     if path.suffix != ".gz":
         return read_time_series(path)
@@ -223,7 +223,7 @@ def measure_tolerances(runs: dict[str, dict[str, Path]]) -> dict:
 
 
 def record() -> int:
-    from master.machine import commit, cpu_name
+    from master.results.provenance import commit, cpu_name
 
     REFERENCE_DIR.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="taff-reference-") as tmp:

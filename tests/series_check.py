@@ -1,7 +1,7 @@
 """The time series a run keeps in memory (``RunResult.series``, what summary.json and the report
 are computed from) against its file read back."""
 
-from master.results import read_time_series
+from master.results.timeseries import read_time_series
 
 
 def assert_series_is_the_files(result) -> None:

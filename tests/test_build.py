@@ -1,4 +1,4 @@
-"""Tests of master/build.py (``taff build``).
+"""Tests of master/fmutools/build.py (``taff build``).
 
 Two tiers:
 - the machinery, on the probe unit ``tests/data/tbuild_probe_fmu`` (fast: the XML
@@ -22,11 +22,13 @@ from xml.etree import ElementTree as ET
 
 import pytest
 
-from master import build, model_description
-from master.build import BuildError, FmuSpec, ensure_built
+from master.fmutools import build
+
+from master.fmutools import model_description
+from master.fmutools.build import BuildError, FmuSpec, ensure_built
 from master.cli import main as taff_main
-from master.fmu_validation import validate_fmu
-from master.model_description import ModelDescriptionError, postprocess_model_description, read_model_structure
+from master.fmutools.validation import validate_fmu
+from master.fmutools.model_description import ModelDescriptionError, postprocess_model_description, read_model_structure
 
 pytestmark = pytest.mark.unit
 

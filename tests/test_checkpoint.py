@@ -8,12 +8,12 @@ import json
 import numpy as np
 import pytest
 
-from master.connections import UNIT_ORDER
-from master.cosim import CheckpointError, run_scenario
-from master.faults import parse_faults
-from master.plan import RunPlan
-from master.results import read_time_series
-from master.scenario import load_scenario
+from master.experiment.connections import UNIT_ORDER
+from master.engine.cosim import CheckpointError, run_scenario
+from master.experiment.faults import parse_faults
+from master.experiment.plan import RunPlan
+from master.results.timeseries import read_time_series
+from master.experiment.scenario import load_scenario
 from series_check import assert_series_is_the_files
 
 pytestmark = pytest.mark.closedloop

@@ -12,7 +12,7 @@ pytestmark = pytest.mark.unit
 
 REPO = Path(__file__).resolve().parents[1]
 MODULES = sorted(".".join(p.relative_to(REPO).with_suffix("").parts) for pkg in ("fmu_support", "orbit_fmu", "gnss_fmu", "taff_fmu", "master")
-                 for p in (REPO / pkg).glob("*.py") if p.name != "__init__.py")
+                 for p in (REPO / pkg).rglob("*.py") if p.name != "__init__.py")
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -5,7 +5,7 @@ A short closed loop (tandemx_n3, 0.1 day, with a ground maneuver and an ISL outa
 it so that the a-priori inputs and the invalid-leader path are exercised; ``recorded_taff_run`` of
 tests/conftest.py) runs through the fmpy master; its timeseries.csv (written with repr(float), so
 every value round-trips exactly) feeds taff.fmu in libcosimpy step by step at 10 s.  The inputs
-are the ones the master connects into taff (master/connections.py), the initial values the ones
+are the ones the master connects into taff (master/experiment/connections.py), the initial values the ones
 the master sets from the scenario.
 The libcosim run is a separate process (tests/libcosim_taff_host.py): pythonfmu FMUs share the
 interpreter of the process that loads them, and in this process ``taff_fmu`` is already imported
@@ -27,10 +27,10 @@ import pytest
 
 pytest.importorskip("libcosimpy")
 
-from master.build import ensure_built  # noqa: E402
-from master.connections import connections, inputs_of  # noqa: E402
-from master.plan import RunPlan  # noqa: E402
-from master.scenario import STEP_S  # noqa: E402
+from master.fmutools.build import ensure_built  # noqa: E402
+from master.experiment.connections import connections, inputs_of  # noqa: E402
+from master.experiment.plan import RunPlan  # noqa: E402
+from master.experiment.scenario import STEP_S  # noqa: E402
 
 pytestmark = pytest.mark.closedloop
 

@@ -9,11 +9,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from master.connections import UNIT_ORDER
-from master.fault_campaign import assess, commands_while_invalid, fault_scenarios, first_burns_without_second, recovery_time_s
-from master.faults import FaultInjector, parse_faults
-from master.plan import RunPlan
-from master.scenario import ScenarioError, load_scenario
+from master.experiment.connections import UNIT_ORDER
+from master.campaigns.fault_campaign import assess, commands_while_invalid, fault_scenarios, first_burns_without_second, recovery_time_s
+from master.engine.hooks import FaultInjector
+from master.experiment.faults import parse_faults
+from master.experiment.plan import RunPlan
+from master.experiment.scenario import ScenarioError, load_scenario
 
 pytestmark = pytest.mark.unit
 
@@ -260,8 +261,8 @@ def fault_runs(tmp_path_factory, built_fmu):
 @pytest.mark.parametrize("path", fault_scenarios(), ids=lambda p: p.stem)
 def test_fault_scenario_behaves_as_documented(fault_runs, path):
     """Each fault scenario (half a day) through the master: docs/faults.md's checks all pass."""
-    from master.cosim import run_scenario
-    from master.results import read_time_series
+    from master.engine.cosim import run_scenario
+    from master.results.timeseries import read_time_series
 
     scenario = load_scenario(path)
     assert scenario.faults and scenario.days <= 1.0
@@ -276,7 +277,7 @@ def test_fault_scenario_behaves_as_documented(fault_runs, path):
 
 
 def test_every_kind_has_a_fault_scenario():
-    from master.faults import KINDS
+    from master.experiment.faults import KINDS
 
     kinds = {f.kind for p in fault_scenarios() for f in load_scenario(p).faults}
     assert kinds == set(KINDS)

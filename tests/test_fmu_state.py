@@ -12,11 +12,11 @@ import pytest
 
 from fmu_support.state_format import (FLOAT, MAGIC, Array, Attrs, Keys, StateError, StateLayout, StateRefused, decode_tree,
                                       encode_tree)
-from master.connections import UNIT_ORDER
-from master.cosim import CoSimulation
-from master.faults import INJECTOR_STATE
-from master.plan import RunPlan
-from master.scenario import load_scenario
+from master.experiment.connections import UNIT_ORDER
+from master.engine.cosim import CoSimulation
+from master.engine.hooks import INJECTOR_STATE
+from master.experiment.plan import RunPlan
+from master.experiment.scenario import load_scenario
 
 pytestmark = pytest.mark.unit
 

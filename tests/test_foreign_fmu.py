@@ -34,15 +34,15 @@ from fmpy.ssp.ssd import read_ssd
 
 from foreign_fmus import corrupt, replace_member, rewrite_model_description, variable
 from master.cli import main as taff_main
-from master.connections import UNIT_ORDER
-from master.cosim import run_scenario
-from master.fmi import FmuUnit
-from master.fmu_check import check_fmu, file_sha256
-from master.results import shown_path
-from master.plan import RunPlan
-from master.results import read_time_series
-from master.scenario import ScenarioError, load_scenario
-from master.schema import INTERFACES
+from master.experiment.connections import UNIT_ORDER
+from master.engine.cosim import run_scenario
+from master.engine.fmi import FmuUnit
+from master.experiment.foreign import check_fmu, file_sha256
+from master.results.provenance import shown_path
+from master.experiment.plan import RunPlan
+from master.results.timeseries import read_time_series
+from master.experiment.scenario import ScenarioError, load_scenario
+from master.experiment.schema import INTERFACES
 from orbit_fmu.forces import use_bundled_data
 
 pytestmark = pytest.mark.fmu
@@ -186,7 +186,7 @@ def expected_mean_du_m(series: dict[str, np.ndarray], *, drag: bool = True) -> n
 
 
 DRIFT_TOLERANCE_M = 0.5
-"""The first-order mean ROE truth (master/truth_elements.py) keeps part of the orbit-frequency
+"""The first-order mean ROE truth (master/truth/mean_elements.py) keeps part of the orbit-frequency
 terms it removes from the osculating aDu (0.7 m, docs/validation.md): its own mean Da wobbles by
 about 0.07 m here, which over an orbit is 0.5 m of aDu.  The drag adds 2.5 m over the half day
 (checked below to be resolved), the J2 derivatives 0.3 m."""
@@ -224,7 +224,7 @@ def test_no_resume_without_fmu_state(capsys, tmp_path, hold_fmu, built):
 
 def test_the_own_fmus_copied_elsewhere_give_the_same_bytes_and_resume(capsys, tmp_path, built, monkeypatch):
     """taff.fmu and gnss.fmu copied and passed with two --fmu options; 1.1 orbits (one checkpoint)."""
-    import master.plan
+    import master.experiment.plan
 
     copies = {unit: tmp_path / "elsewhere" / f"my_{unit}.fmu" for unit in ("taff", "gnss")}
     copies["taff"].parent.mkdir()
@@ -233,7 +233,7 @@ def test_the_own_fmus_copied_elsewhere_give_the_same_bytes_and_resume(capsys, tm
     days = str(1.1 * ORBIT_STEPS * 10.0 / 86400.0)
     rc_a, _ = _taff(capsys, "run", "--days", days, "--quiet", "--out", tmp_path / "default")
     asked = []
-    monkeypatch.setattr(master.plan, "ensure_built", lambda unit: asked.append(unit) or built[unit])
+    monkeypatch.setattr(master.experiment.plan, "ensure_built", lambda unit: asked.append(unit) or built[unit])
     rc_b, err = _taff(capsys, "run", "--days", days, "--quiet", "--fmu", f"taff={copies['taff']}", "--fmu", f"gnss={copies['gnss']}",
                       "--out", tmp_path / "copy")
     assert rc_a == rc_b == 0
@@ -396,7 +396,7 @@ def test_the_projects_own_fmus_pass_their_own_check(unit, built):
 
 
 def test_a_campaign_with_a_foreign_unit_does_not_build_the_projects_one(built):
-    from master.montecarlo import prepare_worker
+    from master.campaigns.montecarlo import prepare_worker
 
     assert set(prepare_worker(("taff",))) == {"orbit", "gnss"}
 

@@ -353,8 +353,8 @@ def test_every_parameter_has_a_unit_a_range_and_a_meaning():
 
 # ----------------------------------------------------------------------------- scenario
 def test_scenario_chooses_the_model_and_passes_the_epoch(tmp_path):
-    from master.plan import RunPlan
-    from master.scenario import ScenarioError, load_scenario
+    from master.experiment.plan import RunPlan
+    from master.experiment.scenario import ScenarioError, load_scenario
 
     s = load_scenario("tandemx_n3_gnss_measurement")
     g = RunPlan.from_scenario(s).start_values["gnss"]
@@ -372,10 +372,10 @@ def test_scenario_chooses_the_model_and_passes_the_epoch(tmp_path):
 @pytest.mark.closedloop
 def test_closed_loop_through_the_master_with_the_measurement_model(tmp_path, built_fmu):
     """The scenario reaches the FMU (model, epoch), the new outputs are recorded, TAFF gets fixes."""
-    from master.connections import UNIT_ORDER
-    from master.cosim import run_scenario
-    from master.results import read_time_series
-    from master.scenario import load_scenario
+    from master.experiment.connections import UNIT_ORDER
+    from master.engine.cosim import run_scenario
+    from master.results.timeseries import read_time_series
+    from master.experiment.scenario import load_scenario
 
     for name in UNIT_ORDER:
         built_fmu(name)

@@ -6,7 +6,7 @@
   disagreements found in review (leader_i_deg 0 and 180, orbit max_dv 0, rx_correlation < 0,
   isl_max_range 0) and a too-early first ground burn now stop the load with exit code 2;
 - the Monte Carlo defaults and clips are the interfaces';
-- docs/interfaces.md is what master/interface_doc.py generates (a stale doc fails here);
+- docs/interfaces.md is what master/export/interface_doc.py generates (a stale doc fails here);
 - the connection table is checked against the interfaces at import.
 No FMU is built: slaves are instantiated in plain Python (pythonfmu allows it).
 """
@@ -20,9 +20,9 @@ import pytest
 
 from fmu_support.interface import INPUT, OUTPUT, PARAMETER, Range
 from master.cli import main as taff_main
-from master.connections import CONNECTIONS, Connection, ConnectionTableError, check_table
-from master.schema import INTERFACES, SCHEMA, SECTION_UNIT
-from master.scenario import ScenarioError, load_scenario
+from master.experiment.connections import CONNECTIONS, Connection, ConnectionTableError, check_table
+from master.experiment.schema import INTERFACES, SCHEMA, SECTION_UNIT
+from master.experiment.scenario import ScenarioError, load_scenario
 
 pytestmark = pytest.mark.unit
 
@@ -195,7 +195,7 @@ def test_a_refused_telecommand_stays_injectable_through_a_fault(tmp_path):
 def test_monte_carlo_disperses_about_the_interface_defaults_and_clips_to_the_ranges():
     import dataclasses
 
-    from master.dispersion import disperse
+    from master.campaigns.dispersion import disperse
 
     bare = load_scenario("tandemx_n3")
     bare = dataclasses.replace(bare, orbit={}, gnss={}, montecarlo={"thrust_n_sigma": 0.5, "gps_sigma_scale_sigma": 1.0})
@@ -221,17 +221,17 @@ def test_clip_stays_inside_an_open_end():
 # ---------------------------------------------------------------- generated doc, connection table
 
 def test_interfaces_doc_is_generated_and_current():
-    """docs/interfaces.md is master/interface_doc.py's output: regenerate with
-    ``python -m master.interface_doc --write`` after changing an interface."""
-    from master.interface_doc import DOC_PATH, generate
+    """docs/interfaces.md is master/export/interface_doc.py's output: regenerate with
+    ``python -m master.export.interface_doc --write`` after changing an interface."""
+    from master.export.interface_doc import DOC_PATH, generate
 
     text = generate()
-    assert DOC_PATH.read_text(encoding="utf-8") == text, "docs/interfaces.md is stale: python -m master.interface_doc --write"
+    assert DOC_PATH.read_text(encoding="utf-8") == text, "docs/interfaces.md is stale: python -m master.export.interface_doc --write"
     for unit in INTERFACES.values():  # every variable by its full name, none by a family pattern
         for v in unit:
             assert f"| `{v.name}` |" in text, v.name
-    from master.results import SUMMARY_KEYS
-    from master.truth_geometry import DERIVED
+    from master.results.summary import SUMMARY_KEYS
+    from master.truth.geometry import DERIVED
 
     assert all(f"| `{name}` |" in text for name in (*DERIVED, *SUMMARY_KEYS))
 
@@ -240,8 +240,8 @@ def test_summary_keys_are_the_documented_ones(tmp_path):
     """SUMMARY_KEYS (the doc's table) lists exactly the keys summarize() writes."""
     import numpy as np
 
-    from master.results import SUMMARY_KEYS, RunInfo, summarize
-    from master.truth_geometry import DERIVED
+    from master.results.summary import SUMMARY_KEYS, RunInfo, summarize
+    from master.truth.geometry import DERIVED
 
     t = 10.0 * np.arange(1, 11)
     series = {n: np.zeros_like(t) for u in INTERFACES.values() for n in u.names(OUTPUT)}
@@ -252,7 +252,7 @@ def test_summary_keys_are_the_documented_ones(tmp_path):
 
 
 def test_the_connection_table_fits_the_interfaces_and_a_bad_row_is_refused():
-    check_table(CONNECTIONS, INTERFACES)  # what the import of master.connections did
+    check_table(CONNECTIONS, INTERFACES)  # what the import of master.experiment.connections did
     for c in CONNECTIONS:
         assert INTERFACES[c.src_unit][c.src].causality == OUTPUT and INTERFACES[c.dst_unit][c.dst].causality == INPUT
     bad = [Connection("gnss", "leader_nav_r_ecef_q", "taff", "leader_nav_r_ecef_x", "navigation"),

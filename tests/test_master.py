@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 
 from master.cli import main as taff_main
-from master.connections import CONNECTIONS, UNIT_ORDER
-from master.cosim import run_scenario
-from master.results import read_time_series
+from master.experiment.connections import CONNECTIONS, UNIT_ORDER
+from master.engine.cosim import run_scenario
+from master.results.timeseries import read_time_series
 from series_check import assert_series_is_the_files
-from master.plan import RunPlan
-from master.scenario import ScenarioError, load_scenario
-from master.schema import SCHEMA
+from master.experiment.plan import RunPlan
+from master.experiment.scenario import ScenarioError, load_scenario
+from master.experiment.schema import SCHEMA
 
 pytestmark = pytest.mark.closedloop
 
@@ -222,7 +222,7 @@ def test_true_roe_of_the_first_step_is_the_scenarios_initial_roe(one_orbit):
 def test_truth_elements_conversion_matches_an_independent_one():
     """brahe's state -> osculating elements (used for the truth) against tests/synthetic's elements -> state."""
     from synthetic import elements_to_state
-    from master.truth_geometry import osculating_elements
+    from master.truth.geometry import osculating_elements
 
     elements = (6892e3, 0.001, math.radians(97.44), math.radians(159.6), math.radians(90.0), 0.7)
     r, v = elements_to_state(*elements)

@@ -1,4 +1,4 @@
-"""Monte Carlo campaigns (master/montecarlo.py, ``taff montecarlo``) on a local Dask cluster.
+"""Monte Carlo campaigns (master/campaigns/montecarlo.py, ``taff montecarlo``) on a local Dask cluster.
 
 Fast tests of the seeds and dispersions in plain Python; then one module-scoped LocalCluster of
 2 worker processes runs a 4-run campaign of a shortened tandemx_n3 (with one run forced to fail
@@ -17,16 +17,16 @@ import numpy as np
 import pytest
 
 from master.cli import main as taff_main
-from master.campaign_report import METRICS, PERCENTILES, run_name
-from master.dispersion import disperse, run_seed
-from master.montecarlo import run_campaign
-from master.scenario import ScenarioError, load_scenario
+from master.reports.montecarlo_report import METRICS, PERCENTILES, run_name
+from master.campaigns.dispersion import disperse, run_seed
+from master.campaigns.montecarlo import run_campaign
+from master.experiment.scenario import ScenarioError, load_scenario
 
 pytestmark = pytest.mark.closedloop
 
 DAYS = 0.08
 """1.2 orbits: long enough for the filter to converge and for control figures (taken after the
-first orbit, master/results.py), short enough for CI (~2 s a run)."""
+first orbit, master/results/summary.py), short enough for CI (~2 s a run)."""
 
 DISPERSIONS = {"roe0_sigma_m": 5.0, "ballistic_sigma": 0.02, "srp_sigma": 0.05, "thrust_n_sigma": 0.05,
                "thrust_error_scale_sigma": 0.2, "gps_sigma_scale_sigma": 0.1}
@@ -108,7 +108,7 @@ def test_montecarlo_section_is_validated(tmp_path):
 
 @pytest.fixture(scope="module")
 def client():
-    from master.montecarlo import dask_client
+    from master.campaigns.montecarlo import dask_client
 
     with dask_client(workers=2) as c:
         yield c
@@ -211,7 +211,7 @@ def test_resume_redoes_only_unfinished_runs(campaign, scenario, client):
 
 
 def test_resume_refuses_a_directory_of_another_campaign(campaign, scenario, client):
-    from master.montecarlo import CampaignError
+    from master.campaigns.montecarlo import CampaignError
 
     out, _ = campaign
     other = dataclasses.replace(scenario, montecarlo={"roe0_sigma_m": 50.0})
@@ -237,7 +237,7 @@ def test_a_campaign_runs_the_fmu_given_with_fmu_in_every_run(tmp_path, client, b
     of the same campaign on the project's build."""
     import shutil
 
-    from master.results import shown_path
+    from master.results.provenance import shown_path
 
     for name in ("orbit", "gnss", "taff"):
         built_fmu(name)
@@ -280,7 +280,7 @@ def test_command_on_a_tls_scheduler_with_dasks_own_security_configuration(tmp_pa
     from dask.distributed import LocalCluster
     from distributed.security import Security
 
-    from master.montecarlo import TLS_CLIENT_CONFIG
+    from master.campaigns.montecarlo import TLS_CLIENT_CONFIG
 
     for name in ("orbit", "gnss", "taff"):
         built_fmu(name)

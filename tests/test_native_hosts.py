@@ -1,12 +1,12 @@
 """Native (C) hosts run the project's FMUs as they are, in an empty environment.
 
-The FMUs' linux64 binary is the project's loader (master/native/fmi2_loader.c): in a process
+The FMUs' linux64 binary is the project's loader (master/fmutools/native/fmi2_loader.c): in a process
 without CPython it starts the interpreter named by TAFF_PYTHON, else the one recorded at build
 time, else ``python3`` on PATH.  Here:
 
 - the C example host (docs/examples/fmi2_c_host.c, compiled by the test) replays into
   ``fmus/taff.fmu`` the navigation time series of a short fmpy-master run (``recorded_taff_run``,
-  tests/conftest.py; plan and comparison: master/native_replay.py) under ``env -i PATH=/usr/bin:/bin``, several times, with stderr piped or
+  tests/conftest.py; plan and comparison: master/export/native_replay.py) under ``env -i PATH=/usr/bin:/bin``, several times, with stderr piped or
   discarded: every run exits 0 and gives the master's ``roe_est_*`` exactly and its discrete
   outputs identically (expected values: the fmpy master's own outputs of the same run, written
   with repr(float); the run is deterministic, so equality is required);
@@ -33,12 +33,12 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from master import native_loader
-from master.connections import UNIT_ORDER
-from master.native_replay import OUTPUTS, compare, same_float, write_replay
-from master.scenario import STEP_S
-from master.plan import RunPlan
-from master.ssp import export_ssp
+from master.fmutools import native_loader
+from master.experiment.connections import UNIT_ORDER
+from master.export.native_replay import OUTPUTS, compare, same_float, write_replay
+from master.experiment.scenario import STEP_S
+from master.experiment.plan import RunPlan
+from master.export.ssp import export_ssp
 
 pytestmark = pytest.mark.closedloop
 
@@ -208,7 +208,7 @@ def _parse_json(text: str) -> dict:
 
 
 def test_libcosimc_runs_the_exported_testbed_as_libcosimpy_does(ssp_host, built_fmu, tmp_path):
-    from master.scenario import load_scenario
+    from master.experiment.scenario import load_scenario
 
     scenario = load_scenario("tandemx_n3")
     fmus = {unit: built_fmu(unit) for unit in UNIT_ORDER}

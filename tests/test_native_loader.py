@@ -1,4 +1,4 @@
-"""``taff build`` packs the native loader (master/native_loader.py, master/native/fmi2_loader.c).
+"""``taff build`` packs the native loader (master/fmutools/native_loader.py, master/fmutools/native/fmi2_loader.c).
 
 Expected: each FMU's ``binaries/linux64/<modelIdentifier>.so`` is the loader, which needs no
 Python symbols; pythonfmu's binary sits beside it byte for byte as pythonfmu 0.7 ships it (its
@@ -17,8 +17,10 @@ from pathlib import Path
 
 import pytest
 
-from master import build, native_loader
-from master.build import BuildError, FmuSpec
+from master.fmutools import build
+
+from master.fmutools import native_loader
+from master.fmutools.build import BuildError, FmuSpec
 
 pytestmark = pytest.mark.unit
 
@@ -51,7 +53,7 @@ def test_fmu_binary_is_the_loader_with_pythonfmu_beside_it(built_fmu, name):
 def test_stamp_records_the_loader(built_fmu):
     built_fmu("taff")
     stamp = json.loads(build.stamp_path("taff").read_text())["native_loader"]
-    assert stamp["source"] == "master/native/fmi2_loader.c"
+    assert stamp["source"] == "master/fmutools/native/fmi2_loader.c"
     assert stamp["source_sha256"] == hashlib.sha256(native_loader.LOADER_SOURCE.read_bytes()).hexdigest()
     assert stamp["source_text"] == native_loader.LOADER_SOURCE.read_text()  # the issue: its source in the stamp
     assert stamp["recorded_python"] == native_loader.recorded_python()

@@ -1,4 +1,4 @@
-"""One run plan between a scenario and the units (master/plan.py), scenario files that extend a
+"""One run plan between a scenario and the units (master/experiment/plan.py), scenario files that extend a
 base, and no import circle anywhere.
 
 - ``load(plan.to_toml()) == scenario`` for every shipped scenario, ``[[faults]]`` included;
@@ -19,11 +19,11 @@ from pathlib import Path
 
 import pytest
 
-from master.fault_campaign import fault_scenarios
-from master.faults import parse_faults
-from master.plan import RunPlan, gnss_seed
-from master.scenario import SCENARIO_DIR, ScenarioError, load_scenario
-from master.schema import INTERFACES
+from master.campaigns.fault_campaign import fault_scenarios
+from master.experiment.faults import parse_faults
+from master.experiment.plan import RunPlan, gnss_seed
+from master.experiment.scenario import SCENARIO_DIR, ScenarioError, load_scenario
+from master.experiment.schema import INTERFACES
 
 pytestmark = pytest.mark.unit
 
@@ -88,7 +88,7 @@ def test_the_orbit_period_uses_the_truths_gm():
 
 
 def test_fingerprints_change_with_the_faults():
-    from master.montecarlo import campaign_fingerprint
+    from master.campaigns.montecarlo import campaign_fingerprint
 
     base = load_scenario("tandemx_n3")
     faulty = dataclasses.replace(base, faults=parse_faults("t", [{"kind": "isl_outage", "start_s": 100.0, "end_s": 200.0}]))
@@ -101,8 +101,8 @@ def test_fingerprints_change_with_the_faults():
 
 
 def test_a_monte_carlo_replay_file_keeps_the_faults(tmp_path):
-    from master.dispersion import disperse
-    from master.montecarlo import replay_file
+    from master.campaigns.dispersion import disperse
+    from master.campaigns.montecarlo import replay_file
 
     scenario = load_scenario(SCENARIO_DIR / "faults" / "outlier.toml")
     scenario = dataclasses.replace(scenario, montecarlo={"roe0_sigma_m": 5.0})
@@ -177,6 +177,8 @@ def test_fault_scenarios_hold_only_their_name_faults_and_what_they_change():
 # ---------------------------------------------------------------- no import circle
 
 PACKAGES = ("fmu_support", "orbit_fmu", "gnss_fmu", "taff_fmu", "master")
+SCRIPT_DIRS = ("bench", "validation", "tests", "docs")
+"""Folders of scripts that import each other by bare name (their folder is the script's sys.path[0])."""
 
 
 def _module_name(path: Path) -> str:
@@ -186,7 +188,7 @@ def _module_name(path: Path) -> str:
 
 def import_graph() -> dict[str, set[str]]:
     """Module -> the project modules it imports anywhere in its body (function-local imports too)."""
-    modules = {_module_name(p): p for pkg in PACKAGES for p in (REPO / pkg).rglob("*.py")}
+    modules = {_module_name(p): p for pkg in (*PACKAGES, *SCRIPT_DIRS) for p in (REPO / pkg).rglob("*.py")}
     graph: dict[str, set[str]] = {m: set() for m in modules}
     for name, path in modules.items():
         package = name if path.name == "__init__.py" else name.rpartition(".")[0]
@@ -200,6 +202,9 @@ def import_graph() -> dict[str, set[str]]:
                     anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
                     base = ".".join([*anchor, *([base] if base else [])])
                 targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base for a in node.names]
+            if path.relative_to(REPO).parts[0] in SCRIPT_DIRS:  # a bare name: a script beside it
+                folder = name.rpartition(".")[0]
+                targets = [f"{folder}.{t}" if f"{folder}.{t.partition('.')[0]}" in modules else t for t in targets]
             for t in targets:
                 while t and t not in modules:
                     t = t.rpartition(".")[0]
@@ -241,14 +246,21 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 def test_no_import_circle_anywhere_function_local_imports_included():
     graph = import_graph()
-    assert "master.schema" in graph["master.scenario"] and "master.faults" in graph["master.scenario"]
+    assert "master.experiment.schema" in graph["master.experiment.scenario"] and "master.experiment.faults" in graph["master.experiment.scenario"]
     assert _cycles(graph) == []
+
+
+def test_the_circle_test_reads_the_scripts_too():
+    """bench/, validation/ and tests/ are in the graph, their bare imports of each other resolved."""
+    graph = import_graph()
+    assert "bench.bench_orbit" in graph["bench.run_all"] and "bench.bench_flight_core" in graph["bench.profile_flight_core"]
+    assert "validation.compare_timeseries" in graph["validation.same_timeseries"]
 
 
 def test_the_circle_finder_finds_a_circle():
     """The old faults <-> scenario pair (hidden behind function-local imports) is a circle to it."""
-    assert _cycles({"master.faults": {"master.scenario"}, "master.scenario": {"master.faults"}, "x": set()}) == [["master.faults", "master.scenario"]]
+    assert _cycles({"master.experiment.faults": {"master.experiment.scenario"}, "master.experiment.scenario": {"master.experiment.faults"}, "x": set()}) == [["master.experiment.faults", "master.experiment.scenario"]]
 
 
 def test_the_schema_is_a_leaf_of_the_master():
-    assert not {m for m in import_graph()["master.schema"] if m.startswith("master.")}
+    assert not {m for m in import_graph()["master.experiment.schema"] if m.startswith("master.")}

@@ -49,8 +49,8 @@ def test_short_runs_match_the_reference(tmp_path, built_fmu, tolerances):
 def test_the_guard_sees_a_millimetre(tmp_path, built_fmu, tolerances):
     """The initial along-track separation 1 mm off: a real run's positions move by about a millimetre,
     far beyond the tolerances, and the guard says so."""
-    from master.cosim import run_scenario
-    from master.scenario import load_scenario
+    from master.engine.cosim import run_scenario
+    from master.experiment.scenario import load_scenario
 
     name, days = CASES[0]
     base = load_scenario(name).with_days(days)

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from master.cli import main as taff_main
-from master.cosim import run_scenario
-from master.results import read_time_series
-from master.scenario import load_scenario
+from master.engine.cosim import run_scenario
+from master.results.timeseries import read_time_series
+from master.experiment.scenario import load_scenario
 
 pytestmark = pytest.mark.closedloop
 

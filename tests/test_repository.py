@@ -76,7 +76,7 @@ def _uses(tree: ast.Module) -> tuple[set[str], set[str]]:
 def test_every_public_name_is_used_somewhere():
     """A function or class must be read, called or imported somewhere (an attribute of the same
     name, e.g. an output field, does not count for it); a constant may also be read as an attribute."""
-    from master.build import UNITS
+    from master.fmutools.build import UNITS
 
     entry_points = {spec.slave_class for spec in UNITS.values()}  # named by the registry, imported by pythonfmu
     files = [p for p in REPO.glob("*/**/*.py") if not p.relative_to(REPO).parts[0].startswith((".", "runs", "fmus"))]
@@ -86,7 +86,7 @@ def test_every_public_name_is_used_somewhere():
                        if isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute)}
     unused = []
     for pkg in PACKAGES:
-        for path in sorted((REPO / pkg).glob("*.py")):
+        for path in sorted((REPO / pkg).rglob("*.py")):
             for name, callable_ in _definitions(trees[path]):
                 read = any(name in uses[p][0] or (not callable_ and name in uses[p][1]) for p in trees)
                 called_as_attribute = callable_ and name in attribute_calls and any(

@@ -1,8 +1,8 @@
-"""``taff export-ssp``: the testbed as an SSP 1.0 file (master/ssp.py).
+"""``taff export-ssp``: the testbed as an SSP 1.0 file (master/export/ssp.py).
 
 Reference for "readable": fmpy's SSP reader ``fmpy.ssp.ssd.read_ssd``, which validates
 SystemStructure.ssd against the SSP 1.0 schema fmpy ships and every referenced .ssv against the
-SSP 1.0 parameter-values schema.  Expected values: the connection table of master/connections.py
+SSP 1.0 parameter-values schema.  Expected values: the connection table of master/experiment/connections.py
 and the start values the fmpy master sets, recorded from its FMI calls in a short run (the
 ``master_start_values`` fixture, which does not read the run plan), compared exactly (the .ssv
 holds repr(float)); for every shipped scenario, faults included, the bindings are the run plan's.
@@ -27,12 +27,12 @@ from fmpy import read_model_description
 from fmpy.ssp.ssd import Component, read_ssd
 
 from master.cli import main as taff_main
-from master.connections import UNIT_ORDER, connections
-from master.cosim import run_scenario
-from master.fault_campaign import fault_scenarios
-from master.plan import RunPlan
-from master.scenario import SCENARIO_DIR, load_scenario
-from master.ssp import SspExportError, export_ssp, system_structure
+from master.experiment.connections import UNIT_ORDER, connections
+from master.engine.cosim import run_scenario
+from master.campaigns.fault_campaign import fault_scenarios
+from master.experiment.plan import RunPlan
+from master.experiment.scenario import SCENARIO_DIR, load_scenario
+from master.export.ssp import SspExportError, export_ssp, system_structure
 
 pytestmark = pytest.mark.fmu
 

@@ -14,10 +14,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from master.cli import main as taff_main
-from master.connections import UNIT_ORDER
-from master.cosim import CheckpointError, run_scenario
-from master.fmi import FmuUnit, UnitError
-from master.scenario import load_scenario
+from master.experiment.connections import UNIT_ORDER
+from master.engine.cosim import CheckpointError, run_scenario
+from master.engine.fmi import FmuUnit, UnitError
+from master.experiment.scenario import load_scenario
 
 pytestmark = pytest.mark.fmu
 

@@ -8,7 +8,7 @@ import struct
 import numpy as np
 import pytest
 
-from master.results import TimeSeriesWriter, read_time_series
+from master.results.timeseries import TimeSeriesWriter, read_time_series
 
 pytestmark = pytest.mark.unit
 

@@ -1,4 +1,4 @@
-"""The truth's mean elements (master/truth_elements.py) on J2-only propagations of tests/synthetic.
+"""The truth's mean elements (master/truth/mean_elements.py) on J2-only propagations of tests/synthetic.
 
 Expected values: the first-order J2 short-periodic terms are those of the Eckstein-Ustinov
 theory (module docstring); what the first-order theory leaves is second order in J2,
@@ -15,7 +15,7 @@ import pytest
 import synthetic
 import tolerances as tol
 from synthetic import LEADER_DEFAULT, elements_to_state, propagate
-from master import truth_elements as te
+from master.truth import mean_elements as te
 from taff_fmu.constants import J2, R_EARTH_M
 from taff_fmu.roe import KeplerianElements, chaser_elements_from_roe
 

@@ -25,8 +25,8 @@ pytestmark = pytest.mark.unit
 
 REPO = Path(__file__).resolve().parents[1]
 TRUTH_FILES = [*sorted((REPO / "orbit_fmu").glob("*.py")), *sorted((REPO / "gnss_fmu").glob("*.py")),
-               REPO / "master" / "truth_geometry.py", REPO / "master" / "truth_elements.py", REPO / "master" / "results.py",
-               REPO / "master" / "cosim.py"]
+               *sorted((REPO / "master" / "truth").glob("*.py")), *sorted((REPO / "master" / "results").glob("*.py")),
+               *sorted((REPO / "master" / "engine").glob("*.py"))]
 
 
 def test_the_truth_side_imports_nothing_of_the_flight_software():
@@ -71,7 +71,7 @@ def _states(n: int, seed: int = 7):
 
 def test_the_units_hill_frames_agree_with_the_flight_softwares():
     from gnss_fmu.frames import rtn_basis_ecef
-    from master.truth_geometry import hill_rows, inertial_velocity_ecef
+    from master.truth.geometry import hill_rows, inertial_velocity_ecef
     from orbit_fmu.elements import rtn_basis
 
     for r, v in _states(200):
@@ -86,7 +86,7 @@ def test_the_units_hill_frames_agree_with_the_flight_softwares():
 
 
 def test_the_masters_truth_geometry_agrees_with_the_flight_softwares():
-    from master.truth_geometry import argument_of_latitude_rad, hill_rows, hill_state_matrix
+    from master.truth.geometry import argument_of_latitude_rad, hill_rows, hill_state_matrix
 
     for (r, v), (_, roe) in zip(_states(100), _formations(100)):
         e_n = hill_rows(r, v)[2]
@@ -101,7 +101,7 @@ def test_the_truth_sides_constants_are_brahes():
     import brahe
 
     from gnss_fmu import constants as sensor
-    from master.truth_geometry import OMEGA_EARTH_RAD_S as MASTER_OMEGA
+    from master.truth.geometry import OMEGA_EARTH_RAD_S as MASTER_OMEGA
     from orbit_fmu.interface import GM_EARTH_M3_S2
     from taff_fmu import constants as flight
 
@@ -116,7 +116,7 @@ def test_roe_true_against_an_independent_definition():
     """Eq. (4) on brahe's osculating elements of two states built from known elements (tests/synthetic)."""
     from synthetic import elements_to_state
 
-    from master.truth_geometry import osculating_elements
+    from master.truth.geometry import osculating_elements
     from orbit_fmu.elements import chaser_elements_from_roe, roe_from_elements
 
     leader = np.array([6892e3, 0.001, math.radians(97.44), math.radians(159.6), math.radians(90.0), 0.3])
@@ -139,7 +139,7 @@ def test_a_non_finite_solution_flagged_valid_gives_its_error_without_a_warning(b
     row gives the same bits with and without the check."""
     import warnings
 
-    from master.truth_geometry import TruthGeometry
+    from master.truth.geometry import TruthGeometry
     from orbit_fmu.model import OrbitModel
 
     truth = dict(OrbitModel().update(0.0, 10.0))

@@ -17,7 +17,7 @@ import pytest
 from pythonfmu import Fmi2Slave
 from pythonfmu.variables import Boolean, Integer, Real
 
-from master.fmi import FmuUnit, Port, UnitError
+from master.engine.fmi import FmuUnit, Port, UnitError
 
 pytestmark = pytest.mark.fmu
 

@@ -19,8 +19,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from master import truth_elements as te  # noqa: E402
-from master.results import read_time_series  # noqa: E402
+from master.truth import mean_elements as te  # noqa: E402
+from master.results.timeseries import read_time_series  # noqa: E402
 
 ROE = ("da", "dex", "dey", "dix", "diy", "du")
 ORBIT_S = 5677.0

@@ -3,7 +3,7 @@
     python validation/replay_taff.py RUN_DIR --out OUT.csv [--steps N] [--scenario FILE.toml]
 
 The flight software of RUN_DIR's run saw, at step k, the inputs the master connected into taff
-(master/connections.py) as row k of ``timeseries.csv`` recorded them (repr floats: exact).  This
+(master/experiment/connections.py) as row k of ``timeseries.csv`` recorded them (repr floats: exact).  This
 feeds the same inputs, with the run plan's start values, into this checkout's taff.fmu (built if
 stale) through fmpy (the master's ``FmuUnit``, in this process: the slave imports this checkout's
 ``taff_fmu``, as in a run) and writes, per step, the time and taff's outputs (estimates, sigmas, the
@@ -30,10 +30,10 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from master.connections import inputs_of  # noqa: E402
-from master.fmi import FmuUnit  # noqa: E402
-from master.plan import RunPlan  # noqa: E402
-from master.scenario import STEP_S, load_scenario  # noqa: E402
+from master.experiment.connections import inputs_of  # noqa: E402
+from master.engine.fmi import FmuUnit  # noqa: E402
+from master.experiment.plan import RunPlan  # noqa: E402
+from master.experiment.scenario import STEP_S, load_scenario  # noqa: E402
 from taff_fmu.interface import INTERFACE  # noqa: E402
 
 OUTPUTS = tuple(v.name for v in INTERFACE.variables if v.causality == "output")
@@ -57,7 +57,7 @@ def replay(run_dir: Path, out: Path, steps: int | None = None, scenario: str | N
         scenario = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))["scenario"]
     plan = RunPlan.from_scenario(load_scenario(scenario))
     feeds = inputs_of("taff", plan.connections())
-    from master.build import ensure_built
+    from master.fmutools.build import ensure_built
 
     unit = FmuUnit("taff", ensure_built("taff"))
     kinds = {c.dst: unit.variables[c.dst].type for c in feeds}

@@ -61,7 +61,7 @@ def equivalence(base_rev: str, tmp: Path, *, replay_days: float, closed_days: fl
     from compare_timeseries import compare
     from equivalence import epoch_differences, maneuver_epochs, read_summary, replay_differences, summary_differences
 
-    from master.results import read_time_series
+    from master.results.timeseries import read_time_series
 
     base = _checkout(base_rev, tmp / "base")
     failed = 0

@@ -1,4 +1,4 @@
-"""Re-derivation of the first-order J2 short-periodic terms used by master/truth_elements.py.
+"""Re-derivation of the first-order J2 short-periodic terms used by master/truth/mean_elements.py.
 
     pip install sympy && python docs/derivations/eckstein_ustinov_first_order.py
 
@@ -8,7 +8,7 @@ with the J2 acceleration in R/T/N, r = a (1 - e cos M) and the true argument of 
 theta = u + 2 e sin M to first order in e; each rate's zero-mean integral over u (dt = du / n),
 plus -3/2 (1 / a) times the integral of da for u (the change of n with a).  Prints each term with
 gamma = J2 (R_E / a)^2 and the secular rates; they agree with the Eckstein-Ustinov first-order
-terms coded in master/truth_elements.j2_short_period_corrections.
+terms coded in master/truth/mean_elements.j2_short_period_corrections.
 """
 
 import sympy as sp

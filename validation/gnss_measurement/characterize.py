@@ -43,10 +43,10 @@ sys.path.insert(0, str(REPO / "bench"))
 from bench_orbit import cpu_name  # noqa: E402
 from gnss_fmu.config import GnssConfig  # noqa: E402
 from gnss_fmu.model import GnssModel, TruthEcef  # noqa: E402
-from master.results import read_time_series  # noqa: E402
-from master.plan import RunPlan  # noqa: E402
-from master.scenario import load_scenario  # noqa: E402
-from master.truth_geometry import inertial_velocity_ecef  # noqa: E402
+from master.results.timeseries import read_time_series  # noqa: E402
+from master.experiment.plan import RunPlan  # noqa: E402
+from master.experiment.scenario import load_scenario  # noqa: E402
+from master.truth.geometry import inertial_velocity_ecef  # noqa: E402
 from orbit_fmu.elements import hill_rows  # noqa: E402
 
 TABLE2_GPS_STD_M = np.array([13.3, 5.6, 5.1])

@@ -1,4 +1,4 @@
-"""pythonfmu slave of the probe unit (test data for master/build.py)."""
+"""pythonfmu slave of the probe unit (test data for master/fmutools/build.py)."""
 
 from pythonfmu import Fmi2Slave
 

@@ -1,0 +1,1 @@
+"""Many runs: the fault campaign and the Monte Carlo campaign with its dispersions."""

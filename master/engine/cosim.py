@@ -1,0 +1,394 @@
+"""The fmpy master: instantiate the three FMUs, connect them by the table, step them at
+t_k = t0 + k h (h = 10 s, orbit -> gnss -> taff), record every step, always free every instance.
+
+:class:`CoSimulation` holds the units and their wiring and advances one step at a time; what
+each unit receives comes from the run plan (:class:`master.experiment.plan.RunPlan`: start values, the
+connection table, the wire-fault hooks, called alike for every unit).  :class:`Recorder` owns
+the time series, :class:`master.engine.checkpoint.Checkpointer` the checkpoints; :func:`run_scenario`
+puts them together.
+
+A failing unit (Discard, Error, an exception in its slave) stops the run with a message naming
+the unit, the call, the time and the variables; Ctrl-C or SIGTERM stops it cleanly.  In every
+case the rows written so far stay on disk and ``summary.json`` says where the run stopped.
+At the end of every completed orbit the run writes ``checkpoint/`` beside its time series
+(master/engine/checkpoint.py); ``run_scenario(..., resume_from=DIR)`` (``taff run --resume DIR``)
+continues from it, and the time series comes out byte for byte the same as an uninterrupted
+run's (tested).
+"""
+
+from __future__ import annotations
+
+import operator
+import signal
+import sys
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from operator import itemgetter
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from master.engine.checkpoint import Checkpoint, CheckpointError, Checkpointer, read_checkpoint
+from master.experiment.connections import UNIT_ORDER, inputs_of
+from master.engine.hooks import INJECTOR_STATE
+from master.engine.fmi import FmuUnit, UnitError
+from master.experiment.foreign import fmu_identity
+from master.experiment.plan import RunPlan
+from master.results.summary import RunInfo, summarize, write_summary
+from master.results.timeseries import TimeSeriesWriter, read_time_series
+from master.experiment.scenario import Scenario
+from master.experiment.schema import INTERFACES, STEP_S
+from master.truth.geometry import DERIVED_COLUMNS, TruthGeometry
+
+
+class RunStopped(Exception):
+    """The run was asked to stop (Ctrl-C or SIGTERM)."""
+
+
+@dataclass
+class RunResult:
+    out_dir: Path
+    summary: dict
+    status: str
+    series: dict[str, np.ndarray] | None = field(default=None, repr=False)
+    """The time series as :func:`master.results.timeseries.read_time_series` reads it from ``out_dir`` (None: no time series)."""
+
+    def time_series(self) -> dict[str, np.ndarray]:
+        """:attr:`series`, else ``out_dir``/timeseries.csv read back."""
+        return self.series if self.series is not None else read_time_series(self.out_dir / "timeseries.csv")
+
+
+class _StopRequest:
+    """Ctrl-C and SIGTERM only set a flag, checked between steps.
+
+    An exception raised by a signal handler could surface inside a pythonfmu slave's Python code
+    while the FMU's C layer is on the stack, which crashes the process; a flag cannot.
+    """
+
+    def __init__(self) -> None:
+        self.reason = ""
+        self._previous = {}
+        for sig, name in ((signal.SIGINT, "interrupted (Ctrl-C)"), (signal.SIGTERM, "terminated by SIGTERM")):
+            try:
+                self._previous[sig] = signal.signal(sig, lambda *_args, _name=name: self._request(_name))
+            except ValueError:  # not the main thread: leave the handlers alone
+                pass
+
+    def _request(self, reason: str) -> None:
+        self.reason = self.reason or reason
+
+    def restore(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous = {}
+
+
+def _outputs(unit: FmuUnit) -> list[str]:
+    """The unit's outputs of its interface, in the FMU's order (a foreign FMU's own are not recorded)."""
+    interface = INTERFACES[unit.name]
+    return [v.name for v in unit.md.modelVariables if v.causality == "output" and v.name in interface]
+
+
+def _gather(names: tuple[str, ...]):
+    """``values -> tuple of values[name] for name in names`` (one C-level itemgetter)."""
+    if len(names) == 1:
+        name = names[0]
+        return lambda values: (values[name],)
+    return itemgetter(*names)
+
+
+class _Wiring:
+    """Ports of one unit: its inputs (one port per type, fed from the latest values) and its outputs.
+
+    An input port's variables are ordered by source unit (the order of setting distinct
+    variables is immaterial in FMI), so that a step gathers each source's values with one
+    itemgetter per source: ``push`` reads ``latest[unit][name]`` for every connected input and
+    sets the port when a value changed (:meth:`FmuUnit.set_changed`: the command and a-priori
+    ports change a few times a day), ``pull`` takes every output (all are recorded) into
+    ``latest[unit]``.
+    """
+
+    def __init__(self, unit: FmuUnit, table):
+        self.unit = unit
+        feeds = inputs_of(unit.name, table)
+        by_kind: dict[str, dict[str, list]] = {}
+        for c in feeds:
+            by_kind.setdefault(unit.variables[c.dst].type, {}).setdefault(c.src_unit, []).append(c)
+        self.inputs = []
+        for by_src in by_kind.values():
+            port = unit.port([c.dst for cs in by_src.values() for c in cs])
+            self.inputs.append((port, tuple((src, _gather(tuple(c.src for c in cs))) for src, cs in by_src.items())))
+        names = _outputs(unit)
+        by_kind_out: dict[str, list[str]] = {}
+        for n in names:
+            by_kind_out.setdefault(unit.variables[n].type, []).append(n)
+        self.outputs = [unit.port(ns) for ns in by_kind_out.values()]
+        self.output_names = [n for p in self.outputs for n in p.names]
+
+    def push(self, latest: dict[str, dict[str, float]]) -> None:
+        unit = self.unit
+        for port, sources in self.inputs:
+            if len(sources) == 1:
+                src, gather = sources[0]
+                unit.set_changed(port, gather(latest[src]))
+            else:
+                unit.set_changed(port, [x for src, gather in sources for x in gather(latest[src])])
+
+    def pull(self, into: dict[str, float]) -> None:
+        unit = self.unit
+        for port in self.outputs:
+            into.update(zip(port.names, unit.get(port)))
+
+
+def _progress(total_steps: int, quiet: bool):
+    if quiet:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total_steps, unit="step", desc="simulating", file=sys.stderr, mininterval=1.0, dynamic_ncols=True)
+
+
+class CoSimulation:
+    """The three units of a plan, connected by its table and stepped together.
+
+    ``setup()`` instantiates the units, sets the plan's start values and takes the initial
+    outputs; ``step(k)`` advances every unit from t_k to t_k+1 (Gauss-Seidel: orbit, gnss,
+    taff, each reading the latest outputs through the plan's wire-fault hooks);
+    ``close()`` frees every instance, whatever happened.
+    """
+
+    def __init__(self, plan: RunPlan, fmu_paths: Mapping[str, Path], *, t0_s: float = 0.0):
+        self.plan = plan
+        self.fmu_paths = dict(fmu_paths)
+        self.t0_s, self.h_s = t0_s, STEP_S
+        self.units: dict[str, FmuUnit] = {}
+        self.wiring: dict[str, _Wiring] = {}
+        self.latest: dict[str, dict[str, Any]] = {name: {} for name in UNIT_ORDER}
+        self.faults = plan.wire_faults()
+        self.unit_time_s = {name: 0.0 for name in UNIT_ORDER}
+
+    def setup(self) -> None:
+        for name in UNIT_ORDER:
+            self.units[name] = FmuUnit(name, self.fmu_paths[name])
+        t_end = self.t0_s + self.plan.steps * self.h_s
+        for name in UNIT_ORDER:
+            unit = self.units[name]
+            unit.instantiate(start_time_s=self.t0_s, stop_time_s=t_end)
+            unit.set_parameters(self.plan.start_values[name])
+            unit.exit_initialization()
+        table = self.plan.connections()
+        self.wiring = {name: _Wiring(self.units[name], table) for name in UNIT_ORDER}
+        for name in UNIT_ORDER:
+            self.wiring[name].pull(self.latest[name])
+
+    @property
+    def recorded(self) -> list[str]:
+        """Every output of every unit, in unit order: the recorded columns."""
+        return [n for name in UNIT_ORDER for n in self.wiring[name].output_names]
+
+    def step(self, k: int) -> float:
+        """Advance every unit from t_k to t_k+1; returns t_k+1 (s)."""
+        t = self.t0_s + k * self.h_s  # from the step counter, never accumulated
+        t_next = self.t0_s + (k + 1) * self.h_s
+        for name in UNIT_ORDER:
+            c0 = time.perf_counter()
+            w = self.wiring[name]
+            changes = self.faults.input_changes(name, t_next)
+            if changes:  # a telecommand input a foreign FMU lacks is not fed (RunPlan.foreign)
+                w.unit.set_parameters({k: v for k, v in changes.items() if k in w.unit.variables})
+            w.push(self.faults.inputs(name, self.latest))
+            w.unit.do_step(t, self.h_s)
+            w.pull(self.latest[name])
+            self.faults.outputs(name, t_next, self.latest[name])
+            self.unit_time_s[name] += time.perf_counter() - c0
+        return t_next
+
+    def row(self) -> dict[str, Any]:
+        """The latest outputs of all units, by name (unit order, each unit's in its order)."""
+        row: dict[str, Any] = {}
+        for name in UNIT_ORDER:
+            row.update(self.latest[name])
+        return row
+
+    def state(self) -> tuple[dict[str, bytes], dict[str, Any]]:
+        """(each unit's serialized FMU state, the master's own state) for a checkpoint."""
+        return {name: unit.get_state_bytes() for name, unit in self.units.items()}, {"latest": self.latest, "faults": self.faults}
+
+    def restore(self, checkpoint: Checkpoint, run_dir: Path) -> None:
+        """Every unit's state, the latest outputs and the fault hooks' state from ``checkpoint``
+        (of ``run_dir``); a unit that refuses its state is a :class:`CheckpointError`."""
+        for name in UNIT_ORDER:
+            try:
+                self.units[name].set_state_bytes(checkpoint.units[name])
+            except UnitError as exc:
+                logged = " | ".join(exc.messages) or f"status {exc.status}"
+                raise CheckpointError(f"{checkpoint.unit_file(run_dir, name)}: the {name} unit refused it ({exc.call}): {logged}") from None
+        latest = checkpoint.master["latest"]
+        self.latest = {name: dict(latest[name]) for name in UNIT_ORDER}
+        INJECTOR_STATE.restore(self.faults, checkpoint.master["faults"], "faults")
+
+    def close(self) -> None:
+        for unit in self.units.values():
+            unit.close()
+
+
+class Recorder:
+    """The time series of a run: per step the time, every unit's outputs and the truth-derived
+    columns (:class:`master.truth.geometry.TruthGeometry`, made from the plan alone)."""
+
+    def __init__(self, path: Path, recorded: list[str], truth: TruthGeometry, *, rows_expected: int = 0):
+        self.path = Path(path)
+        self.rows_expected = rows_expected
+        self.recorded = list(recorded)
+        self._recorded_of = (operator.itemgetter(*self.recorded) if len(self.recorded) > 1  # row -> their values, a tuple
+                             else lambda row: tuple(map(row.__getitem__, self.recorded)))
+        self.columns = ["time", *self.recorded, *DERIVED_COLUMNS]
+        self.truth = truth
+        self._writer: TimeSeriesWriter | None = None
+
+    def open(self, *, resume: Checkpoint | None = None) -> None:
+        """Start the file; on resumption, with the rows up to the checkpoint as they were."""
+        self._writer = TimeSeriesWriter(self.path, self.columns, rows_expected=self.rows_expected)
+        if resume is not None:
+            self._writer.append_rows(resume.csv, rows=resume.k_next)
+
+    def write(self, t_s: float, row: Mapping[str, Any]) -> None:
+        self._writer.write((t_s, *self._recorded_of(row), *self.truth.derive(t_s, row)))
+
+    def series(self) -> dict[str, np.ndarray] | None:
+        """The rows of the file as columns of floats, from memory (None before :meth:`open`)."""
+        return self._writer.series() if self._writer is not None else None
+
+    def flush(self) -> int:
+        """Flush to disk; returns the file's size (bytes)."""
+        self._writer.flush()
+        return self.path.stat().st_size
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+
+
+def _unit_record(plan: RunPlan, name: str, path: Path) -> dict[str, Any]:
+    """summary.json's ``units`` entry: which FMU ran, and for a foreign one what it was not given."""
+    check = plan.foreign.get(name)
+    if check is None or Path(path) != check.path:
+        return {**fmu_identity(Path(path)), "foreign": False}
+    return {**check.identity(), "foreign": True, "inputs_not_fed": list(check.not_fed), "parameters_not_set": list(check.not_set),
+            "defaults_set": dict(check.defaults_set)}
+
+
+def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = False, fail_at_step: int | None = None,
+                 resume_from: Path | None = None, checkpoints: bool = True,
+                 fmu_paths: Mapping[str, Path] | None = None, on_start: Callable[[], None] | None = None) -> RunResult:
+    """Run a scenario (or its plan) into ``out_dir``: timeseries.csv, summary.json (the plots: the caller).
+
+    ``fail_at_step`` is a test hook: raise a UnitError as if the taff unit failed at that step.
+    ``resume_from``: a run directory with a checkpoint of this scenario; the run continues from it
+    (``out_dir`` may be the same directory).  ``checkpoints``: write one at every completed orbit.
+    ``fmu_paths``: the FMUs to run (default: the plan's, :meth:`RunPlan.fmu_paths`: a foreign FMU of
+    the scenario's ``[units]``, else the project's, built if stale).  No checkpoint is written
+    when a foreign FMU cannot get and set its state (:meth:`RunPlan.checkpoint_blocker`, said in
+    summary.json).  ``on_start``: called once the units are set up (and restored), before the
+    first step.  Raises :class:`CheckpointError` before starting when the checkpoint cannot be
+    used (the run directory left as it was), :class:`master.experiment.foreign.UnitRefused` when a foreign
+    FMU cannot run.
+    """
+    plan = scenario if isinstance(scenario, RunPlan) else RunPlan.from_scenario(scenario)
+    out_dir = Path(out_dir)
+    blocker = plan.checkpoint_blocker()
+    if resume_from is not None and blocker:
+        raise CheckpointError(f"{resume_from}: {blocker}")
+    resumed = read_checkpoint(resume_from, plan) if resume_from is not None else None
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = dict(fmu_paths) if fmu_paths is not None else plan.fmu_paths()
+    units = {name: _unit_record(plan, name, paths[name]) for name in UNIT_ORDER}
+    steps = plan.steps
+    sim = CoSimulation(plan, paths)
+    checkpointer = Checkpointer(out_dir, plan) if checkpoints and not blocker else None
+    checkpoint_note = (f"off: {blocker}" if blocker else "at every completed orbit") if checkpoints else "not asked for"
+    recorder: Recorder | None = None
+    status, message, t_reached = "completed", "", sim.t0_s
+    wall0 = time.perf_counter()
+    stop = _StopRequest()
+    bar = None
+    try:
+        sim.setup()
+        recorder = Recorder(out_dir / "timeseries.csv", sim.recorded, TruthGeometry(roe_nominal_m=np.array(plan.roe_nominal_m)),
+                            rows_expected=steps)
+        k_first = 0
+        if resumed is not None:
+            if resumed.master["columns"] != recorder.columns:
+                raise CheckpointError(f"{resume_from}: the time-series columns changed since the checkpoint (FMUs rebuilt with other variables)")
+            sim.restore(resumed, resume_from)
+            k_first = resumed.k_next
+            t_reached = sim.t0_s + k_first * sim.h_s
+        recorder.open(resume=resumed)
+        if on_start is not None:
+            on_start()
+        bar = _progress(steps, quiet)
+        if bar is not None and k_first:
+            bar.update(k_first)
+        for k in range(k_first, steps):
+            if fail_at_step is not None and k == fail_at_step:
+                raise UnitError("taff", "fmi2DoStep", sim.t0_s + k * sim.h_s, "Error (injected by test)")
+            t_next = sim.step(k)
+            recorder.write(t_next, sim.row())
+            t_reached = t_next
+            if checkpointer is not None and checkpointer.due(k + 1):
+                size = recorder.flush()
+                unit_states, master = sim.state()
+                checkpointer.write(k_next=k + 1, unit_states=unit_states, csv_bytes=size,
+                                   master={**master, "columns": recorder.columns})
+            if stop.reason:
+                raise RunStopped(stop.reason)
+            if bar is not None and (k + 1) % 360 == 0:
+                bar.update(360)
+                wall = time.perf_counter() - wall0
+                bar.set_postfix_str(f"day {t_next / 86400:.2f}, {t_next / max(wall, 1e-9):.0f}x real time", refresh=False)
+    except UnitError as exc:
+        status, message = "failed", str(exc)
+    except (KeyboardInterrupt, RunStopped) as exc:
+        status, message = "interrupted", str(exc) or "interrupted (Ctrl-C)"
+    finally:
+        if bar is not None:
+            bar.close()
+        sim.close()
+        if recorder is not None:
+            recorder.close()
+        stop.restore()
+    wall = time.perf_counter() - wall0
+    unit_time = {**sim.unit_time_s, "master": max(0.0, wall - sum(sim.unit_time_s.values()))}
+    if status != "completed":
+        message = f"{message}; stopped at t = {t_reached:.0f} s (day {t_reached / 86400:.3f}); rows up to there are in {out_dir / 'timeseries.csv'}"
+    info = RunInfo(
+        scenario=plan.name,
+        days_planned=plan.scenario.days,
+        control_period_orbits=plan.control_period_orbits,
+        orbit_s=plan.orbit_s,
+        wall_time_s=wall,
+        status=status,
+        stopped_at_s=t_reached,
+        seed=plan.scenario.seed,
+        unit_time_s=unit_time,
+        message=message,
+        units=units,
+        checkpoints=checkpoint_note,
+        data_notes=plan.scenario.data_notes(),
+    )
+    summary = {"scenario": plan.name, "status": status, "message": message, "stopped_at_s": t_reached, "wall_time_s": wall,
+               "units": units, "checkpoints": checkpoint_note, "data_notes": list(info.data_notes)}
+    csv_path = out_dir / "timeseries.csv"
+    # the rows as the file holds them, from memory; read back only when the recorder never opened it (a file of another run)
+    series = recorder.series() if recorder is not None else None
+    if series is None and csv_path.exists():
+        series = read_time_series(csv_path)
+    if series is not None and series["time"].size:
+        summary = summarize(series, info)
+    write_summary(out_dir / "summary.json", summary)
+    return RunResult(out_dir, summary, status, series)
+
+
+__all__ = ["CheckpointError", "CoSimulation", "Recorder", "RunResult", "RunStopped", "run_scenario"]

@@ -1,0 +1,169 @@
+"""The truth side of a run's time series: what the master derives from the orbit unit's states.
+
+Independent of the flight software: no ``taff_fmu`` import.  The conversions are the truth
+side's own (this module's Eq. 8 and argument of latitude; the orbit unit's Eq. 4 and Hill frame,
+:mod:`orbit_fmu.elements`; brahe's osculating elements; the mean elements of
+:mod:`master.truth.mean_elements`), written in the paper's conventions so that they can be compared
+with the flight software's estimate; tests/test_truth_side.py cross-checks them against the
+flight software's, so a convention error in either shows.  Per row:
+
+- ``roe_true_*``: Eq. (4) applied to the osculating Keplerian elements of the two true GCRF
+  states (brahe's conversion), i.e. the ROE by their definition (m).  Eq. (23) on the true
+  Cartesian relative state was tried first and is the worse reference: over the 10-day N = 3
+  run it sits 1.6 m from the filter's Da on average and carries orbit-periodic terms of ~1 m
+  (the Hill frame of an eccentric, J2-perturbed chaser rotates at |r x v| / r^2, not n), see
+  docs/validation.md.  Under J2 these osculating ROE oscillate at the orbit frequency by about
+  1 m themselves;
+- ``roe_mean_true_*``: Eq. (4) applied to the first-order J2 mean elements of the two true
+  states (:mod:`master.truth.mean_elements`: Eckstein-Ustinov short-periodic terms removed, in the
+  true-of-date frame of the ECEF axes), the reference of the Table 1 error budget (m);
+- ``gps_err_{r,t,n}``: relative position of the two navigation solutions minus the true one,
+  in the chaser's true Hill frame (Eqs. 5, 45) (m);
+- ``filt_err_{r,t,n}``: relative position of the estimated ROE (Eq. 8) minus the true one (m);
+- ``ctrl_err_{r,t,n}``: true relative position minus the ideal elliptic motion of the nominal
+  ROE (Eq. 8 at u = u0: positions do not depend on n) at the chaser's true argument of
+  latitude (Eqs. 47-48) and inclination (m).
+"""
+
+from __future__ import annotations
+
+import math
+import operator
+from dataclasses import dataclass
+
+import brahe
+import numpy as np
+
+from master.truth.mean_elements import mean_roe_of_state_pair
+from orbit_fmu.elements import cross3, hill_rows, norm, roe_from_elements
+
+ROE_NAMES = ("da", "dex", "dey", "dix", "diy", "du")
+OMEGA_EARTH_RAD_S = brahe.OMEGA_EARTH
+"""Earth's rotation rate of the truth model (brahe), rad/s."""
+
+
+def inertial_velocity_ecef(r_ecef_m: np.ndarray, v_ecef_m_s: np.ndarray) -> np.ndarray:
+    """v = v_EF + omega_E e_Z x r_EF, in the Earth-fixed axes (Eq. 45), m/s."""
+    return np.array(_inertial_velocity(float(r_ecef_m[0]), float(r_ecef_m[1]), *map(float, v_ecef_m_s)))
+
+
+def _inertial_velocity(x_m: float, y_m: float, vx_m_s: float, vy_m_s: float, vz_m_s: float) -> tuple[float, float, float]:
+    """:func:`inertial_velocity_ecef` of the components (floats), m/s."""
+    return vx_m_s + -OMEGA_EARTH_RAD_S * y_m, vy_m_s + OMEGA_EARTH_RAD_S * x_m, vz_m_s + 0.0
+
+
+def argument_of_latitude_rad(r_m: np.ndarray, e_n: np.ndarray) -> float:
+    """u = atan2(k . r, j . r) in [0, 2 pi), j = e_Z x e_N normalised (the node), k = e_N x j (Eqs. 47-48)."""
+    n0, n1, n2 = map(float, e_n)
+    j = np.array((-n1, n0, 0.0))
+    j /= norm(j)
+    k = np.array(cross3(n0, n1, n2, *j.tolist()))
+    return math.atan2(float(k @ r_m), float(j @ r_m)) % (2.0 * math.pi)
+
+
+def _position_rows(c: float, s: float, cot_i: float) -> list[list[float]]:
+    """The relative-position rows of Eq. (8) at u = u0, with c, s = cos u, sin u and cot i."""
+    return [
+        [1.0, -c, -s, 0.0, 0.0, 0.0],
+        [-0.0, 2.0 * s, -2.0 * c, 0.0, cot_i, 1.0],  # -3/2 (u - u0) at u = u0
+        [0.0, 0.0, 0.0, s, -c, 0.0],
+    ]
+
+
+def hill_state_matrix(u_rad: float, i_rad: float) -> np.ndarray:
+    """Eq. (8) at u = u0: (Dr_R, Dr_T, Dr_N, Dv_R/n, Dv_T/n, Dv_N/n) = M(u) (Da, aDex, aDey, aDix, aDiy, aDu)."""
+    c, s = math.cos(u_rad), math.sin(u_rad)
+    return np.array([
+        *_position_rows(c, s, math.cos(i_rad) / math.sin(i_rad)),
+        [0.0, s, -c, 0.0, 0.0, 0.0],
+        [-1.5, 2.0 * c, 2.0 * s, 0.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0, c, s, 0.0],
+    ])
+
+
+def position_matrix(u_rad: float, i_rad: float) -> np.ndarray:
+    """The first three rows of :func:`hill_state_matrix`: Dr_RTN = M_r(u) (Da, aDex, aDey, aDix, aDiy, aDu) (Eq. 8)."""
+    return np.array(_position_rows(math.cos(u_rad), math.sin(u_rad), math.cos(i_rad) / math.sin(i_rad)))
+
+
+_ECI_STATE = {who: operator.itemgetter(*(f"{who}_{q}_eci_{a}" for q in ("r", "v") for a in ("x", "y", "z"))) for who in ("leader", "chaser")}
+"""A satellite's true GCRF state (m, m/s) out of a row, by satellite."""
+_TRUE_ECEF_STATES = operator.itemgetter(*(f"{who}_{q}_ecef_{a}" for who in ("chaser", "leader") for q in ("r", "v") for a in ("x", "y", "z")))
+"""The chaser's then the leader's true ECEF position and velocity (m, m/s) out of a row."""
+_NAV_POSITIONS = operator.itemgetter(*(f"{who}_nav_r_ecef_{a}" for who in ("leader", "chaser") for a in ("x", "y", "z")))
+"""The leader's then the chaser's navigation-solution position (m) out of a row."""
+_ROE_ESTIMATE = operator.itemgetter(*(f"roe_est_{c}" for c in ROE_NAMES))
+
+
+def _koe(row: dict, who: str) -> np.ndarray:
+    """brahe's osculating ``[a, e, i, raan, argp, M]`` of a satellite's true GCRF state."""
+    return brahe.state_eci_to_koe(np.array(_ECI_STATE[who](row)), brahe.AngleFormat.RADIANS)
+
+
+def osculating_elements(row: dict, who: str) -> np.ndarray:
+    """Osculating ``[a, e, i, raan, argp, M]`` (m, rad) of a satellite's true GCRF state (brahe's conversion)."""
+    return np.array([float(x) for x in _koe(row, who)])
+
+
+_AXIS = {"r": "radial", "t": "along-track", "n": "cross-track"}
+RTN = ("r", "t", "n")
+DERIVED = {
+    **{f"roe_true_{c}": ("m", f"true {c} (Eq. 4 on the osculating elements of the true states)") for c in ROE_NAMES},
+    **{f"gps_err_{c}": ("m", f"relative position of the two navigation solutions minus the true one, chaser RTN {_AXIS[c]}") for c in RTN},
+    **{f"filt_err_{c}": ("m", f"relative position of the estimated ROE (Eq. 8) minus the true one, {_AXIS[c]}") for c in RTN},
+    **{f"ctrl_err_{c}": ("m", f"true relative position minus the nominal formation's (Eq. 8), {_AXIS[c]}") for c in RTN},
+    "u_true": ("rad", "chaser's true argument of latitude"),
+    **{f"roe_mean_true_{c}": ("m", f"true {c} (Eq. 4 on the first-order J2 mean elements of the true states, master/truth/mean_elements.py)") for c in ROE_NAMES},
+}
+"""The columns of a time series the master derives from the truth: name -> (unit, meaning)."""
+DERIVED_COLUMNS = tuple(DERIVED)
+
+
+def _gps_error(rows: np.ndarray, baseline_ecef_m: tuple[float, float, float], dr_rtn_m: np.ndarray) -> list[float]:
+    """The GPS relative position error in the chaser's RTN frame, m: the navigation baseline
+    (leader - chaser, ECEF) rotated by the Hill axes ``rows``, less the true one ``dr_rtn_m``."""
+    return (rows @ np.array(baseline_ecef_m, dtype=float) - dr_rtn_m).tolist()
+
+
+@dataclass
+class TruthGeometry:
+    """Truth-side quantities of one row against the nominal formation ``roe_nominal_m`` (m)."""
+
+    roe_nominal_m: np.ndarray
+
+    def derive(self, t_s: float, row: dict) -> list[float]:
+        """The :data:`DERIVED_COLUMNS` of one row (the units' outputs by name).
+
+        Each figure as Eqs. (4), (5), (8) and (45) define it (module docstring); the components go
+        through floats where an operation is elementwise and through numpy where it is a dot or
+        matrix product (numpy's BLAS rounds those otherwise than a float sum would).
+        """
+        state = _TRUE_ECEF_STATES(row)
+        chaser, leader = state[:6], state[6:]
+        xc, yc, zc, vxc, vyc, vzc = chaser
+        r_c = np.array((xc, yc, zc), dtype=float)
+        rows = hill_rows(r_c, np.array(_inertial_velocity(xc, yc, vxc, vyc, vzc)))
+        dr = rows @ np.array((leader[0] - xc, leader[1] - yc, leader[2] - zc), dtype=float)
+        e_n = rows[2].tolist()
+        u = argument_of_latitude_rad(r_c, e_n)
+        inc = math.acos(max(-1.0, min(1.0, e_n[2])))
+        roe_true = roe_from_elements(_koe(row, "leader"), _koe(row, "chaser"))
+        if row.get("leader_nav_valid") and row.get("chaser_nav_valid"):
+            xl, yl, zl, xc_nav, yc_nav, zc_nav = _NAV_POSITIONS(row)
+            baseline = (xl - xc_nav, yl - yc_nav, zl - zc_nav)
+            if math.isfinite(baseline[0]) and math.isfinite(baseline[1]) and math.isfinite(baseline[2]):
+                gps = _gps_error(rows, baseline, dr)
+            else:  # a NaN or inf solution flagged valid (a fault): its NaN/inf error, without numpy's warning
+                with np.errstate(invalid="ignore"):
+                    gps = _gps_error(rows, baseline, dr)
+        else:
+            gps = [math.nan] * 3
+        position = position_matrix(u, inc)  # (Eq. 8 @ x)[:3] = Eq. 8's first rows @ x, bit for bit (bench/profile-master.md)
+        filt = position @ np.array(_ROE_ESTIMATE(row), dtype=float) - dr
+        ctrl = dr - position @ self.roe_nominal_m
+        roe_mean = mean_roe_of_state_pair(chaser, leader)
+        return [*roe_true.tolist(), *gps, *filt.tolist(), *ctrl.tolist(), u, *roe_mean]
+
+
+__all__ = ["DERIVED", "DERIVED_COLUMNS", "TruthGeometry", "argument_of_latitude_rad", "hill_rows", "hill_state_matrix",
+           "inertial_velocity_ecef", "osculating_elements", "position_matrix"]
