@@ -10,9 +10,9 @@ Each unit package declares its variables once, in ``<package>/interface.py``, as
   the build);
 - the unit's own range checks at initialisation (:meth:`Interface.problems`) and, with the
   same code, the scenario schema's ``[orbit]``/``[gnss]``/``[taff]``/``[telecommands]`` sections
-  (:meth:`Interface.section`, ``master/schema.py``);
+  (:meth:`Interface.section`, ``master/experiment/schema.py``);
 - the Monte Carlo defaults and clips (:attr:`Var.default`, :meth:`Range.clip`);
-- the tables of docs/interfaces.md (``master/interface_doc.py``).
+- the tables of docs/interfaces.md (``master/export/interface_doc.py``).
 
 Standard library only: the package is bundled into every FMU.
 """
@@ -104,7 +104,7 @@ class Var:
     value (e.g. the syntax of a String), returning the reason to refuse it or None.
     ``depends``: for an output, the inputs it depends on directly within a step.
     ``required``: whether an FMU run in this unit's place must have it (``taff check-fmu``,
-    :mod:`master.fmu_check`).  Every output is required (the testbed records and wires them);
+    :mod:`master.experiment.foreign`).  Every output is required (the testbed records and wires them);
     an input that is not is simply not fed by the testbed when a foreign FMU lacks it (an aid
     such as the a-priori maneuvers, or a telecommand); a parameter never is (a scenario that sets
     one the FMU lacks is refused instead).

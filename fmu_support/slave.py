@@ -112,7 +112,7 @@ class FmuState:
 
     ``refused`` is the one channel from a slave's state calls to their status: pythonfmu 0.7 turns
     a Python exception in them into fmi2Fatal and drops the instance, so these calls never raise.
-    The FMU's native loader (master/native/fmi2_loader.c) answers fmi2Error for a state whose
+    The FMU's native loader (master/fmutools/native/fmi2_loader.c) answers fmi2Error for a state whose
     ``refused`` is not empty after fmi2GetFMUstate, fmi2DeSerializeFMUstate and fmi2SetFMUstate.
     """
 
