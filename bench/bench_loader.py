@@ -46,6 +46,7 @@ def bare_copies(fmu_dir: Path) -> dict[str, Path]:
 def one_run(variant: str, days: float, out: Path) -> dict:
     """One master run on the ``variant`` FMUs; returns the per-step figures."""
     import master.engine.cosim
+    from master.fmutools.build import project_fmus
     from master.fmutools.build import ensure_built
     from master.experiment.scenario import load_scenario
 
@@ -53,7 +54,7 @@ def one_run(variant: str, days: float, out: Path) -> dict:
         paths = {name: ensure_built(name) for name in UNITS} if variant == "loader" else bare_copies(Path(tmp))
         master.engine.cosim.ensure_built = lambda name: paths[name]  # the one difference between the variants
         scenario = load_scenario("tandemx_n3").with_days(days)
-        result = master.engine.cosim.run_scenario(scenario, out, quiet=True, checkpoints=False)
+        result = master.engine.cosim.run_scenario(scenario, out, quiet=True, checkpoints=False, fmu_paths=project_fmus())
     steps = scenario.steps
     summary = result.summary
     return {"variant": variant, "steps": steps, "status": result.status,

@@ -41,6 +41,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 import bench_orbit  # noqa: E402
 from gnss_fmu.model import GnssModel  # noqa: E402
 from master.engine.cosim import run_scenario  # noqa: E402
+from master.fmutools.build import project_fmus  # noqa: E402
 from master.results.provenance import commit, cpu_name, git, load_averages  # noqa: E402
 from master.results.timeseries import TimeSeriesWriter  # noqa: E402
 from master.experiment.scenario import load_scenario  # noqa: E402
@@ -103,7 +104,7 @@ def measure_run(days: float) -> dict:
     try:
         with tempfile.TemporaryDirectory() as tmp:
             w0, c0 = time.perf_counter(), time.process_time()
-            result = run_scenario(scenario, Path(tmp) / "run", quiet=True, checkpoints=False)
+            result = run_scenario(scenario, Path(tmp) / "run", quiet=True, checkpoints=False, fmu_paths=project_fmus())
             wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     finally:
         timers.uninstall()

@@ -35,6 +35,7 @@ import time  # noqa: E402
 
 from master.engine import cosim  # noqa: E402
 from master.engine.cosim import run_scenario  # noqa: E402
+from master.fmutools.build import project_fmus  # noqa: E402
 from master.experiment.scenario import load_scenario  # noqa: E402
 
 EXCHANGE = (
@@ -57,7 +58,7 @@ EXCHANGE = (
 def _run(scenario, out: Path) -> dict:
     """The run's summary, with the process's CPU time (s) added as ``cpu_s``."""
     c0 = time.process_time()
-    summary = run_scenario(scenario, out, quiet=True, checkpoints=False).summary
+    summary = run_scenario(scenario, out, quiet=True, checkpoints=False, fmu_paths=project_fmus()).summary
     return {**summary, "cpu_s": time.process_time() - c0}
 
 

@@ -33,6 +33,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from master.engine.cosim import CoSimulation, Recorder  # noqa: E402
+from master.fmutools.build import project_fmus  # noqa: E402
 from master.results.provenance import cpu_name, load_averages  # noqa: E402
 from master.experiment.plan import RunPlan  # noqa: E402
 from master.results.timeseries import TimeSeriesWriter  # noqa: E402
@@ -43,7 +44,7 @@ from master.truth.geometry import DERIVED_COLUMNS, TruthGeometry  # noqa: E402
 def collect_rows(scenario: str, steps: int) -> tuple[list[tuple[float, dict]], list[str], tuple[float, ...]]:
     """(t, row) of ``steps`` closed-loop steps, the recorded columns and the nominal ROE (m)."""
     plan = RunPlan.from_scenario(load_scenario(scenario))
-    sim = CoSimulation(plan, plan.fmu_paths())
+    sim = CoSimulation(plan, plan.fmu_paths(project_fmus(plan.project_units())))
     rows = []
     try:
         sim.setup()

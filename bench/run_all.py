@@ -110,6 +110,7 @@ def bench_closed_loop(days: float, work: Path) -> dict:
     """brahe's bare propagation of the scenario's two orbits over ``days``, then the closed loop of the same days."""
     import bench_orbit
     from master.engine.cosim import run_scenario
+    from master.fmutools.build import project_fmus
     from master.experiment.plan import RunPlan
     from master.experiment.scenario import load_scenario
     from orbit_fmu.config import OrbitConfig
@@ -123,7 +124,7 @@ def bench_closed_loop(days: float, work: Path) -> dict:
     bare_cpu = probe.stop()
     probe = CpuProbe()
     t0, c0 = time.perf_counter(), time.process_time()
-    result = run_scenario(scenario, work / "closed_loop", quiet=True)
+    result = run_scenario(scenario, work / "closed_loop", quiet=True, fmu_paths=project_fmus())
     wall, cpu_s = time.perf_counter() - t0, time.process_time() - c0
     cpu = probe.stop()
     s = result.summary

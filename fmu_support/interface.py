@@ -32,6 +32,14 @@ PARAMETER, INPUT, OUTPUT = "parameter", "input", "output"
 FIXED, DISCRETE, CONTINUOUS = "fixed", "discrete", "continuous"
 """FMI 2.0 variabilities used by the units."""
 
+WHO = ("leader", "chaser")
+"""The two spacecraft, as the ``<who>_`` prefix of a name: the leader (TSX) and the chaser (TDX)."""
+AXES = ("x", "y", "z")
+"""Cartesian axes, as the ``_<axis>`` suffix of an ECI or ECEF name."""
+RTN = ("r", "t", "n")
+"""Axes of the chaser's Hill frame (radial, along-track, cross-track), as the ``_<axis>`` suffix."""
+ROE = ("da", "dex", "dey", "dix", "diy", "du")
+"""The relative orbit elements of Eq. (4), as the ``_<element>`` suffix (``roe_est_da``, ...)."""
 _PY_TYPE = {REAL: float, INTEGER: int, BOOLEAN: bool, STRING: str}
 _KIND_NAME = {REAL: "number", INTEGER: "integer", BOOLEAN: "true/false", STRING: "string"}
 

@@ -14,14 +14,11 @@ library only.
 
 from __future__ import annotations
 
-from fmu_support.interface import BOOLEAN, CONTINUOUS, INTEGER, REAL, STRING, Interface, epoch_problem, inport, outport, parameter
+from fmu_support.interface import AXES, BOOLEAN, CONTINUOUS, INTEGER, REAL, RTN, STRING, WHO, Interface, epoch_problem, inport, outport, parameter
 
 from .windows import windows_problem
 
 UNIT = "gnss"
-WHO = ("leader", "chaser")
-AXES = ("x", "y", "z")
-RTN = ("r", "t", "n")
 INT_MAX = 2**31 - 1
 MODELS = ("statistical", "measurement")
 """Values of the parameter ``model``."""

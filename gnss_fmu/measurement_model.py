@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fmu_support.interface import WHO
 from gnss_fmu.constellation import BroadcastErrors, NominalConstellation
 from gnss_fmu.ionosphere import VtecModel
 from gnss_fmu.measurement_config import MeasurementConfig
@@ -26,7 +27,6 @@ from gnss_fmu.pseudorange import MeasurementReceiver, ReceiverFix
 
 __all__ = ["PairFix", "MeasurementReceivers"]
 
-WHO = ("leader", "chaser")
 
 
 @dataclass(frozen=True)

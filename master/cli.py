@@ -64,12 +64,11 @@ def _fmu_units(fmus: Sequence[str]) -> dict[str, str]:
     return units
 
 
-def _build_project_units(command: str, plan) -> None:
-    """Build the project's FMUs the plan runs where stale, saying so (raises BuildError: main's one line)."""
-    from master.fmutools.build import ensure_built
+def _build_project_units(command: str, plan) -> dict:
+    """The project's FMUs the plan runs, built where stale, saying so (raises BuildError: main's one line)."""
+    from master.fmutools.build import project_fmus
 
-    for unit in plan.project_units():
-        ensure_built(unit, log=lambda line: print(f"taff {command}: {line}", file=sys.stderr))
+    return project_fmus(plan.project_units(), log=lambda line: print(f"taff {command}: {line}", file=sys.stderr))
 
 
 def _plan_or_none(command: str, scenario):
@@ -118,7 +117,7 @@ def _run(args: argparse.Namespace) -> int:
     if plan is None:
         return 2
     out = args.out or f"runs/{scenario.name}"
-    _build_project_units("run", plan)
+    project = _build_project_units("run", plan)
 
     def started() -> None:
         print(f"taff run: {scenario.name}, {scenario.days:g} days ({scenario.steps} steps of 10 s) -> {out}", file=sys.stderr)
@@ -130,7 +129,7 @@ def _run(args: argparse.Namespace) -> int:
     from master.engine.cosim import CheckpointError
 
     try:
-        result = run_scenario(plan, out, quiet=args.quiet, resume_from=args.resume, on_start=started)
+        result = run_scenario(plan, out, quiet=args.quiet, resume_from=args.resume, on_start=started, fmu_paths=project)
     except CheckpointError as exc:
         print(f"taff run: cannot resume: {exc}", file=sys.stderr)
         return 2

@@ -9,12 +9,9 @@ Standard library only.
 
 from __future__ import annotations
 
-from fmu_support.interface import BOOLEAN, CONTINUOUS, INTEGER, REAL, STRING, Interface, epoch_problem, inport, outport, parameter
+from fmu_support.interface import BOOLEAN, CONTINUOUS, INTEGER, REAL, RTN, STRING, WHO, Interface, epoch_problem, inport, outport, parameter
 
 UNIT = "orbit"
-WHO = ("leader", "chaser")
-RTN = ("r", "t", "n")
-ROE = ("da", "dex", "dey", "dix", "diy", "du")
 INT_MAX = 2**31 - 1
 """Largest fmi2Integer."""
 

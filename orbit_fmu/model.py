@@ -18,14 +18,13 @@ import numpy as np
 from . import forces
 from .config import OrbitConfig, parse_epoch_utc
 from .elements import chaser_elements_from_roe
-from .interface import REPORT_OUTPUTS_INT, REPORT_OUTPUTS_REAL, STATE_OUTPUTS
+from .interface import REPORT_OUTPUTS_INT, REPORT_OUTPUTS_REAL, STATE_OUTPUTS, WHO
 from .propagator import SatellitePropagator
 from .thrusters import (Burn, BurnKind, Refusal, orbital_period, plan_command_burn,
                         plan_ground_burn, spawn_streams)
 
 log = logging.getLogger(__name__)
 
-WHO = ("leader", "chaser")
 
 MAX_STEPS_AHEAD = 128
 """Most epochs whose state outputs are computed in one batch (:meth:`OrbitModel._states_ahead`;

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import pytest
 
-from master.fmutools.build import BuildError, ensure_built
+from master.fmutools.build import BuildError, ensure_built, project_fmus
 from master.engine.fmi import FmuUnit
 
 
@@ -108,7 +108,7 @@ def recorded_taff_run(tmp_path_factory):
         gnss={**base.gnss, "isl_outages": RECORDED_ISL_OUTAGE},
     )
     out = tmp_path_factory.mktemp("fmpy_run")
-    result = run_scenario(scenario, out, quiet=True)
+    result = run_scenario(scenario, out, quiet=True, fmu_paths=project_fmus())
     assert result.status == "completed", result.summary.get("message")
     with open(out / "timeseries.csv", newline="", encoding="utf-8") as f:
         rows = list(csv.DictReader(f))

@@ -113,11 +113,12 @@ def family(column: str) -> str:
 def run_cases(work: Path) -> dict[str, Path]:
     """Run every case into ``work``; the path of each one's ``timeseries.csv``."""
     from master.engine.cosim import run_scenario
+    from master.fmutools.build import project_fmus
     from master.experiment.scenario import load_scenario
 
     out = {}
     for name, days in CASES:
-        result = run_scenario(load_scenario(name).with_days(days), work / name.replace("/", "_"), quiet=True, checkpoints=False)
+        result = run_scenario(load_scenario(name).with_days(days), work / name.replace("/", "_"), quiet=True, checkpoints=False, fmu_paths=project_fmus())
         if result.status != "completed":
             raise RuntimeError(f"{name}: {result.status}: {result.summary.get('message')}")
         out[case_key(name, days)] = result.out_dir / "timeseries.csv"

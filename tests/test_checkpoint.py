@@ -10,6 +10,7 @@ import pytest
 
 from master.experiment.connections import UNIT_ORDER
 from master.engine.cosim import CheckpointError, run_scenario
+from master.fmutools.build import project_fmus
 from master.experiment.faults import parse_faults
 from master.experiment.plan import RunPlan
 from master.results.timeseries import read_time_series
@@ -39,13 +40,13 @@ def test_resume_from_the_last_completed_orbit_is_bit_for_bit(tmp_path, built):
     after it)."""
     scenario = dataclasses.replace(load_scenario("tandemx_n3").with_days(0.15), faults=FAULTS)
     assert RunPlan.from_scenario(scenario).orbit_steps == 569  # 2 pi sqrt(a^3 / GM) = 5693 s at a = 6892 km
-    whole = run_scenario(scenario, tmp_path / "whole", quiet=True)
+    whole = run_scenario(scenario, tmp_path / "whole", quiet=True, fmu_paths=project_fmus())
     assert whole.status == "completed"
-    failed = run_scenario(scenario, tmp_path / "run", quiet=True, fail_at_step=1000)
+    failed = run_scenario(scenario, tmp_path / "run", quiet=True, fail_at_step=1000, fmu_paths=project_fmus())
     assert failed.status == "failed"
     master = json.loads((tmp_path / "run" / "checkpoint" / "master.json").read_text())
     assert master["k_next"] == 569
-    resumed = run_scenario(scenario, tmp_path / "run", quiet=True, resume_from=tmp_path / "run")
+    resumed = run_scenario(scenario, tmp_path / "run", quiet=True, resume_from=tmp_path / "run", fmu_paths=project_fmus())
     assert resumed.status == "completed"
     a = (tmp_path / "whole" / "timeseries.csv").read_bytes()
     b = (tmp_path / "run" / "timeseries.csv").read_bytes()
@@ -71,12 +72,12 @@ def test_resume_from_the_last_completed_orbit_is_bit_for_bit(tmp_path, built):
 
 def test_resume_refuses_another_scenario_or_a_missing_checkpoint(tmp_path, built):
     scenario = load_scenario("tandemx_n3").with_days(0.07)
-    run_scenario(scenario, tmp_path / "run", quiet=True)
+    run_scenario(scenario, tmp_path / "run", quiet=True, fmu_paths=project_fmus())
     other = dataclasses.replace(scenario, seed=2)
     with pytest.raises(CheckpointError, match="another scenario"):
-        run_scenario(other, tmp_path / "x", quiet=True, resume_from=tmp_path / "run")
+        run_scenario(other, tmp_path / "x", quiet=True, resume_from=tmp_path / "run", fmu_paths=project_fmus())
     with pytest.raises(CheckpointError, match="no usable checkpoint"):
-        run_scenario(scenario, tmp_path / "y", quiet=True, resume_from=tmp_path / "nothing")
+        run_scenario(scenario, tmp_path / "y", quiet=True, resume_from=tmp_path / "nothing", fmu_paths=project_fmus())
 
 
 def test_an_exception_inside_a_slave_stops_the_run_naming_unit_and_time(tmp_path, built, monkeypatch):
@@ -96,14 +97,14 @@ def test_an_exception_inside_a_slave_stops_the_run_naming_unit_and_time(tmp_path
 
     monkeypatch.setattr(model.OrbitModel, "update", failing)
     scenario = load_scenario("tandemx_n3").with_days(0.05)
-    result = run_scenario(scenario, tmp_path / "failed", quiet=True)
+    result = run_scenario(scenario, tmp_path / "failed", quiet=True, fmu_paths=project_fmus())
     assert result.status == "failed"
     message = result.summary["message"]
     assert "unit 'orbit' failed in fmi2DoStep at t = 3000.0 s: status Discard" in message
     series = read_time_series(tmp_path / "failed" / "timeseries.csv")
     assert series["time"].size == 300 and series["time"][-1] == 3000.0
     monkeypatch.setattr(model.OrbitModel, "update", original)
-    assert run_scenario(scenario.with_days(0.01), tmp_path / "again", quiet=True).status == "completed"
+    assert run_scenario(scenario.with_days(0.01), tmp_path / "again", quiet=True, fmu_paths=project_fmus()).status == "completed"
 
 
 def test_orbit_model_snapshot_restore_continues_bit_for_bit():

@@ -11,7 +11,7 @@ import pytest
 
 from master.experiment.connections import UNIT_ORDER
 from master.campaigns.fault_campaign import assess, commands_while_invalid, fault_scenarios, first_burns_without_second, recovery_time_s
-from master.engine.hooks import FaultInjector
+from master.engine.hooks import unit_hooks
 from master.experiment.faults import parse_faults
 from master.experiment.plan import RunPlan
 from master.experiment.scenario import ScenarioError, load_scenario
@@ -132,7 +132,7 @@ def _gnss(t):
 
 
 def test_injector_nan_and_stuck_solutions():
-    inj = FaultInjector(_faults("""
+    inj = unit_hooks(_faults("""
         [[faults]]
         kind = "nan_solution"
         target = "leader"
@@ -144,7 +144,7 @@ def test_injector_nan_and_stuck_solutions():
         target = "chaser"
         start_s = 50.0
         end_s = 70.0
-        """), telecommands_before={})
+        """), telecommands_before={})["gnss"]
     seen = {}
     for t in (10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0):
         g = _gnss(t)
@@ -164,16 +164,16 @@ def _cmd(i, epoch, dv_t):
 
 
 def test_injector_thruster_failure_and_scale_judge_each_command_by_its_epoch():
-    fail = FaultInjector(_faults('[[faults]]\nkind = "thruster_failure"\nstart_s = 100.0\nend_s = 200.0\n'), telecommands_before={})
+    fail = unit_hooks(_faults('[[faults]]\nkind = "thruster_failure"\nstart_s = 100.0\nend_s = 200.0\n'), telecommands_before={})["orbit"]
     assert fail.command_view(_cmd(0, 0.0, 0.0))["cmd_id"] == 0
     assert fail.command_view(_cmd(1, 50.0, 1e-3)) == _cmd(1, 50.0, 1e-3)
     assert fail.command_view(_cmd(2, 150.0, 2e-3)) == _cmd(1, 50.0, 1e-3)  # never reaches the thrusters
     assert fail.command_view(_cmd(2, 150.0, 2e-3)) == _cmd(1, 50.0, 1e-3)
     assert fail.command_view(_cmd(3, 250.0, 3e-3)) == _cmd(3, 250.0, 3e-3)
     assert fail.commands_dropped == 1
-    first = FaultInjector(_faults('[[faults]]\nkind = "thruster_failure"\nstart_s = 0.0\nend_s = 200.0\n'), telecommands_before={})
+    first = unit_hooks(_faults('[[faults]]\nkind = "thruster_failure"\nstart_s = 0.0\nend_s = 200.0\n'), telecommands_before={})["orbit"]
     assert first.command_view(_cmd(1, 50.0, 1e-3))["cmd_id"] == 0  # the very first command dropped: "no command" to the orbit unit
-    half = FaultInjector(_faults('[[faults]]\nkind = "thruster_scale"\nscale = 0.5\nstart_s = 100.0\nend_s = 200.0\n'), telecommands_before={})
+    half = unit_hooks(_faults('[[faults]]\nkind = "thruster_scale"\nscale = 0.5\nstart_s = 100.0\nend_s = 200.0\n'), telecommands_before={})["orbit"]
     assert half.command_view(_cmd(1, 150.0, 2e-3)) == _cmd(1, 150.0, 1e-3)
     assert half.command_view(_cmd(2, 250.0, 2e-3)) == _cmd(2, 250.0, 2e-3)
 
@@ -186,7 +186,7 @@ def _orbit(count, epoch):
 
 
 def test_injector_withholds_the_announcement_of_a_ground_maneuver_in_the_window_for_good():
-    inj = FaultInjector(_faults('[[faults]]\nkind = "unannounced_maneuver"\ntarget = "chaser"\nstart_s = 100.0\nend_s = 200.0\n'), telecommands_before={})
+    inj = unit_hooks(_faults('[[faults]]\nkind = "unannounced_maneuver"\ntarget = "chaser"\nstart_s = 100.0\nend_s = 200.0\n'), telecommands_before={})["taff"]
     assert inj.apriori_view(_orbit(0, 0.0)) == _orbit(0, 0.0)
     v = inj.apriori_view(_orbit(1, 150.0))
     assert v["chaser_ground_man_count"] == 0 and v["chaser_ground_man_dv_cmd_rtn_t"] == 0.0
@@ -198,7 +198,7 @@ def test_injector_withholds_the_announcement_of_a_ground_maneuver_in_the_window_
 
 
 def test_injector_sets_telecommands_at_start_and_restores_them_at_end():
-    inj = FaultInjector(_faults("""
+    inj = unit_hooks(_faults("""
         [[faults]]
         kind = "telecommand"
         start_s = 100.0
@@ -209,7 +209,7 @@ def test_injector_sets_telecommands_at_start_and_restores_them_at_end():
         start_s = 150.0
         end_s = 300.0
         tc_oop_tolerance = -5.0
-        """), telecommands_before={"tc_control_period_orbits": 3, "tc_oop_tolerance": 10.0})
+        """), telecommands_before={"tc_control_period_orbits": 3, "tc_oop_tolerance": 10.0})["taff"]
     got = {t: inj.telecommand_changes(t) for t in (90.0, 100.0, 110.0, 150.0, 200.0, 300.0, 310.0)}
     assert got == {90.0: {}, 100.0: {"tc_control_period_orbits": 0}, 110.0: {}, 150.0: {"tc_oop_tolerance": -5.0},
                    200.0: {"tc_control_period_orbits": 3}, 300.0: {"tc_oop_tolerance": 10.0}, 310.0: {}}
@@ -262,11 +262,12 @@ def fault_runs(tmp_path_factory, built_fmu):
 def test_fault_scenario_behaves_as_documented(fault_runs, path):
     """Each fault scenario (half a day) through the master: docs/faults.md's checks all pass."""
     from master.engine.cosim import run_scenario
+    from master.fmutools.build import project_fmus
     from master.results.timeseries import read_time_series
 
     scenario = load_scenario(path)
     assert scenario.faults and scenario.days <= 1.0
-    result = run_scenario(scenario, fault_runs / path.stem, quiet=True)
+    result = run_scenario(scenario, fault_runs / path.stem, quiet=True, fmu_paths=project_fmus())
     series = read_time_series(fault_runs / path.stem / "timeseries.csv")
     for fault in scenario.faults:
         row = assess(path.stem, series, fault, status=result.status, orbit_s=RunPlan.from_scenario(scenario).orbit_s)

@@ -14,7 +14,7 @@ from fmu_support.state_format import (FLOAT, MAGIC, Array, Attrs, Keys, StateErr
                                       encode_tree)
 from master.experiment.connections import UNIT_ORDER
 from master.engine.cosim import CoSimulation
-from master.engine.hooks import INJECTOR_STATE
+from master.engine.hooks import HOOKS_STATE
 from master.experiment.plan import RunPlan
 from master.experiment.scenario import load_scenario
 
@@ -53,7 +53,7 @@ def test_every_fmu_state_continues_bit_for_bit_in_memory_and_serialized_into_fre
     try:
         handles = {name: unit.fmu.getFMUstate() for name, unit in sim.units.items()}
         serialized = {name: unit.fmu.serializeFMUstate(handles[name]) for name, unit in sim.units.items()}
-        master = copy.deepcopy(sim.latest), INJECTOR_STATE.dump(sim.faults, "faults")
+        master = copy.deepcopy(sim.latest), HOOKS_STATE.dump(sim.hooks, "hooks")
         first = _rows(sim, K_STATE, N_AFTER)
         assert "chaser_cmd_exec_id': 1" in first  # the maneuver was executed after the state was taken
         for name, unit in sim.units.items():  # in memory, into the same instances
@@ -61,7 +61,7 @@ def test_every_fmu_state_continues_bit_for_bit_in_memory_and_serialized_into_fre
             unit.fmu.freeFMUstate(handles[name])
             unit._forget_sent()
         sim.latest = copy.deepcopy(master[0])
-        INJECTOR_STATE.restore(sim.faults, master[1], "faults")
+        HOOKS_STATE.restore(sim.hooks, master[1], "hooks")
         assert _rows(sim, K_STATE, N_AFTER) == first
     finally:
         sim.close()
@@ -74,7 +74,7 @@ def test_every_fmu_state_continues_bit_for_bit_in_memory_and_serialized_into_fre
             unit._forget_sent()
             assert unit.get_state_bytes() == serialized[name]  # the state read back is the state written
         fresh.latest = copy.deepcopy(master[0])
-        INJECTOR_STATE.restore(fresh.faults, master[1], "faults")
+        HOOKS_STATE.restore(fresh.hooks, master[1], "hooks")
         assert _rows(fresh, K_STATE, N_AFTER) == first
     finally:
         fresh.close()

@@ -36,6 +36,7 @@ from foreign_fmus import corrupt, replace_member, rewrite_model_description, var
 from master.cli import main as taff_main
 from master.experiment.connections import UNIT_ORDER
 from master.engine.cosim import run_scenario
+from master.fmutools.build import project_fmus
 from master.engine.fmi import FmuUnit
 from master.experiment.foreign import check_fmu, file_sha256
 from master.results.provenance import shown_path
@@ -247,9 +248,9 @@ def test_the_own_fmus_copied_elsewhere_give_the_same_bytes_and_resume(capsys, tm
     # it can get and set its state: checkpoints, and a resumed run gives the same bytes
     assert (tmp_path / "copy" / "checkpoint" / "taff.fmustate").is_file()
     plan = RunPlan.from_scenario(load_scenario("tandemx_n3").with_days(float(days)).with_units({u: str(p) for u, p in copies.items()}))
-    failed = run_scenario(plan, tmp_path / "resumed", quiet=True, fail_at_step=ORBIT_STEPS + 20)
+    failed = run_scenario(plan, tmp_path / "resumed", quiet=True, fail_at_step=ORBIT_STEPS + 20, fmu_paths=project_fmus())
     assert failed.status == "failed"
-    resumed = run_scenario(plan, tmp_path / "resumed", quiet=True, resume_from=tmp_path / "resumed")
+    resumed = run_scenario(plan, tmp_path / "resumed", quiet=True, resume_from=tmp_path / "resumed", fmu_paths=project_fmus())
     assert resumed.status == "completed"
     assert (tmp_path / "resumed" / "timeseries.csv").read_bytes() == (tmp_path / "copy" / "timeseries.csv").read_bytes()
 

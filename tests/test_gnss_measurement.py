@@ -374,13 +374,14 @@ def test_closed_loop_through_the_master_with_the_measurement_model(tmp_path, bui
     """The scenario reaches the FMU (model, epoch), the new outputs are recorded, TAFF gets fixes."""
     from master.experiment.connections import UNIT_ORDER
     from master.engine.cosim import run_scenario
+    from master.fmutools.build import project_fmus
     from master.results.timeseries import read_time_series
     from master.experiment.scenario import load_scenario
 
     for name in UNIT_ORDER:
         built_fmu(name)
     result = run_scenario(load_scenario("tandemx_n3_gnss_measurement").with_days(0.05), tmp_path, quiet=True,
-                          checkpoints=False)
+                          checkpoints=False, fmu_paths=project_fmus())
     assert result.status == "completed"
     s = read_time_series(tmp_path / "timeseries.csv")
     for who in ("leader", "chaser"):

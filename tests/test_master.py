@@ -17,6 +17,7 @@ import pytest
 from master.cli import main as taff_main
 from master.experiment.connections import CONNECTIONS, UNIT_ORDER
 from master.engine.cosim import run_scenario
+from master.fmutools.build import project_fmus
 from master.results.timeseries import read_time_series
 from series_check import assert_series_is_the_files
 from master.experiment.plan import RunPlan
@@ -35,7 +36,7 @@ def one_orbit(tmp_path_factory, built_fmu):
         built_fmu(name)
     out = tmp_path_factory.mktemp("one_orbit")
     scenario = load_scenario("tandemx_n3").with_days(1.2 * ORBIT_DAYS)
-    result = run_scenario(scenario, out, quiet=True)
+    result = run_scenario(scenario, out, quiet=True, fmu_paths=project_fmus())
     return result, read_time_series(out / "timeseries.csv")
 
 
@@ -68,15 +69,15 @@ def test_time_series_on_the_step_grid_with_the_design_names(one_orbit):
 
 def test_determinism_same_seed_same_bits(tmp_path, one_orbit, built_fmu):
     scenario = load_scenario("tandemx_n3").with_days(0.02)
-    a = run_scenario(scenario, tmp_path / "a", quiet=True)
-    b = run_scenario(scenario, tmp_path / "b", quiet=True)
+    a = run_scenario(scenario, tmp_path / "a", quiet=True, fmu_paths=project_fmus())
+    b = run_scenario(scenario, tmp_path / "b", quiet=True, fmu_paths=project_fmus())
     assert (tmp_path / "a" / "timeseries.csv").read_bytes() == (tmp_path / "b" / "timeseries.csv").read_bytes()
     assert a.status == b.status == "completed"
 
 
 def test_a_failing_unit_stops_the_run_naming_it_and_keeps_the_rows(tmp_path, built_fmu):
     scenario = load_scenario("tandemx_n3").with_days(0.1)
-    result = run_scenario(scenario, tmp_path, quiet=True, fail_at_step=400)
+    result = run_scenario(scenario, tmp_path, quiet=True, fail_at_step=400, fmu_paths=project_fmus())
     assert result.status == "failed"
     assert "unit 'taff'" in result.summary["message"] and "t = 4000.0 s" in result.summary["message"]
     series = read_time_series(tmp_path / "timeseries.csv")
@@ -92,12 +93,12 @@ def test_a_unit_discard_is_reported_with_unit_time_and_variable(tmp_path, built_
     import dataclasses
 
     scenario = dataclasses.replace(load_scenario("tandemx_n3").with_days(0.01), taff={"max_dv": -1.0})
-    result = run_scenario(scenario, tmp_path / "out", quiet=True)
+    result = run_scenario(scenario, tmp_path / "out", quiet=True, fmu_paths=project_fmus())
     assert result.status == "failed"
     message = result.summary["message"]
     assert "unit 'taff' failed in fmi2DoStep at t = 0.0 s: status Discard" in message
     assert "max_dv" in message
-    again = run_scenario(load_scenario("tandemx_n3").with_days(0.01), tmp_path / "again", quiet=True)
+    again = run_scenario(load_scenario("tandemx_n3").with_days(0.01), tmp_path / "again", quiet=True, fmu_paths=project_fmus())
     assert again.status == "completed"
 
 

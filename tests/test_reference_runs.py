@@ -50,12 +50,13 @@ def test_the_guard_sees_a_millimetre(tmp_path, built_fmu, tolerances):
     """The initial along-track separation 1 mm off: a real run's positions move by about a millimetre,
     far beyond the tolerances, and the guard says so."""
     from master.engine.cosim import run_scenario
+    from master.fmutools.build import project_fmus
     from master.experiment.scenario import load_scenario
 
     name, days = CASES[0]
     base = load_scenario(name).with_days(days)
     moved = dataclasses.replace(base, orbit={**base.orbit, "roe0_du": base.orbit.get("roe0_du", 65.0) + 1e-3})
-    result = run_scenario(moved, tmp_path / "moved", quiet=True, checkpoints=False)
+    result = run_scenario(moved, tmp_path / "moved", quiet=True, checkpoints=False, fmu_paths=project_fmus())
     problems = compare(read_series(result.out_dir / "timeseries.csv"), reference(name, days), tolerances, discrete_columns())
     assert any(p.startswith(("chaser_r_eci", "roe_true_du", "roe_est_du")) for p in problems), problems
 

@@ -8,6 +8,7 @@ import pytest
 
 from master.cli import main as taff_main
 from master.engine.cosim import run_scenario
+from master.fmutools.build import project_fmus
 from master.results.timeseries import read_time_series
 from master.experiment.scenario import load_scenario
 
@@ -26,7 +27,7 @@ def short_run(tmp_path_factory, built_fmu):
     for name in ("orbit", "gnss", "taff"):
         built_fmu(name)
     out = tmp_path_factory.mktemp("report_run")
-    run_scenario(load_scenario("tandemx_n3").with_days(3 * 5690.0 / 86400.0), out, quiet=True)
+    run_scenario(load_scenario("tandemx_n3").with_days(3 * 5690.0 / 86400.0), out, quiet=True, fmu_paths=project_fmus())
     return out
 
 

@@ -29,6 +29,7 @@ from fmpy.ssp.ssd import Component, read_ssd
 from master.cli import main as taff_main
 from master.experiment.connections import UNIT_ORDER, connections
 from master.engine.cosim import run_scenario
+from master.fmutools.build import project_fmus
 from master.campaigns.fault_campaign import fault_scenarios
 from master.experiment.plan import RunPlan
 from master.experiment.scenario import SCENARIO_DIR, load_scenario
@@ -186,7 +187,7 @@ def test_libcosim_imports_the_ssp_and_applies_the_bindings(exported, tmp_path):
     """An independent SSP importer: libcosim runs the file; its orbit equals the fmpy master's."""
     scenario, path, _ = exported
     steps = 30
-    run = run_scenario(scenario.with_days(steps * 10.0 / 86400.0), tmp_path / "fmpy", quiet=True)
+    run = run_scenario(scenario.with_days(steps * 10.0 / 86400.0), tmp_path / "fmpy", quiet=True, fmu_paths=project_fmus())
     assert run.status == "completed"
     with open(tmp_path / "fmpy" / "timeseries.csv", newline="", encoding="utf-8") as f:
         last = list(csv.DictReader(f))[-1]

@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from master.cli import main as taff_main
 from master.experiment.connections import UNIT_ORDER
 from master.engine.cosim import CheckpointError, run_scenario
+from master.fmutools.build import project_fmus
 from master.engine.fmi import FmuUnit, UnitError
 from master.experiment.scenario import load_scenario
 
@@ -54,7 +55,7 @@ def checkpointed_run(tmp_path_factory, built):
     """A 0.07-day run (one checkpoint, at the end of orbit 1) and its scenario."""
     scenario = load_scenario("tandemx_n3").with_days(0.07)
     out = tmp_path_factory.mktemp("ckpt") / "run"
-    assert run_scenario(scenario, out, quiet=True).status == "completed"
+    assert run_scenario(scenario, out, quiet=True, fmu_paths=project_fmus()).status == "completed"
     return scenario, out
 
 
@@ -124,7 +125,7 @@ def test_a_checkpoint_of_another_version_or_a_bad_field_is_refused(tmp_path, che
         run_dir = _copy_run(run, tmp_path / what)
         (run_dir / "checkpoint" / "master.json").write_text(json.dumps(state))
         with pytest.raises(CheckpointError, match=expected.replace("[", r"\[").replace("]", r"\]")):
-            run_scenario(scenario, run_dir, quiet=True, resume_from=run_dir)
+            run_scenario(scenario, run_dir, quiet=True, resume_from=run_dir, fmu_paths=project_fmus())
 
 
 # --------------------------------------------------------------------------- the FMUs themselves

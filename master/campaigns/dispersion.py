@@ -31,15 +31,13 @@ import math
 
 import numpy as np
 
+from fmu_support.interface import ROE, RTN, WHO
 from master.experiment.scenario import Scenario
 from master.experiment.schema import INT_MAX, INTERFACES, SCHEMA
 
 DISPERSION_STREAM = 0x4D43
 """Spawn key of the dispersion random stream of a run (the FMUs use the run seed itself)."""
 
-_ROE = ("da", "dex", "dey", "dix", "diy", "du")
-_WHO = ("leader", "chaser")
-_RTN = ("r", "t", "n")
 
 
 def run_seed(base_seed: int, index: int) -> int:
@@ -76,13 +74,13 @@ def disperse(scenario: Scenario, index: int) -> tuple[Scenario, dict[str, dict[s
     # slot order is fixed: roe0 (6), cd (2), cr (2), thrust_n (1), thruster error scale (1), gps scale (1)
     sigma = mc.get("roe0_sigma_m", 0.0)
     if sigma > 0.0:
-        for c, zk in zip(_ROE, z[0:6]):
+        for c, zk in zip(ROE, z[0:6]):
             put("orbit", orbit, f"roe0_{c}", base("orbit", orbit, f"roe0_{c}") + sigma * zk)
     for key, slots in (("ballistic_sigma", (6, 7)), ("srp_sigma", (8, 9))):
         sigma = mc.get(key, 0.0)
         if sigma > 0.0:
             q = "cd" if key == "ballistic_sigma" else "cr"
-            for who, k in zip(_WHO, slots):
+            for who, k in zip(WHO, slots):
                 put("orbit", orbit, f"{who}_{q}", base("orbit", orbit, f"{who}_{q}") * (1.0 + sigma * z[k]))
     sigma = mc.get("thrust_n_sigma", 0.0)
     if sigma > 0.0:
@@ -95,7 +93,7 @@ def disperse(scenario: Scenario, index: int) -> tuple[Scenario, dict[str, dict[s
     sigma = mc.get("gps_sigma_scale_sigma", 0.0)
     if sigma > 0.0:
         f = math.exp(sigma * z[12])
-        for c in _RTN:
+        for c in RTN:
             key = f"pos_sigma_rel_rtn_{c}"
             put("gnss", gnss, key, base("gnss", gnss, key) * f)
     run = dataclasses.replace(scenario, seed=seed, orbit=orbit, gnss=gnss)

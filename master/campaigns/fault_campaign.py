@@ -32,7 +32,9 @@ from pathlib import Path
 
 import numpy as np
 
+from fmu_support.interface import ROE
 from master.engine.cosim import run_scenario
+from master.fmutools.build import UNITS, project_fmus
 from master.experiment.faults import Fault
 from master.experiment.plan import RunPlan
 from master.experiment.scenario import SCENARIO_DIR, Scenario, load_scenario
@@ -82,7 +84,7 @@ def _peak(x: np.ndarray, mask: np.ndarray) -> float:
 
 def estimate_error_groups_m(series) -> np.ndarray:
     """|error| of Da, a|De|, a|Di|, aDu per row (m), rows x 4."""
-    e = {c: series[f"roe_est_{c}"] - series[f"roe_true_{c}"] for c in ("da", "dex", "dey", "dix", "diy", "du")}
+    e = {c: series[f"roe_est_{c}"] - series[f"roe_true_{c}"] for c in ROE}
     return np.column_stack([np.abs(e["da"]), np.hypot(e["dex"], e["dey"]), np.hypot(e["dix"], e["diy"]), np.abs(e["du"])])
 
 
@@ -320,6 +322,7 @@ def run_campaign(out_dir: Path, *, days: float | None = None, paths: list[Path] 
     out_dir = Path(out_dir)
     rows: list[FaultRow] = []
     nominal_cache: dict[tuple, dict] = {}
+    project = project_fmus(u for u in UNITS if u not in (units or {}))
     for path in paths if paths is not None else fault_scenarios():
         scenario = load_scenario(path)
         if days is not None:
@@ -332,10 +335,10 @@ def run_campaign(out_dir: Path, *, days: float | None = None, paths: list[Path] 
         if key not in nominal_cache:
             w0 = time.perf_counter()
             ref_dir = out_dir / f"nominal_{len(nominal_cache)}"
-            nominal_cache[key] = run_scenario(reference, ref_dir, quiet=quiet).time_series()
+            nominal_cache[key] = run_scenario(reference, ref_dir, quiet=quiet, fmu_paths=project).time_series()
             log(f"taff faults: fault-free reference {ref_dir.name} ({time.perf_counter() - w0:.1f} s)")
         w0 = time.perf_counter()
-        result = run_scenario(plan, out_dir / path.stem, quiet=quiet)
+        result = run_scenario(plan, out_dir / path.stem, quiet=quiet, fmu_paths=project)
         series = result.time_series()
         for fault in scenario.faults:
             rows.append(assess(path.stem, series, fault, status=result.status, orbit_s=plan.orbit_s, nominal=nominal_cache[key]))

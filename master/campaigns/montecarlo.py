@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from master.fmutools.build import UNITS, ensure_built
+from master.fmutools.build import UNITS, ensure_built, project_fmus
 from master.reports.montecarlo_report import INDEX_NAME, RUNS_SUBDIR, now_utc, read_json, run_name, summarize_campaign, write_json
 from master.engine.cosim import run_scenario
 from master.campaigns.dispersion import disperse
@@ -77,7 +77,8 @@ def execute_run(spec: RunSpec) -> dict:
     where = f"{socket.gethostname()}:{os.getpid()}"
     t0 = time.perf_counter()
     try:
-        result = run_scenario(spec.scenario, Path(spec.out_dir), quiet=True)
+        project = project_fmus(u for u in UNITS if u not in spec.scenario.units)
+        result = run_scenario(spec.scenario, Path(spec.out_dir), quiet=True, fmu_paths=project)
         summary, status = result.summary, result.status
     except Exception as exc:  # a defect of the master or a build failure: this run failed, the campaign goes on
         status = "failed"

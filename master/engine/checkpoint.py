@@ -4,7 +4,7 @@
 fmi2GetFMUstate + fmi2SerializeFMUstate, in the units' data-only state format, docs/build.md) and
 ``master.json``: the checkpoint version, the scenario's name and the run plan's fingerprint, the
 step counter, the length of the time series then, its columns, the units' last outputs and what
-the wire-fault hooks decided and saw (:data:`master.engine.hooks.INJECTOR_STATE`).  Nothing in it is
+each unit's run-time hooks decided and saw (:data:`master.engine.hooks.HOOKS_STATE`).  Nothing in it is
 code: the JSON is checked field by field against :data:`MASTER_STATE` (names and types) before
 anything is used, and each unit reads its own state and refuses one that is not its own.  A
 resumed run restores them and continues; the time series comes out byte for byte the same as an
@@ -24,12 +24,12 @@ from typing import Any
 
 from fmu_support.state_format import INT, NUMBER, STR, Keys, Named, Seq, StateRefused
 from master.experiment.connections import UNIT_ORDER
-from master.engine.hooks import INJECTOR_STATE
+from master.engine.hooks import HOOKS_STATE
 from master.experiment.plan import RunPlan
 from master.experiment.schema import STEP_S
 
 CHECKPOINT_DIR = "checkpoint"
-CHECKPOINT_VERSION = 4
+CHECKPOINT_VERSION = 5
 """The layout of the checkpoints this master writes and reads (master.json and the units' data-only
 states); a checkpoint of any other version is refused."""
 MASTER_FILE = "master.json"
@@ -42,7 +42,7 @@ MASTER_STATE = Keys({
     "csv_bytes": INT,
     "columns": Seq(STR),
     "latest": Keys({name: Named(NUMBER) for name in UNIT_ORDER}),
-    "faults": INJECTOR_STATE,
+    "hooks": HOOKS_STATE,
 })
 """What ``master.json`` holds, field by field (an Integer or Boolean output as an int, a Real as a float)."""
 

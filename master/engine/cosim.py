@@ -3,7 +3,8 @@ t_k = t0 + k h (h = 10 s, orbit -> gnss -> taff), record every step, always free
 
 :class:`CoSimulation` holds the units and their wiring and advances one step at a time; what
 each unit receives comes from the run plan (:class:`master.experiment.plan.RunPlan`: start values, the
-connection table, the wire-fault hooks, called alike for every unit).  :class:`Recorder` owns
+connection table); the run-time hooks on the wires (:mod:`master.engine.hooks`, one object per
+unit) are the engine's own.  :class:`Recorder` owns
 the time series, :class:`master.engine.checkpoint.Checkpointer` the checkpoints; :func:`run_scenario`
 puts them together.
 
@@ -32,7 +33,7 @@ import numpy as np
 
 from master.engine.checkpoint import Checkpoint, CheckpointError, Checkpointer, read_checkpoint
 from master.experiment.connections import UNIT_ORDER, inputs_of
-from master.engine.hooks import INJECTOR_STATE
+from master.engine.hooks import HOOKS_STATE, unit_hooks
 from master.engine.fmi import FmuUnit, UnitError
 from master.experiment.foreign import fmu_identity
 from master.experiment.plan import RunPlan
@@ -155,7 +156,7 @@ class CoSimulation:
 
     ``setup()`` instantiates the units, sets the plan's start values and takes the initial
     outputs; ``step(k)`` advances every unit from t_k to t_k+1 (Gauss-Seidel: orbit, gnss,
-    taff, each reading the latest outputs through the plan's wire-fault hooks);
+    taff, each reading the latest outputs through its run-time hooks, :mod:`master.engine.hooks`);
     ``close()`` frees every instance, whatever happened.
     """
 
@@ -166,7 +167,8 @@ class CoSimulation:
         self.units: dict[str, FmuUnit] = {}
         self.wiring: dict[str, _Wiring] = {}
         self.latest: dict[str, dict[str, Any]] = {name: {} for name in UNIT_ORDER}
-        self.faults = plan.wire_faults()
+        self.hooks = unit_hooks(plan.scenario.faults, telecommands_before=plan.telecommands)
+        """Each unit's run-time hooks (:mod:`master.engine.hooks`), built once per run."""
         self.unit_time_s = {name: 0.0 for name in UNIT_ORDER}
 
     def setup(self) -> None:
@@ -194,14 +196,12 @@ class CoSimulation:
         t_next = self.t0_s + (k + 1) * self.h_s
         for name in UNIT_ORDER:
             c0 = time.perf_counter()
-            w = self.wiring[name]
-            changes = self.faults.input_changes(name, t_next)
-            if changes:  # a telecommand input a foreign FMU lacks is not fed (RunPlan.foreign)
-                w.unit.set_parameters({k: v for k, v in changes.items() if k in w.unit.variables})
-            w.push(self.faults.inputs(name, self.latest))
+            w, hooks = self.wiring[name], self.hooks[name]
+            hooks.before_step(t_next)
+            w.push(hooks.inputs(self.latest))
             w.unit.do_step(t, self.h_s)
             w.pull(self.latest[name])
-            self.faults.outputs(name, t_next, self.latest[name])
+            hooks.outputs(t_next, self.latest[name])
             self.unit_time_s[name] += time.perf_counter() - c0
         return t_next
 
@@ -214,7 +214,7 @@ class CoSimulation:
 
     def state(self) -> tuple[dict[str, bytes], dict[str, Any]]:
         """(each unit's serialized FMU state, the master's own state) for a checkpoint."""
-        return {name: unit.get_state_bytes() for name, unit in self.units.items()}, {"latest": self.latest, "faults": self.faults}
+        return {name: unit.get_state_bytes() for name, unit in self.units.items()}, {"latest": self.latest, "hooks": self.hooks}
 
     def restore(self, checkpoint: Checkpoint, run_dir: Path) -> None:
         """Every unit's state, the latest outputs and the fault hooks' state from ``checkpoint``
@@ -227,7 +227,7 @@ class CoSimulation:
                 raise CheckpointError(f"{checkpoint.unit_file(run_dir, name)}: the {name} unit refused it ({exc.call}): {logged}") from None
         latest = checkpoint.master["latest"]
         self.latest = {name: dict(latest[name]) for name in UNIT_ORDER}
-        INJECTOR_STATE.restore(self.faults, checkpoint.master["faults"], "faults")
+        HOOKS_STATE.restore(self.hooks, checkpoint.master["hooks"], "hooks")
 
     def close(self) -> None:
         for unit in self.units.values():
@@ -282,14 +282,15 @@ def _unit_record(plan: RunPlan, name: str, path: Path) -> dict[str, Any]:
 
 def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = False, fail_at_step: int | None = None,
                  resume_from: Path | None = None, checkpoints: bool = True,
-                 fmu_paths: Mapping[str, Path] | None = None, on_start: Callable[[], None] | None = None) -> RunResult:
+                 fmu_paths: Mapping[str, Path], on_start: Callable[[], None] | None = None) -> RunResult:
     """Run a scenario (or its plan) into ``out_dir``: timeseries.csv, summary.json (the plots: the caller).
 
     ``fail_at_step`` is a test hook: raise a UnitError as if the taff unit failed at that step.
     ``resume_from``: a run directory with a checkpoint of this scenario; the run continues from it
     (``out_dir`` may be the same directory).  ``checkpoints``: write one at every completed orbit.
-    ``fmu_paths``: the FMUs to run (default: the plan's, :meth:`RunPlan.fmu_paths`: a foreign FMU of
-    the scenario's ``[units]``, else the project's, built if stale).  No checkpoint is written
+    ``fmu_paths``: the project's FMUs by unit, as the command layer built them
+    (:func:`master.fmutools.build.project_fmus`); a foreign FMU of the scenario's ``[units]`` runs
+    in its unit's place instead (:meth:`RunPlan.fmu_paths`).  Nothing is built here.  No checkpoint is written
     when a foreign FMU cannot get and set its state (:meth:`RunPlan.checkpoint_blocker`, said in
     summary.json).  ``on_start``: called once the units are set up (and restored), before the
     first step.  Raises :class:`CheckpointError` before starting when the checkpoint cannot be
@@ -303,7 +304,7 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
         raise CheckpointError(f"{resume_from}: {blocker}")
     resumed = read_checkpoint(resume_from, plan) if resume_from is not None else None
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = dict(fmu_paths) if fmu_paths is not None else plan.fmu_paths()
+    paths = plan.fmu_paths(fmu_paths)
     units = {name: _unit_record(plan, name, paths[name]) for name in UNIT_ORDER}
     steps = plan.steps
     sim = CoSimulation(plan, paths)

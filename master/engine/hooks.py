@@ -1,98 +1,76 @@
-"""The run-time hooks on the wires between the units: the faults the master applies step by step."""
+"""The run-time hooks on the wires: what each unit reads and what its outputs become, step by step.
+
+The faults on the wires live here, in the master (the units stay unaware of the test); the
+ones the sensor unit models itself are its parameters (:func:`master.experiment.faults.gnss_parameters`).
+Each unit has one hooks object, built once per run by :func:`unit_hooks` from the plan's faults,
+with three explicit methods that :meth:`master.engine.cosim.CoSimulation.step` calls in order:
+
+- :meth:`UnitHooks.before_step` (``t_s``: the time the update reaches): the taff unit's
+  telecommand schedule moves on; the telecommands in force are the outputs of the ``ground``
+  source of the connection table (:data:`master.experiment.connections.GROUND`), wired into the
+  taff unit's ``tc_*`` inputs like any other row;
+- :meth:`UnitHooks.inputs` (the latest outputs of every source, as the unit reads them): a
+  command the thrusters never receive or receive scaled (orbit), a withheld a-priori
+  announcement and the ground's telecommands (taff);
+- :meth:`UnitHooks.outputs` (what the unit produced, corrupted in place): NaN or frozen
+  navigation solutions (gnss), so that the record shows what TAFF saw.
+
+A unit without a fault on its wires gets a :class:`UnitHooks`: it reads ``latest`` as it is.
+All decisions depend only on the time and the values seen, so a resumed run repeats them; what
+a hooks object decided and saw so far is its part of a checkpoint (:data:`HOOKS_STATE`).
+"""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
-from fmu_support.state_format import INT, NUMBER, STR, Attrs, DictOf, Named, SetOf, Tuple
-from master.experiment.faults import NAN_VALUES, RTN, WHO, AXES, Fault
+from fmu_support.interface import AXES, RTN, WHO
+from fmu_support.state_format import INT, NUMBER, STR, Attrs, ByClass, DictOf, Keys, Named, SetOf, Tuple
+from master.experiment.connections import GROUND
+from master.experiment.faults import NAN_VALUES, Fault
 
 NAV_FIELDS = {who: tuple(f"{who}_nav_{q}_ecef_{a}" for q in ("r", "v") for a in AXES) for who in WHO}
 APRIORI_SOURCES = {who: (f"{who}_ground_man_count", f"{who}_ground_man_epoch", *(f"{who}_ground_man_dv_cmd_rtn_{c}" for c in RTN)) for who in WHO}
 COMMAND_OUTPUTS = ("cmd_id", "cmd_epoch", *(f"cmd_dv_rtn_{c}" for c in RTN))
 
+Latest = Mapping[str, Mapping[str, Any]]
 
-class FaultInjector:
-    """The faults the master applies on the wires between the units, step by step.
 
-    The co-simulation calls three hooks for every unit, whatever the faults:
-    :meth:`input_changes` (inputs to set before its step: telecommands on taff),
-    :meth:`inputs` (the source outputs it reads: a command the thrusters never receive or
-    receive scaled, a withheld a-priori announcement) and :meth:`outputs` (what it produced,
-    corrupted in place: NaN or frozen solutions, so the record shows what TAFF saw).
-    All decisions depend only on the time and the values seen, so a resumed run repeats them.
-    """
+class UnitHooks:
+    """A unit with no fault on its wires: the hooks every unit has, each doing nothing."""
 
-    def __init__(self, faults: tuple[Fault, ...], *, telecommands_before: dict[str, Any]):
+    def before_step(self, t_s: float) -> None:
+        """Before the unit's update that reaches ``t_s`` (s)."""
+
+    def inputs(self, latest: Latest) -> Latest:
+        """The outputs of every source as the unit reads them (here: ``latest`` itself)."""
+        return latest
+
+    def outputs(self, t_s: float, values: dict[str, Any]) -> None:
+        """The unit's outputs for ``t_s``, edited in place (here: left alone)."""
+
+
+class ThrusterHooks(UnitHooks):
+    """orbit: the command the thrusters receive, dropped or scaled when its epoch is in the window
+    of a ``thruster_failure`` / ``thruster_scale`` fault (each command judged once, by its epoch)."""
+
+    def __init__(self, faults: tuple[Fault, ...]):
         self.faults = faults
-        self._nav = [f for f in faults if f.kind in ("nan_solution", "stuck_solution")]
-        self._thruster = [f for f in faults if f.kind in ("thruster_failure", "thruster_scale")]
-        self._unannounced = [f for f in faults if f.kind == "unannounced_maneuver"]
-        self._tc = sorted((f for f in faults if f.kind == "telecommand"), key=lambda f: f.start_s)
-        self._tc_before = dict(telecommands_before)
-        self._tc_events = sorted([(f.start_s, 1, i) for i, f in enumerate(self._tc)] + [(f.end_s, 0, i) for i, f in enumerate(self._tc)])
-        self._tc_next = 0
-        self._last_nav: dict[str, float] = {}
-        self._frozen: dict[int, dict[str, float]] = {}
         self._cmd_decision: dict[int, float] = {}
         self._cmd_forwarded: dict[str, float] = {}
-        self._apriori_forwarded: dict[str, dict[str, float]] = {}
-        self._withheld: set[tuple[str, int]] = set()
         self.commands_dropped = 0
         self.commands_scaled = 0
-        self.announcements_withheld = 0
-        # per unit: (source unit, view method) of the wires into it, output corruption, input changes
-        self._views = {unit: (src, view) for unit, src, view, active in (
-            ("orbit", "taff", "command_view", self._thruster), ("taff", "orbit", "apriori_view", self._unannounced)) if active}
-        self._corrupt = {"gnss": "nav"} if self._nav else {}
-        self._changes = {"taff": "telecommand_changes"} if self._tc else {}
 
-    # -- the hooks, one call per unit and step -------------------------------------------------
-    def input_changes(self, unit: str, t_s: float) -> dict[str, Any]:
-        """Inputs of ``unit`` to set before its update at ``t_s`` (empty when none)."""
-        method = self._changes.get(unit)
-        return getattr(self, method)(t_s) if method else {}
+    def inputs(self, latest: Latest) -> Latest:
+        return {**latest, "taff": self.command_view(latest["taff"])}
 
-    def inputs(self, unit: str, latest: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
-        """The outputs of every unit as ``unit`` reads them: ``latest``, or a view of it."""
-        hook = self._views.get(unit)
-        if hook is None:
-            return latest
-        src, view = hook
-        return {**latest, src: getattr(self, view)(latest[src])}
-
-    def outputs(self, unit: str, t_s: float, values: dict[str, float]) -> None:
-        """Corrupt the outputs ``unit`` produced for ``t_s``, in place."""
-        method = self._corrupt.get(unit)
-        if method:
-            getattr(self, method)(t_s, values)
-
-    # -- gnss -> taff --------------------------------------------------------------------
-    def nav(self, t_s: float, gnss: dict[str, float]) -> None:
-        """Corrupt the solutions of time ``t_s`` in place (NaN/inf, held values)."""
-        good = dict(gnss)
-        for i, f in enumerate(self._nav):
-            if not f.active(t_s):
-                continue
-            whos = WHO if f.target == "both" else (f.target,)
-            if f.kind == "nan_solution":
-                for who in whos:
-                    for name in NAV_FIELDS[who]:
-                        gnss[name] = NAN_VALUES[f.value]
-                    gnss[f"{who}_nav_valid"] = 1  # fmi2Boolean as pulled: an int
-            else:  # stuck_solution: the last solution before the window, held and still valid
-                if i not in self._frozen:
-                    self._frozen[i] = {n: self._last_nav.get(n, good[n]) for who in whos for n in (*NAV_FIELDS[who], f"{who}_nav_valid")}
-                gnss.update(self._frozen[i])
-        self._last_nav = good
-
-    # -- taff -> orbit -------------------------------------------------------------------
-    def command_view(self, taff: dict[str, float]) -> dict[str, float]:
+    def command_view(self, taff: Mapping[str, float]) -> dict[str, float]:
         """The command the thrusters receive: dropped or scaled when its epoch is in a fault window."""
         cmd_id = int(taff["cmd_id"])
         if cmd_id not in self._cmd_decision and cmd_id != 0:
             scale = 1.0
-            for f in self._thruster:
+            for f in self.faults:
                 if f.active(float(taff["cmd_epoch"])):
                     scale = f.scale
             self._cmd_decision[cmd_id] = scale
@@ -110,14 +88,72 @@ class FaultInjector:
         self._cmd_forwarded = {k: view[k] for k in COMMAND_OUTPUTS}
         return view
 
-    # -- orbit -> taff (a-priori ground maneuvers) ---------------------------------------
-    def apriori_view(self, orbit: dict[str, float]) -> dict[str, float]:
+
+class NavHooks(UnitHooks):
+    """gnss: the solutions of a ``nan_solution`` (NaN/inf, still flagged valid) or
+    ``stuck_solution`` fault (the last solution before the window, held and still valid)."""
+
+    def __init__(self, faults: tuple[Fault, ...]):
+        self.faults = faults
+        self._last_nav: dict[str, float] = {}
+        self._frozen: dict[int, dict[str, float]] = {}
+
+    def outputs(self, t_s: float, values: dict[str, Any]) -> None:
+        self.nav(t_s, values)
+
+    def nav(self, t_s: float, gnss: dict[str, float]) -> None:
+        """Corrupt the solutions of time ``t_s`` in place (NaN/inf, held values)."""
+        good = dict(gnss)
+        for i, f in enumerate(self.faults):
+            if not f.active(t_s):
+                continue
+            whos = WHO if f.target == "both" else (f.target,)
+            if f.kind == "nan_solution":
+                for who in whos:
+                    for name in NAV_FIELDS[who]:
+                        gnss[name] = NAN_VALUES[f.value]
+                    gnss[f"{who}_nav_valid"] = 1  # fmi2Boolean as pulled: an int
+            else:  # stuck_solution: the last solution before the window, held and still valid
+                if i not in self._frozen:
+                    self._frozen[i] = {n: self._last_nav.get(n, good[n]) for who in whos for n in (*NAV_FIELDS[who], f"{who}_nav_valid")}
+                gnss.update(self._frozen[i])
+        self._last_nav = good
+
+
+class TaffHooks(UnitHooks):
+    """taff: the ground's telecommands (a ``telecommand`` fault's set at its ``start_s``, the
+    previous values set back at its ``end_s``) and the a-priori reports, one withheld for good
+    when an ``unannounced_maneuver`` fault's window holds its epoch."""
+
+    def __init__(self, unannounced: tuple[Fault, ...], telecommand: tuple[Fault, ...], *, telecommands_before: Mapping[str, Any]):
+        self.unannounced = unannounced
+        self.telecommand = tuple(sorted(telecommand, key=lambda f: f.start_s))
+        self._tc_before = dict(telecommands_before)
+        self._tc_events = tuple(sorted([(f.start_s, 1, i) for i, f in enumerate(self.telecommand)]
+                                       + [(f.end_s, 0, i) for i, f in enumerate(self.telecommand)]))
+        self._tc_next = 0
+        self.telecommands = {k: self._tc_before[k] for k in ground_outputs(self.telecommand)}
+        """The ground's outputs: the telecommands in force, of the names the faults change."""
+        self._apriori_forwarded: dict[str, dict[str, float]] = {}
+        self._withheld: set[tuple[str, int]] = set()
+        self.announcements_withheld = 0
+
+    def before_step(self, t_s: float) -> None:
+        self.telecommands.update(self.telecommand_changes(t_s))
+
+    def inputs(self, latest: Latest) -> Latest:
+        view = {**latest, GROUND: self.telecommands} if self.telecommand else dict(latest)
+        if self.unannounced:
+            view["orbit"] = self.apriori_view(latest["orbit"])
+        return view
+
+    def apriori_view(self, orbit: Mapping[str, float]) -> dict[str, float]:
         """The orbit outputs TAFF reads: a withheld announcement keeps the last one passed on."""
         view = dict(orbit)
         for who in WHO:
             names = APRIORI_SOURCES[who]
             count = int(orbit[names[0]])
-            if count > 0 and any(f.target == who and f.active(float(orbit[names[1]])) for f in self._unannounced):
+            if count > 0 and any(f.target == who and f.active(float(orbit[names[1]])) for f in self.unannounced):
                 if (who, count) not in self._withheld:
                     self._withheld.add((who, count))
                     self.announcements_withheld += 1
@@ -126,13 +162,12 @@ class FaultInjector:
                 self._apriori_forwarded[who] = {n: orbit[n] for n in names}
         return view
 
-    # -- master -> taff (telecommands) ---------------------------------------------------
     def telecommand_changes(self, t_s: float) -> dict[str, Any]:
-        """The taff inputs to set before the update at ``t_s`` (empty when none)."""
+        """The telecommands that change at the update reaching ``t_s`` (empty when none)."""
         changes: dict[str, Any] = {}
         while self._tc_next < len(self._tc_events) and self._tc_events[self._tc_next][0] <= t_s:
             _, starting, i = self._tc_events[self._tc_next]
-            f = self._tc[i]
+            f = self.telecommand[i]
             if starting:
                 changes.update(f.telecommands)
             else:
@@ -141,17 +176,38 @@ class FaultInjector:
         return changes
 
 
-INJECTOR_STATE = Attrs(FaultInjector, {
-    "_tc_next": INT,
-    "_last_nav": Named(NUMBER),
-    "_frozen": DictOf(INT, Named(NUMBER)),
-    "_cmd_decision": DictOf(INT, NUMBER),
-    "_cmd_forwarded": Named(NUMBER),
-    "_apriori_forwarded": Named(Named(NUMBER)),
-    "_withheld": SetOf(Tuple(STR, INT)),
-    "commands_dropped": INT,
-    "commands_scaled": INT,
-    "announcements_withheld": INT,
-}, fixed=("faults", "_nav", "_thruster", "_unannounced", "_tc", "_tc_before", "_tc_events", "_views", "_corrupt", "_changes"))
-"""What a :class:`FaultInjector` decided and saw so far (its part of a checkpoint, as JSON); the
-rest is the plan's faults, rebuilt on resumption."""
+def ground_outputs(faults: tuple[Fault, ...]) -> tuple[str, ...]:
+    """The telecommands the ground source feeds: every ``tc_*`` name a ``telecommand`` fault sets, in order."""
+    return tuple(dict.fromkeys(k for f in faults if f.kind == "telecommand" for k in f.telecommands))
+
+
+def unit_hooks(faults: tuple[Fault, ...], *, telecommands_before: Mapping[str, Any]) -> dict[str, UnitHooks]:
+    """One hooks object per unit for a run of these faults (they keep state: one set per run)."""
+
+    def of(*kinds: str) -> tuple[Fault, ...]:
+        return tuple(f for f in faults if f.kind in kinds)
+
+    thruster, nav = of("thruster_failure", "thruster_scale"), of("nan_solution", "stuck_solution")
+    unannounced, telecommand = of("unannounced_maneuver"), of("telecommand")
+    return {
+        "orbit": ThrusterHooks(thruster) if thruster else UnitHooks(),
+        "gnss": NavHooks(nav) if nav else UnitHooks(),
+        "taff": TaffHooks(unannounced, telecommand, telecommands_before=telecommands_before) if unannounced or telecommand else UnitHooks(),
+    }
+
+
+_NO_FAULT = Attrs(UnitHooks, {})
+HOOKS_STATE = Keys({
+    "orbit": ByClass(_NO_FAULT, Attrs(ThrusterHooks, {
+        "_cmd_decision": DictOf(INT, NUMBER), "_cmd_forwarded": Named(NUMBER), "commands_dropped": INT, "commands_scaled": INT,
+    }, fixed=("faults",))),
+    "gnss": ByClass(_NO_FAULT, Attrs(NavHooks, {"_last_nav": Named(NUMBER), "_frozen": DictOf(INT, Named(NUMBER))}, fixed=("faults",))),
+    "taff": ByClass(_NO_FAULT, Attrs(TaffHooks, {
+        "_tc_next": INT, "telecommands": Named(NUMBER), "_apriori_forwarded": Named(Named(NUMBER)),
+        "_withheld": SetOf(Tuple(STR, INT)), "announcements_withheld": INT,
+    }, fixed=("unannounced", "telecommand", "_tc_before", "_tc_events"))),
+})
+"""What each unit's hooks decided and saw so far (their part of a checkpoint, as JSON); the rest
+is the plan's faults, rebuilt on resumption."""
+
+__all__ = ["HOOKS_STATE", "NavHooks", "TaffHooks", "ThrusterHooks", "UnitHooks", "ground_outputs", "unit_hooks"]

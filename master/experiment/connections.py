@@ -5,7 +5,11 @@ The master steps orbit -> gnss -> taff (Gauss-Seidel); an input takes the value 
 produced most recently: gnss and taff see this step's orbit and gnss outputs, the orbit unit
 sees the command taff produced at the end of the previous step (its epoch is always in the
 future, so there is no algebraic loop).  The ``apriori`` group carries the ground's planned
-maneuvers to TAFF (Eq. 24) and can be cut per satellite by a scenario.
+maneuvers to TAFF (Eq. 24) and can be cut per satellite by a scenario.  The ``telecommand``
+group carries the ground's telecommands (the source :data:`GROUND`, no FMU: its outputs are the
+``tc_*`` values in force, :class:`master.engine.hooks.TaffHooks`) into the taff unit's inputs
+of the same names, for the telecommands a scenario's faults change during the run
+(:func:`telecommand_rows`); the others are start values only.
 
 Every row is checked against the units' interfaces when this module is imported: the source
 an output, the destination an input, both of one type (:func:`check_table`).
@@ -16,13 +20,13 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from typing import NamedTuple
 
-from fmu_support.interface import INPUT, OUTPUT, Interface
+from fmu_support.interface import AXES, INPUT, OUTPUT, RTN, WHO, Interface
 from master.experiment.schema import INTERFACES
 
 UNIT_ORDER = ("orbit", "gnss", "taff")
-WHO = ("leader", "chaser")
-AXES = ("x", "y", "z")
-RTN = ("r", "t", "n")
+GROUND = "ground"
+"""The source of the telecommands changed during a run: no FMU, its outputs are named as the
+taff unit's ``tc_*`` inputs they feed."""
 
 
 class Connection(NamedTuple):
@@ -65,10 +69,15 @@ def check_table(rows: Iterable[Connection], interfaces: Mapping[str, Interface])
     source unit and an input of the destination unit of the same type."""
     problems = []
     for c in rows:
-        src = interfaces[c.src_unit].get(c.src) if c.src_unit in interfaces else None
         dst = interfaces[c.dst_unit].get(c.dst) if c.dst_unit in interfaces else None
-        if src is None or src.causality != OUTPUT:
-            problems.append(f"{c.src_unit}.{c.src} is not an output of {c.src_unit}")
+        if c.src_unit == GROUND:  # the ground's outputs are the telecommand inputs they feed, by name
+            src = dst if c.src == c.dst and c.dst.startswith("tc_") else None
+            if src is None:
+                problems.append(f"{GROUND}.{c.src} is not a telecommand of {c.dst_unit} fed under its own name")
+        else:
+            src = interfaces[c.src_unit].get(c.src) if c.src_unit in interfaces else None
+            if src is None or src.causality != OUTPUT:
+                problems.append(f"{c.src_unit}.{c.src} is not an output of {c.src_unit}")
         if dst is None or dst.causality != INPUT:
             problems.append(f"{c.dst_unit}.{c.dst} is not an input of {c.dst_unit}")
         if src is not None and dst is not None and src.type != dst.type:
@@ -85,6 +94,13 @@ def connections(*, announce_leader: bool = True, announce_chaser: bool = True) -
     """The table, without the a-priori rows of a satellite whose ground maneuvers are not announced."""
     cut = {g for g, keep in (("apriori_leader", announce_leader), ("apriori_chaser", announce_chaser)) if not keep}
     return tuple(c for c in CONNECTIONS if c.group not in cut)
+
+
+def telecommand_rows(names: Iterable[str]) -> tuple[Connection, ...]:
+    """The rows from the ground into the taff unit's telecommand inputs ``names`` (checked)."""
+    rows = tuple(Connection(GROUND, n, "taff", n, "telecommand") for n in names)
+    check_table(rows, INTERFACES)
+    return rows
 
 
 def inputs_of(unit: str, table: tuple[Connection, ...]) -> tuple[Connection, ...]:

@@ -31,11 +31,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from fmu_support.interface import RTN, WHO
 from master.experiment.schema import SCHEMA, ScenarioError, check_type
 
-WHO = ("leader", "chaser")
-AXES = ("x", "y", "z")
-RTN = ("r", "t", "n")
 
 
 @dataclass(frozen=True)
@@ -64,7 +62,7 @@ NAN_VALUES = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
 TELECOMMAND_EXPECTATIONS = ("refused", "accepted")
 """What the flight software must do with a telecommand fault's set: refuse it whole, or take it."""
 DEFAULT_JUMP_RTN_M = (1000.0, 0.0, 0.0)
-"""The issue's 1 km jump, radial (75 sigma of the radial GPS error)."""
+"""The default jump: 1 km, radial (75 sigma of the radial GPS error)."""
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,6 @@
   fault's window, on taff).  Keys the scenario leaves out take the FMU's default and are not set;
 - :attr:`RunPlan.telecommands`: every ``tc_*`` input in force at t = 0 (defaults included),
   from which the nominal formation and the control period are read;
-- :meth:`RunPlan.wire_faults`: the hooks of the faults on the wires, one per unit;
 - :meth:`RunPlan.fingerprint`: what a resumed run (the checkpoint) and a resumed campaign
   must share with the original;
 - :meth:`RunPlan.to_toml`: the scenario as a file the loader reads back, faults included.
@@ -17,7 +16,11 @@
   :class:`~master.experiment.foreign.UnitRefused` when one cannot run); for such a unit the start values
   hold only what the FMU has, plus the interface defaults its own start values differ from, the
   connection table loses the inputs it lacks (not fed), and :meth:`RunPlan.fmu_paths` gives its
-  file instead of the project's build.
+  file in the place of the project's FMU.
+
+The plan builds nothing and holds no run-time state: the command layer builds the project's FMUs
+and hands their paths in (:meth:`RunPlan.fmu_paths`); the engine makes the run-time hooks of the
+faults (:func:`master.engine.hooks.unit_hooks`).
 
 The master (:mod:`master.engine.cosim`), ``export-ssp``, the checkpoint, ``montecarlo`` and ``faults``
 all take what they give the units from here.
@@ -32,16 +35,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from master.fmutools.build import ensure_built
-from master.experiment.connections import UNIT_ORDER, Connection, connections
-from master.engine.hooks import FaultInjector
+from fmu_support.interface import ROE
+from master.experiment.connections import UNIT_ORDER, Connection, connections, telecommand_rows
 from master.experiment.faults import gnss_parameters, initial_telecommands
 from master.experiment.foreign import FmuCheck, UnitRefused, check_fmu
 from master.experiment.scenario import Scenario
 from master.experiment.schema import INT_MAX, INTERFACES, STEP_S
 from orbit_fmu.interface import GM_EARTH_M3_S2
-
-_ROE = ("da", "dex", "dey", "dix", "diy", "du")
 
 
 def gnss_seed(scenario_seed: int) -> int:
@@ -114,7 +114,7 @@ class RunPlan:
     @property
     def roe_nominal_m(self) -> tuple[float, ...]:
         """The nominal formation in force at t = 0 (Da, aDex, aDey, aDix, aDiy, aDu), m."""
-        return tuple(float(self.telecommands[f"tc_roe_nominal_{c}"]) for c in _ROE)
+        return tuple(float(self.telecommands[f"tc_roe_nominal_{c}"]) for c in ROE)
 
     def parameter(self, unit: str, name: str) -> Any:
         """A unit's value of ``name``: the plan's start value, else the unit's default."""
@@ -122,25 +122,28 @@ class RunPlan:
 
     def connections(self) -> tuple[Connection, ...]:
         """The connection table of this run (a satellite's a-priori rows cut when not announced;
-        the rows into an input a foreign FMU lacks cut: not fed)."""
+        the ground's rows of the telecommands its faults change; the rows into an input a foreign
+        FMU lacks cut: not fed)."""
         table = connections(announce_leader=self.scenario.announces("leader"), announce_chaser=self.scenario.announces("chaser"))
+        table += telecommand_rows(self.changed_telecommands())
         return tuple(c for c in table if c.dst_unit not in self.foreign or c.dst in self.foreign[c.dst_unit].variables)
 
     def project_units(self) -> tuple[str, ...]:
         """The units that run the project's own FMU (not a foreign one)."""
         return tuple(unit for unit in UNIT_ORDER if unit not in self.foreign)
 
-    def fmu_paths(self) -> dict[str, Path]:
-        """The FMU of each unit: the foreign one, else the project's (built if stale)."""
-        return {unit: self.foreign[unit].path if unit in self.foreign else ensure_built(unit) for unit in UNIT_ORDER}
+    def changed_telecommands(self) -> tuple[str, ...]:
+        """The ``tc_*`` inputs a telecommand fault changes during the run, in the faults' order."""
+        return tuple(dict.fromkeys(k for f in self.scenario.faults if f.kind == "telecommand" for k in f.telecommands))
+
+    def fmu_paths(self, project: Mapping[str, Path]) -> dict[str, Path]:
+        """The FMU of each unit: the foreign one, else the project's of ``project`` (by unit, the
+        command layer's build: :func:`master.fmutools.build.project_fmus`)."""
+        return {unit: self.foreign[unit].path if unit in self.foreign else Path(project[unit]) for unit in UNIT_ORDER}
 
     def checkpoint_blocker(self) -> str:
         """Why this run can write no checkpoint ("" when it can): a foreign FMU without state get/set."""
         return "; ".join(b for b in (c.checkpoint_blocker() for c in self.foreign.values()) if b)
-
-    def wire_faults(self) -> FaultInjector:
-        """A fresh injector of this run's faults (its hooks keep state: one per run)."""
-        return FaultInjector(self.scenario.faults, telecommands_before=dict(self.telecommands))
 
     def fingerprint(self) -> str:
         """What must not change between a run and its resumption: every unit's start values,

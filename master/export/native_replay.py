@@ -26,7 +26,7 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from master.experiment.connections import inputs_of
+from master.experiment.connections import GROUND, inputs_of
 from master.experiment.plan import RunPlan
 from master.experiment.scenario import STEP_S, Scenario, load_scenario
 from taff_fmu.interface import ROE
@@ -62,7 +62,7 @@ def write_replay(out_dir: Path, fmu_dir: Path, scenario: Scenario, rows: list[di
         v = variables[name]
         text = repr(float(value)) if v.type == "Real" else str(value) if v.type == "String" else str(int(value))
         lines.append(f"set {v.type.lower()} {v.valueReference} {text}")
-    feeds = inputs_of("taff", run_plan.connections())
+    feeds = [c for c in inputs_of("taff", run_plan.connections()) if c.src_unit != GROUND]  # a recorded run: the units' outputs only
     lines += [f"input {variables[c.dst].type.lower()} {variables[c.dst].valueReference}" for c in feeds]
     kinds = tuple(variables[n].type.lower() for n in OUTPUTS)
     lines += [f"output {kind} {variables[n].valueReference}" for kind, n in zip(kinds, OUTPUTS)]

@@ -35,9 +35,10 @@ from typing import Any
 
 from lxml import etree
 
-from master.experiment.connections import UNIT_ORDER
+from master.experiment.connections import GROUND, UNIT_ORDER
 from master.experiment.plan import RunPlan
 from master.experiment.schema import STEP_S
+from master.fmutools.build import project_fmus
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -171,7 +172,7 @@ def system_structure(plan: RunPlan, model_descriptions: dict) -> tuple[etree._El
             etree.SubElement(bindings, _q("ssd", "ParameterBinding"), type="application/x-ssp-parameter-set",
                              source=_ssv_source(unit))
     conns = etree.SubElement(system, _q("ssd", "Connections"))
-    for c in plan.connections():
+    for c in (c for c in plan.connections() if c.src_unit != GROUND):  # the ground's telecommands are the master's
         for unit, name in ((c.src_unit, c.src), (c.dst_unit, c.dst)):
             if name not in {v.name for v in model_descriptions[unit].modelVariables}:
                 raise SspExportError(f"{unit}: connection {c} names {name!r}, which is not a variable of {unit}.fmu")
@@ -207,12 +208,12 @@ def export_ssp(plan: RunPlan, out: str | Path, *, fmu_paths: dict[str, Path] | N
     """Write the testbed of a run plan as the SSP file ``out``; returns its path.
 
     ``fmu_paths`` maps unit names to FMUs (default: the plan's, :meth:`RunPlan.fmu_paths`: a
-    foreign FMU of the scenario's ``[units]`` in its unit's place, else the project's build).
+    foreign FMU of the scenario's ``[units]`` in its unit's place, else the project's, built if stale).
     """
     from fmpy import read_model_description
 
     if fmu_paths is None:
-        fmu_paths = plan.fmu_paths()
+        fmu_paths = plan.fmu_paths(project_fmus(plan.project_units()))
     model_descriptions = {unit: read_model_description(str(fmu_paths[unit])) for unit in UNIT_ORDER}
     root, parameter_sets = system_structure(plan, model_descriptions)
     validate(root, "SystemStructureDescription.xsd", "SystemStructure.ssd")

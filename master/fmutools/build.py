@@ -234,6 +234,12 @@ def ensure_built(unit: str | FmuSpec, *, force: bool = False, fmu_dir: Path | No
         return build_fmu(spec, fmu_dir=fmu_dir, log=log)
 
 
+def project_fmus(units: Iterable[str] | None = None, *, log=None) -> dict[str, Path]:
+    """The up-to-date FMU of each of the project's ``units`` (default: all of :data:`UNITS`), built
+    where stale: what the command layer hands to a run (:func:`master.engine.cosim.run_scenario`)."""
+    return {name: ensure_built(name, log=log) for name in (UNITS if units is None else units)}
+
+
 def build_fmu(spec: FmuSpec, *, fmu_dir: Path = FMU_DIR, log=None) -> Path:
     """Build, post-process, validate and install ``spec``'s FMU unconditionally; return its path."""
     if not spec.slave_file.is_file():

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from fmu_support.interface import RTN
 from master.experiment.plan import RunPlan
 from master.reports.run_report import PAPER
 from master.results.provenance import shown_path
@@ -24,7 +25,6 @@ from master.results.summary import write_summary
 
 RUNS_SUBDIR = "runs"
 INDEX_NAME = "campaign_index.json"
-_RTN = ("r", "t", "n")
 
 
 def run_name(index: int) -> str:
@@ -53,7 +53,7 @@ METRICS: tuple[tuple[str, tuple[str, ...], str], ...] = (
     *((f"navigation_rms.{c}", ("navigation_rms", c), "m") for c in ("da", "de", "di", "du")),
     *((f"navigation_rms_mean_truth.{c}", ("navigation_rms_mean_truth", c), "m") for c in ("da", "de", "di", "du")),
     *((f"{row}.{c}.{stat}", ("relative_position_error", row, c, k), "m")
-      for row in ("gps", "filtered", "control") for c in _RTN for k, stat in ((0, "mean"), (1, "std"))),
+      for row in ("gps", "filtered", "control") for c in RTN for k, stat in ((0, "mean"), (1, "std"))),
     *((f"maneuvers.{k}", ("maneuvers", k), u) for k, u in (("count", "1"), ("dv_mean", "m/s"), ("dv_max", "m/s"), ("dv_total", "m/s"), ("dv_per_day", "m/s/day"))),
     ("filter_convergence_time_s", ("filter_convergence_time_s",), "s"),
     ("wall_time_s", ("wall_time_s",), "s"),
@@ -156,9 +156,9 @@ _HIST_FIGURES = (
     ("hist_table1.png", "Table 1: navigation RMS (m); top: against the osculating truth, bottom: against the mean truth",
      [[f"{table}.{c}" for c in ("da", "de", "di", "du")] for table in ("navigation_rms", "navigation_rms_mean_truth")]),
     ("hist_table2_std.png", "Table 2: relative-position error, 1-sigma of each run (m)",
-     [[f"{row}.{c}.std" for c in _RTN] for row in ("gps", "filtered", "control")]),
+     [[f"{row}.{c}.std" for c in RTN] for row in ("gps", "filtered", "control")]),
     ("hist_table2_mean.png", "Table 2: relative-position error, mean of each run (m)",
-     [[f"{row}.{c}.mean" for c in _RTN] for row in ("gps", "filtered", "control")]),
+     [[f"{row}.{c}.mean" for c in RTN] for row in ("gps", "filtered", "control")]),
     ("hist_dv.png", "Maneuvers", [["maneuvers.count", "maneuvers.dv_mean", "maneuvers.dv_max", "maneuvers.dv_total"]]),
 )
 

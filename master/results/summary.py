@@ -10,9 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from master.truth.geometry import ROE_NAMES
-
-RTN = ("r", "t", "n")
+from fmu_support.interface import ROE, RTN
 
 
 def _mean_std(x: np.ndarray) -> list[float]:
@@ -76,7 +74,7 @@ SUMMARY_KEYS = {
 
 def table1_rms(series: dict[str, np.ndarray], rows: np.ndarray, *, truth: str) -> dict[str, float]:
     """Table 1: RMS over ``rows`` of Da, a|De|, a|Di|, a Du of ``roe_est_*`` minus ``<truth>_*`` (m)."""
-    err = {c: series[f"roe_est_{c}"] - series[f"{truth}_{c}"] for c in ROE_NAMES}
+    err = {c: series[f"roe_est_{c}"] - series[f"{truth}_{c}"] for c in ROE}
     return {
         "da": _rms(err["da"][rows]),
         "de": _rms(np.hypot(err["dex"], err["dey"])[rows]),

@@ -34,10 +34,10 @@ from dataclasses import dataclass
 import brahe
 import numpy as np
 
+from fmu_support.interface import ROE, RTN
 from master.truth.mean_elements import mean_roe_of_state_pair
 from orbit_fmu.elements import cross3, hill_rows, norm, roe_from_elements
 
-ROE_NAMES = ("da", "dex", "dey", "dix", "diy", "du")
 OMEGA_EARTH_RAD_S = brahe.OMEGA_EARTH
 """Earth's rotation rate of the truth model (brahe), rad/s."""
 
@@ -92,7 +92,7 @@ _TRUE_ECEF_STATES = operator.itemgetter(*(f"{who}_{q}_ecef_{a}" for who in ("cha
 """The chaser's then the leader's true ECEF position and velocity (m, m/s) out of a row."""
 _NAV_POSITIONS = operator.itemgetter(*(f"{who}_nav_r_ecef_{a}" for who in ("leader", "chaser") for a in ("x", "y", "z")))
 """The leader's then the chaser's navigation-solution position (m) out of a row."""
-_ROE_ESTIMATE = operator.itemgetter(*(f"roe_est_{c}" for c in ROE_NAMES))
+_ROE_ESTIMATE = operator.itemgetter(*(f"roe_est_{c}" for c in ROE))
 
 
 def _koe(row: dict, who: str) -> np.ndarray:
@@ -106,14 +106,13 @@ def osculating_elements(row: dict, who: str) -> np.ndarray:
 
 
 _AXIS = {"r": "radial", "t": "along-track", "n": "cross-track"}
-RTN = ("r", "t", "n")
 DERIVED = {
-    **{f"roe_true_{c}": ("m", f"true {c} (Eq. 4 on the osculating elements of the true states)") for c in ROE_NAMES},
+    **{f"roe_true_{c}": ("m", f"true {c} (Eq. 4 on the osculating elements of the true states)") for c in ROE},
     **{f"gps_err_{c}": ("m", f"relative position of the two navigation solutions minus the true one, chaser RTN {_AXIS[c]}") for c in RTN},
     **{f"filt_err_{c}": ("m", f"relative position of the estimated ROE (Eq. 8) minus the true one, {_AXIS[c]}") for c in RTN},
     **{f"ctrl_err_{c}": ("m", f"true relative position minus the nominal formation's (Eq. 8), {_AXIS[c]}") for c in RTN},
     "u_true": ("rad", "chaser's true argument of latitude"),
-    **{f"roe_mean_true_{c}": ("m", f"true {c} (Eq. 4 on the first-order J2 mean elements of the true states, master/truth/mean_elements.py)") for c in ROE_NAMES},
+    **{f"roe_mean_true_{c}": ("m", f"true {c} (Eq. 4 on the first-order J2 mean elements of the true states, master/truth/mean_elements.py)") for c in ROE},
 }
 """The columns of a time series the master derives from the truth: name -> (unit, meaning)."""
 DERIVED_COLUMNS = tuple(DERIVED)
