@@ -48,7 +48,7 @@ from master.cli import main as taff_main  # noqa: E402
 TIMED = {
     master.engine.cosim: ("read_time_series", "summarize", "write_summary", "run_scenario"),
     master.reports.run_report: ("read_time_series", "summarize", "plot_fig7", "plot_errors", "write_report"),
-    master.engine.cosim.Recorder: ("series",),  # the series from memory (after issue 14's summary change)
+    master.engine.cosim.Recorder: ("series",),  # the series from memory (since the summary is computed from memory)
 }
 """Module -> the names it calls that are timed (patched where they are looked up)."""
 

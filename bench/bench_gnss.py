@@ -39,7 +39,7 @@ A_M = 6892e3
 GOAL_MS = 1.0
 """The issue's aim for the measurement model: well under 1 ms per epoch for both receivers."""
 GOAL_STATISTICAL_US = 40.0
-"""Issue 14's aim for the statistical model (the default): at most 40 us per step, both receivers."""
+"""The aim for the statistical model (the default): at most 40 us per step, both receivers."""
 MODELS = ("statistical", "measurement")
 
 

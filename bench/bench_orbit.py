@@ -39,7 +39,7 @@ from orbit_fmu.model import OrbitModel, brahe_epoch, initial_states
 H = 10.0
 ROOT = Path(__file__).resolve().parents[1]
 GOAL_FMU = 1.15
-"""Issue 14: the orbit unit through fmpy at most 1.15x brahe's bare propagation."""
+"""The goal: the orbit unit through fmpy at most 1.15x brahe's bare propagation."""
 
 
 def wall_and_cpu() -> np.ndarray:
@@ -182,7 +182,7 @@ def main(argv=None) -> int:
         f"- {args.repeat} interleaved rounds after a warm-up; load averages (1/5/15 min) before: "
         + " / ".join(f"{x:.2f}" for x in load0) + ", after: " + " / ".join(f"{x:.2f}" for x in load1),
         f"- other processes' busy cores per round (of {os.cpu_count()}): " + ", ".join(f"{x:.2f}" for x in other),
-        f"- goal (issue 14): the FMU through fmpy at most {GOAL_FMU:g}x the bare propagation",
+        f"- goal: the FMU through fmpy at most {GOAL_FMU:g}x the bare propagation",
         "",
         "| what | wall, fastest (s) | wall, median (s) | CPU, fastest (s) | wall ratio | CPU ratio | wall per step (us) |",
         "|---|---:|---:|---:|---:|---:|---:|",

@@ -21,7 +21,7 @@ minimum); the run is measured in process CPU time, wall beside.
     python bench/profile_closed_loop.py [--days 0.5] [--repeat 3]
 
 The floor it prints is the sum of the pieces that no FMI, adapter or loop change can remove
-under issue 14's rules (bare brahe, the units' own work, the truth geometry and the CSV row),
+under the rules of the speed work (bare brahe, the units' own work, the truth geometry and the CSV row),
 against the 2x goal; bench/closed-loop-floor.md reads it.
 """
 

@@ -1,4 +1,4 @@
-"""Profile of the flight-core call that bench/bench_flight_core.py times (what guided issue 14's work).
+"""Profile of the flight-core call that bench/bench_flight_core.py times (what guided the speed work).
 
 Run by hand:  python bench/profile_flight_core.py [--calls 5000] [--top 25]
 Prepares the same converged flight software and inputs as the benchmark, runs ``--calls`` calls of

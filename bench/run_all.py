@@ -2,7 +2,7 @@
 
     python bench/run_all.py [--loop-days 10] [--campaign-days 0.5] [--campaign-runs 8] [--quick]
 
-Each figure is recorded beside its goal (met / missed); the goals are issue 14's and, for the
+Each figure is recorded beside its goal (met / missed); the goals are the speed work's and, for the
 campaign scaling, the earlier Monte Carlo issue's:
 
 1. flight-core call: ``bench_flight_core.measure`` (median and p95 of one TaffFlightSoftware.step

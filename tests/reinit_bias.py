@@ -65,7 +65,7 @@ def biased_leader_run(axis: str, size_m: float, *, seed: int = 2) -> BiasOutcome
     during = [(t, o, x) for t, o, x in records if t <= t_end]
     return BiasOutcome(
         reinit_times_s=tuple(t for t, o, _ in during if o.flags & Flag.FILTER_REINITIALIZED),
-        unconfirmed_epochs=sum(1 for _, o, _ in during if o.flags & getattr(Flag, "REINIT_UNCONFIRMED", 0)),  # (absent before issue 11)
+        unconfirmed_epochs=sum(1 for _, o, _ in during if o.flags & getattr(Flag, "REINIT_UNCONFIRMED", 0)),  # (absent before the pair and Du-law work)
         max_error_m=np.max(np.abs([o.roe_est_m - x for _, o, x in during]), axis=0),
         converged_again_s=next((t - t_end for t, o, _ in records if t > t_end and o.filter_converged), float("nan")),
     )

@@ -1,4 +1,4 @@
-"""Issue 7, the testbed side: an exception inside a slave stops the run naming the unit and the
+"""The testbed side: an exception inside a slave stops the run naming the unit and the
 time with every instance freed and the rows kept; a run resumed from the checkpoint of its last
 completed orbit gives the same time series, byte for byte, as an uninterrupted run."""
 

@@ -1,4 +1,4 @@
-"""Issue 7, faults: every ``[[faults]]`` loader error, the master's fault injector on its own, and
+"""Faults: every ``[[faults]]`` loader error, the master's fault injector on its own, and
 every fault scenario of scenarios/faults/ through the co-simulation with the behaviour
 docs/faults.md expects (the same checks ``taff faults`` applies)."""
 

@@ -1,4 +1,4 @@
-"""Issue 16, bring your own FMU: ``taff check-fmu UNIT FILE.fmu`` and ``taff run --fmu UNIT=FILE.fmu``.
+"""Bring your own FMU: ``taff check-fmu UNIT FILE.fmu`` and ``taff run --fmu UNIT=FILE.fmu``.
 
 - A deliberately different flight software, "hold" (tests/foreign/hold_taff.py: estimates
   nothing, never commands, lacks the a-priori and telecommand inputs, has no FMU state), runs in

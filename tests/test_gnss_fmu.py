@@ -7,7 +7,7 @@ GMST = 0 at the epoch - a simple Earth rotation, enough for a sensor test.
 Tolerances and their sources:
 - Table 2 "GPS navigation" row (mean +- std of the relative-position error, chaser RTN):
   R 0.0 +- 13.3, T 0.1 +- 5.6, N 0.1 +- 5.1 m; means within 0.5 m, standard deviations
-  within 10 % (issue 4).  Over one day the sampling 1-sigma of the radial mean of this
+  within 10 %.  Over one day the sampling 1-sigma of the radial mean of this
   process (tau = 60 s, h = 10 s) is 13.3 * sqrt(10.9 / 8640) = 0.47 m, so a one-day check
   at 0.5 m would be a coin toss; the statistics test therefore runs 10 days (the paper's
   scenario length, 86400 samples): 1-sigma 0.16 m radial, 0.06 m along/cross track; the

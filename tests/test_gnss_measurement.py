@@ -397,7 +397,7 @@ def test_closed_loop_through_the_master_with_the_measurement_model(tmp_path, bui
 
 
 def test_fmu_state_round_trip_of_the_measurement_model_is_bit_for_bit():
-    """Issue 7's rule for the new model: get state, step, set state, step again -> the same bits
+    """The FMU-state rule for the new model: get state, step, set state, step again -> the same bits
     (channels, noise processes, guesses and generators are all in the state gnss_fmu/state.py declares)."""
     from gnss_fmu.gnss_slave import Gnss
 

@@ -227,7 +227,7 @@ def commanded_from_good_data(out) -> bool:
 @pytest.mark.closedloop
 @pytest.mark.parametrize("frozen", ["both", "chaser", "leader"])
 def test_frozen_solution_is_flagged_stale_used_as_missing_and_control_resumes(converged_state, frozen):
-    """Issue 7, stuck receiver: a pair frozen in ECEF keeps a constant relative position and a constant
+    """Stuck receiver: a pair frozen in ECEF keeps a constant relative position and a constant
     u, which the filter cannot tell from a good pair; an exact repeat of a receiver's last solution is
     therefore treated as missing (found by the stuck_solution fault scenario: before this check the
     frozen pair was accepted and a maneuver was commanded from it)."""

@@ -117,7 +117,7 @@ def test_stationary_excursion_and_window_against_a_simulation_of_the_law(n_orbit
 def test_the_papers_law_shifts_the_band_by_half_the_j2_drift():
     """The paper's law (Eq. 43 without the J2 drift, Eq. 38 with it): each period ends dDu_J2 beyond
     Du^t, the same Da cycle, so the same band width, shifted by dDu_J2 / 2 off the window's centre and
-    by dDu_J2 beyond the promised edge (issue 11: [-2.7, +10.2] m against a promised 4.4 m)."""
+    by dDu_J2 beyond the promised edge ([-2.7, +10.2] m against a promised 4.4 m)."""
     du, g = simulate_law_du(adix_m=ADIX_EXAMPLE_M, n_orbits=5, paper_du_law=True)
     assert g.du_drift_j2_m == pytest.approx(5.4, abs=0.05)  # Eq. (35), the worked example's 5.8 m at 500 km
     printed = g.du_excursion_m - g.du_drift_j2_m
@@ -150,7 +150,7 @@ def test_the_papers_law_is_the_printed_eq38_and_eq43():
 
 
 CLOSED_LOOP_ALLOWANCE_M = 1.0
-"""Issue 11's acceptance: the promised window + 1 m + 5 %."""
+"""The acceptance bound: the promised window + 1 m + 5 %."""
 
 
 def within_promise(band) -> bool:
@@ -175,7 +175,7 @@ def test_closed_loop_du_band_keeps_its_promised_window_with_a_differential_incli
 @pytest.mark.closedloop
 def test_closed_loop_with_the_papers_law_breaks_its_promise():
     """The same closed loop with tc_paper_du_law: the band runs dDu_J2 = 5.4 m past the promised
-    4.4 m (main before issue 11: [-2.4, +10.1] m noise-free) and is off-centre by ~3 m."""
+    4.4 m (main before the pair and Du-law work: [-2.4, +10.1] m noise-free) and is off-centre by ~3 m."""
     band = measure_du_band(adix_m=120.0, compensate=False, paper_law=True, noise_scale=0.0)
     assert band.promised_half_width_m == pytest.approx(4.36, abs=0.01)  # (14.1 - 5.4) / 2
     assert not within_promise(band) and band.high_m > band.promised_half_width_m + 4.0, band

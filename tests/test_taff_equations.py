@@ -260,7 +260,7 @@ def test_eq22_guidance_window_edges():
     di_t = guidance.inclination_drift_m(adix_m=20.0, n_rad_s=n, a_m=a, i_rad=i, period_s=g.period_s)
     np.testing.assert_allclose(g.adi_desired_m, [20.0, 500.0 - di_t / 2], atol=1e-12)
     # Du^t = Du^n - dDu_T / 2 (Eq. 38) with dDu_T the stationary excursion of the pair, (1 - 1/(2N))
-    # times Eq. (34); the J2 drift goes into Eq. (43).  (Issue 11 changed this from the paper's
+    # times Eq. (34); the J2 drift goes into Eq. (43).  (The pair and Du-law work changed this from the paper's
     # dDu_T = dDu_dv + dDu_J2 of Eq. 37, still selectable: tests/test_taff_du_window.py.)
     du_dv = guidance.du_excursion_maneuver_pair_m(ade_nominal_m=nominal[[DEX, DEY]], phase_drift_rad=dphi)
     du_j2 = guidance.du_drift_j2_m(adix_m=20.0, n_rad_s=n, a_m=a, i_rad=i, period_s=g.period_s)

@@ -112,7 +112,7 @@ def test_covariance_root_stays_full_rank_under_hostile_updates_where_p_form_upda
     sigma; 300 epochs of hostile_sequence.  The filter's square root stays finite and of full rank
     (smallest singular value 4e-10 of the largest, where double precision resolves 1e-16: P
     positive definite), every variance positive.  The same sequence drives the conventional
-    P - K g^T P and the Joseph form (each followed by symmetrisation, as before issue 11) to
+    P - K g^T P and the Joseph form (each followed by symmetrisation, as before the pair and Du-law work) to
     indefinite covariances: measured at 139 and 85 of the 300 epochs."""
     cfg = ObserverConfig(measurement_sigma_rtn_m=(1e-5,) * 3, process_noise_m2_s=(0.0,) * 6, initial_sigma_m=(1e4,) * 6, gate_sigma=1e9)
     filt = RelativeNavigationFilter(cfg)
@@ -233,7 +233,7 @@ def test_unannounced_maneuver_is_rejected_by_the_gate_then_the_filter_recovers()
 def test_a_persistently_biased_solution_does_not_become_the_state(axis, size_m):
     """One orbit of the leader's position biased (in the chaser's Hill frame, or fixed in ECEF) from a
     converged state: the measurements are rejected, and after 30 epochs the filter would have
-    re-initialised from the biased pair before issue 11.  Now the raw solutions must agree with
+    re-initialised from the biased pair before the pair and Du-law work.  Now the raw solutions must agree with
     each other over reinit_confirmation_epochs (20 min); a bias is not a relative orbit (its Eq. 23
     signature turns at the orbit rate), so they never do: no re-initialisation, the propagated
     state is kept (errors of a few metres, the osculating truth's own; bound 25 m, twenty times

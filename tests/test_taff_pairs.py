@@ -1,4 +1,4 @@
-"""Issue 11, part 1: a maneuver pair is never left half-done.
+"""A maneuver pair is never left half-done.
 
 Closed loop on the secular-J2 truth (tests/pair_events.py: noise-free, circular leader, started
 in the steady state so that the first pair is a steady one), one event between M1 and M2, at

@@ -3,7 +3,7 @@
     python validation/compare_timeseries.py BASE.csv OTHER.csv [--abs 1e-6] [--rel 1e-9]
                                             [--limited 'roe_est_*'] [--markdown]
 
-For a change that may move last bits (issue 14: "quantify the largest difference over 10 days and
+For a change that may move last bits ("quantify the largest difference over 10 days and
 keep it below 1 um and 1e-9 of every estimate"), where validation/same_timeseries.py can only say
 "differs".  Both files must have the same columns and times.  For every column it prints the
 largest absolute difference, the column's scale (its largest magnitude in BASE), their ratio, how
