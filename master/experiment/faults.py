@@ -14,15 +14,14 @@ of its kind.  Where each kind is injected (docs/faults.md has the expected behav
 | ``thruster_failure`` | | master, taff -> orbit: a command whose epoch is in the window never reaches the thrusters |
 | ``thruster_scale`` | ``scale`` (0..2) | master, taff -> orbit: such a command is executed at ``scale`` times its size |
 | ``unannounced_maneuver`` | ``target`` | master, orbit -> taff: the a-priori report of a ground maneuver whose epoch is in the window is never passed on |
-| ``telecommand`` | any ``tc_*`` keys (checked for type only: a refused value is what such a fault tests), ``expect`` "refused" (default) / "accepted" | master, set on the taff inputs at ``start_s``, the previous values set back at ``end_s`` |
+| ``telecommand`` | any ``tc_*`` keys (checked for type only: a refused value is what such a fault tests), ``expect`` "refused" (default) / "accepted" | master, the ``ground`` source wired to the taff inputs: the set at ``start_s``, the previous values at ``end_s`` |
 | ``exclusion_window`` | | telecommands ``tc_exclusion_start`` = ``start_s``, ``tc_exclusion_end`` = ``end_s`` from t = 0 |
 | ``safety_alarm`` | | nothing: the window in which the scenario's formation is expected to fall below the passive-safety threshold (Eq. 56) |
 
 The faults on the wires live in the master (the units stay unaware of the test); the ones the
 sensor unit already models are its parameters (:func:`gnss_parameters`, used by the run plan).
-:class:`FaultInjector` offers one hook per unit (:meth:`FaultInjector.inputs`,
-:meth:`FaultInjector.input_changes`, :meth:`FaultInjector.outputs`); the co-simulation calls the
-same three for every unit.  The recorded gnss columns are what TAFF saw.
+This module is the spec only; the engine applies the faults on the wires through one hooks object
+per unit (:mod:`master.engine.hooks`).  The recorded gnss columns are what TAFF saw.
 """
 
 from __future__ import annotations
