@@ -164,8 +164,3 @@ class CorrelatedPairNormals:
         i, j = self._next, self._next + n
         self._next = j
         return self._w_leader[i:j], self._w_chaser[i:j]
-
-    def draw(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`draw_floats` as arrays of shape (n,)."""
-        w_l, w_c = self.draw_floats(n)
-        return np.array(w_l), np.array(w_c)
