@@ -225,7 +225,7 @@ def test_no_resume_without_fmu_state(capsys, tmp_path, hold_fmu, built):
 
 def test_the_own_fmus_copied_elsewhere_give_the_same_bytes_and_resume(capsys, tmp_path, built, monkeypatch):
     """taff.fmu and gnss.fmu copied and passed with two --fmu options; 1.1 orbits (one checkpoint)."""
-    import master.experiment.plan
+    import master.fmutools.build
 
     copies = {unit: tmp_path / "elsewhere" / f"my_{unit}.fmu" for unit in ("taff", "gnss")}
     copies["taff"].parent.mkdir()
@@ -234,7 +234,7 @@ def test_the_own_fmus_copied_elsewhere_give_the_same_bytes_and_resume(capsys, tm
     days = str(1.1 * ORBIT_STEPS * 10.0 / 86400.0)
     rc_a, _ = _taff(capsys, "run", "--days", days, "--quiet", "--out", tmp_path / "default")
     asked = []
-    monkeypatch.setattr(master.experiment.plan, "ensure_built", lambda unit: asked.append(unit) or built[unit])
+    monkeypatch.setattr(master.fmutools.build, "ensure_built", lambda unit, **_: asked.append(unit) or built[unit])  # the command layer's build
     rc_b, err = _taff(capsys, "run", "--days", days, "--quiet", "--fmu", f"taff={copies['taff']}", "--fmu", f"gnss={copies['gnss']}",
                       "--out", tmp_path / "copy")
     assert rc_a == rc_b == 0
