@@ -129,6 +129,7 @@ _EVENT_FLAGS = tuple(
         ("second_moved", Flag.SECOND_MOVED),
         ("second_from_prediction", Flag.SECOND_FROM_PREDICTION),
         ("second_planned", Flag.SECOND_PLANNED),
+        ("reaction_planned", Flag.REACTION_PLANNED),
     )
 )
 """The flag of each side result of the state machines (``StepEvents`` field)."""

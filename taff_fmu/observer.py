@@ -147,6 +147,8 @@ class RelativeNavigationFilter:
     pending: list[KnownManeuver] = field(default_factory=list)
     t_last_external_maneuver_s: float = -math.inf
     """Epoch of the last ground (not own) maneuver applied: its 2 % error disturbs Da for a while (s)."""
+    t_last_jump_s: float = -math.inf
+    """Epoch of the last confirmed re-initialisation: a jump of the relative orbit nobody announced (s)."""
     confirmation: RawSolutionRun = field(default_factory=lambda: RawSolutionRun())
     """The raw solutions collected while measurements are rejected: the candidate for a re-initialisation."""
 
@@ -306,6 +308,7 @@ class RelativeNavigationFilter:
     def reinitialize_from_confirmation(self) -> None:
         """Restart from the mean of the confirmed raw solutions (propagated to now) with the a-priori covariance."""
         run = self.confirmation
+        self.t_last_jump_s = self.t_s
         self._start(t_s=self.t_s, x_m=run.sum_m / run.count, u_rad=self.u_rad, i_rad=self.i_rad, n_rad_s=self.n_rad_s, a_m=self.a_m)
 
     def sigma_m(self) -> np.ndarray:

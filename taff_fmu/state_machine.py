@@ -99,6 +99,8 @@ class StepEvents:
     """M2 commanded without a fresh usable estimate: Eq. (44) on the estimate predicted to t_M2."""
     second_planned: bool = False
     """M2 commanded as the burn planned with M1 (Eq. 29): filter lost since M1, or Eq. (44) beyond the gate."""
+    reaction_planned: bool = False
+    """A ground maneuver's (or a detected jump's) Da deviation beyond the noise: a correction pair planned at once."""
 
 
 def next_epoch_at_latitude_s(*, t_s: float, u_now_rad: float, u_target_rad: float, n_rad_s: float, earliest_s: float) -> float:
@@ -176,6 +178,36 @@ def shift_past_exclusions(epochs_s: tuple[float, ...], *, orbit_s: float, window
     return None
 
 
+REACTION_SIGMA = 3.0
+"""A Da deviation from the plan larger than this many 1-sigma of the estimate's Da is not noise (docs/taff.md)."""
+REACTION_HORIZON_MIN_ORBITS = 0.4
+"""The reaction pair's Du catch-up ends at the next regular first maneuver, at least this long after its M2 (orbits)."""
+
+
+def da_deviation_significant(*, da_est_m: float, da_plan_m: float, sigma_da_m: float, k_sigma: float = REACTION_SIGMA) -> bool:
+    """True when the estimated Da departs from the Da the plan in force expects by more than k_sigma sigma_Da (m).
+
+    The plan's Da is where its last burn put Da (Eq. 44, or a trim); besides an unknown
+    execution error, the estimate departs from it only by the errors the filter's covariance
+    already holds (its own noise, the 2 % execution error of the plan's burns added through
+    Eq. 24, the process noise standing for drag), so under "no disturbance" the deviation is
+    within k_sigma of sigma_Da with the normal probability (0.27 % per independent look at 3).
+    A deviation that passes this test also exceeds the Da the Du window tolerates (docs/taff.md).
+    """
+    return abs(da_est_m - da_plan_m) > k_sigma * sigma_da_m
+
+
+def ade_after_along_track_burns_m(ade_m: np.ndarray, burns: tuple[tuple[float, float], ...]) -> np.ndarray:
+    """a De after along-track burns, each (u_rad, Da change m): Eq. (24), a dDe = dDa (cos u, sin u) (m).
+
+    An along-track dv_T at u changes Da by -(2/n) dv_T and a De by -(2/n) dv_T (cos u, sin u).
+    """
+    out = np.array(ade_m, dtype=float)
+    for u_rad, da_change_m in burns:
+        out = out + da_change_m * np.array((math.cos(u_rad), math.sin(u_rad)))
+    return out
+
+
 def within_size_limit(dv: np.ndarray, max_dv_m_s: float) -> bool:
     """The gate's size limit: a finite dv no larger than max_dv_m_s (m/s)."""
     return bool(np.all(np.isfinite(dv))) and float(np.linalg.norm(dv)) <= max_dv_m_s
@@ -247,6 +279,17 @@ class InPlaneStateMachine:
     """Along-track size of M2 planned with M1, Eq. (29): the fallback when Eq. (44) cannot be used (m/s)."""
     filter_lost_since_first: bool = False
     second_moved: bool = False
+    # the reaction to a ground maneuver (tc_ground_reaction)
+    reaction_pair: bool = False
+    """The pair planned or in progress is a reaction pair (M1 cancels the Da deviation, M2 re-aims Du, Eq. 19)."""
+    plan_da_m: float = math.nan
+    """The Da the plan in force expects: where its last burn put it (Eq. 44 target, trim, reaction M1) (m); NaN: Da^n."""
+    reaction_handled_s: float = -math.inf
+    """Epoch of the last ground maneuver (or detected jump) answered by a pair (reaction or regular)."""
+    next_m1_earliest_s: float = -math.inf
+    """After a reaction pair: the regular first maneuver not before this epoch (the reaction's horizon end, less 0.1 orbit)."""
+    plan_from_reaction: bool = False
+    """The plan in force comes from a reaction pair: its Du residual does not teach the drift estimator."""
 
     @property
     def busy(self) -> bool:
@@ -279,7 +322,11 @@ class InPlaneStateMachine:
         needs_estimate = self.state in (InPlaneState.PLAN, InPlaneState.FIRST_PENDING, InPlaneState.TRIM_PENDING)
         if needs_estimate and not ctx.estimate_usable:
             events.aborted = True
+            self.reaction_pair = False
             self.state = InPlaneState.OFF
+            return None
+        if self._reaction_due(ctx, other_busy=other_busy):
+            self._plan_reaction(ctx, events)
             return None
         if self.state == InPlaneState.OFF:
             if ctx.estimate_usable:
@@ -333,18 +380,113 @@ class InPlaneStateMachine:
         return None
 
     def _plan(self, ctx: ControlContext, events: StepEvents) -> None:
-        """State 2: guidance of the cycle, location of the first maneuver (Eq. 30), exclusion windows."""
+        """State 2: guidance of the cycle, location of the first maneuver (Eq. 30), exclusion windows.
+
+        After a reaction pair the first maneuver is not before ``next_m1_earliest_s``: the end
+        of the reaction's horizon, where its M2 aimed Du (Eq. 19)."""
         f = ctx.filt
         self.guidance = g = self._guidance(ctx)
         dde = g.ade_desired_m - np.array((f.x_m[DEX], f.x_m[DEY]))
         self.u1_rad = math.atan2(float(dde[1]), float(dde[0])) % TWO_PI
         orbit = TWO_PI / f.n_rad_s
-        t1 = next_epoch_at_latitude_s(
-            t_s=ctx.t_s, u_now_rad=f.u_rad, u_target_rad=self.u1_rad, n_rad_s=f.n_rad_s, earliest_s=ctx.t_s + ctx.tc.cmd_lead_time_s + 10.0
-        )
+        earliest = max(ctx.t_s + ctx.tc.cmd_lead_time_s + 10.0, self.next_m1_earliest_s)
+        self.next_m1_earliest_s = -math.inf
+        t1 = next_epoch_at_latitude_s(t_s=ctx.t_s, u_now_rad=f.u_rad, u_target_rad=self.u1_rad, n_rad_s=f.n_rad_s, earliest_s=earliest)
         self.t1_s, self.t2_s = t1, t1 + 0.5 * orbit
+        self.reaction_pair = False
         self.state = InPlaneState.FIRST_PENDING
         self._keep_pair_clear(ctx, events)
+
+    # -- the reaction to a ground maneuver (tc_ground_reaction) -------------------------------
+    def _event_epoch_s(self, ctx: ControlContext) -> float:
+        """Epoch of the last ground maneuver applied or jump detected by the filter (s)."""
+        f = ctx.filt
+        return max(f.t_last_external_maneuver_s, f.t_last_jump_s)
+
+    def _plan_da(self, ctx: ControlContext) -> float:
+        """The Da the plan in force expects (m): ``plan_da_m``, Da^n before any burn."""
+        return self.plan_da_m if math.isfinite(self.plan_da_m) else float(ctx.tc.roe_nominal_m[DA])
+
+    def _reaction_due(self, ctx: ControlContext, *, other_busy: bool) -> bool:
+        """States 0-3, 6 -> reaction: a ground maneuver (or detected jump) not yet answered by a pair,
+        a usable estimate with fresh data, and a Da deviation from the plan beyond the noise
+        (:func:`da_deviation_significant`).  No pair of either kind is in progress (states 4-5)."""
+        if not ctx.tc.ground_reaction or other_busy or not (ctx.estimate_usable and ctx.fresh_measurement):
+            return False
+        if self.state not in (InPlaneState.OFF, InPlaneState.WAIT_CYCLE, InPlaneState.PLAN, InPlaneState.FIRST_PENDING, InPlaneState.TRIM_PENDING):
+            return False
+        if self.reaction_pair or not self._event_epoch_s(ctx) > self.reaction_handled_s:
+            return False
+        f = ctx.filt
+        sigma_da = math.sqrt(float(np.sum(f.sqrt_p_m[DA] ** 2)))
+        return da_deviation_significant(da_est_m=float(f.x_m[DA]), da_plan_m=self._plan_da(ctx), sigma_da_m=sigma_da)
+
+    def _plan_reaction(self, ctx: ControlContext, events: StepEvents) -> None:
+        """Reaction: a pair at the first slot, M1 one lead time (and a step) from now, M2 half an orbit
+        later, replacing a regular pair or trim not yet started; exclusion windows and announced ground
+        maneuvers are kept clear as for any pair (``_keep_pair_clear``)."""
+        f = ctx.filt
+        orbit = TWO_PI / f.n_rad_s
+        t1 = ctx.t_s + ctx.tc.cmd_lead_time_s + 10.0
+        self.u1_rad = (f.u_rad + f.n_rad_s * (t1 - ctx.t_s)) % TWO_PI
+        self.t1_s, self.t2_s = t1, t1 + 0.5 * orbit
+        self.reaction_pair = True
+        events.reaction_planned = True
+        self.state = InPlaneState.FIRST_PENDING
+        self._keep_pair_clear(ctx, events)
+
+    def _reaction_horizon_end_s(self, ctx: ControlContext, x1: np.ndarray, da_change_1_m: float) -> float:
+        """Where the reaction's Du catch-up ends: the next regular first maneuver, predicted.
+
+        After M1 (Da change ``da_change_1_m`` at u_M1, Eq. 24) the next regular pair will sit at
+        u = atan2(dDe) of the De it then sees (Eq. 30); its first passage at least
+        REACTION_HORIZON_MIN_ORBITS after M2.
+        """
+        f = ctx.filt
+        ade_after = ade_after_along_track_burns_m(np.array((x1[DEX], x1[DEY])), ((self.u1_rad, da_change_1_m),))
+        dde = self.guidance.ade_desired_m - ade_after
+        u_next = math.atan2(float(dde[1]), float(dde[0])) % TWO_PI
+        orbit = TWO_PI / f.n_rad_s
+        u2 = (self.u1_rad + math.pi) % TWO_PI
+        return next_epoch_at_latitude_s(t_s=self.t2_s, u_now_rad=u2, u_target_rad=u_next, n_rad_s=f.n_rad_s,
+                                        earliest_s=self.t2_s + REACTION_HORIZON_MIN_ORBITS * orbit)
+
+    def _first_reaction(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
+        """State 3 -> 4 for a reaction pair: M1 puts Da back where the plan expects it (Eq. 44 aimed at
+        the plan's Da: the Du drift stops), the planned M2 re-aims Du at the regular target Du^t
+        (Eq. 38) at the next regular first maneuver (Eq. 19); M2 itself is recomputed in real time
+        the same way.  The De the ground maneuver left is the next regular pair's (Eq. 30), half an
+        orbit to an orbit and a half later.  Refused by the gate: no reaction, the regular plan at once."""
+        f = ctx.filt
+        n = f.n_rad_s
+        x1 = f.predict(self.t1_s)
+        g = self.guidance = self._guidance(ctx)
+        t_end = self._reaction_horizon_end_s(ctx, x1, self._plan_da(ctx) - float(x1[DA]))
+        other_1, _ = self._du_drift_over_m(ctx, t_end - self.t1_s)
+        da1 = da_for_du_target_m(du_now_m=float(x1[DU]), du_target_m=g.adu_target_m, du_drift_other_m=other_1, n_rad_s=n, span_s=t_end - self.t1_s)
+        first = np.array([0.0, second_maneuver_dv_t(da_target_m=da1, da_now_m=float(x1[DA]), n_rad_s=n), 0.0])
+        x2 = f.predict(self.t2_s) + f.maneuver_map(epoch_s=self.t1_s, t_eval_s=self.t2_s) @ first
+        span = t_end - self.t2_s
+        other, j2 = self._du_drift_over_m(ctx, span)
+        da2 = da_for_du_target_m(du_now_m=float(x2[DU]), du_target_m=g.adu_target_m, du_drift_other_m=other, n_rad_s=n, span_s=span)
+        second = np.array([0.0, second_maneuver_dv_t(da_target_m=da2, da_now_m=float(x2[DA]), n_rad_s=n), 0.0])
+        self.reaction_handled_s = self._event_epoch_s(ctx)
+        refused = not (within_size_limit(first, ctx.max_dv_m_s) and within_size_limit(second, ctx.max_dv_m_s))
+        inhibited = not refused and burns_worsen_safety(ctx, ((self.t1_s, first), (self.t2_s, second)))
+        if refused or inhibited:
+            events.refused_too_large |= refused
+            events.inhibited_by_safety |= inhibited
+            self.reaction_pair = False
+            self.state = InPlaneState.PLAN
+            return None
+        self._set_plan(g.adu_target_m, self.t2_s, t_end, other, j2)
+        self.plan_from_reaction = True
+        self.da_target_m = da2
+        self.dv2_planned_m_s = float(second[1])
+        self.next_m1_earliest_s = t_end - 0.1 * TWO_PI / n
+        self.filter_lost_since_first = self.second_moved = False
+        self.state = InPlaneState.SECOND_PENDING
+        return _command(self.t1_s, first, "inplane-1")
 
     def _keep_pair_clear(self, ctx: ControlContext, events: StepEvents) -> bool:
         """States 2-3: move the planned pair by whole orbits off the exclusion windows and the announced
@@ -357,6 +499,7 @@ class InPlaneStateMachine:
         if placed is None:
             events.postponed_by_exclusion = True
             self.t_next_cycle_s = ctx.t_s + orbit
+            self.reaction_pair = False
             self.state = InPlaneState.WAIT_CYCLE
             return False
         if placed[0] != self.t1_s:
@@ -366,11 +509,16 @@ class InPlaneStateMachine:
 
     def _first(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
         """State 3 -> 4: the first maneuver of the pair from the estimate predicted to t_M1, Eqs. (29), (43)."""
+        if self.reaction_pair:
+            return self._first_reaction(ctx, events)
         f = ctx.filt
         x1 = f.predict(self.t1_s)
-        self.drift.learn(du_now_m=float(x1[DU]), t_now_s=self.t1_s, du_target_m=self.plan_du_target_m, plan_t_start_s=self.plan_t_start_s,
-                         plan_t_end_s=self.plan_t_end_s, plan_other_m=self.plan_other_m, plan_j2_m=self.plan_j2_m, n_rad_s=f.n_rad_s,
-                         t_last_external_maneuver_s=f.t_last_external_maneuver_s)
+        if self.plan_from_reaction:
+            self.plan_from_reaction = False
+        else:
+            self.drift.learn(du_now_m=float(x1[DU]), t_now_s=self.t1_s, du_target_m=self.plan_du_target_m, plan_t_start_s=self.plan_t_start_s,
+                             plan_t_end_s=self.plan_t_end_s, plan_other_m=self.plan_other_m, plan_j2_m=self.plan_j2_m, n_rad_s=f.n_rad_s,
+                             t_last_external_maneuver_s=f.t_last_external_maneuver_s)
         g = self.guidance = self._guidance(ctx)
         dde = g.ade_desired_m - np.array((x1[DEX], x1[DEY]))
         direction = np.array((math.cos(self.u1_rad), math.sin(self.u1_rad)))
@@ -397,6 +545,7 @@ class InPlaneStateMachine:
             self._skip_cycle(ctx)
             return None
         self._set_plan(g.adu_target_m, self.t1_s, self.t1_s + g.period_s, g.du_drift_other_m, g.du_drift_j2_m)
+        self.reaction_handled_s = self._event_epoch_s(ctx)  # the pair corrects what the estimate shows now
         self.dv2_planned_m_s = dv2
         self.filter_lost_since_first = self.second_moved = False
         self.state = InPlaneState.SECOND_PENDING
@@ -443,6 +592,7 @@ class InPlaneStateMachine:
         command = _check_and_command(ctx, events, self.t_trim_s, np.array([0.0, dv_t, 0.0]), "inplane-trim")
         if command is not None:
             self._set_plan(self.plan_du_target_m, self.t_trim_s, self.plan_t_end_s, other, j2)
+            self.plan_da_m = da_new
         self._schedule_trim(ctx, after_s=self.t_trim_s)
         return command
 
@@ -504,7 +654,8 @@ class InPlaneStateMachine:
         dv = np.array([0.0, math.nan, 0.0])
         if not lost:
             x2 = f.predict(self.t2_s)
-            dv[1] = second_maneuver_dv_t(da_target_m=self._second_da_target_m(ctx, x2), da_now_m=float(x2[DA]), n_rad_s=f.n_rad_s)
+            aim = self._second_da_target_m(ctx, x2)
+            dv[1] = second_maneuver_dv_t(da_target_m=aim, da_now_m=float(x2[DA]), n_rad_s=f.n_rad_s)
             if not within_size_limit(dv, ctx.max_dv_m_s):
                 events.refused_too_large = True
                 lost = True
@@ -515,6 +666,7 @@ class InPlaneStateMachine:
             events.second_planned = True
         else:
             events.second_from_prediction = from_prediction
+        self.plan_da_m = aim
         return _command(self.t2_s, dv, "inplane-2")
 
     def _second_da_target_m(self, ctx: ControlContext, x2: np.ndarray) -> float:
@@ -526,14 +678,20 @@ class InPlaneStateMachine:
             return 0.0
         f = ctx.filt
         span = self.plan_t_end_s - self.t2_s
-        if not self.second_moved or span < TWO_PI / f.n_rad_s:
+        reaim = (self.second_moved and span >= TWO_PI / f.n_rad_s) or (self.reaction_pair and span > 0.0)
+        if not reaim:
             return self.da_target_m
         other, j2 = self._du_drift_over_m(ctx, span)
         self._set_plan(self.plan_du_target_m, self.t2_s, self.plan_t_end_s, other, j2)
         return da_for_du_target_m(du_now_m=float(x2[DU]), du_target_m=self.plan_du_target_m, du_drift_other_m=other, n_rad_s=f.n_rad_s, span_s=span)
 
     def _finish_cycle(self, ctx: ControlContext) -> None:
-        """State 5 -> 1: the next cycle is planned so that its first maneuver falls one period after this one."""
+        """State 5 -> 1: the next cycle is planned so that its first maneuver falls one period after this one.
+        After a reaction pair, 5 -> 2: the regular cycle resumes at once (its M1 at the reaction's horizon end)."""
+        if self.reaction_pair:
+            self.reaction_pair = False
+            self.state = InPlaneState.PLAN
+            return
         orbit = TWO_PI / ctx.filt.n_rad_s
         period = orbit * ctx.tc.control_period_orbits
         self.t_next_cycle_s = self.t1_s + period - 0.5 * orbit - ctx.tc.cmd_lead_time_s - 10.0
@@ -553,6 +711,7 @@ class InPlaneStateMachine:
     def _skip_cycle(self, ctx: ControlContext) -> None:
         """A command was refused or inhibited: no maneuver this cycle, try again one orbit later."""
         self.t_next_cycle_s = ctx.t_s + TWO_PI / ctx.filt.n_rad_s
+        self.reaction_pair = False
         self.state = InPlaneState.WAIT_CYCLE
 
 

@@ -46,6 +46,11 @@ class Telecommands:
     """Put the differential-drag drift of Du (Eq. 36, estimated on board) into the control law (off in the paper)."""
     midcycle_trim: bool = _D["tc_midcycle_trim"]
     """Beyond the paper: one along-track trim burn in the middle of each period re-aims Du at its target."""
+    ground_reaction: bool = _D["tc_ground_reaction"]
+    """After an applied ground maneuver (announced, or a jump detected by a confirmed re-initialisation)
+    whose execution error moved Da beyond three of its 1-sigma, a correction pair as soon as the
+    estimate is usable, then the regular cycle (docs/taff.md, "Reaction to a ground maneuver");
+    false: the next regular cycle corrects it, as without this telecommand."""
     paper_du_law: bool = _D["tc_paper_du_law"]
     """The paper's Du guidance: Eq. (34) as printed and, unless compensating, the J2 drift of Du in the
     window (Eq. 38) instead of in the control law (Eq. 43).  Default: J2 in Eq. (43), the window centred
