@@ -165,6 +165,7 @@ class CoSimulation:
         self.wiring: dict[str, _Wiring] = {}
         self.latest: dict[str, dict[str, Any]] = {name: {} for name in UNIT_ORDER}
         self.faults = plan.wire_faults()
+        self.ground = plan.ground_announcer()
         self.unit_time_s = {name: 0.0 for name in UNIT_ORDER}
 
     def setup(self) -> None:
@@ -196,7 +197,10 @@ class CoSimulation:
             changes = self.faults.input_changes(name, t_next)
             if changes:  # a telecommand input a foreign FMU lacks is not fed (RunPlan.foreign)
                 w.unit.set_parameters({k: v for k, v in changes.items() if k in w.unit.variables})
-            w.push(self.faults.inputs(name, self.latest))
+            latest = self.latest
+            if name == "taff" and self.ground is not None:  # the ground plan as uploaded ahead (master/ground.py)
+                latest = {**latest, "orbit": self.ground.view(t_next, latest["orbit"])}
+            w.push(self.faults.inputs(name, latest))
             w.unit.do_step(t, self.h_s)
             w.pull(self.latest[name])
             self.faults.outputs(name, t_next, self.latest[name])

@@ -36,6 +36,7 @@ from master.build import ensure_built
 from master.connections import UNIT_ORDER, Connection, connections
 from master.faults import FaultInjector, gnss_parameters, initial_telecommands
 from master.fmu_check import FmuCheck, UnitRefused, check_fmu
+from master.ground import GroundAnnouncer
 from master.scenario import Scenario
 from master.schema import INT_MAX, INTERFACES, STEP_S
 from orbit_fmu.interface import GM_EARTH_M3_S2
@@ -132,6 +133,16 @@ class RunPlan:
     def checkpoint_blocker(self) -> str:
         """Why this run can write no checkpoint ("" when it can): a foreign FMU without state get/set."""
         return "; ".join(b for b in (c.checkpoint_blocker() for c in self.foreign.values()) if b)
+
+    def ground_announcer(self) -> GroundAnnouncer | None:
+        """The ground plan announced ahead to TAFF (master/ground.py), or None: the orbit unit's
+        after-the-fact report (``announce_lead_s`` = 0, or a foreign taff unit without the
+        a-priori inputs)."""
+        lead = self.scenario.announce_lead_s
+        if lead <= 0.0 or not any(c.dst.startswith("apriori_") for c in self.connections()):
+            return None
+        return GroundAnnouncer(first_s=float(self.parameter("orbit", "ground_man_first")), interval_s=float(self.parameter("orbit", "ground_man_interval")),
+                               dv_m_s=float(self.parameter("orbit", "ground_man_dv")), lead_s=lead)
 
     def wire_faults(self) -> FaultInjector:
         """A fresh injector of this run's faults (its hooks keep state: one per run)."""

@@ -55,6 +55,24 @@ def _units_section(units: dict, checkpoints: str) -> list[str]:
     return lines + ([""] + notes if notes else [])
 
 
+def _ground_window_lines(after: dict) -> list[str]:
+    """The along-track control error after each ground maneuver (summary ``after_ground_maneuvers``)."""
+    if not after.get("epochs_s"):
+        return []
+    hours = after["window_s"] / 3600.0
+    peaks = ", ".join(f"{p:.1f}" for p in after["peak_t"])
+    return [
+        f"## After the ground maneuvers ({hours:g} h windows)",
+        "",
+        "| figure | this run |",
+        "|---|---|",
+        f"| peak \\|along-track control error\\| after each (m) | {peaks} |",
+        f"| along-track control std outside the windows (m) | {after['t_std_outside']:.2f} |",
+        f"| share of the along-track variance inside the windows | {100 * after['t_variance_share']:.0f} % |",
+        "",
+    ]
+
+
 def write_report(run_dir: Path, *, command: str = "", series: dict[str, np.ndarray] | None = None) -> Path:
     """Write report.md and the plots (fig7.png, errors.png) of a run directory; returns the report path.
 
@@ -141,6 +159,7 @@ def write_report(run_dir: Path, *, command: str = "", series: dict[str, np.ndarr
         f"| refused by the orbit unit | — | {man.get('refused', 0)} |",
         f"| ground maneuvers (both satellites) | 5 cm/s every 2 days | {man.get('ground', 0)} |",
         "",
+        *_ground_window_lines(summary.get("after_ground_maneuvers", {})),
         "## Plots",
         "",
         "![Fig. 7 style](fig7.png)",

@@ -173,6 +173,9 @@ SUMMARY_KEYS = {
     "relative_position_error": "Table 2: [mean, std] per axis r/t/n of the gps, filtered and control errors, m",
     "maneuvers": "count, dv_mean, dv_max, dv_total (m/s), dv_per_day (m/s/day), refused (by the orbit unit), ground",
     "telecommands_refused": "count and at_s (times) of the telecommand sets the flight software refused",
+    "after_ground_maneuvers": "the control figures around the ground maneuvers: window_s (12 h after each), epochs_s (executed, the chaser's), "
+                              "peak_t (max |along-track control error| in each window, m), t_std_outside (along-track control std outside "
+                              "the windows, m), t_variance_share (share of the along-track control variance inside them)",
     "units": "per unit, the FMU that ran: fmu (path), guid, sha256, model_name, generation_tool, foreign (run in the unit's place, "
              "--fmu or [units]); for a foreign one inputs_not_fed, parameters_not_set (master-derived) and defaults_set "
              "(interface defaults its start values differ from)",
@@ -239,9 +242,36 @@ def summarize(series: dict[str, np.ndarray], info: RunInfo) -> dict:
             "ground": int(series["leader_ground_man_count"][-1] + series["chaser_ground_man_count"][-1]) if t.size else 0,
         },
         "telecommands_refused": telecommand_refusals(series),
+        "after_ground_maneuvers": after_ground_maneuvers(series, ctl),
         "units": info.units,
         "checkpoints": info.checkpoints,
     }
+
+
+GROUND_WINDOW_S = 43200.0
+"""The window after a ground maneuver in which its execution error shows (12 h) (s)."""
+
+
+def after_ground_maneuvers(series: dict[str, np.ndarray], ctl: np.ndarray, *, window_s: float = GROUND_WINDOW_S) -> dict:
+    """summary.json's ``after_ground_maneuvers``: the along-track control error in the ``window_s``
+    after each executed ground maneuver of the chaser against the rest (``ctl``: the control rows)."""
+    t = series["time"]
+    count = series["chaser_ground_man_count"]
+    new = np.flatnonzero(np.diff(count, prepend=0) > 0)
+    epochs = [float(series["chaser_ground_man_epoch"][k]) for k in new]
+    err = series["ctrl_err_t"]
+    inside = np.zeros(t.shape, dtype=bool)
+    peaks = []
+    for epoch in epochs:
+        rows = (t >= epoch) & (t < epoch + window_s) & ctl & np.isfinite(err)
+        inside |= rows
+        peaks.append(float(np.max(np.abs(err[rows]))) if rows.any() else math.nan)
+    outside = ctl & ~inside & np.isfinite(err)
+    total = ctl & np.isfinite(err)
+    sq = (err - np.mean(err[total])) ** 2 if total.any() else err
+    share = float(np.sum(sq[inside & total]) / np.sum(sq[total])) if total.any() and np.sum(sq[total]) > 0 else math.nan
+    return {"window_s": window_s, "epochs_s": epochs, "peak_t": peaks,
+            "t_std_outside": float(np.std(err[outside])) if outside.any() else math.nan, "t_variance_share": share}
 
 
 def telecommand_refusals(series: dict[str, np.ndarray]) -> dict:

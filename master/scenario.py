@@ -59,7 +59,7 @@ class Scenario:
     gnss: dict[str, Any] = field(default_factory=dict)
     taff: dict[str, Any] = field(default_factory=dict)
     telecommands: dict[str, Any] = field(default_factory=dict)
-    ground: dict[str, bool] = field(default_factory=dict)
+    ground: dict[str, Any] = field(default_factory=dict)
     source: str = ""
     faults: tuple[Fault, ...] = ()
     """The validated ``[[faults]]`` entries (:class:`master.faults.Fault`)."""
@@ -76,6 +76,11 @@ class Scenario:
     def announces(self, who: str) -> bool:
         """Whether the ground's a-priori information on ``who``'s maneuvers reaches TAFF."""
         return bool(self.ground.get("announce_maneuvers", True)) and bool(self.ground.get(f"announce_{who}", True))
+
+    @property
+    def announce_lead_s(self) -> float:
+        """How long before its execution a ground maneuver reaches TAFF (``[ground] announce_lead_s``), s."""
+        return float(self.ground.get("announce_lead_s", SCHEMA["ground"]["announce_lead_s"].default))
 
     def with_days(self, days: float) -> "Scenario":
         check_value(self.source, "scenario", "days", days)

@@ -31,6 +31,10 @@ STEP_S = 10.0
 """The fixed communication step h of the testbed, s."""
 INT_MAX = 2**31 - 1
 """Largest fmi2Integer (seeds)."""
+DEFAULT_ANNOUNCE_LEAD_S = 21600.0
+"""Default ``[ground] announce_lead_s`` (s): 6 h, about four orbits -- the plan uploaded at a ground
+contact hours before execution (master/ground.py), well beyond the one orbit TAFF needs to keep its
+pairs clear of the burn."""
 
 INTERFACES: dict[str, Interface] = {"orbit": ORBIT, "gnss": GNSS, "taff": TAFF}
 """The units in stepping order, by name."""
@@ -61,6 +65,9 @@ SCHEMA: dict[str, dict[str, Var]] = {
         _key("ground", "announce_maneuvers", BOOLEAN, None, "the ground's maneuver plan reaches TAFF as a-priori information (Eq. 24; default true)", default=True),
         _key("ground", "announce_leader", BOOLEAN, None, "... for the leader's maneuvers (default true)", default=True),
         _key("ground", "announce_chaser", BOOLEAN, None, "... for the chaser's maneuvers (default true)", default=True),
+        _key("ground", "announce_lead_s", REAL, "[0, 1e7]", "how long before its execution a ground maneuver reaches TAFF, with its commanded "
+             f"impulse (master/ground.py; default {DEFAULT_ANNOUNCE_LEAD_S:g} s, the plan uploaded hours ahead); 0: only after execution, "
+             "from the orbit unit's report", unit="s", default=DEFAULT_ANNOUNCE_LEAD_S),
     )},
     "units": {unit: parameter(unit, STRING, "", "", None, f"an FMU to run in the {unit} unit's place instead of fmus/{unit}.fmu "
                               "(path, relative to the scenario file; checked by taff check-fmu)", section="units",
@@ -141,5 +148,5 @@ def check_section(source: str, section: str, values: Mapping[str, Any]) -> None:
         raise ScenarioError(f"{_where(source, section, key)}: {why}")
 
 
-__all__ = ["INTERFACES", "INT_MAX", "SCHEMA", "SECTION_UNIT", "STEP_S", "UNIT_ACCEPTS", "ScenarioError",
+__all__ = ["DEFAULT_ANNOUNCE_LEAD_S", "INTERFACES", "INT_MAX", "SCHEMA", "SECTION_UNIT", "STEP_S", "UNIT_ACCEPTS", "ScenarioError",
            "check_section", "check_type", "check_value"]

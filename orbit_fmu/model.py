@@ -20,7 +20,7 @@ from .config import OrbitConfig, parse_epoch_utc
 from .elements import chaser_elements_from_roe
 from .interface import REPORT_OUTPUTS_INT, REPORT_OUTPUTS_REAL, STATE_OUTPUTS
 from .propagator import SatellitePropagator
-from .thrusters import (Burn, BurnKind, Refusal, orbital_period, plan_command_burn,
+from .thrusters import (Burn, BurnKind, Refusal, ground_plan_epoch_s, orbital_period, plan_command_burn,
                         plan_ground_burn, spawn_streams)
 
 log = logging.getLogger(__name__)
@@ -185,7 +185,7 @@ class OrbitModel:
         cfg = self.cfg
         if cfg.ground_man_interval <= 0.0 or cfg.ground_man_dv <= 0.0:
             return math.inf
-        epoch = cfg.ground_man_first + (self._ground_next[who] - 1) * cfg.ground_man_interval
+        epoch = ground_plan_epoch_s(first_s=cfg.ground_man_first, interval_s=cfg.ground_man_interval, ordinal=self._ground_next[who])
         return epoch - 0.5 * cfg.ground_man_dv * getattr(cfg, who).mass / cfg.ground_thrust_n
 
     # -- outputs ---------------------------------------------------------------------

@@ -140,6 +140,11 @@ def plan_command_burn(
         dv_cmd_rtn=tuple(float(x) for x in dv), dv_act_rtn=tuple(float(x) for x in dv_act))
 
 
+def ground_plan_epoch_s(*, first_s: float, interval_s: float, ordinal: int) -> float:
+    """Epoch (centre, s) of the ``ordinal``-th (1-based) maneuver of the ground plan: first + (ordinal - 1) interval."""
+    return first_s + (ordinal - 1) * interval_s
+
+
 def plan_ground_burn(
     *, who: str, ordinal: int, cfg: OrbitConfig, mass: float, rng: np.random.Generator,
 ) -> Burn | None:
@@ -147,7 +152,7 @@ def plan_ground_burn(
     hydrazine thrust ``ground_thrust_n``, magnitude error only. None when the plan is off."""
     if cfg.ground_man_interval <= 0.0 or cfg.ground_man_dv <= 0.0:
         return None
-    epoch = cfg.ground_man_first + (ordinal - 1) * cfg.ground_man_interval
+    epoch = ground_plan_epoch_s(first_s=cfg.ground_man_first, interval_s=cfg.ground_man_interval, ordinal=ordinal)
     mag = cfg.ground_man_dv
     duration = mag * mass / cfg.ground_thrust_n
     z_mag = float(rng.standard_normal())

@@ -1,0 +1,233 @@
+"""The reaction to a ground maneuver (``tc_ground_reaction``): a correction pair as soon as the
+estimate shows the maneuver's execution error, then the regular cycle (docs/taff.md).
+
+Closed loop on the secular-J2 truth of tests/synthetic.py (mean elements: the ROE the flight
+software's model describes, so that a control error of metres is not hidden by J2 short-periodic
+terms).  The ground maneuver is the paper's, 5 cm/s along-track on both satellites (Sec. III.B),
+announced a priori with its commanded impulse, with a known execution error on the chaser's burn:
+the relative orbit changes by Eq. (24), Da by -2 dv_err / n, De by the same along (cos u, sin u).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from pair_events import GROUND_DV_M_S, LEADER_E, OUTAGE_S, OUTLIER_JUMP_M, commands, orphaned_first_burns
+from synthetic import LEADER_DEFAULT, TABLE2_GPS_SIGMA_RTN_M, run_flight, secular_formation
+from taff_fmu.constants import GM_EARTH_M3_S2
+from taff_fmu.dynamics import maneuver_matrix
+from taff_fmu.flight import AprioriManeuver, Flag, NavSolution, TaffFlightSoftware
+from taff_fmu.roe import DA, DEX, DEY, DU
+from taff_fmu.state_machine import REACTION_SIGMA, ade_after_along_track_burns_m, da_deviation_significant
+from taff_fmu.telecommands import Telecommands
+
+N_RAD_S = math.sqrt(GM_EARTH_M3_S2 / LEADER_DEFAULT["a"] ** 3)
+ORBIT_S = 2.0 * math.pi / N_RAD_S
+T_GROUND_S = 3.2 * ORBIT_S
+"""The ground maneuver, in the first regular cycle's drift (after the first pair, before the next)."""
+LARGE_ERROR_M_S = 0.002
+"""Execution error of the chaser's ground burn: 4 % of 5 cm/s, Da by 2 dv / n = 3.6 m (about the
+largest of the 10-day runs, 1.4 sigma of the differential 2 % error)."""
+SMALL_ERROR_M_S = 0.0001
+"""0.2 % of 5 cm/s: Da by 0.18 m, inside the steady-state 3-sigma of the Da estimate (3 x 0.11-0.2 m)."""
+
+
+def ground_run(*, error_m_s: float, reaction: bool = True, noise: bool = True, hours: float = 10.0, seed: int = 3, corrupt=None, tc=None, stop=None):
+    """The closed loop through a ground maneuver at T_GROUND_S; returns the records and the flight software.
+
+    ``stop(records) -> bool`` ends the loop early (checked at every update)."""
+    tc = tc or Telecommands(inplane_enabled=True, control_period_orbits=3, ground_reaction=reaction)
+    truth = secular_formation(roe0_m=(0.0, -150.0, -259.0, 0.0, 500.0, 65.0), mean_anomaly_rad=0.3, leader_e=LEADER_E)
+    truth.impulse(T_GROUND_S, 0, (0.0, GROUND_DV_M_S, 0.0))
+    truth.impulse(T_GROUND_S, 1, (0.0, GROUND_DV_M_S + error_m_s, 0.0))
+    announced = tuple(AprioriManeuver(leader, 1, T_GROUND_S, (0.0, GROUND_DV_M_S, 0.0)) for leader in (True, False))
+    fsw = TaffFlightSoftware(telecommands=tc)
+    rng = np.random.default_rng(seed)
+    sigma = TABLE2_GPS_SIGMA_RTN_M if noise else np.zeros(3)
+    records = []
+    for k in range(1, int((T_GROUND_S + hours * 3600.0) / 10.0)):
+        records += run_flight(fsw, truth, steps=1, rng=rng, sigma_rtn_m=sigma, tc=tc, corrupt=corrupt, start_step=k, apriori=announced)
+        if stop is not None and stop(records):
+            break
+    ground_run.truth = truth  # the last loop's truth, for a fork
+    return records, fsw
+
+
+def reaction_first_burn(records):
+    """(issue time, command) of the first burn of the reaction pair: the first M1 after the flag."""
+    t_flag = next(t for t, o, _ in records if o.flags & Flag.REACTION_PLANNED)
+    return next((t, o.new_command) for t, o, _ in records if t >= t_flag and o.new_command is not None)
+
+
+def peak_du_error_m(records) -> float:
+    """max |Du - Du^n| of the truth after the ground maneuver (m)."""
+    return max(abs(x[DU] - 65.0) for t, _, x in records if t >= T_GROUND_S)
+
+
+# -- flight-core functions --------------------------------------------------------------------
+def test_deviation_test_is_k_sigma_of_the_estimate():
+    assert REACTION_SIGMA == 3.0
+    assert not da_deviation_significant(da_est_m=0.43, da_plan_m=-0.01, sigma_da_m=0.15)  # 2.93 sigma
+    assert da_deviation_significant(da_est_m=0.45, da_plan_m=-0.01, sigma_da_m=0.15)  # 3.07 sigma
+    assert da_deviation_significant(da_est_m=-4.0, da_plan_m=0.5, sigma_da_m=1.49)
+    assert not da_deviation_significant(da_est_m=-4.0, da_plan_m=0.4, sigma_da_m=1.49)
+
+
+def test_de_after_along_track_burns_is_eq24():
+    """a De after along-track burns against the De rows of Eq. (24) (taff_fmu.dynamics.maneuver_matrix):
+    a burn of dv_T at u moves Da by -(2/n) dv_T (row 1) and a De by the same times (cos u, sin u)."""
+    ade0 = np.array([-150.0, -259.0])
+    burns = ((0.7, 1.3e-3), (0.7 + math.pi, -0.4e-3))  # (u, dv_T m/s)
+    expected = ade0.copy()
+    changes = []
+    for u, dv_t in burns:
+        d = maneuver_matrix(u_rad=u, i_rad=LEADER_DEFAULT["i"], n_rad_s=N_RAD_S, dt_since_maneuver_s=0.0) @ np.array([0.0, dv_t, 0.0])
+        expected += d[[DEX, DEY]]
+        changes.append((u, float(d[DA])))
+    np.testing.assert_allclose(ade_after_along_track_burns_m(ade0, tuple(changes)), expected, atol=1e-9)
+
+
+# -- closed loop ------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def large_error_runs():
+    return {reaction: ground_run(error_m_s=LARGE_ERROR_M_S, reaction=reaction) for reaction in (True, False)}
+
+
+def test_large_execution_error_gets_its_correction_pair_within_the_bound(large_error_runs):
+    """A 2 mm/s execution error (Da by -3.6 m): the reaction pair's M1 is commanded once the 3-sigma test
+    passes and executed a lead time (and a step) later; M2 half an orbit after it.
+
+    The bound: the filter's sigma_Da after the ground maneuver's covariance (2 % of 5 cm/s on both
+    satellites: 2.6 m) depends on the measurement schedule only, not on the noise drawn; the test
+    |Da - Da_plan| > 3 sigma_Da must pass once sigma_Da <= |D| / 4 if the estimate is then within one
+    sigma of the truth (|D| - sigma > 3 sigma).  So M1's epoch is at most that time + lead + 10 s,
+    with 5 % of an orbit for an estimate up to two sigma off; measured about 0.53 orbit after the
+    ground maneuver."""
+    records, fsw = large_error_runs[True]
+    d_m = 2.0 * LARGE_ERROR_M_S / N_RAD_S
+    t_sigma = next(t for t, o, _ in records if t > T_GROUND_S and o.roe_sigma_m[DA] <= d_m / 4.0)
+    bound = t_sigma + fsw.tc.cmd_lead_time_s + 10.0 + 0.05 * ORBIT_S
+    _, m1 = reaction_first_burn(records)
+    assert m1.source == "inplane-1" and T_GROUND_S < m1.epoch_s <= bound
+    assert m1.epoch_s - T_GROUND_S < 0.75 * ORBIT_S
+    m2 = next(c for c in commands_after(records, m1.epoch_s) if c.source == "inplane-2")
+    assert m2.epoch_s == pytest.approx(m1.epoch_s + 0.5 * ORBIT_S, abs=30.0)
+    assert orphaned_first_burns_of(records, fsw) == 0
+
+
+def test_the_reaction_bounds_the_along_track_drift(large_error_runs):
+    """Against the regular cycle alone (reaction off, same noise): the peak |Du - Du^n| after the ground
+    maneuver at most 60 % (measured 19 against 45 m), and within the Du drift of the error until the
+    first slot (3 pi |D| per orbit over 0.75 orbit) plus the regular window (3.5 m) and 2 m of noise."""
+    on, off = (peak_du_error_m(large_error_runs[r][0]) for r in (True, False))
+    d_m = 2.0 * LARGE_ERROR_M_S / N_RAD_S
+    assert on <= 0.6 * off
+    assert on <= 3.0 * math.pi * d_m * 0.75 + 3.5 + 2.0
+
+
+def test_reaction_off_is_the_regular_cycle(large_error_runs):
+    """tc_ground_reaction false: no reaction pair; the burns after the ground maneuver are the regular
+    cycle's, the first of them no earlier than one period after the last M1 before it less one orbit
+    (a pair dropped while the estimate was unusable is re-planned at the next usable update)."""
+    records, fsw = large_error_runs[False]
+    assert not any(o.flags & Flag.REACTION_PLANNED for _, o, _ in records)
+    firsts = [c.epoch_s for c in commands_of(records) if c.source == "inplane-1"]
+    before = max(e for e in firsts if e < T_GROUND_S)
+    after = min(e for e in firsts if e > T_GROUND_S)
+    assert after >= before + 3 * ORBIT_S - ORBIT_S
+
+
+def test_no_reaction_pair_for_an_error_inside_the_threshold():
+    """0.1 mm/s of execution error (Da by 0.18 m) never leaves 3 sigma of the Da estimate: no reaction,
+    the regular cycle corrects it."""
+    records, _ = ground_run(error_m_s=SMALL_ERROR_M_S, hours=8.0)
+    assert not any(o.flags & Flag.REACTION_PLANNED for _, o, _ in records)
+
+
+def commands_of(records):
+    return [o.new_command for _, o, _ in records if o.new_command is not None]
+
+
+def commands_after(records, t_s):
+    return [c for c in commands_of(records) if c.epoch_s > t_s]
+
+
+def orphaned_first_burns_of(records, fsw) -> int:
+    class _Run:  # the pair_events helper's view of a run
+        pass
+
+    run = _Run()
+    run.records, run.fsw = records, fsw
+    return orphaned_first_burns(run)
+
+
+# -- the pair guarantees for reaction pairs ----------------------------------------------------
+def _reaction_m1_commanded(records) -> bool:
+    return any(o.flags & Flag.REACTION_PLANNED for _, o, _ in records[-200:]) and records[-1][1].new_command is not None
+
+
+@pytest.fixture(scope="module")
+def at_reaction_m1():
+    """The noise-free loop stopped at the update where the reaction pair's M1 was commanded."""
+    records, fsw = ground_run(error_m_s=LARGE_ERROR_M_S, noise=False, stop=_reaction_m1_commanded)
+    m1 = records[-1][1].new_command
+    assert m1.source == "inplane-1"
+    truth = ground_run.truth
+    truth.impulse(m1.epoch_s, 1, m1.dv_rtn_m_s)
+    return records, fsw, m1, truth
+
+
+@pytest.mark.parametrize("event", ["isl_outage", "outlier", "exclusion"])
+def test_reaction_pair_is_completed_through_events_between_its_burns(at_reaction_m1, event):
+    """Between the reaction pair's M1 and M2: a 15 min ISL outage ending a minute before M2, a 1 km
+    outlier at M2's command time, or an exclusion window telecommanded over M2's slot.  M2 is still
+    commanded (at its epoch; one orbit later out of the window), no first burn is left alone."""
+    import copy
+
+    records0, fsw0, m1, truth0 = at_reaction_m1
+    fsw, truth = copy.deepcopy(fsw0), copy.deepcopy(truth0)
+    t2 = fsw.inplane.t2_s
+    lead = fsw.tc.cmd_lead_time_s
+    tc = fsw.tc
+    corrupt = None
+    if event == "isl_outage":
+        def corrupt(k, chaser, leader):
+            return (chaser, NavSolution.missing()) if t2 - 60.0 - OUTAGE_S <= 10.0 * k < t2 - 60.0 else (chaser, leader)
+    elif event == "outlier":
+        k_out = math.ceil((t2 - lead) / 10.0)
+
+        def corrupt(k, chaser, leader):
+            if k != k_out:
+                return chaser, leader
+            r = np.asarray(leader.r_ecef_m)
+            return chaser, NavSolution(tuple(r + OUTLIER_JUMP_M * r / np.linalg.norm(r)), leader.v_ecef_m_s, leader.valid)
+    else:
+        from dataclasses import replace
+
+        tc = replace(tc, exclusion_start_s=t2 - 300.0, exclusion_end_s=t2 + 300.0)
+    records = list(records0)
+    rng = np.random.default_rng(0)
+    k0 = int(round(records0[-1][0] / 10.0)) + 1
+    records += run_flight(fsw, truth, steps=int((t2 + ORBIT_S + 600.0) / 10.0) - k0, rng=rng, sigma_rtn_m=np.zeros(3), tc=tc,
+                          corrupt=corrupt, start_step=k0, apriori=tuple(AprioriManeuver(b, 1, T_GROUND_S, (0.0, GROUND_DV_M_S, 0.0)) for b in (True, False)))
+    after = commands_after(records, m1.epoch_s)
+    m2 = next(c for c in after if c.source == "inplane-2")
+    if event == "exclusion":
+        assert m2.epoch_s == pytest.approx(t2 + ORBIT_S, abs=30.0)
+        assert any(o.flags & Flag.SECOND_MOVED for _, o, _ in records)
+    else:
+        assert m2.epoch_s == pytest.approx(t2)
+    assert orphaned_first_burns_of(records, fsw) == 0
+
+
+def test_announced_ground_maneuver_keeps_the_reaction_and_regular_pairs_off_its_burn():
+    """The ground maneuver announced from the start (a plan uploaded ahead): no pair's [t_M1 - lead, t_M2]
+    holds its epoch, so no TAFF burn is made or decided across it (docs/taff.md, "A pair is one maneuver")."""
+    records, fsw = ground_run(error_m_s=LARGE_ERROR_M_S, hours=6.0)
+    lead = fsw.tc.cmd_lead_time_s
+    cmds = commands_of(records)
+    firsts = [c for c in cmds if c.source == "inplane-1"]
+    for m1 in firsts:
+        m2 = next(c for c in cmds if c.source == "inplane-2" and c.epoch_s > m1.epoch_s)
+        assert not m1.epoch_s - lead <= T_GROUND_S <= m2.epoch_s
