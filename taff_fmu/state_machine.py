@@ -111,6 +111,12 @@ def next_epoch_at_latitude_s(*, t_s: float, u_now_rad: float, u_target_rad: floa
     return epoch
 
 
+def next_epoch_at_latitude_mod_pi_s(*, t_s: float, u_now_rad: float, u_target_rad: float, n_rad_s: float, earliest_s: float) -> float:
+    """First epoch >= earliest_s at which u equals u_target or u_target + pi (u = u0 + n dt)."""
+    return min(next_epoch_at_latitude_s(t_s=t_s, u_now_rad=u_now_rad, u_target_rad=u, n_rad_s=n_rad_s, earliest_s=earliest_s)
+               for u in (u_target_rad, u_target_rad + math.pi))
+
+
 TRIM_SPACING_ORBITS = 5.0
 """Trims are spaced by about this many orbits (N = 15: two; N = 3: one, in the middle)."""
 
@@ -287,7 +293,7 @@ class InPlaneStateMachine:
     reaction_handled_s: float = -math.inf
     """Epoch of the last ground maneuver (or detected jump) answered by a pair (reaction or regular)."""
     next_m1_earliest_s: float = -math.inf
-    """After a reaction pair: the regular first maneuver not before this epoch (the reaction's horizon end, less 0.1 orbit)."""
+    """After a reaction pair: the regular first maneuver not before this epoch (the reaction's horizon end, less a quarter orbit)."""
     plan_from_reaction: bool = False
     """The plan in force comes from a reaction pair: its Du residual does not teach the drift estimator."""
 
@@ -390,8 +396,12 @@ class InPlaneStateMachine:
         self.u1_rad = math.atan2(float(dde[1]), float(dde[0])) % TWO_PI
         orbit = TWO_PI / f.n_rad_s
         earliest = max(ctx.t_s + ctx.tc.cmd_lead_time_s + 10.0, self.next_m1_earliest_s)
-        self.next_m1_earliest_s = -math.inf
         t1 = next_epoch_at_latitude_s(t_s=ctx.t_s, u_now_rad=f.u_rad, u_target_rad=self.u1_rad, n_rad_s=f.n_rad_s, earliest_s=earliest)
+        if math.isfinite(self.next_m1_earliest_s):  # after a reaction: the pair at u_M1 or u_M1 + pi, whichever comes first
+            t1_opposite = next_epoch_at_latitude_s(t_s=ctx.t_s, u_now_rad=f.u_rad, u_target_rad=self.u1_rad + math.pi, n_rad_s=f.n_rad_s, earliest_s=earliest)
+            if t1_opposite < t1:
+                t1, self.u1_rad = t1_opposite, (self.u1_rad + math.pi) % TWO_PI
+        self.next_m1_earliest_s = -math.inf
         self.t1_s, self.t2_s = t1, t1 + 0.5 * orbit
         self.reaction_pair = False
         self.state = InPlaneState.FIRST_PENDING
@@ -435,21 +445,22 @@ class InPlaneStateMachine:
         self.state = InPlaneState.FIRST_PENDING
         self._keep_pair_clear(ctx, events)
 
-    def _reaction_horizon_end_s(self, ctx: ControlContext, x1: np.ndarray, da_change_1_m: float) -> float:
+    def _reaction_horizon_end_s(self, ctx: ControlContext, x1: np.ndarray, da_change_1_m: float, da_change_2_m: float = 0.0) -> float:
         """Where the reaction's Du catch-up ends: the next regular first maneuver, predicted.
 
-        After M1 (Da change ``da_change_1_m`` at u_M1, Eq. 24) the next regular pair will sit at
-        u = atan2(dDe) of the De it then sees (Eq. 30); its first passage at least
-        REACTION_HORIZON_MIN_ORBITS after M2.
+        After M1 and M2 (Da changes ``da_change_1_m`` at u_M1, ``da_change_2_m`` at u_M1 + pi, Eq. 24)
+        the next regular pair will sit at u = atan2(dDe) of the De it then sees (Eq. 30); its first
+        passage, at u or u + pi (a pair at u + pi makes the same correction with the signs of Eq. 29
+        swapped), at least REACTION_HORIZON_MIN_ORBITS after M2.
         """
         f = ctx.filt
-        ade_after = ade_after_along_track_burns_m(np.array((x1[DEX], x1[DEY])), ((self.u1_rad, da_change_1_m),))
+        u2 = (self.u1_rad + math.pi) % TWO_PI
+        ade_after = ade_after_along_track_burns_m(np.array((x1[DEX], x1[DEY])), ((self.u1_rad, da_change_1_m), (u2, da_change_2_m)))
         dde = self.guidance.ade_desired_m - ade_after
         u_next = math.atan2(float(dde[1]), float(dde[0])) % TWO_PI
         orbit = TWO_PI / f.n_rad_s
-        u2 = (self.u1_rad + math.pi) % TWO_PI
-        return next_epoch_at_latitude_s(t_s=self.t2_s, u_now_rad=u2, u_target_rad=u_next, n_rad_s=f.n_rad_s,
-                                        earliest_s=self.t2_s + REACTION_HORIZON_MIN_ORBITS * orbit)
+        return next_epoch_at_latitude_mod_pi_s(t_s=self.t2_s, u_now_rad=u2, u_target_rad=u_next, n_rad_s=f.n_rad_s,
+                                               earliest_s=self.t2_s + REACTION_HORIZON_MIN_ORBITS * orbit)
 
     def _first_reaction(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
         """State 3 -> 4 for a reaction pair: M1 puts Da back where the plan expects it (Eq. 44 aimed at
@@ -461,14 +472,15 @@ class InPlaneStateMachine:
         n = f.n_rad_s
         x1 = f.predict(self.t1_s)
         g = self.guidance = self._guidance(ctx)
-        t_end = self._reaction_horizon_end_s(ctx, x1, self._plan_da(ctx) - float(x1[DA]))
-        other_1, _ = self._du_drift_over_m(ctx, t_end - self.t1_s)
-        da1 = da_for_du_target_m(du_now_m=float(x1[DU]), du_target_m=g.adu_target_m, du_drift_other_m=other_1, n_rad_s=n, span_s=t_end - self.t1_s)
-        first = np.array([0.0, second_maneuver_dv_t(da_target_m=da1, da_now_m=float(x1[DA]), n_rad_s=n), 0.0])
+        da_plan = self._plan_da(ctx)
+        first = np.array([0.0, second_maneuver_dv_t(da_target_m=da_plan, da_now_m=float(x1[DA]), n_rad_s=n), 0.0])
         x2 = f.predict(self.t2_s) + f.maneuver_map(epoch_s=self.t1_s, t_eval_s=self.t2_s) @ first
-        span = t_end - self.t2_s
-        other, j2 = self._du_drift_over_m(ctx, span)
-        da2 = da_for_du_target_m(du_now_m=float(x2[DU]), du_target_m=g.adu_target_m, du_drift_other_m=other, n_rad_s=n, span_s=span)
+        da2 = da_plan
+        for _ in range(2):  # the horizon end depends on M2's De change, M2 on the horizon: one refinement
+            t_end = self._reaction_horizon_end_s(ctx, x1, da_plan - float(x1[DA]), da2 - da_plan)
+            span = t_end - self.t2_s
+            other, j2 = self._du_drift_over_m(ctx, span)
+            da2 = da_for_du_target_m(du_now_m=float(x2[DU]), du_target_m=g.adu_target_m, du_drift_other_m=other, n_rad_s=n, span_s=span)
         second = np.array([0.0, second_maneuver_dv_t(da_target_m=da2, da_now_m=float(x2[DA]), n_rad_s=n), 0.0])
         self.reaction_handled_s = self._event_epoch_s(ctx)
         refused = not (within_size_limit(first, ctx.max_dv_m_s) and within_size_limit(second, ctx.max_dv_m_s))
@@ -483,7 +495,7 @@ class InPlaneStateMachine:
         self.plan_from_reaction = True
         self.da_target_m = da2
         self.dv2_planned_m_s = float(second[1])
-        self.next_m1_earliest_s = t_end - 0.1 * TWO_PI / n
+        self.next_m1_earliest_s = t_end - 0.25 * TWO_PI / n  # the regular pair's passage (mod pi) nearest to t_end
         self.filter_lost_since_first = self.second_moved = False
         self.state = InPlaneState.SECOND_PENDING
         return _command(self.t1_s, first, "inplane-1")
