@@ -52,6 +52,7 @@ import numpy as np
 
 from .control import along_track_pair_at_latitude, out_of_plane_maneuver, second_maneuver_dv_t
 from .drift import DriftEstimator
+from .dynamics import eccentricity_phase_rate_rad_s
 from .interface import InPlaneState, OutOfPlaneState
 from .guidance import CycleGuidance, plan_cycle, target_da_m
 from .observer import RelativeNavigationFilter
@@ -297,6 +298,14 @@ class InPlaneStateMachine:
     """After a reaction pair: the regular first maneuver not before this epoch (the reaction's horizon end, less a quarter orbit)."""
     plan_from_reaction: bool = False
     """The plan in force comes from a reaction pair: its Du residual does not teach the drift estimator."""
+    plan_ade_m: tuple[float, float] | None = None
+    """a De the plan left after its last pair (m), at ``plan_ade_t_s``; J2 turns it at phi_dot (Eq. 17)."""
+    plan_ade_t_s: float = math.nan
+    closing_pair: bool = False
+    """The pair planned or in progress closes a reaction: the De it left, Du back on the regular plan."""
+    closing: tuple[float, float, float, float, float] | None = None
+    """After a reaction pair: (t_M1 s, u_M1 rad) of the closing pair and the regular plan it returns to
+    (Du^t m, its end s, the next cycle's start s); None: the regular cycle restarts instead."""
 
     @property
     def busy(self) -> bool:
@@ -329,7 +338,7 @@ class InPlaneStateMachine:
         needs_estimate = self.state in (InPlaneState.PLAN, InPlaneState.FIRST_PENDING, InPlaneState.TRIM_PENDING)
         if needs_estimate and not ctx.estimate_usable:
             events.aborted = True
-            self.reaction_pair = False
+            self.reaction_pair = self.closing_pair = False
             self.state = InPlaneState.OFF
             return None
         if self._reaction_due(ctx, other_busy=other_busy):
@@ -404,7 +413,7 @@ class InPlaneStateMachine:
                 t1, self.u1_rad = t1_opposite, (self.u1_rad + math.pi) % TWO_PI
         self.next_m1_earliest_s = -math.inf
         self.t1_s, self.t2_s = t1, t1 + 0.5 * orbit
-        self.reaction_pair = False
+        self.reaction_pair = self.closing_pair = False
         self.state = InPlaneState.FIRST_PENDING
         self._keep_pair_clear(ctx, events)
 
@@ -426,7 +435,7 @@ class InPlaneStateMachine:
             return False
         if self.state not in (InPlaneState.OFF, InPlaneState.WAIT_CYCLE, InPlaneState.PLAN, InPlaneState.FIRST_PENDING, InPlaneState.TRIM_PENDING):
             return False
-        if self.reaction_pair or not self._event_epoch_s(ctx) > self.reaction_handled_s:
+        if self.reaction_pair or self.closing_pair or not self._event_epoch_s(ctx) > self.reaction_handled_s:
             return False
         f = ctx.filt
         sigma_da = math.sqrt(float(np.sum(f.sqrt_p_m[DA] ** 2)))
@@ -463,6 +472,76 @@ class InPlaneStateMachine:
         return next_epoch_at_latitude_mod_pi_s(t_s=self.t2_s, u_now_rad=u2, u_target_rad=u_next, n_rad_s=f.n_rad_s,
                                                earliest_s=self.t2_s + REACTION_HORIZON_MIN_ORBITS * orbit)
 
+    def _expected_ade_m(self, ctx: ControlContext, t_s: float) -> np.ndarray | None:
+        """a De the plan in force expects at t_s: what its last pair left, turned by J2, Eq. (17) (m); None: no plan."""
+        if self.plan_ade_m is None:
+            return None
+        f = ctx.filt
+        angle = eccentricity_phase_rate_rad_s(n_rad_s=f.n_rad_s, a_m=f.a_m, i_rad=f.i_rad) * (t_s - self.plan_ade_t_s)
+        c, s_ = math.cos(angle), math.sin(angle)
+        x, y = self.plan_ade_m
+        return np.array((c * x - s_ * y, s_ * x + c * y))
+
+    def _closing_pair_slot(self, ctx: ControlContext, x1: np.ndarray, burns: tuple[float, float], regular) -> tuple | None:
+        """(t_M1, u_M1, Du^t, end, next cycle) of the pair that closes a reaction, or None (restart the cycle).
+
+        The closing pair takes a De back to the plan's (``_expected_ade_m``): its axis is that of the
+        De the ground maneuver and the reaction left (atan2 of the difference, Eq. 30, mod pi), its
+        first passage at least REACTION_HORIZON_MIN_ORBITS after the reaction's M2.  Only when the
+        regular plan has at least 1.5 orbits left after the closing pair; otherwise the regular cycle
+        restarts right after the reaction (the next period is near anyway).
+        """
+        f = ctx.filt
+        du_target, t_end, t_next_cycle = regular
+        u2 = (self.u1_rad + math.pi) % TWO_PI
+        orbit = TWO_PI / f.n_rad_s
+        expected = self._expected_ade_m(ctx, self.t2_s)
+        if expected is None or not (math.isfinite(du_target) and math.isfinite(t_end) and math.isfinite(t_next_cycle)):
+            return None
+        ade_after = ade_after_along_track_burns_m(np.array((x1[DEX], x1[DEY])), ((self.u1_rad, burns[0]), (u2, burns[1])))
+        dde = expected - ade_after
+        u_c = math.atan2(float(dde[1]), float(dde[0])) % TWO_PI
+        t_c = next_epoch_at_latitude_mod_pi_s(t_s=self.t2_s, u_now_rad=u2, u_target_rad=u_c, n_rad_s=f.n_rad_s,
+                                              earliest_s=self.t2_s + REACTION_HORIZON_MIN_ORBITS * orbit)
+        if t_end - (t_c + 0.5 * orbit) < 1.5 * orbit:
+            return None
+        u_at = (u2 + f.n_rad_s * (t_c - self.t2_s)) % TWO_PI
+        return (t_c, u_at, du_target, t_end, t_next_cycle)
+
+    def _first_closing(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
+        """State 3 -> 4 for the pair closing a reaction: Eq. (29) at its fixed location for the De back to
+        the plan's (the part along u_M1), Da^t by Eq. (43) over what is left of the regular period (its
+        N the remaining orbits, its target the regular Du^t); then the regular cycle as scheduled.
+        Refused by the gate: the regular cycle restarts (state 2)."""
+        f = ctx.filt
+        n = f.n_rad_s
+        _, _, du_target, t_end, _ = self.closing
+        x1 = f.predict(self.t1_s)
+        dde = self._expected_ade_m(ctx, self.t1_s) - np.array((x1[DEX], x1[DEY]))
+        direction = np.array((math.cos(self.u1_rad), math.sin(self.u1_rad)))
+        c = float(dde @ direction)
+        span = t_end - self.t1_s
+        other, j2 = self._du_drift_over_m(ctx, span)
+        da_t = target_da_m(adu_target_m=du_target, adu_now_m=float(x1[DU]), da_now_m=float(x1[DA]), ade_correction_norm_m=c,
+                           n_orbits=span * n / TWO_PI, du_drift_other_m=other)
+        dv1, dv2, _ = along_track_pair_at_latitude(ade_correction_m=dde, da_correction_m=da_t - float(x1[DA]), u1_rad=self.u1_rad, n_rad_s=n)
+        first, second = np.array([0.0, dv1, 0.0]), np.array([0.0, dv2, 0.0])
+        refused = not (within_size_limit(first, ctx.max_dv_m_s) and within_size_limit(second, ctx.max_dv_m_s))
+        inhibited = not refused and burns_worsen_safety(ctx, ((self.t1_s, first), (self.t2_s, second)))
+        if refused or inhibited:
+            events.refused_too_large |= refused
+            events.inhibited_by_safety |= inhibited
+            self.closing_pair, self.closing = False, None
+            self.state = InPlaneState.PLAN
+            return None
+        self._set_plan(du_target, self.t1_s, t_end, other, j2)
+        self.plan_from_reaction = True
+        self.da_target_m = da_t
+        self.dv2_planned_m_s = dv2
+        self.filter_lost_since_first = self.second_moved = False
+        self.state = InPlaneState.SECOND_PENDING
+        return _command(self.t1_s, first, "inplane-1")
+
     def _first_reaction(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
         """State 3 -> 4 for a reaction pair: M1 puts Da back where the plan expects it (Eq. 44 aimed at
         the plan's Da: the Du drift stops), the planned M2 re-aims Du at the regular target Du^t
@@ -476,12 +555,20 @@ class InPlaneStateMachine:
         da_plan = self._plan_da(ctx)
         first = np.array([0.0, second_maneuver_dv_t(da_target_m=da_plan, da_now_m=float(x1[DA]), n_rad_s=n), 0.0])
         x2 = f.predict(self.t2_s) + f.maneuver_map(epoch_s=self.t1_s, t_eval_s=self.t2_s) @ first
-        da2 = da_plan
+        orbit = TWO_PI / n
+        regular = (self.plan_du_target_m, self.plan_t_end_s, self.t_next_cycle_s)
+        da2, du_aim, closing = da_plan, g.adu_target_m, None
         for _ in range(2):  # the horizon end depends on M2's De change, M2 on the horizon: one refinement
-            t_end = self._reaction_horizon_end_s(ctx, x1, da_plan - float(x1[DA]), da2 - da_plan)
+            burns = (da_plan - float(x1[DA]), da2 - da_plan)
+            t_end = self._reaction_horizon_end_s(ctx, x1, *burns)
+            du_aim = g.adu_target_m
+            closing = self._closing_pair_slot(ctx, x1, burns, regular)
+            if closing is not None:  # Du back on the regular plan's line at the closing pair (Eq. 19)
+                t_end = closing[0]
+                du_aim = regular[0] + 1.5 * n * da_plan * (regular[1] - t_end) - self._du_drift_over_m(ctx, regular[1] - t_end)[0]
             span = t_end - self.t2_s
             other, j2 = self._du_drift_over_m(ctx, span)
-            da2 = da_for_du_target_m(du_now_m=float(x2[DU]), du_target_m=g.adu_target_m, du_drift_other_m=other, n_rad_s=n, span_s=span)
+            da2 = da_for_du_target_m(du_now_m=float(x2[DU]), du_target_m=du_aim, du_drift_other_m=other, n_rad_s=n, span_s=span)
         second = np.array([0.0, second_maneuver_dv_t(da_target_m=da2, da_now_m=float(x2[DA]), n_rad_s=n), 0.0])
         self.reaction_handled_s = self._event_epoch_s(ctx)
         refused = not (within_size_limit(first, ctx.max_dv_m_s) and within_size_limit(second, ctx.max_dv_m_s))
@@ -489,14 +576,15 @@ class InPlaneStateMachine:
         if refused or inhibited:
             events.refused_too_large |= refused
             events.inhibited_by_safety |= inhibited
-            self.reaction_pair = False
+            self.reaction_pair = self.closing_pair = False
             self.state = InPlaneState.PLAN
             return None
-        self._set_plan(g.adu_target_m, self.t2_s, t_end, other, j2)
+        self._set_plan(du_aim, self.t2_s, t_end, other, j2)
         self.plan_from_reaction = True
         self.da_target_m = da2
         self.dv2_planned_m_s = float(second[1])
-        self.next_m1_earliest_s = t_end - 0.25 * TWO_PI / n  # the regular pair's passage (mod pi) nearest to t_end
+        self.closing = closing
+        self.next_m1_earliest_s = t_end - 0.25 * orbit  # the regular pair's passage (mod pi) nearest to t_end
         self.filter_lost_since_first = self.second_moved = False
         self.state = InPlaneState.SECOND_PENDING
         return _command(self.t1_s, first, "inplane-1")
@@ -512,7 +600,7 @@ class InPlaneStateMachine:
         if placed is None:
             events.postponed_by_exclusion = True
             self.t_next_cycle_s = ctx.t_s + orbit
-            self.reaction_pair = False
+            self.reaction_pair = self.closing_pair = False
             self.state = InPlaneState.WAIT_CYCLE
             return False
         if placed[0] != self.t1_s:
@@ -524,6 +612,8 @@ class InPlaneStateMachine:
         """State 3 -> 4: the first maneuver of the pair from the estimate predicted to t_M1, Eqs. (29), (43)."""
         if self.reaction_pair:
             return self._first_reaction(ctx, events)
+        if self.closing_pair:
+            return self._first_closing(ctx, events)
         f = ctx.filt
         x1 = f.predict(self.t1_s)
         if self.plan_from_reaction:
@@ -680,6 +770,11 @@ class InPlaneStateMachine:
         else:
             events.second_from_prediction = from_prediction
         self.plan_da_m = aim
+        if not self.reaction_pair and f.initialized:  # where the pair left De: the plan's, until the next
+            x_after = f.predict(self.t2_s)
+            self.plan_ade_m = tuple(float(v) for v in ade_after_along_track_burns_m(
+                np.array((x_after[DEX], x_after[DEY])), (((self.u1_rad + math.pi) % TWO_PI, -2.0 / f.n_rad_s * float(dv[1])),)))
+            self.plan_ade_t_s = self.t2_s
         return _command(self.t2_s, dv, "inplane-2")
 
     def _second_da_target_m(self, ctx: ControlContext, x2: np.ndarray) -> float:
@@ -701,11 +796,27 @@ class InPlaneStateMachine:
     def _finish_cycle(self, ctx: ControlContext) -> None:
         """State 5 -> 1: the next cycle is planned so that its first maneuver falls one period after this one.
         After a reaction pair, 5 -> 2: the regular cycle resumes at once (its M1 at the reaction's horizon end)."""
+        orbit = TWO_PI / ctx.filt.n_rad_s
         if self.reaction_pair:
             self.reaction_pair = False
-            self.state = InPlaneState.PLAN
+            if self.closing is None:
+                self.state = InPlaneState.PLAN
+                return
+            self.t1_s, self.u1_rad = self.closing[0], self.closing[1]
+            self.t2_s = self.t1_s + 0.5 * orbit
+            self.closing_pair = True
+            self.next_m1_earliest_s = -math.inf
+            self.state = InPlaneState.FIRST_PENDING
             return
-        orbit = TWO_PI / ctx.filt.n_rad_s
+        if self.closing_pair:  # back to the regular cycle as it was scheduled
+            self.closing_pair = False
+            self.t_next_cycle_s = self.closing[4]
+            self.closing = None
+            self.state = InPlaneState.WAIT_CYCLE
+            if ctx.tc.midcycle_trim:
+                self.trims_left = trims_per_period(self.plan_t_end_s - self.t2_s, orbit)
+                self._schedule_trim(ctx, after_s=self.t2_s)
+            return
         period = orbit * ctx.tc.control_period_orbits
         self.t_next_cycle_s = self.t1_s + period - 0.5 * orbit - ctx.tc.cmd_lead_time_s - 10.0
         self.state = InPlaneState.WAIT_CYCLE
@@ -724,7 +835,7 @@ class InPlaneStateMachine:
     def _skip_cycle(self, ctx: ControlContext) -> None:
         """A command was refused or inhibited: no maneuver this cycle, try again one orbit later."""
         self.t_next_cycle_s = ctx.t_s + TWO_PI / ctx.filt.n_rad_s
-        self.reaction_pair = False
+        self.reaction_pair = self.closing_pair = False
         self.state = InPlaneState.WAIT_CYCLE
 
 
