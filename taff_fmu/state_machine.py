@@ -188,6 +188,12 @@ def shift_past_exclusions(epochs_s: tuple[float, ...], *, orbit_s: float, window
 
 REACTION_SIGMA = 3.0
 """A Da deviation from the plan larger than this many 1-sigma of the estimate's Da is not noise (docs/taff.md)."""
+REACTION_RESTART_MAX_ORBITS = 5
+"""A reaction that cannot be closed within the period (the regular cycle due soon) restarts the cycle
+only for periods up to this many orbits; beyond, the regular pair comes as planned (docs/taff.md)."""
+REACTION_CLOSING_MIN_ORBITS = 3.5
+"""A reaction is closed within the period when at least this much of it is left (reaction pair,
+closing pair and 1.5 orbits) (orbits)."""
 REACTION_HORIZON_MIN_ORBITS = 0.4
 """The reaction pair's Du catch-up ends at the next regular first maneuver, at least this long after its M2 (orbits)."""
 
@@ -439,7 +445,13 @@ class InPlaneStateMachine:
             return False
         f = ctx.filt
         sigma_da = math.sqrt(float(np.sum(f.sqrt_p_m[DA] ** 2)))
-        return da_deviation_significant(da_est_m=float(f.x_m[DA]), da_plan_m=self._plan_da(ctx), sigma_da_m=sigma_da)
+        if not da_deviation_significant(da_est_m=float(f.x_m[DA]), da_plan_m=self._plan_da(ctx), sigma_da_m=sigma_da):
+            return False
+        left = self.plan_t_end_s - ctx.t_s if math.isfinite(self.plan_t_end_s) else 0.0  # of the plan in force
+        if ctx.tc.control_period_orbits > REACTION_RESTART_MAX_ORBITS and not left >= REACTION_CLOSING_MIN_ORBITS * TWO_PI / f.n_rad_s:
+            self.reaction_handled_s = self._event_epoch_s(ctx)  # the regular pair, due soon, corrects it
+            return False
+        return True
 
     def _plan_reaction(self, ctx: ControlContext, events: StepEvents) -> None:
         """Reaction: a pair at the first slot, M1 one lead time (and a step) from now, M2 half an orbit
