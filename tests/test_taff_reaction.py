@@ -231,3 +231,20 @@ def test_announced_ground_maneuver_keeps_the_reaction_and_regular_pairs_off_its_
     for m1 in firsts:
         m2 = next(c for c in cmds if c.source == "inplane-2" and c.epoch_s > m1.epoch_s)
         assert not m1.epoch_s - lead <= T_GROUND_S <= m2.epoch_s
+
+
+def test_long_period_reaction_is_closed_and_the_regular_cycle_keeps_its_schedule():
+    """N = 15, the ground maneuver 3.2 orbits into a 15-orbit period: the reaction pair, then the closing
+    pair (De back to the plan's, Du onto the regular plan's line), then nothing until the cycle that was
+    scheduled.  Without the reaction the error drifts Du for the rest of the period (measured 458 m);
+    with it the peak stays within the Du drift until the first slot (3 pi |D| per orbit over 0.75 orbit)
+    plus the N = 15 window (20.5 m) and 2 m of noise (measured 25 m)."""
+    tc = Telecommands(inplane_enabled=True, control_period_orbits=15)
+    records, fsw = ground_run(error_m_s=LARGE_ERROR_M_S, hours=6.0, tc=tc)
+    firsts = [c.epoch_s for c in commands_of(records) if c.source == "inplane-1"]
+    after = [e for e in firsts if e > T_GROUND_S]
+    assert len(after) == 2  # the reaction's and the closing pair's
+    assert fsw.inplane.t_next_cycle_s > firsts[0] + 14 * ORBIT_S  # the cycle scheduled before the ground maneuver
+    d_m = 2.0 * LARGE_ERROR_M_S / N_RAD_S
+    assert peak_du_error_m(records) <= 3.0 * math.pi * d_m * 0.75 + 20.5 + 2.0
+    assert orphaned_first_burns_of(records, fsw) == 0
