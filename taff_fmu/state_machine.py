@@ -188,6 +188,10 @@ def shift_past_exclusions(epochs_s: tuple[float, ...], *, orbit_s: float, window
 
 REACTION_SIGMA = 3.0
 """A Da deviation from the plan larger than this many 1-sigma of the estimate's Da is not noise (docs/taff.md)."""
+REACTION_MAX_DEVIATION_M = 15.0
+"""The largest Da deviation a reaction answers (m): 5.8 sigma of the Da step the paper's 2 % execution
+error of 5 cm/s on both satellites gives (2.6 m).  Beyond, the deviation is not an execution error but
+an estimate gone wrong (a maneuver applied that was not executed, or the reverse): no reaction."""
 REACTION_RESTART_MAX_ORBITS = 5
 """A reaction that cannot be closed within the period (the regular cycle due soon) restarts the cycle
 only for periods up to this many orbits; beyond, the regular pair comes as planned (docs/taff.md)."""
@@ -445,7 +449,11 @@ class InPlaneStateMachine:
             return False
         f = ctx.filt
         sigma_da = math.sqrt(float(np.sum(f.sqrt_p_m[DA] ** 2)))
+        deviation = float(f.x_m[DA]) - self._plan_da(ctx)
         if not da_deviation_significant(da_est_m=float(f.x_m[DA]), da_plan_m=self._plan_da(ctx), sigma_da_m=sigma_da):
+            return False
+        if abs(deviation) > REACTION_MAX_DEVIATION_M:
+            self.reaction_handled_s = self._event_epoch_s(ctx)  # not an execution error: the regular cycle
             return False
         left = self.plan_t_end_s - ctx.t_s if math.isfinite(self.plan_t_end_s) else 0.0  # of the plan in force
         if ctx.tc.control_period_orbits > REACTION_RESTART_MAX_ORBITS and not left >= REACTION_CLOSING_MIN_ORBITS * TWO_PI / f.n_rad_s:
