@@ -248,3 +248,24 @@ def test_long_period_reaction_is_closed_and_the_regular_cycle_keeps_its_schedule
     d_m = 2.0 * LARGE_ERROR_M_S / N_RAD_S
     assert peak_du_error_m(records) <= 3.0 * math.pi * d_m * 0.75 + 20.5 + 2.0
     assert orphaned_first_burns_of(records, fsw) == 0
+
+
+@pytest.mark.parametrize("da_est_m, expected", [(0.0, False), (3.0, True), (40.0, False)])
+def test_reaction_answers_execution_errors_only(da_est_m, expected):
+    """The trigger alone: armed by a ground maneuver, sigma_Da 0.2 m, Da_plan 0: no reaction inside
+    3 sigma, a reaction for 3 m, none beyond REACTION_MAX_DEVIATION_M (15 m: an estimate gone wrong,
+    as in the unannounced_maneuver fault, not an execution error) -- then marked answered."""
+    from taff_fmu.observer import RelativeNavigationFilter
+    from taff_fmu.state_machine import REACTION_MAX_DEVIATION_M, ControlContext, InPlaneState, InPlaneStateMachine
+
+    assert 3.0 < REACTION_MAX_DEVIATION_M < 40.0
+    filt = RelativeNavigationFilter()
+    filt.initialized, filt.n_rad_s = True, N_RAD_S
+    filt.x_m = np.array([da_est_m, -150.0, -259.0, 0.0, 500.0, 65.0])
+    filt.sqrt_p_m = np.diag([0.2, 0.5, 0.5, 0.5, 0.5, 1.0])
+    filt.t_last_external_maneuver_s = 1000.0
+    fsm = InPlaneStateMachine(state=InPlaneState.WAIT_CYCLE, plan_da_m=0.0, plan_t_end_s=1000.0 + 15 * ORBIT_S)
+    ctx = ControlContext(t_s=3000.0, estimate_usable=True, fresh_measurement=True, filt=filt, tc=Telecommands(inplane_enabled=True),
+                         safety_alarm=False, max_dv_m_s=0.05)
+    assert fsm._reaction_due(ctx, other_busy=False) is expected
+    assert (fsm.reaction_handled_s == 1000.0) is (da_est_m == 40.0)
