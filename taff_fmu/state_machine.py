@@ -19,11 +19,12 @@ In-plane (Eqs. 19-22, 29-31, 34-38, 43-44):
 | state | name           | action                                                        | transition to next                     |
 |-------|----------------|---------------------------------------------------------------|----------------------------------------|
 | 0     | OFF            | none                                                          | enabled and estimate usable -> 2       |
+| 0-3, 6 | (reaction)    | armed by an applied ground maneuver or a detected jump (tc_ground_reaction) | abs(Da - Da_plan) > 3 sigma_Da, fresh usable data, no regular M1 since: reaction pair, M1 one lead time ahead (Eq. 44 aimed at Da_plan), M2 half an orbit later (Eq. 19 to the next regular M1) -> 3 |
 | 1     | WAIT_CYCLE     | none                                                          | t >= start of next control cycle -> 2  |
 | 2     | PLAN           | guidance; u_M1 (Eq. 30); t_M1, t_M2 moved by whole orbits until [t_M1, t_M2] meets no exclusion window and [t_M1 - lead, t_M2] holds no announced ground maneuver | plan made -> 3 |
 | 3     | FIRST_PENDING  | the same check against windows and ground maneuvers announced since | t >= t_M1 - lead, fresh usable data, both burns (M1 and the planned M2, Eq. 29) within the gate: command M1 -> 4 |
 | 4     | SECOND_PENDING | M2's slot moved by whole orbits out of an exclusion window set since (Da^t re-aimed, Eq. 19) | t >= t_M2 - lead and fresh usable data, or t >= t_M2 - lead/2 whatever the data: command M2 (Eq. 44 from the estimate predicted to t_M2; the planned Eq. 29 burn if the filter was lost or Eq. 44 exceeds the gate) -> 5 |
-| 5     | COMPLETE       | wait for M2 to be executed                                    | t > t_M2 -> 1 (-> 6 with the mid-period trim) |
+| 5     | COMPLETE       | wait for M2 to be executed                                    | t > t_M2 -> 1 (-> 6 with the mid-period trim); after a reaction pair -> 3 (closing pair, then -> 1 as scheduled) or -> 2 (restart) |
 | 6     | TRIM_PENDING   | (option, beyond the paper) wait for the next trim: the rest of the period split among max(1, (T - pi/n) / 5 orbits) trims, or one orbit after a ground maneuver (from 1) | t >= t_trim - lead and fresh data: command the trim -> 6 (next trim) or 1 |
 
 SECOND_PENDING ignores "not usable" and a telecommand disabling in-plane control (the machine
@@ -51,6 +52,7 @@ import numpy as np
 
 from .control import along_track_pair_at_latitude, out_of_plane_maneuver, second_maneuver_dv_t
 from .drift import DriftEstimator
+from .dynamics import eccentricity_phase_rate_rad_s
 from .interface import InPlaneState, OutOfPlaneState
 from .guidance import CycleGuidance, plan_cycle, target_da_m
 from .observer import RelativeNavigationFilter
@@ -99,6 +101,8 @@ class StepEvents:
     """M2 commanded without a fresh usable estimate: Eq. (44) on the estimate predicted to t_M2."""
     second_planned: bool = False
     """M2 commanded as the burn planned with M1 (Eq. 29): filter lost since M1, or Eq. (44) beyond the gate."""
+    reaction_planned: bool = False
+    """A ground maneuver's (or a detected jump's) Da deviation beyond the noise: a correction pair planned at once."""
 
 
 def next_epoch_at_latitude_s(*, t_s: float, u_now_rad: float, u_target_rad: float, n_rad_s: float, earliest_s: float) -> float:
@@ -107,6 +111,12 @@ def next_epoch_at_latitude_s(*, t_s: float, u_now_rad: float, u_target_rad: floa
     if epoch < earliest_s:
         epoch += math.ceil((earliest_s - epoch) * n_rad_s / TWO_PI) * TWO_PI / n_rad_s
     return epoch
+
+
+def next_epoch_at_latitude_mod_pi_s(*, t_s: float, u_now_rad: float, u_target_rad: float, n_rad_s: float, earliest_s: float) -> float:
+    """First epoch >= earliest_s at which u equals u_target or u_target + pi (u = u0 + n dt)."""
+    return min(next_epoch_at_latitude_s(t_s=t_s, u_now_rad=u_now_rad, u_target_rad=u, n_rad_s=n_rad_s, earliest_s=earliest_s)
+               for u in (u_target_rad, u_target_rad + math.pi))
 
 
 TRIM_SPACING_ORBITS = 5.0
@@ -174,6 +184,46 @@ def shift_past_exclusions(epochs_s: tuple[float, ...], *, orbit_s: float, window
         if not any(in_exclusion_window(e, windows) for e in shifted):
             return shifted
     return None
+
+
+REACTION_SIGMA = 3.0
+"""A Da deviation from the plan larger than this many 1-sigma of the estimate's Da is not noise (docs/taff.md)."""
+REACTION_MAX_DEVIATION_M = 15.0
+"""The largest Da deviation a reaction answers (m): 5.8 sigma of the Da step the paper's 2 % execution
+error of 5 cm/s on both satellites gives (2.6 m).  Beyond, the deviation is not an execution error but
+an estimate gone wrong (a maneuver applied that was not executed, or the reverse): no reaction."""
+REACTION_RESTART_MAX_ORBITS = 5
+"""A reaction that cannot be closed within the period (the regular cycle due soon) restarts the cycle
+only for periods up to this many orbits; beyond, the regular pair comes as planned (docs/taff.md)."""
+REACTION_CLOSING_MIN_ORBITS = 3.5
+"""A reaction is closed within the period when at least this much of it is left (reaction pair,
+closing pair and 1.5 orbits) (orbits)."""
+REACTION_HORIZON_MIN_ORBITS = 0.4
+"""The reaction pair's Du catch-up ends at the next regular first maneuver, at least this long after its M2 (orbits)."""
+
+
+def da_deviation_significant(*, da_est_m: float, da_plan_m: float, sigma_da_m: float, k_sigma: float = REACTION_SIGMA) -> bool:
+    """True when the estimated Da departs from the Da the plan in force expects by more than k_sigma sigma_Da (m).
+
+    The plan's Da is where its last burn put Da (Eq. 44, or a trim); besides an unknown
+    execution error, the estimate departs from it only by the errors the filter's covariance
+    already holds (its own noise, the 2 % execution error of the plan's burns added through
+    Eq. 24, the process noise standing for drag), so under "no disturbance" the deviation is
+    within k_sigma of sigma_Da with the normal probability (0.27 % per independent look at 3).
+    A deviation that passes this test also exceeds the Da the Du window tolerates (docs/taff.md).
+    """
+    return abs(da_est_m - da_plan_m) > k_sigma * sigma_da_m
+
+
+def ade_after_along_track_burns_m(ade_m: np.ndarray, burns: tuple[tuple[float, float], ...]) -> np.ndarray:
+    """a De after along-track burns, each (u_rad, Da change m): Eq. (24), a dDe = dDa (cos u, sin u) (m).
+
+    An along-track dv_T at u changes Da by -(2/n) dv_T and a De by -(2/n) dv_T (cos u, sin u).
+    """
+    out = np.array(ade_m, dtype=float)
+    for u_rad, da_change_m in burns:
+        out = out + da_change_m * np.array((math.cos(u_rad), math.sin(u_rad)))
+    return out
 
 
 def within_size_limit(dv: np.ndarray, max_dv_m_s: float) -> bool:
@@ -247,6 +297,25 @@ class InPlaneStateMachine:
     """Along-track size of M2 planned with M1, Eq. (29): the fallback when Eq. (44) cannot be used (m/s)."""
     filter_lost_since_first: bool = False
     second_moved: bool = False
+    # the reaction to a ground maneuver (tc_ground_reaction)
+    reaction_pair: bool = False
+    """The pair planned or in progress is a reaction pair (M1 cancels the Da deviation, M2 re-aims Du, Eq. 19)."""
+    plan_da_m: float = math.nan
+    """The Da the plan in force expects: where its last burn put it (Eq. 44 target, trim, reaction M1) (m); NaN: Da^n."""
+    reaction_handled_s: float = -math.inf
+    """Epoch of the last ground maneuver (or detected jump) answered by a pair (reaction or regular)."""
+    next_m1_earliest_s: float = -math.inf
+    """After a reaction pair: the regular first maneuver not before this epoch (the reaction's horizon end, less a quarter orbit)."""
+    plan_from_reaction: bool = False
+    """The plan in force comes from a reaction pair: its Du residual does not teach the drift estimator."""
+    plan_ade_m: tuple[float, float] | None = None
+    """a De the plan left after its last pair (m), at ``plan_ade_t_s``; J2 turns it at phi_dot (Eq. 17)."""
+    plan_ade_t_s: float = math.nan
+    closing_pair: bool = False
+    """The pair planned or in progress closes a reaction: the De it left, Du back on the regular plan."""
+    closing: tuple[float, float, float, float, float] | None = None
+    """After a reaction pair: (t_M1 s, u_M1 rad) of the closing pair and the regular plan it returns to
+    (Du^t m, its end s, the next cycle's start s); None: the regular cycle restarts instead."""
 
     @property
     def busy(self) -> bool:
@@ -279,7 +348,11 @@ class InPlaneStateMachine:
         needs_estimate = self.state in (InPlaneState.PLAN, InPlaneState.FIRST_PENDING, InPlaneState.TRIM_PENDING)
         if needs_estimate and not ctx.estimate_usable:
             events.aborted = True
+            self.reaction_pair = self.closing_pair = False
             self.state = InPlaneState.OFF
+            return None
+        if self._reaction_due(ctx, other_busy=other_busy):
+            self._plan_reaction(ctx, events)
             return None
         if self.state == InPlaneState.OFF:
             if ctx.estimate_usable:
@@ -333,18 +406,208 @@ class InPlaneStateMachine:
         return None
 
     def _plan(self, ctx: ControlContext, events: StepEvents) -> None:
-        """State 2: guidance of the cycle, location of the first maneuver (Eq. 30), exclusion windows."""
+        """State 2: guidance of the cycle, location of the first maneuver (Eq. 30), exclusion windows.
+
+        After a reaction pair the first maneuver is not before ``next_m1_earliest_s``: the end
+        of the reaction's horizon, where its M2 aimed Du (Eq. 19)."""
         f = ctx.filt
         self.guidance = g = self._guidance(ctx)
         dde = g.ade_desired_m - np.array((f.x_m[DEX], f.x_m[DEY]))
         self.u1_rad = math.atan2(float(dde[1]), float(dde[0])) % TWO_PI
         orbit = TWO_PI / f.n_rad_s
-        t1 = next_epoch_at_latitude_s(
-            t_s=ctx.t_s, u_now_rad=f.u_rad, u_target_rad=self.u1_rad, n_rad_s=f.n_rad_s, earliest_s=ctx.t_s + ctx.tc.cmd_lead_time_s + 10.0
-        )
+        earliest = max(ctx.t_s + ctx.tc.cmd_lead_time_s + 10.0, self.next_m1_earliest_s)
+        t1 = next_epoch_at_latitude_s(t_s=ctx.t_s, u_now_rad=f.u_rad, u_target_rad=self.u1_rad, n_rad_s=f.n_rad_s, earliest_s=earliest)
+        if math.isfinite(self.next_m1_earliest_s):  # after a reaction: the pair at u_M1 or u_M1 + pi, whichever comes first
+            t1_opposite = next_epoch_at_latitude_s(t_s=ctx.t_s, u_now_rad=f.u_rad, u_target_rad=self.u1_rad + math.pi, n_rad_s=f.n_rad_s, earliest_s=earliest)
+            if t1_opposite < t1:
+                t1, self.u1_rad = t1_opposite, (self.u1_rad + math.pi) % TWO_PI
+        self.next_m1_earliest_s = -math.inf
         self.t1_s, self.t2_s = t1, t1 + 0.5 * orbit
+        self.reaction_pair = self.closing_pair = False
         self.state = InPlaneState.FIRST_PENDING
         self._keep_pair_clear(ctx, events)
+
+    # -- the reaction to a ground maneuver (tc_ground_reaction) -------------------------------
+    def _event_epoch_s(self, ctx: ControlContext) -> float:
+        """Epoch of the last ground maneuver applied or jump detected by the filter (s)."""
+        f = ctx.filt
+        return max(f.t_last_external_maneuver_s, f.t_last_jump_s)
+
+    def _plan_da(self, ctx: ControlContext) -> float:
+        """The Da the plan in force expects (m): ``plan_da_m``, Da^n before any burn."""
+        return self.plan_da_m if math.isfinite(self.plan_da_m) else float(ctx.tc.roe_nominal_m[DA])
+
+    def _reaction_due(self, ctx: ControlContext, *, other_busy: bool) -> bool:
+        """States 0-3, 6 -> reaction: a ground maneuver (or detected jump) not yet answered by a pair,
+        a usable estimate with fresh data, and a Da deviation from the plan beyond the noise
+        (:func:`da_deviation_significant`).  No pair of either kind is in progress (states 4-5)."""
+        if not ctx.tc.ground_reaction or other_busy or not (ctx.estimate_usable and ctx.fresh_measurement):
+            return False
+        if self.state not in (InPlaneState.OFF, InPlaneState.WAIT_CYCLE, InPlaneState.PLAN, InPlaneState.FIRST_PENDING, InPlaneState.TRIM_PENDING):
+            return False
+        if self.reaction_pair or self.closing_pair or not self._event_epoch_s(ctx) > self.reaction_handled_s:
+            return False
+        f = ctx.filt
+        sigma_da = math.sqrt(float(np.sum(f.sqrt_p_m[DA] ** 2)))
+        deviation = float(f.x_m[DA]) - self._plan_da(ctx)
+        if not da_deviation_significant(da_est_m=float(f.x_m[DA]), da_plan_m=self._plan_da(ctx), sigma_da_m=sigma_da):
+            return False
+        if abs(deviation) > REACTION_MAX_DEVIATION_M:
+            self.reaction_handled_s = self._event_epoch_s(ctx)  # not an execution error: the regular cycle
+            return False
+        left = self.plan_t_end_s - ctx.t_s if math.isfinite(self.plan_t_end_s) else 0.0  # of the plan in force
+        if ctx.tc.control_period_orbits > REACTION_RESTART_MAX_ORBITS and not left >= REACTION_CLOSING_MIN_ORBITS * TWO_PI / f.n_rad_s:
+            self.reaction_handled_s = self._event_epoch_s(ctx)  # the regular pair, due soon, corrects it
+            return False
+        return True
+
+    def _plan_reaction(self, ctx: ControlContext, events: StepEvents) -> None:
+        """Reaction: a pair at the first slot, M1 one lead time (and a step) from now, M2 half an orbit
+        later, replacing a regular pair or trim not yet started; exclusion windows and announced ground
+        maneuvers are kept clear as for any pair (``_keep_pair_clear``)."""
+        f = ctx.filt
+        orbit = TWO_PI / f.n_rad_s
+        t1 = ctx.t_s + ctx.tc.cmd_lead_time_s + 10.0
+        self.u1_rad = (f.u_rad + f.n_rad_s * (t1 - ctx.t_s)) % TWO_PI
+        self.t1_s, self.t2_s = t1, t1 + 0.5 * orbit
+        self.reaction_pair = True
+        events.reaction_planned = True
+        self.state = InPlaneState.FIRST_PENDING
+        self._keep_pair_clear(ctx, events)
+
+    def _reaction_horizon_end_s(self, ctx: ControlContext, x1: np.ndarray, da_change_1_m: float, da_change_2_m: float = 0.0) -> float:
+        """Where the reaction's Du catch-up ends: the next regular first maneuver, predicted.
+
+        After M1 and M2 (Da changes ``da_change_1_m`` at u_M1, ``da_change_2_m`` at u_M1 + pi, Eq. 24)
+        the next regular pair will sit at u = atan2(dDe) of the De it then sees (Eq. 30); its first
+        passage, at u or u + pi (a pair at u + pi makes the same correction with the signs of Eq. 29
+        swapped), at least REACTION_HORIZON_MIN_ORBITS after M2.
+        """
+        f = ctx.filt
+        u2 = (self.u1_rad + math.pi) % TWO_PI
+        ade_after = ade_after_along_track_burns_m(np.array((x1[DEX], x1[DEY])), ((self.u1_rad, da_change_1_m), (u2, da_change_2_m)))
+        dde = self.guidance.ade_desired_m - ade_after
+        u_next = math.atan2(float(dde[1]), float(dde[0])) % TWO_PI
+        orbit = TWO_PI / f.n_rad_s
+        return next_epoch_at_latitude_mod_pi_s(t_s=self.t2_s, u_now_rad=u2, u_target_rad=u_next, n_rad_s=f.n_rad_s,
+                                               earliest_s=self.t2_s + REACTION_HORIZON_MIN_ORBITS * orbit)
+
+    def _expected_ade_m(self, ctx: ControlContext, t_s: float) -> np.ndarray | None:
+        """a De the plan in force expects at t_s: what its last pair left, turned by J2, Eq. (17) (m); None: no plan."""
+        if self.plan_ade_m is None:
+            return None
+        f = ctx.filt
+        angle = eccentricity_phase_rate_rad_s(n_rad_s=f.n_rad_s, a_m=f.a_m, i_rad=f.i_rad) * (t_s - self.plan_ade_t_s)
+        c, s_ = math.cos(angle), math.sin(angle)
+        x, y = self.plan_ade_m
+        return np.array((c * x - s_ * y, s_ * x + c * y))
+
+    def _closing_pair_slot(self, ctx: ControlContext, x1: np.ndarray, burns: tuple[float, float], regular) -> tuple | None:
+        """(t_M1, u_M1, Du^t, end, next cycle) of the pair that closes a reaction, or None (restart the cycle).
+
+        The closing pair takes a De back to the plan's (``_expected_ade_m``): its axis is that of the
+        De the ground maneuver and the reaction left (atan2 of the difference, Eq. 30, mod pi), its
+        first passage at least REACTION_HORIZON_MIN_ORBITS after the reaction's M2.  Only when the
+        regular plan has at least 1.5 orbits left after the closing pair; otherwise the regular cycle
+        restarts right after the reaction (the next period is near anyway).
+        """
+        f = ctx.filt
+        du_target, t_end, t_next_cycle = regular
+        u2 = (self.u1_rad + math.pi) % TWO_PI
+        orbit = TWO_PI / f.n_rad_s
+        expected = self._expected_ade_m(ctx, self.t2_s)
+        if expected is None or not (math.isfinite(du_target) and math.isfinite(t_end) and math.isfinite(t_next_cycle)):
+            return None
+        ade_after = ade_after_along_track_burns_m(np.array((x1[DEX], x1[DEY])), ((self.u1_rad, burns[0]), (u2, burns[1])))
+        dde = expected - ade_after
+        u_c = math.atan2(float(dde[1]), float(dde[0])) % TWO_PI
+        t_c = next_epoch_at_latitude_mod_pi_s(t_s=self.t2_s, u_now_rad=u2, u_target_rad=u_c, n_rad_s=f.n_rad_s,
+                                              earliest_s=self.t2_s + REACTION_HORIZON_MIN_ORBITS * orbit)
+        if t_end - (t_c + 0.5 * orbit) < 1.5 * orbit:
+            return None
+        u_at = (u2 + f.n_rad_s * (t_c - self.t2_s)) % TWO_PI
+        return (t_c, u_at, du_target, t_end, t_next_cycle)
+
+    def _first_closing(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
+        """State 3 -> 4 for the pair closing a reaction: Eq. (29) at its fixed location for the De back to
+        the plan's (the part along u_M1), Da^t by Eq. (43) over what is left of the regular period (its
+        N the remaining orbits, its target the regular Du^t); then the regular cycle as scheduled.
+        Refused by the gate: the regular cycle restarts (state 2)."""
+        f = ctx.filt
+        n = f.n_rad_s
+        _, _, du_target, t_end, _ = self.closing
+        x1 = f.predict(self.t1_s)
+        dde = self._expected_ade_m(ctx, self.t1_s) - np.array((x1[DEX], x1[DEY]))
+        direction = np.array((math.cos(self.u1_rad), math.sin(self.u1_rad)))
+        c = float(dde @ direction)
+        span = t_end - self.t1_s
+        other, j2 = self._du_drift_over_m(ctx, span)
+        da_t = target_da_m(adu_target_m=du_target, adu_now_m=float(x1[DU]), da_now_m=float(x1[DA]), ade_correction_norm_m=c,
+                           n_orbits=span * n / TWO_PI, du_drift_other_m=other)
+        dv1, dv2, _ = along_track_pair_at_latitude(ade_correction_m=dde, da_correction_m=da_t - float(x1[DA]), u1_rad=self.u1_rad, n_rad_s=n)
+        first, second = np.array([0.0, dv1, 0.0]), np.array([0.0, dv2, 0.0])
+        refused = not (within_size_limit(first, ctx.max_dv_m_s) and within_size_limit(second, ctx.max_dv_m_s))
+        inhibited = not refused and burns_worsen_safety(ctx, ((self.t1_s, first), (self.t2_s, second)))
+        if refused or inhibited:
+            events.refused_too_large |= refused
+            events.inhibited_by_safety |= inhibited
+            self.closing_pair, self.closing = False, None
+            self.state = InPlaneState.PLAN
+            return None
+        self._set_plan(du_target, self.t1_s, t_end, other, j2)
+        self.plan_from_reaction = True
+        self.da_target_m = da_t
+        self.dv2_planned_m_s = dv2
+        self.filter_lost_since_first = self.second_moved = False
+        self.state = InPlaneState.SECOND_PENDING
+        return _command(self.t1_s, first, "inplane-1")
+
+    def _first_reaction(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
+        """State 3 -> 4 for a reaction pair: M1 puts Da back where the plan expects it (Eq. 44 aimed at
+        the plan's Da: the Du drift stops), the planned M2 re-aims Du at the regular target Du^t
+        (Eq. 38) at the next regular first maneuver (Eq. 19); M2 itself is recomputed in real time
+        the same way.  The De the ground maneuver left is the next regular pair's (Eq. 30), half an
+        orbit to an orbit and a half later.  Refused by the gate: no reaction, the regular plan at once."""
+        f = ctx.filt
+        n = f.n_rad_s
+        x1 = f.predict(self.t1_s)
+        g = self.guidance = self._guidance(ctx)
+        da_plan = self._plan_da(ctx)
+        first = np.array([0.0, second_maneuver_dv_t(da_target_m=da_plan, da_now_m=float(x1[DA]), n_rad_s=n), 0.0])
+        x2 = f.predict(self.t2_s) + f.maneuver_map(epoch_s=self.t1_s, t_eval_s=self.t2_s) @ first
+        orbit = TWO_PI / n
+        regular = (self.plan_du_target_m, self.plan_t_end_s, self.t_next_cycle_s)
+        da2, du_aim, closing = da_plan, g.adu_target_m, None
+        for _ in range(2):  # the horizon end depends on M2's De change, M2 on the horizon: one refinement
+            burns = (da_plan - float(x1[DA]), da2 - da_plan)
+            t_end = self._reaction_horizon_end_s(ctx, x1, *burns)
+            du_aim = g.adu_target_m
+            closing = self._closing_pair_slot(ctx, x1, burns, regular)
+            if closing is not None:  # Du back on the regular plan's line at the closing pair (Eq. 19)
+                t_end = closing[0]
+                du_aim = regular[0] + 1.5 * n * da_plan * (regular[1] - t_end) - self._du_drift_over_m(ctx, regular[1] - t_end)[0]
+            span = t_end - self.t2_s
+            other, j2 = self._du_drift_over_m(ctx, span)
+            da2 = da_for_du_target_m(du_now_m=float(x2[DU]), du_target_m=du_aim, du_drift_other_m=other, n_rad_s=n, span_s=span)
+        second = np.array([0.0, second_maneuver_dv_t(da_target_m=da2, da_now_m=float(x2[DA]), n_rad_s=n), 0.0])
+        self.reaction_handled_s = self._event_epoch_s(ctx)
+        refused = not (within_size_limit(first, ctx.max_dv_m_s) and within_size_limit(second, ctx.max_dv_m_s))
+        inhibited = not refused and burns_worsen_safety(ctx, ((self.t1_s, first), (self.t2_s, second)))
+        if refused or inhibited:
+            events.refused_too_large |= refused
+            events.inhibited_by_safety |= inhibited
+            self.reaction_pair = self.closing_pair = False
+            self.state = InPlaneState.PLAN
+            return None
+        self._set_plan(du_aim, self.t2_s, t_end, other, j2)
+        self.plan_from_reaction = True
+        self.da_target_m = da2
+        self.dv2_planned_m_s = float(second[1])
+        self.closing = closing
+        self.next_m1_earliest_s = t_end - 0.25 * orbit  # the regular pair's passage (mod pi) nearest to t_end
+        self.filter_lost_since_first = self.second_moved = False
+        self.state = InPlaneState.SECOND_PENDING
+        return _command(self.t1_s, first, "inplane-1")
 
     def _keep_pair_clear(self, ctx: ControlContext, events: StepEvents) -> bool:
         """States 2-3: move the planned pair by whole orbits off the exclusion windows and the announced
@@ -357,6 +620,7 @@ class InPlaneStateMachine:
         if placed is None:
             events.postponed_by_exclusion = True
             self.t_next_cycle_s = ctx.t_s + orbit
+            self.reaction_pair = self.closing_pair = False
             self.state = InPlaneState.WAIT_CYCLE
             return False
         if placed[0] != self.t1_s:
@@ -366,11 +630,18 @@ class InPlaneStateMachine:
 
     def _first(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
         """State 3 -> 4: the first maneuver of the pair from the estimate predicted to t_M1, Eqs. (29), (43)."""
+        if self.reaction_pair:
+            return self._first_reaction(ctx, events)
+        if self.closing_pair:
+            return self._first_closing(ctx, events)
         f = ctx.filt
         x1 = f.predict(self.t1_s)
-        self.drift.learn(du_now_m=float(x1[DU]), t_now_s=self.t1_s, du_target_m=self.plan_du_target_m, plan_t_start_s=self.plan_t_start_s,
-                         plan_t_end_s=self.plan_t_end_s, plan_other_m=self.plan_other_m, plan_j2_m=self.plan_j2_m, n_rad_s=f.n_rad_s,
-                         t_last_external_maneuver_s=f.t_last_external_maneuver_s)
+        if self.plan_from_reaction:
+            self.plan_from_reaction = False
+        else:
+            self.drift.learn(du_now_m=float(x1[DU]), t_now_s=self.t1_s, du_target_m=self.plan_du_target_m, plan_t_start_s=self.plan_t_start_s,
+                             plan_t_end_s=self.plan_t_end_s, plan_other_m=self.plan_other_m, plan_j2_m=self.plan_j2_m, n_rad_s=f.n_rad_s,
+                             t_last_external_maneuver_s=f.t_last_external_maneuver_s)
         g = self.guidance = self._guidance(ctx)
         dde = g.ade_desired_m - np.array((x1[DEX], x1[DEY]))
         direction = np.array((math.cos(self.u1_rad), math.sin(self.u1_rad)))
@@ -397,6 +668,7 @@ class InPlaneStateMachine:
             self._skip_cycle(ctx)
             return None
         self._set_plan(g.adu_target_m, self.t1_s, self.t1_s + g.period_s, g.du_drift_other_m, g.du_drift_j2_m)
+        self.reaction_handled_s = self._event_epoch_s(ctx)  # the pair corrects what the estimate shows now
         self.dv2_planned_m_s = dv2
         self.filter_lost_since_first = self.second_moved = False
         self.state = InPlaneState.SECOND_PENDING
@@ -443,6 +715,7 @@ class InPlaneStateMachine:
         command = _check_and_command(ctx, events, self.t_trim_s, np.array([0.0, dv_t, 0.0]), "inplane-trim")
         if command is not None:
             self._set_plan(self.plan_du_target_m, self.t_trim_s, self.plan_t_end_s, other, j2)
+            self.plan_da_m = da_new
         self._schedule_trim(ctx, after_s=self.t_trim_s)
         return command
 
@@ -504,7 +777,8 @@ class InPlaneStateMachine:
         dv = np.array([0.0, math.nan, 0.0])
         if not lost:
             x2 = f.predict(self.t2_s)
-            dv[1] = second_maneuver_dv_t(da_target_m=self._second_da_target_m(ctx, x2), da_now_m=float(x2[DA]), n_rad_s=f.n_rad_s)
+            aim = self._second_da_target_m(ctx, x2)
+            dv[1] = second_maneuver_dv_t(da_target_m=aim, da_now_m=float(x2[DA]), n_rad_s=f.n_rad_s)
             if not within_size_limit(dv, ctx.max_dv_m_s):
                 events.refused_too_large = True
                 lost = True
@@ -515,6 +789,12 @@ class InPlaneStateMachine:
             events.second_planned = True
         else:
             events.second_from_prediction = from_prediction
+        self.plan_da_m = aim
+        if not self.reaction_pair and f.initialized:  # where the pair left De: the plan's, until the next
+            x_after = f.predict(self.t2_s)
+            self.plan_ade_m = tuple(float(v) for v in ade_after_along_track_burns_m(
+                np.array((x_after[DEX], x_after[DEY])), (((self.u1_rad + math.pi) % TWO_PI, -2.0 / f.n_rad_s * float(dv[1])),)))
+            self.plan_ade_t_s = self.t2_s
         return _command(self.t2_s, dv, "inplane-2")
 
     def _second_da_target_m(self, ctx: ControlContext, x2: np.ndarray) -> float:
@@ -526,15 +806,37 @@ class InPlaneStateMachine:
             return 0.0
         f = ctx.filt
         span = self.plan_t_end_s - self.t2_s
-        if not self.second_moved or span < TWO_PI / f.n_rad_s:
+        reaim = (self.second_moved and span >= TWO_PI / f.n_rad_s) or (self.reaction_pair and span > 0.0)
+        if not reaim:
             return self.da_target_m
         other, j2 = self._du_drift_over_m(ctx, span)
         self._set_plan(self.plan_du_target_m, self.t2_s, self.plan_t_end_s, other, j2)
         return da_for_du_target_m(du_now_m=float(x2[DU]), du_target_m=self.plan_du_target_m, du_drift_other_m=other, n_rad_s=f.n_rad_s, span_s=span)
 
     def _finish_cycle(self, ctx: ControlContext) -> None:
-        """State 5 -> 1: the next cycle is planned so that its first maneuver falls one period after this one."""
+        """State 5 -> 1: the next cycle is planned so that its first maneuver falls one period after this one.
+        After a reaction pair, 5 -> 2: the regular cycle resumes at once (its M1 at the reaction's horizon end)."""
         orbit = TWO_PI / ctx.filt.n_rad_s
+        if self.reaction_pair:
+            self.reaction_pair = False
+            if self.closing is None:
+                self.state = InPlaneState.PLAN
+                return
+            self.t1_s, self.u1_rad = self.closing[0], self.closing[1]
+            self.t2_s = self.t1_s + 0.5 * orbit
+            self.closing_pair = True
+            self.next_m1_earliest_s = -math.inf
+            self.state = InPlaneState.FIRST_PENDING
+            return
+        if self.closing_pair:  # back to the regular cycle as it was scheduled
+            self.closing_pair = False
+            self.t_next_cycle_s = self.closing[4]
+            self.closing = None
+            self.state = InPlaneState.WAIT_CYCLE
+            if ctx.tc.midcycle_trim:
+                self.trims_left = trims_per_period(self.plan_t_end_s - self.t2_s, orbit)
+                self._schedule_trim(ctx, after_s=self.t2_s)
+            return
         period = orbit * ctx.tc.control_period_orbits
         self.t_next_cycle_s = self.t1_s + period - 0.5 * orbit - ctx.tc.cmd_lead_time_s - 10.0
         self.state = InPlaneState.WAIT_CYCLE
@@ -553,6 +855,7 @@ class InPlaneStateMachine:
     def _skip_cycle(self, ctx: ControlContext) -> None:
         """A command was refused or inhibited: no maneuver this cycle, try again one orbit later."""
         self.t_next_cycle_s = ctx.t_s + TWO_PI / ctx.filt.n_rad_s
+        self.reaction_pair = self.closing_pair = False
         self.state = InPlaneState.WAIT_CYCLE
 
 

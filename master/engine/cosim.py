@@ -33,6 +33,7 @@ import numpy as np
 
 from master.engine.checkpoint import Checkpoint, CheckpointError, Checkpointer, read_checkpoint
 from master.experiment.connections import UNIT_ORDER, inputs_of
+from master.engine.ground import ground_announcer
 from master.engine.hooks import HOOKS_STATE, unit_hooks
 from master.engine.fmi import FmuUnit, UnitError
 from master.experiment.foreign import fmu_identity
@@ -169,6 +170,8 @@ class CoSimulation:
         self.latest: dict[str, dict[str, Any]] = {name: {} for name in UNIT_ORDER}
         self.hooks = unit_hooks(plan.scenario.faults, telecommands_before=plan.telecommands)
         """Each unit's run-time hooks (:mod:`master.engine.hooks`), built once per run."""
+        self.ground = ground_announcer(plan)
+        """The ground plan as uploaded ahead to TAFF (:mod:`master.engine.ground`), or None."""
         self.unit_time_s = {name: 0.0 for name in UNIT_ORDER}
 
     def setup(self) -> None:
@@ -198,7 +201,10 @@ class CoSimulation:
             c0 = time.perf_counter()
             w, hooks = self.wiring[name], self.hooks[name]
             hooks.before_step(t_next)
-            w.push(hooks.inputs(self.latest))
+            latest = self.latest
+            if name == "taff" and self.ground is not None:  # the ground plan as uploaded ahead
+                latest = {**latest, "orbit": self.ground.view(t_next, latest["orbit"])}
+            w.push(hooks.inputs(latest))
             w.unit.do_step(t, self.h_s)
             w.pull(self.latest[name])
             hooks.outputs(t_next, self.latest[name])
