@@ -34,6 +34,7 @@ FILTER = Attrs(RelativeNavigationFilter, dataclass_fields(
     confirmation=RAW_SOLUTION_RUN), fixed=("config",))
 INPLANE = Attrs(InPlaneStateMachine, dataclass_fields(
     InPlaneStateMachine, state=EnumOf(InPlaneState), guidance=Nullable(CYCLE_GUIDANCE),
+    plan_ade_m=Nullable(floats(2)), closing=Nullable(floats(5)),
     drift=Attrs(DriftEstimator, dataclass_fields(DriftEstimator, fixed=("gain", "reference_span_orbits")),
                 fixed=("gain", "reference_span_orbits"))))
 OUTOFPLANE = Attrs(OutOfPlaneStateMachine, dataclass_fields(OutOfPlaneStateMachine, state=EnumOf(OutOfPlaneState)))
