@@ -106,6 +106,9 @@ def recorded_taff_run(tmp_path_factory):
         base,
         orbit={**base.orbit, "ground_man_first": RECORDED_GROUND_MAN_S},
         gnss={**base.gnss, "isl_outages": RECORDED_ISL_OUTAGE},
+        # the a-priori inputs as the orbit unit reports them (after the fact): the recorded columns
+        # the external hosts replay are then exactly what taff saw
+        ground={**base.ground, "announce_lead_s": 0.0},
     )
     out = tmp_path_factory.mktemp("fmpy_run")
     result = run_scenario(scenario, out, quiet=True, fmu_paths=project_fmus())
