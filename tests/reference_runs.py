@@ -100,14 +100,18 @@ def unit_of(column: str, units: dict[str, str]) -> str:
     return "m"
 
 
-AXES = frozenset(("x", "y", "z", "r", "t", "n", "da", "dex", "dey", "dix", "diy", "du"))
-"""Last name parts that name a component: the columns that differ only there form one family."""
+def _component_names() -> frozenset[str]:
+    """Last name parts that name a component (the interfaces' axes, R/T/N and ROE): the columns that
+    differ only there form one family."""
+    from fmu_support.interface import AXES, ROE, RTN
+
+    return frozenset((*AXES, *RTN, *ROE))
 
 
 def family(column: str) -> str:
     """A column's family: its name without a last component part (chaser_r_eci_x -> chaser_r_eci)."""
     head, _, last = column.rpartition("_")
-    return head if head and last in AXES else column
+    return head if head and last in _component_names() else column
 
 
 def run_cases(work: Path) -> dict[str, Path]:

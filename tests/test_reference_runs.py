@@ -12,8 +12,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from reference_runs import (CASES, case_file, case_key, committed_tolerances, compare, discrete_columns, read_series,
-                            reference, run_cases)
+from reference_runs import (CASES, case_file, case_key, check, committed_tolerances, compare, discrete_columns,
+                            read_series, reference)
 
 pytestmark = pytest.mark.closedloop
 
@@ -34,14 +34,10 @@ def test_every_case_and_every_column_is_recorded(tolerances):
     assert all(t >= 0.0 for t in tolerances.values())
 
 
-def test_short_runs_match_the_reference(tmp_path, built_fmu, tolerances):
+def test_short_runs_match_the_reference(tmp_path, built_fmu):
     for name in ("orbit", "gnss", "taff"):  # built (or found fresh) before any run
         built_fmu(name)
-    paths = run_cases(tmp_path)
-    problems = []
-    for name, days in CASES:
-        key = case_key(name, days)
-        problems += [f"{key}: {p}" for p in compare(read_series(paths[key]), reference(name, days), tolerances, discrete_columns())]
+    problems = check(tmp_path)
     assert not problems, ("the short runs moved beyond the reference's tolerances (if on purpose: "
                           "`python tests/reference_runs.py --record`, and re-make validation/):\n  " + "\n  ".join(problems[:20]))
 
