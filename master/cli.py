@@ -135,6 +135,12 @@ def _run(args: argparse.Namespace) -> int:
         return 2
     report = write_report(result.out_dir, command=" ".join(["taff", "run", *(sys.argv[2:] if len(sys.argv) > 2 else [])]),
                           series=result.series)
+    written = "timeseries/"
+    if args.csv and result.series is not None:
+        from master.results.timeseries import CSV_NAME, write_csv
+
+        write_csv(result.out_dir / CSV_NAME, result.out_dir)
+        written += f", {CSV_NAME}"
     s = result.summary
     if result.status != "completed":
         print(f"taff run: {s.get('message')}", file=sys.stderr)
@@ -153,7 +159,7 @@ def _run(args: argparse.Namespace) -> int:
         times = ", ".join(f"{t:.0f}" for t in refused["at_s"])
         print(f"taff run: the flight software refused {refused['count']} telecommand set(s), at t = {times} s "
               "(flag TELECOMMAND_REFUSED; the previous set stayed in force)", file=sys.stderr)
-    print(f"results: {result.out_dir}/timeseries.csv, summary.json, {report.name}, fig7.png, errors.png", file=sys.stderr)
+    print(f"results: {result.out_dir}/{written}, summary.json, {report.name}, fig7.png, errors.png", file=sys.stderr)
     return {"completed": 0, "interrupted": 130}.get(result.status, 1)
 
 
@@ -163,8 +169,9 @@ def _add_run(subparsers: argparse._SubParsersAction) -> None:
         help="run a scenario (default: tandemx_n3, the paper's 10-day N = 3 case)",
         description=(
             "Run a scenario of scenarios/ (by name or path) through the three FMUs: a progress bar with\n"
-            "simulated time and speed; the time series written as it goes (timeseries.csv, flushed every\n"
-            "simulated hour, kept when the run stops early); summary.json; report.md; fig7.png, errors.png."),
+            "simulated time and speed; the time series written as it goes (timeseries/, Parquet: a part every\n"
+            "simulated hour, kept when the run stops or is killed, one file at the end); summary.json;\n"
+            "report.md; fig7.png, errors.png.  --csv also writes timeseries.csv (taff export-csv does it later)."),
         epilog="example: taff run                               # tandemx_n3, 10 days, into runs/tandemx_n3\n"
                "         taff run tandemx_n15 --out runs/n15 --days 2\n"
                "         taff run --out runs/tandemx_n3 --resume runs/tandemx_n3   # after a crash or Ctrl-C\n"
@@ -175,6 +182,7 @@ def _add_run(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", default=None, help="output directory (default: runs/<scenario name>)")
     parser.add_argument("--days", type=float, default=None, help="simulated days, overriding the scenario's")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--csv", action="store_true", help="also write the time series as timeseries.csv (as taff export-csv)")
     parser.add_argument("--resume", metavar="DIR", default=None,
                         help="continue the run in DIR from its checkpoint (written at every completed orbit; same scenario; --out may be DIR)")
     _add_fmu_option(parser)
@@ -184,10 +192,15 @@ def _add_run(subparsers: argparse._SubParsersAction) -> None:
 def _report(args: argparse.Namespace) -> int:
     from master.reports.run_report import write_report
 
+    from master.results.timeseries import SeriesError
+
     try:
         path = write_report(args.run_dir)
     except FileNotFoundError as exc:
         print(f"taff report: {args.run_dir} is not a run directory ({exc.filename} missing)", file=sys.stderr)
+        return 2
+    except SeriesError as exc:
+        print(f"taff report: {args.run_dir} is not a run directory ({exc})", file=sys.stderr)
         return 2
     print(path)
     return 0
@@ -197,10 +210,41 @@ def _add_report(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "report",
         help="write report.md and the plots of a run directory from its time series",
-        description="Recompute the paper's Tables 1 and 2 from DIR/timeseries.csv and DIR/summary.json, beside the paper's figures; write DIR/report.md, fig7.png, errors.png.",
+        description="Recompute the paper's Tables 1 and 2 from DIR/timeseries/ and DIR/summary.json, beside the paper's figures; write DIR/report.md, fig7.png, errors.png.",
     )
     parser.add_argument("run_dir", metavar="DIR", help="a directory written by 'taff run'")
     parser.set_defaults(handler=_report)
+
+
+def _export_csv(args: argparse.Namespace) -> int:
+    from master.results.timeseries import CSV_NAME, SeriesError, write_csv
+
+    run_dir = Path(args.run_dir)
+    out = Path(args.out) if args.out else run_dir / CSV_NAME
+    try:
+        path = write_csv(out, run_dir)
+    except (SeriesError, OSError) as exc:
+        print(f"taff export-csv: {exc}", file=sys.stderr)
+        return 2
+    print(path)
+    return 0
+
+
+def _add_export_csv(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "export-csv",
+        help="write the time series of a run directory as one CSV file",
+        description=(
+            "Write DIR/timeseries/ (the run's Parquet record) as a CSV file: a header of the column names, a row per\n"
+            "10 s step, Reals as their shortest round-trip text (exact on reading), Integers and Booleans as ints,\n"
+            "missing values as nan.  The columns' units and meanings are in docs/interfaces.md."),
+        epilog="example: taff export-csv runs/tandemx_n3                 # runs/tandemx_n3/timeseries.csv\n"
+               "         taff export-csv runs/tandemx_n3 --out n3.csv",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("run_dir", metavar="DIR", help="a directory written by 'taff run'")
+    parser.add_argument("--out", default=None, metavar="FILE.csv", help="output file (default: DIR/timeseries.csv)")
+    parser.set_defaults(handler=_export_csv)
 
 
 def _export_ssp(args: argparse.Namespace) -> int:
@@ -408,6 +452,7 @@ SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_build,
     _add_run,
     _add_report,
+    _add_export_csv,
     _add_export_ssp,
     _add_check_fmu,
     _add_faults,

@@ -3,7 +3,7 @@
 ``<run>/checkpoint/`` holds the serialized FMU state of each unit (``<unit>.fmustate``:
 fmi2GetFMUstate + fmi2SerializeFMUstate, in the units' data-only state format, docs/build.md) and
 ``master.json``: the checkpoint version, the scenario's name and the run plan's fingerprint, the
-step counter, the length of the time series then, its columns, the units' last outputs and what
+step counter, the time series' columns, the units' last outputs and what
 each unit's run-time hooks decided and saw (:data:`master.engine.hooks.HOOKS_STATE`).  Nothing in it is
 code: the JSON is checked field by field against :data:`MASTER_STATE` (names and types) before
 anything is used, and each unit reads its own state and refuses one that is not its own.  A
@@ -22,14 +22,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from fmu_support.state_format import INT, NUMBER, STR, Keys, Named, Seq, StateRefused
 from master.experiment.connections import UNIT_ORDER
 from master.engine.hooks import HOOKS_STATE
 from master.experiment.plan import RunPlan
 from master.experiment.schema import STEP_S
+from master.results.timeseries import SERIES_DIR, SeriesError, read_time_series
 
 CHECKPOINT_DIR = "checkpoint"
-CHECKPOINT_VERSION = 5
+CHECKPOINT_VERSION = 6
 """The layout of the checkpoints this master writes and reads (master.json and the units' data-only
 states); a checkpoint of any other version is refused."""
 MASTER_FILE = "master.json"
@@ -39,7 +42,6 @@ MASTER_STATE = Keys({
     "scenario": STR,
     "fingerprint": STR,
     "k_next": INT,
-    "csv_bytes": INT,
     "columns": Seq(STR),
     "latest": Keys({name: Named(NUMBER) for name in UNIT_ORDER}),
     "hooks": HOOKS_STATE,
@@ -54,11 +56,11 @@ class CheckpointError(ValueError):
 @dataclass(frozen=True)
 class Checkpoint:
     """What a checkpoint holds: the master's state (:data:`MASTER_STATE`, checked), each unit's
-    serialized FMU state, and the time-series bytes up to it."""
+    serialized FMU state, and the time series' rows up to it (floats, one column per name of ``columns``)."""
 
     master: dict[str, Any]
     units: dict[str, bytes]
-    csv: bytes
+    rows: np.ndarray
 
     @property
     def k_next(self) -> int:
@@ -82,10 +84,10 @@ class Checkpointer:
     def due(self, k_next: int) -> bool:
         return k_next % self.every_steps == 0 and k_next < self.total_steps
 
-    def write(self, *, k_next: int, unit_states: Mapping[str, bytes], master: Mapping[str, Any], csv_bytes: int) -> None:
+    def write(self, *, k_next: int, unit_states: Mapping[str, bytes], master: Mapping[str, Any]) -> None:
         """Replace ``out_dir/checkpoint`` atomically (written beside it, then renamed)."""
         state = MASTER_STATE.dump({"version": CHECKPOINT_VERSION, "scenario": self.name, "fingerprint": self.fingerprint,
-                                   "k_next": k_next, "csv_bytes": csv_bytes, **master}, "master")
+                                   "k_next": k_next, **master}, "master")
         tmp = self.out_dir / f".{CHECKPOINT_DIR}.tmp"
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()
@@ -130,13 +132,15 @@ def read_checkpoint(run_dir: Path, plan: RunPlan) -> Checkpoint:
         raise CheckpointError(f"{where}: checkpoint at t = {master['k_next'] * STEP_S:.0f} s is outside the scenario")
     try:
         states = {name: (where / f"{name}.fmustate").read_bytes() for name in UNIT_ORDER}
-        with open(Path(run_dir) / "timeseries.csv", "rb") as fh:
-            csv = fh.read(master["csv_bytes"]) if master["csv_bytes"] >= 0 else b""
-    except OSError as exc:
+        series = read_time_series(Path(run_dir) / SERIES_DIR)
+    except (OSError, SeriesError) as exc:
         raise CheckpointError(f"{where}: no usable checkpoint ({type(exc).__name__}: {exc})") from None
-    if len(csv) != master["csv_bytes"]:
-        raise CheckpointError(f"{where}: timeseries.csv is shorter than at the checkpoint")
-    return Checkpoint(master, states, csv)
+    if list(series) != master["columns"]:
+        raise CheckpointError(f"{where}: the time series' columns are not those of the checkpoint")
+    if series["time"].size < master["k_next"]:
+        raise CheckpointError(f"{where}: the time series holds {series['time'].size} rows, the checkpoint is at row {master['k_next']}")
+    rows = np.column_stack([series[n][:master["k_next"]] for n in series])
+    return Checkpoint(master, states, rows)
 
 
 __all__ = ["CHECKPOINT_DIR", "CHECKPOINT_VERSION", "Checkpoint", "CheckpointError", "Checkpointer", "MASTER_FILE", "MASTER_STATE",

@@ -19,11 +19,10 @@ run's (tested).
 
 from __future__ import annotations
 
-import operator
 import signal
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from operator import itemgetter
 from pathlib import Path
@@ -39,10 +38,10 @@ from master.engine.fmi import FmuUnit, UnitError
 from master.experiment.foreign import fmu_identity
 from master.experiment.plan import RunPlan
 from master.results.summary import RunInfo, summarize, write_summary
-from master.results.timeseries import TimeSeriesWriter, read_time_series
+from master.results.timeseries import REAL, SERIES_DIR, Column, PART_ROWS, SeriesWriter, TIME_COLUMN, parts_of, read_time_series
 from master.experiment.scenario import Scenario
 from master.experiment.schema import INTERFACES, STEP_S
-from master.truth.geometry import DERIVED_COLUMNS, TruthGeometry
+from master.truth.geometry import DERIVED, DERIVED_COLUMNS, TruthGeometry
 
 
 class RunStopped(Exception):
@@ -58,8 +57,8 @@ class RunResult:
     """The time series as :func:`master.results.timeseries.read_time_series` reads it from ``out_dir`` (None: no time series)."""
 
     def time_series(self) -> dict[str, np.ndarray]:
-        """:attr:`series`, else ``out_dir``/timeseries.csv read back."""
-        return self.series if self.series is not None else read_time_series(self.out_dir / "timeseries.csv")
+        """:attr:`series`, else the record of ``out_dir`` read back."""
+        return self.series if self.series is not None else read_time_series(self.out_dir)
 
 
 class _StopRequest:
@@ -189,9 +188,9 @@ class CoSimulation:
             self.wiring[name].pull(self.latest[name])
 
     @property
-    def recorded(self) -> list[str]:
-        """Every output of every unit, in unit order: the recorded columns."""
-        return [n for name in UNIT_ORDER for n in self.wiring[name].output_names]
+    def recorded(self) -> dict[str, list[str]]:
+        """Every output of every unit by unit, in unit order: the recorded columns."""
+        return {name: list(self.wiring[name].output_names) for name in UNIT_ORDER}
 
     def step(self, k: int) -> float:
         """Advance every unit from t_k to t_k+1; returns t_k+1 (s)."""
@@ -241,40 +240,65 @@ class CoSimulation:
 
 
 class Recorder:
-    """The time series of a run: per step the time, every unit's outputs and the truth-derived
-    columns (:class:`master.truth.geometry.TruthGeometry`, made from the plan alone)."""
+    """The time series of a run (:class:`master.results.timeseries.SeriesWriter`): per step the time
+    and every unit's outputs, put into the row buffer as they come; the truth-derived columns
+    (:class:`master.truth.geometry.TruthGeometry`, made from the plan alone) filled in for the rows
+    of a part at once, when it is cut (every simulated hour, at each checkpoint, at the end)."""
 
-    def __init__(self, path: Path, recorded: list[str], truth: TruthGeometry, *, rows_expected: int = 0):
-        self.path = Path(path)
+    def __init__(self, directory: Path, recorded: Mapping[str, Sequence[str]], truth: TruthGeometry, *, rows_expected: int = 0,
+                 metadata: Mapping[str, str] | None = None):
+        self.directory = Path(directory)
         self.rows_expected = rows_expected
-        self.recorded = list(recorded)
-        self._recorded_of = (operator.itemgetter(*self.recorded) if len(self.recorded) > 1  # row -> their values, a tuple
-                             else lambda row: tuple(map(row.__getitem__, self.recorded)))
+        self.metadata = dict(metadata or {})
+        self._recorded_by_unit = {name: list(names) for name, names in recorded.items()}
+        self._by_unit = [(name, _gather(tuple(names))) for name, names in recorded.items() if names]
+        self.recorded = [n for names in recorded.values() for n in names]
         self.columns = ["time", *self.recorded, *DERIVED_COLUMNS]
+        self._derived_from = len(self.columns) - len(DERIVED_COLUMNS)
         self.truth = truth
-        self._writer: TimeSeriesWriter | None = None
+        self._writer: SeriesWriter | None = None
+
+    def _column_specs(self) -> list[Column]:
+        outputs = [(n, INTERFACES[unit][n]) for unit, names in self._recorded_by_unit.items() for n in names]
+        return [TIME_COLUMN, *(Column(n, v.type, v.unit, v.description) for n, v in outputs),
+                *(Column(n, REAL, unit, meaning) for n, (unit, meaning) in DERIVED.items())]
 
     def open(self, *, resume: Checkpoint | None = None) -> None:
-        """Start the file; on resumption, with the rows up to the checkpoint as they were."""
-        self._writer = TimeSeriesWriter(self.path, self.columns, rows_expected=self.rows_expected)
-        if resume is not None:
-            self._writer.append_rows(resume.csv, rows=resume.k_next)
+        """Start the record; on resumption, with the rows up to the checkpoint as they were."""
+        self._writer = SeriesWriter(self.directory, self._column_specs(), rows_expected=self.rows_expected, metadata=self.metadata)
+        self._writer.start(resume.rows if resume is not None else None)
 
-    def write(self, t_s: float, row: Mapping[str, Any]) -> None:
-        self._writer.write((t_s, *self._recorded_of(row), *self.truth.derive(t_s, row)))
+    def write(self, t_s: float, latest: Mapping[str, Mapping[str, Any]]) -> None:
+        """Record the step ending at ``t_s`` from each unit's latest outputs; a part every simulated hour."""
+        w = self._writer
+        w.put((t_s, *(x for name, gather in self._by_unit for x in gather(latest[name]))))
+        if w.rows - w.cut_at >= PART_ROWS:
+            self.flush()
 
     def series(self) -> dict[str, np.ndarray] | None:
-        """The rows of the file as columns of floats, from memory (None before :meth:`open`)."""
+        """The rows so far as columns of floats, from memory (None before :meth:`open`)."""
         return self._writer.series() if self._writer is not None else None
 
     def flush(self) -> int:
-        """Flush to disk; returns the file's size (bytes)."""
-        self._writer.flush()
-        return self.path.stat().st_size
+        """Derive the truth columns of the rows not yet on disk and write them as a part; returns the rows on disk."""
+        w = self._writer
+        if w.rows > w.cut_at:
+            rows = w.values[w.cut_at:w.rows]
+            rows[:, self._derived_from:] = self.truth.derive_rows({n: rows[:, k] for k, n in enumerate(self.columns[:self._derived_from])})
+            w.cut()
+        return w.cut_at
 
     def close(self) -> None:
+        """Write what is left and compact the record into one file."""
         if self._writer is not None:
-            self._writer.close()
+            self.flush()
+            self._writer.compact()
+
+
+def _series_metadata(plan: RunPlan) -> dict[str, str]:
+    """The schema metadata of a run's record: the scenario, its epoch, the step and the seed."""
+    epoch = plan.parameter("orbit", "epoch_utc")
+    return {"scenario": plan.name, "epoch_utc": str(epoch), "step_s": repr(STEP_S), "seed": str(plan.scenario.seed)}
 
 
 def _unit_record(plan: RunPlan, name: str, path: Path) -> dict[str, Any]:
@@ -289,7 +313,8 @@ def _unit_record(plan: RunPlan, name: str, path: Path) -> dict[str, Any]:
 def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = False, fail_at_step: int | None = None,
                  resume_from: Path | None = None, checkpoints: bool = True,
                  fmu_paths: Mapping[str, Path], on_start: Callable[[], None] | None = None) -> RunResult:
-    """Run a scenario (or its plan) into ``out_dir``: timeseries.csv, summary.json (the plots: the caller).
+    """Run a scenario (or its plan) into ``out_dir``: the time series (``timeseries/``,
+    :mod:`master.results.timeseries`), summary.json (the plots: the caller).
 
     ``fail_at_step`` is a test hook: raise a UnitError as if the taff unit failed at that step.
     ``resume_from``: a run directory with a checkpoint of this scenario; the run continues from it
@@ -323,8 +348,8 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
     bar = None
     try:
         sim.setup()
-        recorder = Recorder(out_dir / "timeseries.csv", sim.recorded, TruthGeometry(roe_nominal_m=np.array(plan.roe_nominal_m)),
-                            rows_expected=steps)
+        recorder = Recorder(out_dir / SERIES_DIR, sim.recorded, TruthGeometry(roe_nominal_m=np.array(plan.roe_nominal_m)),
+                            rows_expected=steps, metadata=_series_metadata(plan))
         k_first = 0
         if resumed is not None:
             if resumed.master["columns"] != recorder.columns:
@@ -342,12 +367,12 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
             if fail_at_step is not None and k == fail_at_step:
                 raise UnitError("taff", "fmi2DoStep", sim.t0_s + k * sim.h_s, "Error (injected by test)")
             t_next = sim.step(k)
-            recorder.write(t_next, sim.row())
+            recorder.write(t_next, sim.latest)
             t_reached = t_next
             if checkpointer is not None and checkpointer.due(k + 1):
-                size = recorder.flush()
+                recorder.flush()
                 unit_states, master = sim.state()
-                checkpointer.write(k_next=k + 1, unit_states=unit_states, csv_bytes=size,
+                checkpointer.write(k_next=k + 1, unit_states=unit_states,
                                    master={**master, "columns": recorder.columns})
             if stop.reason:
                 raise RunStopped(stop.reason)
@@ -369,7 +394,7 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
     wall = time.perf_counter() - wall0
     unit_time = {**sim.unit_time_s, "master": max(0.0, wall - sum(sim.unit_time_s.values()))}
     if status != "completed":
-        message = f"{message}; stopped at t = {t_reached:.0f} s (day {t_reached / 86400:.3f}); rows up to there are in {out_dir / 'timeseries.csv'}"
+        message = f"{message}; stopped at t = {t_reached:.0f} s (day {t_reached / 86400:.3f}); rows up to there are in {out_dir / SERIES_DIR}"
     info = RunInfo(
         scenario=plan.name,
         days_planned=plan.scenario.days,
@@ -387,11 +412,10 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
     )
     summary = {"scenario": plan.name, "status": status, "message": message, "stopped_at_s": t_reached, "wall_time_s": wall,
                "units": units, "checkpoints": checkpoint_note, "data_notes": list(info.data_notes)}
-    csv_path = out_dir / "timeseries.csv"
-    # the rows as the file holds them, from memory; read back only when the recorder never opened it (a file of another run)
+    # the rows as the record holds them, from memory; read back only when the recorder never opened it (a record of another run)
     series = recorder.series() if recorder is not None else None
-    if series is None and csv_path.exists():
-        series = read_time_series(csv_path)
+    if series is None and parts_of(out_dir / SERIES_DIR):
+        series = read_time_series(out_dir)
     if series is not None and series["time"].size:
         summary = summarize(series, info)
     write_summary(out_dir / "summary.json", summary)

@@ -78,12 +78,12 @@ def write_report(run_dir: Path, *, command: str = "", series: dict[str, np.ndarr
     """Write report.md and the plots (fig7.png, errors.png) of a run directory; returns the report path.
 
     ``series``: the run's time series if the caller has it (:attr:`master.engine.cosim.RunResult.series`),
-    else read from ``run_dir``/timeseries.csv.
+    else read from the record of ``run_dir`` (``timeseries/``).
     """
     run_dir = Path(run_dir)
     run_info = json.loads((run_dir / "summary.json").read_text())
     if series is None:
-        series = read_time_series(run_dir / "timeseries.csv")
+        series = read_time_series(run_dir)
     # every figure is recomputed from the time series; summary.json gives only the run's facts
     summary = summarize(series, RunInfo(
         scenario=run_info.get("scenario", ""),
@@ -120,7 +120,7 @@ def write_report(run_dir: Path, *, command: str = "", series: dict[str, np.ndarr
     lines += _units_section(summary.get("units", {}), summary.get("checkpoints", ""))
     lines += [
         "",
-        "All figures below are computed from `timeseries.csv` by `taff report` (navigation after the filter's",
+        "All figures below are computed from the time series (`timeseries/`) by `taff report` (navigation after the filter's",
         "first convergence, control after the first orbit).",
         "",
         "## Table 1: observer performance (RMS of the ROE error)",

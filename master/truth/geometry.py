@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import operator
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import brahe
@@ -93,6 +94,10 @@ _TRUE_ECEF_STATES = operator.itemgetter(*(f"{who}_{q}_ecef_{a}" for who in ("cha
 _NAV_POSITIONS = operator.itemgetter(*(f"{who}_nav_r_ecef_{a}" for who in ("leader", "chaser") for a in ("x", "y", "z")))
 """The leader's then the chaser's navigation-solution position (m) out of a row."""
 _ROE_ESTIMATE = operator.itemgetter(*(f"roe_est_{c}" for c in ROE))
+INPUTS = (*(f"{who}_{q}_{f}_{a}" for who in ("leader", "chaser") for f in ("eci", "ecef") for q in ("r", "v") for a in ("x", "y", "z")),
+          *(f"{who}_nav_r_ecef_{a}" for who in ("leader", "chaser") for a in ("x", "y", "z")), "leader_nav_valid", "chaser_nav_valid",
+          *(f"roe_est_{c}" for c in ROE))
+"""The units' outputs :meth:`TruthGeometry.derive` reads."""
 
 
 def _koe(row: dict, who: str) -> np.ndarray:
@@ -162,6 +167,16 @@ class TruthGeometry:
         ctrl = dr - position @ self.roe_nominal_m
         roe_mean = mean_roe_of_state_pair(chaser, leader)
         return [*roe_true.tolist(), *gps, *filt.tolist(), *ctrl.tolist(), u, *roe_mean]
+
+    def derive_rows(self, columns: Mapping[str, np.ndarray]) -> np.ndarray:
+        """:meth:`derive` of many rows at once: ``columns`` by name (the units' outputs, one array each),
+        the result one row of :data:`DERIVED_COLUMNS` per row, each as :meth:`derive` gives it."""
+        names = [n for n in INPUTS if n in columns]
+        values = np.column_stack([columns[n] for n in names]).tolist() if names else []
+        out = np.empty((len(values), len(DERIVED_COLUMNS)))
+        for k, row in enumerate(values):
+            out[k] = self.derive(0.0, dict(zip(names, row)))
+        return out
 
 
 __all__ = ["DERIVED", "DERIVED_COLUMNS", "TruthGeometry", "argument_of_latitude_rad", "hill_rows", "hill_state_matrix",
