@@ -64,13 +64,6 @@ def _fmu_units(fmus: Sequence[str]) -> dict[str, str]:
     return units
 
 
-def _build_project_units(command: str, plan) -> dict:
-    """The project's FMUs the plan runs, built where stale, saying so (raises BuildError: main's one line)."""
-    from master.fmutools.build import project_fmus
-
-    return project_fmus(plan.project_units(), log=lambda line: print(f"taff {command}: {line}", file=sys.stderr))
-
-
 def _plan_or_none(command: str, scenario):
     """The run plan of a scenario, or None after printing one line per problem of an FMU given
     for a unit (nothing is instantiated)."""
@@ -107,8 +100,8 @@ def _add_fmu_option(parser: argparse.ArgumentParser) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from master.engine.cosim import run_scenario
-    from master.reports.run_report import write_report
+    from master import api
+    from master.results.timeseries import CSV_NAME, SERIES_DIR
 
     scenario = _scenario_or_none("run", args.scenario, args.days, args.fmu)
     if scenario is None:
@@ -117,30 +110,21 @@ def _run(args: argparse.Namespace) -> int:
     if plan is None:
         return 2
     out = args.out or f"runs/{scenario.name}"
-    project = _build_project_units("run", plan)
 
-    def started() -> None:
+    def started(plan) -> None:
         print(f"taff run: {scenario.name}, {scenario.days:g} days ({scenario.steps} steps of 10 s) -> {out}", file=sys.stderr)
         if plan.checkpoint_blocker():
             print(f"taff run: checkpoints off: {plan.checkpoint_blocker()}", file=sys.stderr)
         for note in scenario.data_notes():
             print(f"taff run: {note} (summary.json data_notes)", file=sys.stderr)
 
-    from master.engine.cosim import CheckpointError
-
     try:
-        result = run_scenario(plan, out, quiet=args.quiet, resume_from=args.resume, on_start=started, fmu_paths=project)
-    except CheckpointError as exc:
+        result = api.run(plan, out=out, quiet=args.quiet, resume=args.resume, csv=args.csv, on_start=started,
+                         command=" ".join(["taff", "run", *(sys.argv[2:] if len(sys.argv) > 2 else [])]),
+                         log=lambda line: print(f"taff run: {line}", file=sys.stderr))
+    except api.CheckpointError as exc:
         print(f"taff run: cannot resume: {exc}", file=sys.stderr)
         return 2
-    report = write_report(result.out_dir, command=" ".join(["taff", "run", *(sys.argv[2:] if len(sys.argv) > 2 else [])]),
-                          series=result.series)
-    written = "timeseries/"
-    if args.csv and result.series is not None:
-        from master.results.timeseries import CSV_NAME, write_csv
-
-        write_csv(result.out_dir / CSV_NAME, result.out_dir)
-        written += f", {CSV_NAME}"
     s = result.summary
     if result.status != "completed":
         print(f"taff run: {s.get('message')}", file=sys.stderr)
@@ -159,7 +143,8 @@ def _run(args: argparse.Namespace) -> int:
         times = ", ".join(f"{t:.0f}" for t in refused["at_s"])
         print(f"taff run: the flight software refused {refused['count']} telecommand set(s), at t = {times} s "
               "(flag TELECOMMAND_REFUSED; the previous set stayed in force)", file=sys.stderr)
-    print(f"results: {result.out_dir}/{written}, summary.json, {report.name}, fig7.png, errors.png", file=sys.stderr)
+    written = f"{SERIES_DIR}/" + (f", {CSV_NAME}" if (result.out_dir / CSV_NAME).is_file() and args.csv else "")
+    print(f"results: {result.out_dir}/{written}, summary.json, report.md, fig7.png, errors.png", file=sys.stderr)
     return {"completed": 0, "interrupted": 130}.get(result.status, 1)
 
 

@@ -97,8 +97,9 @@ RECORDED_ISL_OUTAGE = "4000-4300"  # leader's solution missing: NaN inputs, lead
 
 @pytest.fixture(scope="session")
 def recorded_taff_run(tmp_path_factory):
-    """(scenario, timeseries.csv path, its rows) of a short fmpy-master run (module docstring)."""
+    """(scenario, its time series exported as CSV, the CSV's rows) of a short fmpy-master run (module docstring)."""
     from master.engine.cosim import run_scenario
+    from master.results.timeseries import CSV_NAME, write_csv
     from master.experiment.scenario import load_scenario
 
     base = load_scenario("tandemx_n3").with_days(0.1)
@@ -113,10 +114,11 @@ def recorded_taff_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("fmpy_run")
     result = run_scenario(scenario, out, quiet=True, fmu_paths=project_fmus())
     assert result.status == "completed", result.summary.get("message")
-    with open(out / "timeseries.csv", newline="", encoding="utf-8") as f:
+    csv_path = write_csv(out / CSV_NAME, out)  # what the external hosts read
+    with open(csv_path, newline="", encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == scenario.steps
-    return scenario, out / "timeseries.csv", rows
+    return scenario, csv_path, rows
 
 
 # --------------------------------------------------------------------------- test tiers

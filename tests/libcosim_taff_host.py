@@ -3,7 +3,7 @@ recorded time series; a stand-alone script, run in its own process by tests/test
 
     python tests/libcosim_taff_host.py SPEC.json RESULT.json
 
-SPEC.json holds ``fmu`` (path), ``csv`` (a run's timeseries.csv), ``step_s`` (10.0), ``steps``,
+SPEC.json holds ``fmu`` (path), ``csv`` (a run's time series exported as CSV), ``step_s`` (10.0), ``steps``,
 ``initial`` {variable: value} (parameters and telecommands, set before initialisation, as the
 master sets them), ``inputs`` {taff input: csv column} (the master's connections into taff) and
 ``outputs`` [taff outputs to record].  Timing, as in the fmpy master: at step k the FMU's

@@ -6,7 +6,7 @@
 Each case is a scenario shortened to a fraction of a day that still holds what it is there
 for: the first in-plane pair of ``tandemx_n3`` (M1 at 4895 s, M2 at 7744 s), an ISL outage
 ending just before that M2 (``faults/pair_events``), the measurement-level GNSS model.  The
-reference is each case's ``timeseries.csv`` (gzipped, ``tests/data/reference/``) and a
+reference is each case's time series as CSV (``taff export-csv``, gzipped, ``tests/data/reference/``) and a
 tolerance per column (``tolerances.json``), so that the verdict holds on any machine:
 
 - every discrete column (the units' integer and boolean outputs: state-machine states, command
@@ -115,7 +115,7 @@ def family(column: str) -> str:
 
 
 def run_cases(work: Path) -> dict[str, Path]:
-    """Run every case into ``work``; the path of each one's ``timeseries.csv``."""
+    """Run every case into ``work``; each one's run directory."""
     from master.engine.cosim import run_scenario
     from master.fmutools.build import project_fmus
     from master.experiment.scenario import load_scenario
@@ -125,12 +125,12 @@ def run_cases(work: Path) -> dict[str, Path]:
         result = run_scenario(load_scenario(name).with_days(days), work / name.replace("/", "_"), quiet=True, checkpoints=False, fmu_paths=project_fmus())
         if result.status != "completed":
             raise RuntimeError(f"{name}: {result.status}: {result.summary.get('message')}")
-        out[case_key(name, days)] = result.out_dir / "timeseries.csv"
+        out[case_key(name, days)] = result.out_dir
     return out
 
 
 def read_series(path: Path) -> dict[str, np.ndarray]:
-    """A time series (``.csv`` or ``.csv.gz``) as columns of floats."""
+    """A time series (a run directory, a ``.csv`` or ``.csv.gz`` file) as columns of floats."""
     from master.results.timeseries import read_time_series
 
     if path.suffix != ".gz":
@@ -189,7 +189,7 @@ def _run_under(kernel: str, env: dict[str, str], work: Path) -> dict[str, Path]:
     out = work / kernel
     full = {k: v for k, v in os.environ.items() if k not in {"OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES"}}
     subprocess.run([sys.executable, __file__, "--run-into", str(out)], env={**full, **env}, check=True, cwd=ROOT)
-    return {case_key(n, d): out / n.replace("/", "_") / "timeseries.csv" for n, d in CASES}
+    return {case_key(n, d): out / n.replace("/", "_") for n, d in CASES}
 
 
 def measure_tolerances(runs: dict[str, dict[str, Path]]) -> dict:
@@ -229,13 +229,14 @@ def measure_tolerances(runs: dict[str, dict[str, Path]]) -> dict:
 
 def record() -> int:
     from master.results.provenance import commit, cpu_name
+    from master.results.timeseries import csv_rows
 
     REFERENCE_DIR.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="taff-reference-") as tmp:
         runs = {kernel: _run_under(kernel, env, Path(tmp)) for kernel, env in KERNEL_SETS.items()}
         measured = measure_tolerances(runs)
         for name, days in CASES:
-            data = runs["default"][case_key(name, days)].read_bytes()
+            data = "".join(",".join(row) + "\n" for row in csv_rows(runs["default"][case_key(name, days)])).encode()
             case_file(name, days).write_bytes(gzip.compress(data, compresslevel=9, mtime=0))
     record = {
         "made_with": "python tests/reference_runs.py --record",

@@ -15,7 +15,7 @@ from master.experiment.faults import parse_faults
 from master.experiment.plan import RunPlan
 from master.results.timeseries import read_time_series
 from master.experiment.scenario import load_scenario
-from series_check import assert_series_is_the_files
+from series_check import assert_same_records, assert_series_is_the_files
 
 pytestmark = pytest.mark.closedloop
 
@@ -48,15 +48,13 @@ def test_resume_from_the_last_completed_orbit_is_bit_for_bit(tmp_path, built):
     assert master["k_next"] == 569
     resumed = run_scenario(scenario, tmp_path / "run", quiet=True, resume_from=tmp_path / "run", fmu_paths=project_fmus())
     assert resumed.status == "completed"
-    a = (tmp_path / "whole" / "timeseries.csv").read_bytes()
-    b = (tmp_path / "run" / "timeseries.csv").read_bytes()
-    assert a == b
+    assert_same_records(tmp_path / "whole", tmp_path / "run")
     # summary.json from the rows in memory, the resumed run's first 569 parsed from the checkpoint: as from the file
     assert_series_is_the_files(whole)
     assert_series_is_the_files(resumed)
     wall = ("wall_time_s", "unit_time_s")
     assert {k: v for k, v in resumed.summary.items() if k not in wall} == {k: v for k, v in whole.summary.items() if k not in wall}
-    series = read_time_series(tmp_path / "run" / "timeseries.csv")
+    series = read_time_series(tmp_path / "run")
     # the faults were exercised after the checkpoint: maneuvers executed at half their size, a refusal
     assert series["tc_refused_count"][-1] == 1 and resumed.summary["telecommands_refused"]["at_s"] == [7000.0]
     commanded = {int(i): np.hypot.reduce([series[f"cmd_dv_rtn_{c}"][k] for c in "rtn"])
@@ -101,7 +99,7 @@ def test_an_exception_inside_a_slave_stops_the_run_naming_unit_and_time(tmp_path
     assert result.status == "failed"
     message = result.summary["message"]
     assert "unit 'orbit' failed in fmi2DoStep at t = 3000.0 s: status Discard" in message
-    series = read_time_series(tmp_path / "failed" / "timeseries.csv")
+    series = read_time_series(tmp_path / "failed")
     assert series["time"].size == 300 and series["time"][-1] == 3000.0
     monkeypatch.setattr(model.OrbitModel, "update", original)
     assert run_scenario(scenario.with_days(0.01), tmp_path / "again", quiet=True, fmu_paths=project_fmus()).status == "completed"

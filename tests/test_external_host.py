@@ -3,7 +3,7 @@ estimates of the fmpy master, fed with the navigation time series that master re
 
 A short closed loop (tandemx_n3, 0.1 day, with a ground maneuver and an ISL outage pulled into
 it so that the a-priori inputs and the invalid-leader path are exercised; ``recorded_taff_run`` of
-tests/conftest.py) runs through the fmpy master; its timeseries.csv (written with repr(float), so
+tests/conftest.py) runs through the fmpy master; its time series exported as CSV (repr(float), so
 every value round-trips exactly) feeds taff.fmu in libcosimpy step by step at 10 s.  The inputs
 are the ones the master connects into taff (master/experiment/connections.py), the initial values the ones
 the master sets from the scenario.

@@ -268,7 +268,7 @@ def test_fault_scenario_behaves_as_documented(fault_runs, path):
     scenario = load_scenario(path)
     assert scenario.faults and scenario.days <= 1.0
     result = run_scenario(scenario, fault_runs / path.stem, quiet=True, fmu_paths=project_fmus())
-    series = read_time_series(fault_runs / path.stem / "timeseries.csv")
+    series = read_time_series(fault_runs / path.stem)
     for fault in scenario.faults:
         row = assess(path.stem, series, fault, status=result.status, orbit_s=RunPlan.from_scenario(scenario).orbit_s)
         assert row.passed, (fault.label, row.checks, row.did)

@@ -33,6 +33,7 @@ from fmpy import read_model_description
 from fmpy.ssp.ssd import read_ssd
 
 from foreign_fmus import corrupt, replace_member, rewrite_model_description, variable
+from series_check import assert_same_records
 from master.cli import main as taff_main
 from master.experiment.connections import UNIT_ORDER
 from master.engine.cosim import run_scenario
@@ -101,7 +102,7 @@ def hold_run(tmp_path_factory, built, hold_fmu):
     (where / "hold.toml").write_text(HOLD_SCENARIO)
     out = where / "run"
     rc = taff_main(["run", str(where / "hold.toml"), "--quiet", "--out", str(out)])
-    return rc, out, json.loads((out / "summary.json").read_text()), read_time_series(out / "timeseries.csv")
+    return rc, out, json.loads((out / "summary.json").read_text()), read_time_series(out)
 
 
 def test_the_hold_fmu_passes_the_check_with_what_it_lacks_listed(capsys, hold_fmu):
@@ -130,7 +131,7 @@ def test_the_testbed_runs_the_hold_fmu_and_says_which_fmu_ran(hold_run, hold_fmu
     assert np.all(np.isnan(series["roe_est_da"])) and summary["filter_convergence_time_s"] is None
     assert "valid_steps" not in series  # its own output is not recorded
     # a run as complete as any other, except the checkpoints it cannot give
-    for name in ("timeseries.csv", "report.md", "fig7.png", "errors.png"):
+    for name in ("timeseries/part-0000000.parquet", "report.md", "fig7.png", "errors.png"):
         assert (out / name).stat().st_size > 0
     assert summary["checkpoints"].startswith("off:") and "canGetAndSetFMUstate" in summary["checkpoints"]
     assert not (out / "checkpoint").exists()
@@ -240,7 +241,7 @@ def test_the_own_fmus_copied_elsewhere_give_the_same_bytes_and_resume(capsys, tm
     assert rc_a == rc_b == 0
     assert asked == ["orbit"]  # the project's own build only for the unit no FMU replaces
     assert any("taff unit" in line and str(copies["taff"]) in line for line in err)
-    assert (tmp_path / "default" / "timeseries.csv").read_bytes() == (tmp_path / "copy" / "timeseries.csv").read_bytes()
+    assert_same_records(tmp_path / "default", tmp_path / "copy")
     units = json.loads((tmp_path / "copy" / "summary.json").read_text())["units"]
     for unit, copy in copies.items():
         assert units[unit]["foreign"] and units[unit]["fmu"] == shown_path(copy) and units[unit]["sha256"] == file_sha256(built[unit])
@@ -252,7 +253,7 @@ def test_the_own_fmus_copied_elsewhere_give_the_same_bytes_and_resume(capsys, tm
     assert failed.status == "failed"
     resumed = run_scenario(plan, tmp_path / "resumed", quiet=True, resume_from=tmp_path / "resumed", fmu_paths=project_fmus())
     assert resumed.status == "completed"
-    assert (tmp_path / "resumed" / "timeseries.csv").read_bytes() == (tmp_path / "copy" / "timeseries.csv").read_bytes()
+    assert_same_records(tmp_path / "resumed", tmp_path / "copy")
 
 
 # --------------------------------------------------------------------------- FMUs that do not conform

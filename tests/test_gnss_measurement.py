@@ -383,7 +383,7 @@ def test_closed_loop_through_the_master_with_the_measurement_model(tmp_path, bui
     result = run_scenario(load_scenario("tandemx_n3_gnss_measurement").with_days(0.05), tmp_path, quiet=True,
                           checkpoints=False, fmu_paths=project_fmus())
     assert result.status == "completed"
-    s = read_time_series(tmp_path / "timeseries.csv")
+    s = read_time_series(tmp_path)
     for who in ("leader", "chaser"):
         assert np.all((s[f"{who}_sats_used"] >= 4) & (s[f"{who}_sats_used"] <= 8))
         # valid exactly when the geometry passes the PDOP limit (6); it does almost always

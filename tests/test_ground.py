@@ -53,10 +53,10 @@ def test_announced_ahead_the_pairs_keep_clear_of_the_ground_burn(tmp_path, built
     paths = {name: built_fmu(name) for name in UNIT_ORDER}
     base = load_scenario("tandemx_n3").with_days(0.3)
     calm = dataclasses.replace(base, orbit={**base.orbit, "ground_man_interval": 0.0})
-    t1, t2 = _pairs(read_time_series(run_scenario(calm, tmp_path / "calm", quiet=True, fmu_paths=paths).out_dir / "timeseries.csv"))[0]
+    t1, t2 = _pairs(read_time_series(run_scenario(calm, tmp_path / "calm", quiet=True, fmu_paths=paths).out_dir))[0]
     epoch = 0.5 * (t1 + t2)
     ahead = dataclasses.replace(base, orbit={**base.orbit, "ground_man_first": epoch}, ground={**base.ground, "announce_lead_s": 21600.0})
-    series = read_time_series(run_scenario(ahead, tmp_path / "ahead", quiet=True, fmu_paths=paths).out_dir / "timeseries.csv")
+    series = read_time_series(run_scenario(ahead, tmp_path / "ahead", quiet=True, fmu_paths=paths).out_dir)
     lead = 600.0
     pairs = _pairs(series)
     assert pairs and all(not a - lead <= epoch <= b for a, b in pairs)

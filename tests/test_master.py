@@ -18,8 +18,8 @@ from master.cli import main as taff_main
 from master.experiment.connections import CONNECTIONS, UNIT_ORDER
 from master.engine.cosim import run_scenario
 from master.fmutools.build import project_fmus
-from master.results.timeseries import read_time_series
-from series_check import assert_series_is_the_files
+from master.results.timeseries import SERIES_DIR, parts_of, read_time_series
+from series_check import assert_same_records, assert_series_is_the_files
 from master.experiment.plan import RunPlan
 from master.experiment.scenario import ScenarioError, load_scenario
 from master.experiment.schema import SCHEMA
@@ -37,7 +37,7 @@ def one_orbit(tmp_path_factory, built_fmu):
     out = tmp_path_factory.mktemp("one_orbit")
     scenario = load_scenario("tandemx_n3").with_days(1.2 * ORBIT_DAYS)
     result = run_scenario(scenario, out, quiet=True, fmu_paths=project_fmus())
-    return result, read_time_series(out / "timeseries.csv")
+    return result, read_time_series(out)
 
 
 def test_one_orbit_closed_loop_converges_and_commands(one_orbit):
@@ -71,7 +71,7 @@ def test_determinism_same_seed_same_bits(tmp_path, one_orbit, built_fmu):
     scenario = load_scenario("tandemx_n3").with_days(0.02)
     a = run_scenario(scenario, tmp_path / "a", quiet=True, fmu_paths=project_fmus())
     b = run_scenario(scenario, tmp_path / "b", quiet=True, fmu_paths=project_fmus())
-    assert (tmp_path / "a" / "timeseries.csv").read_bytes() == (tmp_path / "b" / "timeseries.csv").read_bytes()
+    assert_same_records(tmp_path / "a", tmp_path / "b")
     assert a.status == b.status == "completed"
 
 
@@ -80,7 +80,7 @@ def test_a_failing_unit_stops_the_run_naming_it_and_keeps_the_rows(tmp_path, bui
     result = run_scenario(scenario, tmp_path, quiet=True, fail_at_step=400, fmu_paths=project_fmus())
     assert result.status == "failed"
     assert "unit 'taff'" in result.summary["message"] and "t = 4000.0 s" in result.summary["message"]
-    series = read_time_series(tmp_path / "timeseries.csv")
+    series = read_time_series(tmp_path)
     assert series["time"].size == 400 and series["time"][-1] == 4000.0
     assert_series_is_the_files(result)  # summary.json's figures: from the 400 rows kept in memory
     assert json.loads((tmp_path / "summary.json").read_text())["stopped_at_s"] == 4000.0
@@ -102,36 +102,51 @@ def test_a_unit_discard_is_reported_with_unit_time_and_variable(tmp_path, built_
     assert again.status == "completed"
 
 
+def _run_command(out: Path, days: float, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "master.cli", "run", "--days", repr(days), "--out", str(out), "--quiet", *extra]
+
+
+def _wait_for_part(out: Path, first_row: int, proc, timeout_s: float = 120.0) -> None:
+    """Until the record of ``out`` has a part starting at ``first_row`` or later (the process still running)."""
+    deadline = time.time() + timeout_s
+    while time.time() < deadline and not any(first >= first_row for first, _ in parts_of(out / SERIES_DIR)):
+        assert proc.poll() is None, "the run ended before it could be stopped"
+        time.sleep(0.01)
+
+
 def test_interrupted_run_keeps_its_rows_and_says_where_it_stopped(tmp_path, built_fmu):
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "master.cli", "run", "--days", "1", "--out", str(out), "--quiet"], cwd=REPO, stderr=subprocess.PIPE, text=True)
-    csv = out / "timeseries.csv"
-    deadline = time.time() + 120
-    while time.time() < deadline and (not csv.exists() or csv.stat().st_size < 200_000):
-        time.sleep(0.2)
+    proc = subprocess.Popen(_run_command(out, 1.0), cwd=REPO, stderr=subprocess.PIPE, text=True)
+    _wait_for_part(out, 360, proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted"
-    series = read_time_series(csv)
-    assert series["time"].size > 100 and summary["stopped_at_s"] == series["time"][-1]
+    assert [first for first, _ in parts_of(out / SERIES_DIR)] == [0]  # a clean stop compacts the record
+    series = read_time_series(out)
+    assert series["time"].size > 360 and summary["stopped_at_s"] == series["time"][-1]
     assert summary["days"] == series["time"][-1] / 86400.0  # summary.json from the rows kept in memory: the file's
-    assert "stopped at t =" in err and "timeseries.csv" in err
+    assert "stopped at t =" in err and str(out / SERIES_DIR) in err
 
 
-def test_killed_run_keeps_the_flushed_rows(tmp_path, built_fmu):
-    out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "master.cli", "run", "--days", "1", "--out", str(out), "--quiet"], cwd=REPO, stderr=subprocess.DEVNULL)
-    csv = out / "timeseries.csv"
-    deadline = time.time() + 120
-    while time.time() < deadline and (not csv.exists() or csv.stat().st_size < 400_000):
-        time.sleep(0.2)
+def test_killed_run_keeps_every_whole_hour_and_resumes_to_the_uninterrupted_record(tmp_path, built_fmu):
+    """SIGKILL after the second simulated hour: the record reads up to its last part (an hour, or the
+    checkpoint at the end of orbit 1, row 569), and ``--resume`` continues it to the bits of a run never stopped."""
+    out, days = tmp_path / "run", 0.3
+    proc = subprocess.Popen(_run_command(out, days), cwd=REPO, stderr=subprocess.DEVNULL)
+    _wait_for_part(out, 720, proc)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=60)
-    series = read_time_series(csv)
-    assert series["time"].size >= 360
+    series = read_time_series(out)
+    assert series["time"].size >= 720 + 360
     np.testing.assert_array_equal(series["time"], 10.0 * np.arange(1, series["time"].size + 1))
+    assert [first for first, _ in parts_of(out / SERIES_DIR)][:4] == [0, 360, 569, 720]
+    resumed = subprocess.run(_run_command(out, days, "--resume", str(out)), cwd=REPO, capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    whole = subprocess.run(_run_command(tmp_path / "whole", days), cwd=REPO, capture_output=True, text=True)
+    assert whole.returncode == 0, whole.stderr
+    assert_same_records(out, tmp_path / "whole")
 
 
 BAD_SCENARIOS = {

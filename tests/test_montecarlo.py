@@ -21,6 +21,7 @@ from master.reports.montecarlo_report import METRICS, PERCENTILES, run_name
 from master.campaigns.dispersion import disperse, run_seed
 from master.campaigns.montecarlo import run_campaign
 from master.experiment.scenario import ScenarioError, load_scenario
+from series_check import assert_same_records
 
 pytestmark = pytest.mark.closedloop
 
@@ -255,7 +256,7 @@ def test_a_campaign_runs_the_fmu_given_with_fmu_in_every_run(tmp_path, client, b
         units = json.loads((tmp_path / "given" / run / "summary.json").read_text())["units"]
         assert units["taff"]["foreign"] is True and units["taff"]["fmu"] == shown_path(copy)
         assert not units["orbit"]["foreign"] and not units["gnss"]["foreign"]
-        assert (tmp_path / "given" / run / "timeseries.csv").read_bytes() == (tmp_path / "own" / run / "timeseries.csv").read_bytes()
+        assert_same_records(tmp_path / "given" / run, tmp_path / "own" / run)
 
 
 def test_a_campaign_with_an_fmu_that_does_not_fit_starts_nothing(tmp_path, capsys):

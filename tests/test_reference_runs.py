@@ -53,7 +53,7 @@ def test_the_guard_sees_a_millimetre(tmp_path, built_fmu, tolerances):
     base = load_scenario(name).with_days(days)
     moved = dataclasses.replace(base, orbit={**base.orbit, "roe0_du": base.orbit.get("roe0_du", 65.0) + 1e-3})
     result = run_scenario(moved, tmp_path / "moved", quiet=True, checkpoints=False, fmu_paths=project_fmus())
-    problems = compare(read_series(result.out_dir / "timeseries.csv"), reference(name, days), tolerances, discrete_columns())
+    problems = compare(read_series(result.out_dir), reference(name, days), tolerances, discrete_columns())
     assert any(p.startswith(("chaser_r_eci", "roe_true_du", "roe_est_du")) for p in problems), problems
 
 

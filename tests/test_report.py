@@ -9,7 +9,7 @@ import pytest
 from master.cli import main as taff_main
 from master.engine.cosim import run_scenario
 from master.fmutools.build import project_fmus
-from master.results.timeseries import read_time_series
+from master.results.timeseries import SERIES_DIR, read_table, read_time_series
 from master.experiment.scenario import load_scenario
 
 pytestmark = pytest.mark.closedloop
@@ -34,7 +34,7 @@ def short_run(tmp_path_factory, built_fmu):
 def test_report_figures_are_the_time_series_statistics(short_run):
     assert taff_main(["report", str(short_run)]) == 0
     report = (short_run / "report.md").read_text()
-    series = read_time_series(short_run / "timeseries.csv")
+    series = read_time_series(short_run)
     gps_r = series["gps_err_r"][np.isfinite(series["gps_err_r"])]
     assert _table2_cell(report, "GPS navigation", 2) == pytest.approx((round(gps_r.mean(), 1), round(gps_r.std(), 1)), abs=0.051)
     conv = series["time"][np.argmax(series["filter_converged"] > 0.5)]
@@ -48,18 +48,17 @@ def test_report_figures_are_the_time_series_statistics(short_run):
 
 
 def test_report_follows_an_edited_time_series_not_the_summary(short_run, tmp_path):
-    """Double the radial GPS errors in the CSV: the report's GPS R std doubles; summary.json is untouched."""
+    """Double the radial GPS errors in the record: the report's GPS R std doubles; summary.json is untouched."""
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
     edited = tmp_path / "edited"
-    edited.mkdir()
+    (edited / SERIES_DIR).mkdir(parents=True)
     (edited / "summary.json").write_text((short_run / "summary.json").read_text())
-    lines = (short_run / "timeseries.csv").read_text().splitlines()
-    k = lines[0].split(",").index("gps_err_r")
-    out = [lines[0]]
-    for ln in lines[1:]:
-        cells = ln.split(",")
-        cells[k] = repr(2.0 * float(cells[k]))
-        out.append(",".join(cells))
-    (edited / "timeseries.csv").write_text("\n".join(out) + "\n")
+    table = read_table(short_run)
+    k = table.column_names.index("gps_err_r")
+    table = table.set_column(k, table.schema.field(k), pc.multiply(table.column(k), 2.0))
+    pq.write_table(table, edited / SERIES_DIR / "part-0000000.parquet")
     assert taff_main(["report", str(edited)]) == 0
     before = _table2_cell((short_run / "report.md").read_text(), "GPS navigation", 2)
     after = _table2_cell((edited / "report.md").read_text(), "GPS navigation", 2)

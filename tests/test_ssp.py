@@ -14,7 +14,6 @@ stepping orders do not matter there).
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import subprocess
@@ -33,6 +32,7 @@ from master.fmutools.build import project_fmus
 from master.campaigns.fault_campaign import fault_scenarios
 from master.experiment.plan import RunPlan
 from master.experiment.scenario import SCENARIO_DIR, load_scenario
+from master.results.timeseries import csv_records
 from master.export.ssp import SspExportError, export_ssp, system_structure
 
 pytestmark = pytest.mark.fmu
@@ -189,8 +189,7 @@ def test_libcosim_imports_the_ssp_and_applies_the_bindings(exported, tmp_path):
     steps = 30
     run = run_scenario(scenario.with_days(steps * 10.0 / 86400.0), tmp_path / "fmpy", quiet=True, fmu_paths=project_fmus())
     assert run.status == "completed"
-    with open(tmp_path / "fmpy" / "timeseries.csv", newline="", encoding="utf-8") as f:
-        last = list(csv.DictReader(f))[-1]
+    last = list(csv_records(tmp_path / "fmpy"))[-1]
     names = [f"{w}_r_eci_{a}" for w in ("leader", "chaser") for a in "xyz"]
     proc = subprocess.run([sys.executable, str(SSP_HOST), str(path), str(steps), *(f"orbit:{n}" for n in names)],
                           cwd=tmp_path, capture_output=True, text=True, timeout=300)

@@ -1,16 +1,17 @@
-"""How far apart are two time series?  Per column, the largest difference of two ``timeseries.csv``.
+"""How far apart are two time series?  Per column, the largest difference of two runs' time series.
 
-    python validation/compare_timeseries.py BASE.csv OTHER.csv [--abs 1e-6] [--rel 1e-9]
+    python validation/compare_timeseries.py BASE OTHER [--abs 1e-6] [--rel 1e-9]
                                             [--limited 'roe_est_*'] [--markdown]
 
 For a change that may move last bits ("quantify the largest difference over 10 days and
 keep it below 1 um and 1e-9 of every estimate"), where validation/same_timeseries.py can only say
-"differs".  Both files must have the same columns and times.  For every column it prints the
+"differs".  BASE and OTHER are run directories, their ``timeseries/`` records, Parquet or CSV
+files (``taff export-csv``, validation/replay_taff.py); both must have the same columns and times.  For every column it prints the
 largest absolute difference, the column's scale (its largest magnitude in BASE), their ratio, how
 many rows differ at all and the first time one does.
 
-A column whose every BASE value is written as an integer (states, counters, ids, flags, valid bits)
-is *discrete*: any change in it is a changed decision (a maneuver commanded at another update, a
+A column of Integers or Booleans (a CSV's: whose every BASE value is written as an integer; states,
+counters, ids, flags, valid bits) is *discrete*: any change in it is a changed decision (a maneuver commanded at another update, a
 flag raised at another time) and fails the comparison.  The columns matching ``--limited`` (glob
 patterns, default the estimate ``roe_est_*``) fail it when their largest difference exceeds
 ``--abs`` (in the column's unit) or ``--rel`` times the column's scale.  ``--common`` compares the
@@ -65,7 +66,18 @@ def _value(text: str) -> float:
 
 
 def read_timeseries(path: Path) -> tuple[list[str], np.ndarray, list[bool]]:
-    """Header, values (rows x columns, float) and, per column, whether every value is written as an integer."""
+    """Header, values (rows x columns, float) and, per column, whether it is discrete (an Integer or
+    Boolean of a record; of a CSV, every value written as an integer)."""
+    path = Path(path)
+    if path.suffix != ".csv":
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+        from master.results.timeseries import REAL, columns_of, read_table, table_series
+
+        table = read_table(path)
+        if table.num_columns and not table.num_rows:
+            return list(table.column_names), np.zeros((0, table.num_columns)), [False] * table.num_columns
+        series = table_series(table)
+        return list(series), np.column_stack(list(series.values())), [c.kind != REAL for c in columns_of(table.schema)]
     with path.open(newline="") as fh:
         reader = csv.reader(fh)
         header = next(reader)
@@ -144,8 +156,8 @@ def table(columns: list[ColumnDifference], *, markdown: bool) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("base", type=Path, help="the reference timeseries.csv")
-    parser.add_argument("other", type=Path, help="the timeseries.csv to compare with it")
+    parser.add_argument("base", type=Path, help="the reference time series (a run directory, its timeseries/, a .parquet or .csv file)")
+    parser.add_argument("other", type=Path, help="the time series to compare with it (the same kinds)")
     parser.add_argument("--abs", type=float, default=1e-6, dest="abs_limit", help="largest absolute difference allowed in a limited column (default 1e-6)")
     parser.add_argument("--rel", type=float, default=1e-9, dest="rel_limit", help="largest difference allowed relative to a limited column's scale (default 1e-9)")
     parser.add_argument("--limited", action="append", help="glob pattern of the columns held to the limits (repeatable; default roe_est_*)")

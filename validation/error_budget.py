@@ -41,7 +41,7 @@ def _time_since(events_s: np.ndarray, t_s: np.ndarray) -> np.ndarray:
 
 
 def budget(run_dir: Path) -> str:
-    s = read_time_series(Path(run_dir) / "timeseries.csv")
+    s = read_time_series(Path(run_dir))
     t = s["time"]
     nav = t >= t[np.argmax(s["filter_converged"] > 0.5)]
     ground = np.diff(s["leader_ground_man_count"] + s["chaser_ground_man_count"], prepend=0.0) > 0

@@ -3,7 +3,7 @@
     python validation/replay_taff.py RUN_DIR --out OUT.csv [--steps N] [--scenario FILE.toml]
 
 The flight software of RUN_DIR's run saw, at step k, the inputs the master connected into taff
-(master/experiment/connections.py) as row k of ``timeseries.csv`` recorded them (repr floats: exact).  This
+(master/experiment/connections.py) as row k of the time series recorded them (repr floats: exact).  This
 feeds the same inputs, with the run plan's start values, into this checkout's taff.fmu (built if
 stale) through fmpy (the master's ``FmuUnit``, in this process: the slave imports this checkout's
 ``taff_fmu``, as in a run) and writes, per step, the time and taff's outputs (estimates, sigmas, the
@@ -34,6 +34,7 @@ from master.experiment.connections import inputs_of  # noqa: E402
 from master.engine.fmi import FmuUnit  # noqa: E402
 from master.experiment.plan import RunPlan  # noqa: E402
 from master.experiment.scenario import STEP_S, load_scenario  # noqa: E402
+from master.results.timeseries import csv_records  # noqa: E402
 from taff_fmu.interface import INTERFACE  # noqa: E402
 
 OUTPUTS = tuple(v.name for v in INTERFACE.variables if v.causality == "output")
@@ -66,8 +67,8 @@ def replay(run_dir: Path, out: Path, steps: int | None = None, scenario: str | N
     outputs = [n for n in OUTPUTS if unit.variables[n].type != "String"]
     out_ports = {kind: unit.port([n for n in outputs if unit.variables[n].type == kind]) for kind in sorted({unit.variables[n].type for n in outputs})}
     done = 0
-    with open(run_dir / "timeseries.csv", newline="", encoding="utf-8") as fh, open(out, "w", newline="", encoding="utf-8") as fo:
-        rows = csv.DictReader(fh)
+    with open(out, "w", newline="", encoding="utf-8") as fo:
+        rows = csv_records(run_dir)
         writer = csv.writer(fo)
         writer.writerow(["time", *(n for port in out_ports.values() for n in port.names)])
         try:
@@ -92,7 +93,7 @@ def replay(run_dir: Path, out: Path, steps: int | None = None, scenario: str | N
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("run_dir", type=Path, help="a run directory (summary.json, timeseries.csv)")
+    parser.add_argument("run_dir", type=Path, help="a run directory (summary.json, timeseries/)")
     parser.add_argument("--out", type=Path, required=True, help="the CSV to write")
     parser.add_argument("--steps", type=int, default=None, help="replay only the first STEPS steps")
     parser.add_argument("--scenario", default=None, help="the run's scenario file, when not in scenarios/ (default: the name in summary.json)")

@@ -7,7 +7,8 @@ Refactor mode (the default):
 For each scenario (default: every one in scenarios/ and scenarios/faults/), runs
 ``taff run SCENARIO --days D`` twice: in a scratch checkout of the git revision BASE (``git
 archive``, its own FMUs built there) and in this working tree, and compares the two
-``timeseries.csv`` byte for byte.  Prints one line per scenario with both SHA-256 and exits 1
+time series value for value, bit for bit (every column's float64 bytes; a revision that wrote
+``timeseries.csv`` compares too).  Prints one line per scenario with both digests and exits 1
 when any pair differs.  A refactor must pass it against its merge base with main:
 
     python validation/same_timeseries.py "$(git merge-base HEAD main)"
@@ -24,13 +25,15 @@ which mode was applied; exit 1 when a check fails.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from master.results.timeseries import read_time_series, series_digest, series_path  # noqa: E402
 
 
 def _scenarios(root: Path) -> list[str]:
@@ -39,12 +42,13 @@ def _scenarios(root: Path) -> list[str]:
 
 
 def _run(checkout: Path, scenario: str, days: float, out: Path) -> str:
-    """SHA-256 of the time series of ``taff run`` in ``checkout`` (its own packages: cwd first on sys.path)."""
+    """Digest of the time series of ``taff run`` in ``checkout`` (its own packages: cwd first on sys.path):
+    :func:`master.results.timeseries.series_digest`, of the record or of a revision's CSV alike."""
     cmd = [sys.executable, "-m", "master.cli", "run", scenario, "--days", repr(days), "--out", str(out), "--quiet"]
     proc = subprocess.run(cmd, cwd=checkout, capture_output=True, text=True)
     if proc.returncode != 0:
         raise SystemExit(f"{checkout}: {' '.join(cmd[2:])} failed (exit {proc.returncode}):\n{proc.stderr[-2000:]}")
-    return hashlib.sha256((out / "timeseries.csv").read_bytes()).hexdigest()
+    return series_digest(read_time_series(out))
 
 
 def _checkout(base_rev: str, where: Path) -> Path:
@@ -61,8 +65,6 @@ def equivalence(base_rev: str, tmp: Path, *, replay_days: float, closed_days: fl
     from compare_timeseries import compare
     from equivalence import epoch_differences, maneuver_epochs, read_summary, replay_differences, summary_differences
 
-    from master.results.timeseries import read_time_series
-
     base = _checkout(base_rev, tmp / "base")
     failed = 0
     run = tmp / "runs" / "base" / "replayed"
@@ -72,7 +74,7 @@ def equivalence(base_rev: str, tmp: Path, *, replay_days: float, closed_days: fl
                           cwd=REPO, capture_output=True, text=True)
     if proc.returncode != 0:
         raise SystemExit(f"replay failed (exit {proc.returncode}):\n{proc.stderr[-2000:]}")
-    problems = replay_differences(compare(run / "timeseries.csv", replayed, common=True))
+    problems = replay_differences(compare(series_path(run), replayed, common=True))
     failed += bool(problems)
     print(f"{'FAILS ' if problems else 'passes'} (a) open loop: this tree's taff.fmu on the inputs of base's tandemx_n3, "
           f"{replay_days:g} day(s)", flush=True)
@@ -82,8 +84,7 @@ def equivalence(base_rev: str, tmp: Path, *, replay_days: float, closed_days: fl
         a, b = tmp / "runs" / "base" / scenario, tmp / "runs" / "head" / scenario
         _run(base, scenario, closed_days, a)
         _run(REPO, scenario, closed_days, b)
-        problems = epoch_differences(maneuver_epochs(read_time_series(a / "timeseries.csv")),
-                                     maneuver_epochs(read_time_series(b / "timeseries.csv")))
+        problems = epoch_differences(maneuver_epochs(read_time_series(a)), maneuver_epochs(read_time_series(b)))
         problems += summary_differences(read_summary(a), read_summary(b))
         failed += bool(problems)
         print(f"{'FAILS ' if problems else 'passes'} (b) closed loop: {scenario}, {closed_days:g} day(s)", flush=True)

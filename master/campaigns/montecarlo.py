@@ -15,7 +15,7 @@ any case and are written by it.
 What a campaign leaves in DIR:
 
 - ``runs/run_XXXX/``: ``scenario.toml`` (the run's dispersed scenario with its faults: ``taff run``
-  replays it), ``timeseries.csv`` and ``summary.json`` (as ``taff run``), ``run.json`` (seed, dispersed
+  replays it), ``timeseries/`` and ``summary.json`` (as ``taff run``), ``run.json`` (seed, dispersed
   values, status, message), written as each run finishes;
 - ``campaign_index.json``: the campaign's fingerprint (scenario, base seed, days, dispersions and
   the run plan's fingerprint: every start value, the ground links, the faults) and every

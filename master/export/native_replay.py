@@ -8,9 +8,9 @@
 
 The plan sets taff's start values as the master does (the run plan's, ``RunPlan.start_values``,
 in initialization mode), feeds at step k the inputs the master connected
-into taff (master/experiment/connections.py) as row k of ``timeseries.csv`` recorded them (the row of time
+into taff (master/experiment/connections.py) as row k of the time series recorded them (the row of time
 t_k + h, written after the step with the values every unit produced during it), and reads the
-estimates and the discrete outputs after every step.  ``timeseries.csv`` holds repr(float), so
+estimates and the discrete outputs after every step.  The values go as repr(float), so
 the comparison is exact (NaN equals NaN).  A scenario whose faults change telecommands during the
 run is not replayed (the telecommands are set once, as start values).
 """
@@ -18,7 +18,6 @@ run is not replayed (the telecommands are set once, as start values).
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import sys
@@ -29,6 +28,7 @@ from pathlib import Path
 from master.experiment.connections import GROUND, inputs_of
 from master.experiment.plan import RunPlan
 from master.experiment.scenario import STEP_S, Scenario, load_scenario
+from master.results.timeseries import csv_records
 from taff_fmu.interface import ROE
 
 ESTIMATES = tuple(f"roe_est_{n}" for n in ROE)
@@ -45,8 +45,8 @@ class Replay:
 
 
 def read_rows(run_dir: Path) -> list[dict]:
-    with open(Path(run_dir) / "timeseries.csv", newline="", encoding="utf-8") as f:
-        return list(csv.DictReader(f))
+    """The run's time series as text, one dict per step (:func:`master.results.timeseries.csv_records`: exact)."""
+    return list(csv_records(run_dir))
 
 
 def write_replay(out_dir: Path, fmu_dir: Path, scenario: Scenario, rows: list[dict], steps: int | None = None) -> Replay:

@@ -29,7 +29,7 @@ from __future__ import annotations
 import os
 import re
 import struct
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -278,38 +278,59 @@ def _csv_text(x: float, kind: str) -> str:
     return repr(int(x)) if kind != REAL else repr(float(x))
 
 
+def csv_rows(source: Path) -> Iterator[list[str]]:
+    """The record of ``source`` (a run directory, a record directory or a Parquet file) as CSV text:
+    first the column names, then a row per step, Reals as their shortest round-trip text (exact on
+    reading), Integers and Booleans as ints, missing as ``nan``.  A CSV (a run of an older layout) as its own text."""
+    where = series_path(source)
+    if where.suffix == ".csv":
+        import csv
+
+        with where.open(newline="", encoding="utf-8") as fh:
+            yield from csv.reader(fh)
+        return
+    table = read_table(where)
+    yield list(table.column_names)
+    kinds = [c.kind for c in columns_of(table.schema)]
+    for batch in table.to_batches(max_chunksize=ROW_GROUP_ROWS):
+        cols = [batch.column(k).to_pylist() for k in range(batch.num_columns)]
+        for row in zip(*cols):
+            yield [_csv_text(x, kind) for x, kind in zip(row, kinds)]
+
+
+def csv_records(source: Path) -> Iterator[dict[str, str]]:
+    """:func:`csv_rows` as one dict per step, column name -> text (what csv.DictReader gives of the export)."""
+    rows = csv_rows(source)
+    header = next(rows)
+    return (dict(zip(header, row)) for row in rows)
+
+
 def write_csv(path: Path, source: Path) -> Path:
-    """The record of ``source`` (a run directory, a record directory or a Parquet file) as a CSV
-    file: a header of the column names, a row per step, Reals as their shortest round-trip text
-    (exact on reading), Integers and Booleans as ints, missing as ``nan``.  Written beside, then
-    renamed: ``path`` is whole or absent."""
-    table = read_table(source)
-    columns = columns_of(table.schema)
+    """The record of ``source`` as a CSV file (:func:`csv_rows`), written beside and renamed: ``path`` is whole or absent."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
-    kinds = [c.kind for c in columns]
     with tmp.open("w", newline="", buffering=1 << 20) as fh:
-        fh.write(",".join(c.name for c in columns) + "\n")
-        for batch in table.to_batches(max_chunksize=ROW_GROUP_ROWS):
-            cols = [batch.column(k).to_pylist() for k in range(batch.num_columns)]
-            for row in zip(*cols):
-                fh.write(",".join(_csv_text(x, kind) for x, kind in zip(row, kinds)) + "\n")
+        for row in csv_rows(source):
+            fh.write(",".join(row) + "\n")
     os.replace(tmp, path)
     return path
 
 
 def series_digest(series: Mapping[str, np.ndarray]) -> str:
     """SHA-256 of a time series' column names and float64 bytes, in order: equal exactly when every
-    value of every column is the same bit for bit (what comparing two runs byte for byte means)."""
+    value of every column is the same bit for bit, every NaN taken as one (a CSV keeps no NaN's sign
+    or payload), which is what comparing two runs byte for byte means."""
     import hashlib
 
     h = hashlib.sha256()
     for name, column in series.items():
+        x = np.array(column, dtype=float)
+        x[np.isnan(x)] = np.nan
         h.update(name.encode() + b"\0")
-        h.update(np.ascontiguousarray(column, dtype=float).tobytes())
+        h.update(x.tobytes())
     return h.hexdigest()
 
 
 __all__ = ["BOOLEAN", "CSV_NAME", "Column", "FORMAT", "INTEGER", "PART_ROWS", "REAL", "ROW_GROUP_ROWS", "SERIES_DIR", "SeriesError", "TIME_COLUMN",
-           "SeriesWriter", "arrow_schema", "columns_of", "parts_of", "read_table", "read_time_series", "series_digest", "series_path",
+           "SeriesWriter", "arrow_schema", "columns_of", "csv_records", "csv_rows", "parts_of", "read_table", "read_time_series", "series_digest", "series_path",
            "table_series", "write_csv"]

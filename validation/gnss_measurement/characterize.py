@@ -3,7 +3,7 @@
     python validation/gnss_measurement/characterize.py RUN_DIR [--scenario NAME] [--out DIR]
                                                        [--sensitivity-days D]
 
-RUN_DIR is a ``taff run`` directory (its ``timeseries.csv`` holds the orbit unit's ECEF truth
+RUN_DIR is a ``taff run`` directory (its time series holds the orbit unit's ECEF truth
 of both satellites every 10 s).  The script feeds that truth to the gnss unit's model
 (:class:`gnss_fmu.model.GnssModel`, ``model = "measurement"``, the scenario's other [gnss]
 parameters), epoch by epoch as the FMU would, and writes into ``--out``:
@@ -43,7 +43,7 @@ sys.path.insert(0, str(REPO / "bench"))
 from bench_orbit import cpu_name  # noqa: E402
 from gnss_fmu.config import GnssConfig  # noqa: E402
 from gnss_fmu.model import GnssModel, TruthEcef  # noqa: E402
-from master.results.timeseries import read_time_series  # noqa: E402
+from master.results.timeseries import read_time_series, series_path  # noqa: E402
 from master.experiment.plan import RunPlan  # noqa: E402
 from master.experiment.scenario import load_scenario  # noqa: E402
 from master.truth.geometry import inertial_velocity_ecef  # noqa: E402
@@ -73,9 +73,9 @@ SENSITIVITY = (
 def load_truth(run_dir: Path) -> dict[str, np.ndarray]:
     """time (s) and the ECEF truth of both satellites from a run's time series (cached as truth_ecef.npz)."""
     cache = run_dir / "truth_ecef.npz"
-    if cache.exists() and cache.stat().st_mtime >= (run_dir / "timeseries.csv").stat().st_mtime:
+    if cache.exists() and cache.stat().st_mtime >= series_path(run_dir).stat().st_mtime:
         return dict(np.load(cache))
-    series = read_time_series(run_dir / "timeseries.csv")
+    series = read_time_series(run_dir)
     keep = {"time": series["time"]}
     for who in ("leader", "chaser"):
         for q in ("r", "v"):
