@@ -2,25 +2,22 @@
 
 Runs ``taff run SCENARIO --days D --out DIR --quiet`` in this process (master.cli.main) with
 timers around the functions that act on the whole time series once the stepping is done:
-reading the CSV back (``read_time_series``, wherever it is called from), the series from
+reading the record back (``read_time_series``, wherever it is called from), the series from
 memory (``Recorder.series``), ``summarize``,
 ``write_summary``, the two plots and ``write_report`` as a whole.  Prints the CPU time
 (``time.process_time``: the machine's cores are shared, wall time counts the waits) and the
-wall time of each, of the run and of the whole command, and the SHA-256 of timeseries.csv and
-of summary.json without its wall-time keys (equal before and after a change: same bytes).
+wall time of each, of the run and of the whole command, and the digest of the time series
+(:func:`master.results.timeseries.series_digest`) and the SHA-256 of summary.json without its
+wall-time keys (equal before and after a change: same values).
 
     python bench/bench_end_of_run.py [--scenario tandemx_n3] [--days 2] [--out DIR]
 
-``--rows N --from-csv FILE`` instead times, without a run, the two ways to the series of an
-N-row file (FILE's rows repeated: e.g. 86 400 rows, a 10-day run): ``read_time_series`` of the
-file, against :class:`master.results.timeseries.TimeSeriesWriter` writing the rows and keeping them
-(``write``, less the same rows written as bare CSV lines, is the cost of keeping them) and its
-``series()``; and checks that both give the same bits.  It also times the CSV line itself against
-one that reuses the previous row's text of a column whose value is unchanged (the same type, equal
-and non-zero: no 0.0 / -0.0 or nan question), a variant measured and not taken (it costs more
-than the reprs it saves).
+``--rows N --from-run DIR`` instead times, without a run, the record of an N-row series (DIR's rows
+repeated: e.g. 86 400 rows, a 10-day run): :class:`master.results.timeseries.SeriesWriter` taking
+the rows and writing a part every 360 rows, its compaction, and ``read_time_series`` of it; checks
+that the series read back is the one kept, bit for bit, and prints the record's size beside the CSV's.
 
-    python bench/bench_end_of_run.py --rows 86400 --from-csv RUN/timeseries.csv
+    python bench/bench_end_of_run.py --rows 86400 --from-run RUN
 """
 
 from __future__ import annotations
@@ -40,10 +37,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import numpy as np  # noqa: E402
+
 import master.engine.cosim  # noqa: E402
 import master.reports.run_report  # noqa: E402
 import master.results.summary  # noqa: E402
 from master.cli import main as taff_main  # noqa: E402
+from master.results.timeseries import read_time_series, series_digest  # noqa: E402
 
 TIMED = {
     master.engine.cosim: ("read_time_series", "summarize", "write_summary", "run_scenario"),
@@ -74,74 +74,43 @@ def _patch(spent: dict[str, list[float]]) -> None:
             setattr(module, name, timed)
 
 
-def _typed(text: str):
-    """A CSV cell as the value the master had: an int when written as one (repr), else a float."""
-    try:
-        return int(text)
-    except ValueError:
-        return float(text)
+def series_without_a_run(run_dir: Path, n_rows: int) -> int:
+    """CPU time of the record of an ``n_rows`` series: kept and written in parts, compacted, read back (see the module doc)."""
+    from master.results.timeseries import PART_ROWS, SeriesWriter, columns_of, read_table, write_csv
 
-
-def series_without_a_run(csv: Path, n_rows: int) -> int:
-    """CPU time of the series of an ``n_rows`` file: read back, or kept while writing (see the module doc)."""
-    lines = csv.read_text().splitlines()
-    header, body = lines[0].split(","), lines[1:]
-    rows = [tuple(map(_typed, body[k % len(body)].split(","))) for k in range(n_rows)]
-    print(f"{n_rows} rows of {len(header)} columns (from {len(body)} rows of {csv.name}); load "
+    table = read_table(run_dir)
+    columns = columns_of(table.schema)
+    base = np.column_stack(list(read_time_series(run_dir).values()))
+    rows = base[np.arange(n_rows) % len(base)]
+    print(f"{n_rows} rows of {len(columns)} columns (from {len(base)} rows of {run_dir}); load "
           + " / ".join(f"{x:.2f}" for x in os.getloadavg()))
     with tempfile.TemporaryDirectory() as tmp:
-        bare = Path(tmp) / "bare.csv"
+        writer = SeriesWriter(Path(tmp) / "ts", columns, rows_expected=n_rows)
         c0 = time.process_time()
-        with bare.open("w", buffering=1 << 20) as fh:
-            for values in rows:
-                fh.write(",".join(map(repr, values)) + "\n")
-        bare_s = time.process_time() - c0
-        c0 = time.process_time()
-        writer = master.results.timeseries.TimeSeriesWriter(Path(tmp) / "kept.csv", header, rows_expected=n_rows)
-        for values in rows:
-            writer.write(values)
-        writer.close()
+        writer.start()
+        for row in rows.tolist():
+            writer.put(row)
+            if writer.rows % PART_ROWS == 0:
+                writer.cut()
         write_s = time.process_time() - c0
         c0 = time.process_time()
-        kept = writer.series()
-        series_s = time.process_time() - c0
+        writer.compact()
+        compact_s = time.process_time() - c0
         c0 = time.process_time()
-        read = master.results.timeseries.read_time_series(Path(tmp) / "kept.csv")
+        read = read_time_series(Path(tmp) / "ts")
         read_s = time.process_time() - c0
-        size = (Path(tmp) / "kept.csv").stat().st_size
-    same = list(kept) == list(read) and all(kept[h].tobytes() == read[h].tobytes() for h in header)
-    print(f"read_time_series of the file ({size / 1e6:.0f} MB)  CPU {read_s:7.3f} s")
-    print(f"keeping the rows while writing          CPU {write_s - bare_s:7.3f} s ({(write_s - bare_s) / n_rows * 1e6:.1f} us per row; "
-          f"write {write_s:.3f} s, bare CSV lines {bare_s:.3f} s)")
-    print(f"TimeSeriesWriter.series()               CPU {series_s:7.3f} s")
+        size = sum(p.stat().st_size for p in (Path(tmp) / "ts").iterdir())
+        c0 = time.process_time()
+        csv_size = write_csv(Path(tmp) / "ts.csv", Path(tmp) / "ts").stat().st_size
+        csv_s = time.process_time() - c0
+        kept = writer.series()
+    same = list(kept) == list(read) and all(kept[h].tobytes() == read[h].tobytes() for h in kept)
+    print(f"rows kept and written in parts          CPU {write_s:7.3f} s ({write_s / n_rows * 1e6:.1f} us per row)")
+    print(f"compaction into one file                CPU {compact_s:7.3f} s")
+    print(f"read_time_series of the record ({size / 1e6:.1f} MB)  CPU {read_s:7.3f} s")
+    print(f"CSV export ({csv_size / 1e6:.1f} MB)                  CPU {csv_s:7.3f} s; record / CSV size {size / csv_size:.2f}")
     print(f"same bits: {same}")
-    plain_us, reuse_us = _csv_line_us(rows[:min(n_rows, 20000)])
-    print(f"CSV line: join of reprs {plain_us:.1f} us per row; reusing unchanged columns' text {reuse_us:.1f} us per row")
     return 0 if same else 1
-
-
-def _csv_line_us(rows: list[tuple], repeat: int = 5) -> tuple[float, float]:
-    """Median CPU time per row (us) of the CSV line as written, and with the unchanged columns' text reused."""
-    def plain():
-        return [",".join(map(repr, values)) for values in rows]
-
-    def reuse():
-        out, prev, prev_text = [], rows[0], list(map(repr, rows[0]))
-        out.append(",".join(prev_text))
-        for values in rows[1:]:
-            text = [pt if (x == p and x and type(x) is type(p)) else repr(x) for x, p, pt in zip(values, prev, prev_text)]
-            out.append(",".join(text))
-            prev, prev_text = values, text
-        return out
-
-    assert plain() == reuse()
-    passes = {plain: [], reuse: []}
-    for _ in range(repeat):  # interleaved: both see the same load
-        for fn, spent in passes.items():
-            c0 = time.process_time()
-            fn()
-            spent.append((time.process_time() - c0) / len(rows) * 1e6)
-    return tuple(sorted(spent)[repeat // 2] for spent in passes.values())
 
 
 def main(argv=None) -> int:
@@ -149,11 +118,11 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", default="tandemx_n3")
     ap.add_argument("--days", type=float, default=2.0)
     ap.add_argument("--out", type=Path, default=None, help="run directory (default: a temporary one)")
-    ap.add_argument("--rows", type=int, default=0, help="with --from-csv: time the series of a file of this many rows, no run")
-    ap.add_argument("--from-csv", type=Path, default=None)
+    ap.add_argument("--rows", type=int, default=0, help="with --from-run: time the record of a series of this many rows, no run")
+    ap.add_argument("--from-run", type=Path, default=None, help="a run directory whose rows are repeated")
     args = ap.parse_args(argv)
     if args.rows:
-        return series_without_a_run(args.from_csv, args.rows)
+        return series_without_a_run(args.from_run, args.rows)
     spent: dict[str, list[float]] = defaultdict(list)
     _patch(spent)
     with tempfile.TemporaryDirectory() as tmp:
@@ -168,7 +137,7 @@ def main(argv=None) -> int:
         print(f"{'taff run (whole command)':26s} rc {rc}: CPU {cpu:7.3f} s, wall {wall:7.3f} s")
         summary = json.loads((out / "summary.json").read_text())
         facts = json.dumps({k: v for k, v in summary.items() if k not in WALL_KEYS}, sort_keys=True).encode()
-        print(f"sha256 timeseries.csv {hashlib.sha256((out / 'timeseries.csv').read_bytes()).hexdigest()}")
+        print(f"digest of the time series {series_digest(read_time_series(out))}")
         print(f"sha256 summary.json without {', '.join(WALL_KEYS)} {hashlib.sha256(facts).hexdigest()}")
         print("load " + " / ".join(f"{x:.2f}" for x in os.getloadavg()))
     return rc

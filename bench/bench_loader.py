@@ -31,6 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 
 from master.results import provenance as machine  # noqa: E402
+from master.results.timeseries import read_time_series, series_digest  # noqa: E402
 
 UNITS = ("orbit", "gnss", "taff")
 
@@ -94,7 +95,7 @@ def main(argv=None) -> int:
                 proc = subprocess.run([sys.executable, __file__, "--one", variant, "--days", str(args.days),
                                        "--out", str(out)], capture_output=True, text=True, check=True, cwd=ROOT)
                 runs.append(json.loads(proc.stdout.strip().splitlines()[-1]))
-                series[variant] = (out / "timeseries.csv").read_bytes()
+                series[variant] = series_digest(read_time_series(out))
                 print(f"pair {pair + 1}/{args.pairs} {variant}: {runs[-1]['wall_us_per_step']:.1f} us/step", flush=True)
             if series["loader"] != series["bare"]:
                 raise SystemExit(f"pair {pair + 1}: the loader's time series differs from the bare FMUs'")

@@ -7,8 +7,8 @@ are the units' and the master's own work:
 - orbit: ``OrbitModel.update`` (of it, the integration, ``SatellitePropagator.advance_to``, apart);
 - gnss: ``GnssModel.update``;
 - taff: ``TaffFlightSoftware.step`` (the flight core);
-- master: ``TruthGeometry.derive`` (the truth-derived columns) and ``TimeSeriesWriter.write``
-  (the CSV row);
+- master: ``TruthGeometry.derive`` (the truth-derived columns, per part) and the record
+  (``SeriesWriter.put``, a step's outputs into the buffer; ``SeriesWriter.cut``, a Parquet part);
 
 and, beside them, brahe's bare propagation of the scenario's two orbits over the same days
 (``bench_orbit.bare``). pythonfmu runs the slaves' Python on the master's thread inside the
@@ -21,7 +21,7 @@ minimum); the run is measured in process CPU time, wall beside.
     python bench/profile_closed_loop.py [--days 0.5] [--repeat 3]
 
 The floor it prints is the sum of the pieces that no FMI, adapter or loop change can remove
-under the rules of the speed work (bare brahe, the units' own work, the truth geometry and the CSV row),
+under the rules of the speed work (bare brahe, the units' own work, the truth geometry and the record),
 against the 2x goal; bench/closed-loop-floor.md reads it.
 """
 
@@ -43,7 +43,7 @@ from gnss_fmu.model import GnssModel  # noqa: E402
 from master.engine.cosim import run_scenario  # noqa: E402
 from master.fmutools.build import project_fmus  # noqa: E402
 from master.results.provenance import commit, cpu_name, git, load_averages  # noqa: E402
-from master.results.timeseries import TimeSeriesWriter  # noqa: E402
+from master.results.timeseries import SeriesWriter  # noqa: E402
 from master.experiment.scenario import load_scenario  # noqa: E402
 from master.truth.geometry import TruthGeometry  # noqa: E402
 from orbit_fmu.config import OrbitConfig  # noqa: E402
@@ -56,7 +56,8 @@ PIECES = {
     "gnss model": (GnssModel, "update"),
     "flight core": (TaffFlightSoftware, "step"),
     "truth geometry": (TruthGeometry, "derive"),
-    "CSV row": (TimeSeriesWriter, "write"),
+    "record put": (SeriesWriter, "put"),
+    "record cut": (SeriesWriter, "cut"),
 }
 UNIT_OF = {"orbit model": "orbit", "gnss model": "gnss", "flight core": "taff"}
 
@@ -133,6 +134,8 @@ def main(argv=None) -> int:
         bares.append(measure_bare(args.days))
         runs.append(measure_run(args.days))
     n = runs[0]["steps"]
+    for r in runs:
+        r["pieces_s"]["record"] = r["pieces_s"]["record put"] + r["pieces_s"]["record cut"]
     us = 1e6 / n
     best = {k: min(r["pieces_s"][k] for r in runs) * us for k in runs[0]["pieces_s"]}
     unit = {k: min(r["units_s"][k] for r in runs) * us for k in runs[0]["units_s"]}
@@ -149,12 +152,12 @@ def main(argv=None) -> int:
         print(f"    {name:6s} {unit[name]:7.1f} | {piece:12s} {best[piece]:6.1f} | {unit[name] - best[piece]:6.1f}")
     print(f"      of the orbit model, the integration (advance_to): {best['integration']:.1f} "
           f"({best['integration'] / bare:.2f}x bare)")
-    print(f"    master {unit['master']:7.1f} | truth geometry {best['truth geometry']:.1f}, CSV row {best['CSV row']:.1f} | "
-          f"the rest {unit['master'] - best['truth geometry'] - best['CSV row']:.1f}")
+    print(f"    master {unit['master']:7.1f} | truth geometry {best['truth geometry']:.1f}, record {best['record']:.1f} | "
+          f"the rest {unit['master'] - best['truth geometry'] - best['record']:.1f}")
     floor = bare + (best["orbit model"] - best["integration"]) + best["gnss model"] + best["flight core"] \
-        + best["truth geometry"] + best["CSV row"]
+        + best["truth geometry"] + best["record"]
     print(f"  floor (bare + orbit model outside the integration + gnss model + flight core + truth geometry "
-          f"+ CSV row): {floor:.1f} us/step = {floor / bare:.2f}x bare; the 2x goal leaves "
+          f"+ record): {floor:.1f} us/step = {floor / bare:.2f}x bare; the 2x goal leaves "
           f"{2 * bare - floor:.1f} us/step for every FMI call, adapter and the loop")
     return 0
 

@@ -1,15 +1,17 @@
-"""The master's own cost per step: the truth-derived columns and the time-series row (bench/profile-master.md).
+"""The master's own cost per step: the truth-derived columns and the record (bench/profile-master.md).
 
-Runs ``--steps`` steps of a scenario's closed loop (default tandemx_n3) to collect real rows,
-then, on those rows and without the units:
+Runs ``--steps`` steps of a scenario's closed loop (default tandemx_n3) to collect real outputs,
+then, on those and without the units:
 
-- ``derive``: :meth:`master.truth.geometry.TruthGeometry.derive` alone, us per row;
-- ``csv row``: :meth:`master.results.timeseries.TimeSeriesWriter.write` of the prepared values alone;
-- ``Recorder.write``: the whole row (recorded values + derive + CSV) as the run does it;
+- ``derive``: :meth:`master.truth.geometry.TruthGeometry.derive` of one row at a time, us per row;
+- ``derive_rows``: :meth:`~master.truth.geometry.TruthGeometry.derive_rows` of the rows of an hour at once, us per row;
+- ``Recorder``: the whole record as the run makes it (each step's outputs into the buffer, the truth
+  columns per part, a Parquet part every simulated hour, the compaction at the end), us per row;
 
 each the median over ``--repeat`` passes of the mean CPU time per row.  ``--profile`` adds a cProfile of
-``derive`` (top ``--top`` by own time).  The SHA-256 printed at the end is that of the file
-``Recorder`` wrote over the rows (``--repeat`` times): equal before and after a change means the same bytes.
+``derive`` (top ``--top`` by own time).  The digest printed at the end is
+:func:`master.results.timeseries.series_digest` of the record the last pass wrote: equal before and after
+a change means the same values, bit for bit.
 
     python bench/profile_master.py [--steps 2000] [--repeat 7] [--profile] [--top 20]
 """
@@ -18,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import cProfile
-import hashlib
 import platform
 import pstats
 import statistics
@@ -36,13 +37,13 @@ from master.engine.cosim import CoSimulation, Recorder  # noqa: E402
 from master.fmutools.build import project_fmus  # noqa: E402
 from master.results.provenance import cpu_name, load_averages  # noqa: E402
 from master.experiment.plan import RunPlan  # noqa: E402
-from master.results.timeseries import TimeSeriesWriter  # noqa: E402
+from master.results.timeseries import PART_ROWS, SERIES_DIR, read_time_series, series_digest  # noqa: E402
 from master.experiment.scenario import load_scenario  # noqa: E402
-from master.truth.geometry import DERIVED_COLUMNS, TruthGeometry  # noqa: E402
+from master.truth.geometry import INPUTS, TruthGeometry  # noqa: E402
 
 
-def collect_rows(scenario: str, steps: int) -> tuple[list[tuple[float, dict]], list[str], tuple[float, ...]]:
-    """(t, row) of ``steps`` closed-loop steps, the recorded columns and the nominal ROE (m)."""
+def collect_rows(scenario: str, steps: int) -> tuple[list[tuple[float, dict]], dict[str, list[str]], tuple[float, ...]]:
+    """(t, each unit's outputs) of ``steps`` closed-loop steps, the recorded columns by unit and the nominal ROE (m)."""
     plan = RunPlan.from_scenario(load_scenario(scenario))
     sim = CoSimulation(plan, plan.fmu_paths(project_fmus(plan.project_units())))
     rows = []
@@ -50,7 +51,7 @@ def collect_rows(scenario: str, steps: int) -> tuple[list[tuple[float, dict]], l
         sim.setup()
         for k in range(steps):
             t = sim.step(k)
-            rows.append((t, sim.row()))
+            rows.append((t, {name: dict(values) for name, values in sim.latest.items()}))
         recorded = sim.recorded
     finally:
         sim.close()
@@ -82,29 +83,41 @@ def main(argv=None) -> int:
 
     rows, recorded, roe_nominal = collect_rows(args.scenario, args.steps)
     truth = TruthGeometry(roe_nominal_m=np.array(roe_nominal))
+    flat = [(t, {n: v for values in latest.values() for n, v in values.items()}) for t, latest in rows]
     print(f"{platform.node()} {platform.machine()} {cpu_name()}, Python {platform.python_version()}, numpy {np.__version__}; "
-          f"{len(rows)} rows of {args.scenario}, {len(recorded)} recorded columns; load {load_averages()}")
+          f"{len(rows)} rows of {args.scenario}, {sum(map(len, recorded.values()))} recorded columns; load {load_averages()}")
 
-    derive_us = per_row_us(truth.derive, rows, args.repeat)
-    values = [[t, *map(row.__getitem__, recorded), *truth.derive(t, row)] for t, row in rows]
+    derive_us = per_row_us(truth.derive, flat, args.repeat)
+    hours = [flat[k:k + PART_ROWS] for k in range(0, len(flat), PART_ROWS)]
+    columns = [{n: np.array([row[n] for _, row in hour], dtype=float) for n in INPUTS} for hour in hours]
+    passes = []
+    for _ in range(args.repeat):
+        c0 = time.process_time()
+        for c in columns:
+            truth.derive_rows(c)
+        passes.append((time.process_time() - c0) / len(flat) * 1e6)
+    derive_rows_us = statistics.median(passes)
     with tempfile.TemporaryDirectory() as tmp:
-        writer = TimeSeriesWriter(Path(tmp) / "w.csv", ["time", *recorded, *DERIVED_COLUMNS])
-        csv_us = per_row_us(lambda t, row, it=iter(values * args.repeat): writer.write(next(it)), rows, args.repeat)
-        writer.close()
-        rec = Recorder(Path(tmp) / "timeseries.csv", recorded, truth)
-        rec.open()
-        record_us = per_row_us(rec.write, rows, args.repeat)
-        rec.close()
-        digest = hashlib.sha256((Path(tmp) / "timeseries.csv").read_bytes()).hexdigest()
+        passes = []
+        for _ in range(args.repeat):
+            rec = Recorder(Path(tmp) / SERIES_DIR, recorded, truth, rows_expected=len(rows))
+            c0 = time.process_time()
+            rec.open()
+            for t, latest in rows:
+                rec.write(t, latest)
+            rec.close()
+            passes.append((time.process_time() - c0) / len(rows) * 1e6)
+        record_us = statistics.median(passes)
+        digest = series_digest(read_time_series(Path(tmp) / SERIES_DIR))
     print(f"derive          {derive_us:7.1f} us per row")
-    print(f"csv row         {csv_us:7.1f} us per row ({len(values[0])} values)")
-    print(f"Recorder.write  {record_us:7.1f} us per row")
-    print(f"sha256 of the rows Recorder wrote: {digest}; load {load_averages()}")
+    print(f"derive_rows     {derive_rows_us:7.1f} us per row")
+    print(f"Recorder        {record_us:7.1f} us per row (outputs, truth columns, Parquet parts, compaction)")
+    print(f"digest of the record: {digest}; load {load_averages()}")
 
     if args.profile:
         prof = cProfile.Profile()
         prof.enable()
-        for t, row in rows:
+        for t, row in flat:
             truth.derive(t, row)
         prof.disable()
         pstats.Stats(prof).sort_stats("tottime").print_stats(args.top)

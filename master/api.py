@@ -100,8 +100,8 @@ def run(scenario: Scenario | RunPlan | str | Path | None = None, *, out: Path | 
         report: bool = True, command: str = "", log: Callable[[str], None] = _stderr,
         on_start: Callable[[RunPlan], None] | None = None) -> Run:
     """Run a scenario (:func:`scenario_of`, or its :class:`RunPlan`) into ``out`` (default
-    ``runs/<scenario name>``), the FMUs built where stale; returns the :class:`Run`, its series already
-    in memory.
+    ``runs/<scenario name>``), the FMUs built where stale; returns the :class:`Run` (its summary as
+    summary.json holds it, a figure that is no number as None; its series already in memory).
 
     ``resume``: a run directory to continue from its checkpoint.  ``quiet``: no progress bar.
     ``csv``: also write ``timeseries.csv``.  ``report``: write report.md and the plots (as ``taff
@@ -122,7 +122,7 @@ def run(scenario: Scenario | RunPlan | str | Path | None = None, *, out: Path | 
         write_report(result.out_dir, command=command, series=result.series)
     if csv and result.series is not None:
         write_csv(result.out_dir / CSV_NAME, result.out_dir)
-    return Run(result.out_dir, result.summary, result.series)
+    return Run(result.out_dir, json.loads((result.out_dir / "summary.json").read_text(encoding="utf-8")), result.series)
 
 
 __all__ = ["BuildError", "CheckpointError", "Run", "ScenarioError", "SeriesError", "UnitRefused", "load", "run", "scenario_of"]

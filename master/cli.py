@@ -125,7 +125,7 @@ def _run(args: argparse.Namespace) -> int:
     except api.CheckpointError as exc:
         print(f"taff run: cannot resume: {exc}", file=sys.stderr)
         return 2
-    s = result.summary
+    s = _numbers(result.summary)
     if result.status != "completed":
         print(f"taff run: {s.get('message')}", file=sys.stderr)
     if "navigation_rms" in s:
@@ -146,6 +146,15 @@ def _run(args: argparse.Namespace) -> int:
     written = f"{SERIES_DIR}/" + (f", {CSV_NAME}" if (result.out_dir / CSV_NAME).is_file() and args.csv else "")
     print(f"results: {result.out_dir}/{written}, summary.json, report.md, fig7.png, errors.png", file=sys.stderr)
     return {"completed": 0, "interrupted": 130}.get(result.status, 1)
+
+
+def _numbers(tree):
+    """summary.json's tree with None (a figure that is no number) as nan, for printing."""
+    if isinstance(tree, dict):
+        return {k: _numbers(v) for k, v in tree.items()}
+    if isinstance(tree, list):
+        return [_numbers(v) for v in tree]
+    return float("nan") if tree is None else tree
 
 
 def _add_run(subparsers: argparse._SubParsersAction) -> None:

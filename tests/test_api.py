@@ -9,6 +9,7 @@ import pytest
 
 from master import api
 from master.cli import main as taff_main
+from fmu_support.interface import OUTPUT
 from master.experiment.schema import INTERFACES
 from master.results.timeseries import CSV_NAME, read_time_series, series_digest
 from master.truth.geometry import DERIVED
@@ -44,7 +45,7 @@ def test_a_run_from_python_gives_its_record_summary_and_units(api_run):
 
 def test_the_record_of_a_run_names_every_columns_unit_and_meaning(api_run):
     units = api_run.units()
-    outputs = {v.name: v for interface in INTERFACES.values() for v in interface}
+    outputs = {v.name: v for interface in INTERFACES.values() for v in interface.of(OUTPUT)}
     for name, (unit, description) in units.items():
         assert description, name
         if name in outputs:

@@ -141,7 +141,7 @@ def test_killed_run_keeps_every_whole_hour_and_resumes_to_the_uninterrupted_reco
     series = read_time_series(out)
     assert series["time"].size >= 720 + 360
     np.testing.assert_array_equal(series["time"], 10.0 * np.arange(1, series["time"].size + 1))
-    assert [first for first, _ in parts_of(out / SERIES_DIR)][:4] == [0, 360, 569, 720]
+    assert [first for first, _ in parts_of(out / SERIES_DIR)][:4] == [0, 360, 569, 720]  # each whole hour, the checkpoint
     resumed = subprocess.run(_run_command(out, days, "--resume", str(out)), cwd=REPO, capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr
     whole = subprocess.run(_run_command(tmp_path / "whole", days), cwd=REPO, capture_output=True, text=True)

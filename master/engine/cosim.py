@@ -243,7 +243,7 @@ class Recorder:
     """The time series of a run (:class:`master.results.timeseries.SeriesWriter`): per step the time
     and every unit's outputs, put into the row buffer as they come; the truth-derived columns
     (:class:`master.truth.geometry.TruthGeometry`, made from the plan alone) filled in for the rows
-    of a part at once, when it is cut (every simulated hour, at each checkpoint, at the end)."""
+    of a part at once, when it is cut (at every whole simulated hour, at each checkpoint, at the end)."""
 
     def __init__(self, directory: Path, recorded: Mapping[str, Sequence[str]], truth: TruthGeometry, *, rows_expected: int = 0,
                  metadata: Mapping[str, str] | None = None):
@@ -272,7 +272,7 @@ class Recorder:
         """Record the step ending at ``t_s`` from each unit's latest outputs; a part every simulated hour."""
         w = self._writer
         w.put((t_s, *(x for name, gather in self._by_unit for x in gather(latest[name]))))
-        if w.rows - w.cut_at >= PART_ROWS:
+        if w.rows % PART_ROWS == 0:
             self.flush()
 
     def series(self) -> dict[str, np.ndarray] | None:

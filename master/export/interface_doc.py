@@ -124,8 +124,9 @@ def _connections() -> list[str]:
 def _time_series() -> list[str]:
     outputs = sum(len(INTERFACES[u].of(OUTPUT)) for u in UNIT_ORDER)
     lines = ["## A run's time series and summary (`master/truth/geometry.py`, `master/results/summary.py`)", "",
-             f"`timeseries.csv`: `time` (s since `epoch_utc`), then the outputs of orbit, gnss and taff in the order of"
-             f" their tables above ({outputs} columns), then the columns the master derives from the truth:", ""]
+             f"`timeseries/` (Parquet; `taff export-csv` for a CSV): `time` (s since `epoch_utc`), then the outputs of orbit,"
+             f" gnss and taff in the order of their tables above ({outputs} columns; each with its unit and meaning in the"
+             f" field metadata, Integers as int32, Booleans as bool), then the columns the master derives from the truth:", ""]
     lines += _table(("column", "unit", "meaning"), [(f"`{name}`", unit, meaning) for name, (unit, meaning) in DERIVED.items()])
     lines += ["", "`summary.json`:", ""]
     lines += _table(("key", "meaning"), [(f"`{k}`", v) for k, v in SUMMARY_KEYS.items()])

@@ -308,9 +308,12 @@ def csv_records(source: Path) -> Iterator[dict[str, str]]:
 def write_csv(path: Path, source: Path) -> Path:
     """The record of ``source`` as a CSV file (:func:`csv_rows`), written beside and renamed: ``path`` is whole or absent."""
     path = Path(path)
+    rows = csv_rows(source)
+    header = next(rows)  # the record read (or refused) before anything is written
     tmp = path.with_name(f".{path.name}.tmp")
     with tmp.open("w", newline="", buffering=1 << 20) as fh:
-        for row in csv_rows(source):
+        fh.write(",".join(header) + "\n")
+        for row in rows:
             fh.write(",".join(row) + "\n")
     os.replace(tmp, path)
     return path
