@@ -16,8 +16,9 @@ campaign scaling, the earlier Monte Carlo issue's:
 4. the closed loop against the physics, side by side in this run: brahe's bare propagation of
    the scenario's two orbits over the loop's days (``bench_orbit.bare`` with the scenario's orbit
    parameters), then the closed loop of tandemx_n3 (``master.engine.cosim.run_scenario``, whole call:
-   FMU loading, stepping, CSV, summary); goal ratio <= 2.0 (stretch 1.5); the shares of
-   ``unit_time_s`` (orbit, gnss, taff, master);
+   FMU loading, stepping, the record, summary); goal ratio <= 2.0 (stretch 1.5); the shares of
+   ``unit_time_s`` (orbit, gnss, taff, master); the size of its record against its CSV export (goal
+   at most half);
 5. a campaign of 8 short runs on a LocalCluster of 1 and of 2 worker processes: throughput,
    speed-up and scaling efficiency (goal >= 1.8x); runs shortened (``--campaign-days``);
 6. the committed Monte Carlo evidence (validation/montecarlo_n3/campaign.json, read, not run
@@ -52,6 +53,8 @@ GOAL_GNSS_US = 40.0
 GOAL_ORBIT_RATIO = 1.15
 GOAL_LOOP_RATIO, STRETCH_LOOP_RATIO = 2.0, 1.5
 GOAL_SCALING = 1.8
+GOAL_RECORD_SIZE = 0.5
+"""The columnar record at most half the size of the same time series as CSV."""
 GOAL_MC_RUNS, GOAL_MC_DAYS = 50, 10.0
 MC_EVIDENCE = ROOT / "validation" / "montecarlo_n3" / "campaign.json"
 
@@ -128,7 +131,12 @@ def bench_closed_loop(days: float, work: Path) -> dict:
     wall, cpu_s = time.perf_counter() - t0, time.process_time() - c0
     cpu = probe.stop()
     s = result.summary
-    return {"days": days, "status": result.status, "bare_s": bare_s, "bare_cpu_s": bare_cpu_s, "wall_s": wall, "cpu_s": cpu_s,
+    from master.results.timeseries import write_csv
+
+    record = work / "closed_loop" / "timeseries"
+    record_bytes = sum(p.stat().st_size for p in record.iterdir())
+    csv_bytes = write_csv(work / "closed_loop" / "timeseries.csv", work / "closed_loop").stat().st_size
+    return {"days": days, "status": result.status, "bare_s": bare_s, "record_bytes": record_bytes, "csv_bytes": csv_bytes, "bare_cpu_s": bare_cpu_s, "wall_s": wall, "cpu_s": cpu_s,
             "ratio": wall / bare_s, "cpu_ratio": cpu_s / bare_cpu_s,
             "run_wall_time_s": s.get("wall_time_s"), "unit_time_s": s.get("unit_time_s", {}),
             "load_before": load0, "load_after": _load(), "cpu": cpu, "bare_cpu": bare_cpu}
@@ -191,6 +199,9 @@ def goals(r: dict) -> list[tuple[str, str, str, str]]:
          f"{loop['cpu_ratio']:.2f}x ({loop['cpu_s']:.1f} s / {loop['bare_cpu_s']:.1f} s; wall {loop['ratio']:.2f}x)",
          f"<= {GOAL_LOOP_RATIO:g}x (stretch {STRETCH_LOOP_RATIO:g}x)",
          _verdict(loop["cpu_ratio"] <= GOAL_LOOP_RATIO) + (" (stretch met)" if loop["cpu_ratio"] <= STRETCH_LOOP_RATIO else "")),
+        (f"time series of the {loop['days']:g}-day closed loop: record (Parquet) / CSV size",
+         f"{loop['record_bytes'] / loop['csv_bytes']:.2f} ({loop['record_bytes'] / 1e6:.1f} MB / {loop['csv_bytes'] / 1e6:.1f} MB)",
+         f"<= {GOAL_RECORD_SIZE:g}", _verdict(loop["record_bytes"] <= GOAL_RECORD_SIZE * loop["csv_bytes"])),
         ("campaign throughput, 1 -> 2 workers", f"{speedup:.2f}x", f">= {GOAL_SCALING:g}x", _verdict(speedup >= GOAL_SCALING)),
     ]
     if mc is None:
@@ -255,7 +266,7 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         "| what | wall (s) | CPU (s) | ratio, wall | ratio, CPU | other processes' cores |",
         "|---|---:|---:|---:|---:|---:|",
         f"| brahe bare propagation of the scenario's two orbits, {loop['days']:g} days | {loop['bare_s']:.1f} | {loop['bare_cpu_s']:.1f} | 1.00 | 1.00 | {loop['bare_cpu']['other_cores']:.2f} |",
-        f"| closed loop, `run_scenario` whole call, as `taff run` (checkpoints, CSV, summary; status {loop['status']}) | {loop['wall_s']:.1f} | {loop['cpu_s']:.1f} | {loop['ratio']:.2f} | {loop['cpu_ratio']:.2f} | {loop['cpu']['other_cores']:.2f} |",
+        f"| closed loop, `run_scenario` whole call, as `taff run` (checkpoints, the record, summary; status {loop['status']}) | {loop['wall_s']:.1f} | {loop['cpu_s']:.1f} | {loop['ratio']:.2f} | {loop['cpu_ratio']:.2f} | {loop['cpu']['other_cores']:.2f} |",
         "",
     ]
     ut = loop["unit_time_s"] or {}
@@ -268,7 +279,7 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
         f"| bare brahe (for comparison, wall) | {loop['bare_s']:.1f} | | {1e6 * loop['bare_s'] / steps:.0f} |",
         "",
         "(`unit_time_s` of summary.json: each unit's set-inputs + doStep + get-outputs through FMI; master = the rest:"
-        " FMU loading, time-series row, truth geometry, CSV writing, summary.)",
+        " FMU loading, the record (outputs into the buffer, truth geometry per part, Parquet parts, compaction), summary.)",
         "",
     ]
     camp = r["campaign_all"]
