@@ -157,3 +157,40 @@ def test_a_non_finite_solution_flagged_valid_gives_its_error_without_a_warning(b
     gps = slice(6, 9)   # DERIVED_COLUMNS: roe_true (6), gps_err_rtn (3), ...
     assert not any(map(math.isfinite, faulty[gps])) and all(map(math.isfinite, finite[gps]))
     assert faulty[:6] == finite[:6] and faulty[9:] == finite[9:]
+
+
+def test_the_truth_columns_of_many_rows_at_once_are_those_of_one_row_at_a_time():
+    """``derive_rows`` (array arithmetic, what the recorder uses) against ``derive`` (one row in floats
+    and BLAS): every column within the tolerance of its quantity, the same NaN where a solution is
+    invalid or not finite, no numpy warning."""
+    import warnings
+
+    from master.truth.geometry import DERIVED_COLUMNS, INPUTS, TruthGeometry
+    from orbit_fmu.model import OrbitModel
+    from tolerances import ANGLE_RAD, FORMATION_M, ROE_FROM_ELEMENTS_M
+
+    model, rng, rows = OrbitModel(), np.random.default_rng(5), []
+    for k in range(300):
+        truth = dict(model.update(10.0 * k, 10.0 * (k + 1)))
+        row = {**truth, "leader_nav_valid": int(k % 17 != 3), "chaser_nav_valid": int(k % 23 != 5),
+               **{f"roe_est_{c}": float(x) for c, x in zip(fsw_roe.ROE_NAMES, rng.normal(0.0, 300.0, 6))}}
+        for who in ("leader", "chaser"):
+            for a in "xyz":
+                row[f"{who}_nav_r_ecef_{a}"] = truth[f"{who}_r_ecef_{a}"] + float(rng.normal(0.0, 3.0))
+        if k == 40:
+            row["chaser_nav_r_ecef_y"] = math.inf  # a non-finite solution flagged valid (a fault)
+        rows.append(row)
+    geometry = TruthGeometry(roe_nominal_m=np.array([0.0, 0.0, 300.0, 0.0, 400.0, 65.0]))
+    one = np.array([geometry.derive(0.0, row) for row in rows])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        many = geometry.derive_rows({n: np.array([row[n] for row in rows], dtype=float) for n in INPUTS})
+    assert many.shape == one.shape
+    tolerance = {"roe_true": ROE_FROM_ELEMENTS_M, "roe_mean_true": ROE_FROM_ELEMENTS_M, "u_true": ANGLE_RAD}
+    for k, name in enumerate(DERIVED_COLUMNS):
+        a, b = one[:, k], many[:, k]
+        assert np.array_equal(np.isnan(a), np.isnan(b)) and np.array_equal(np.isinf(a), np.isinf(b)), name
+        finite = np.isfinite(a)
+        limit = tolerance.get(name.rsplit("_", 1)[0], FORMATION_M)
+        assert np.max(np.abs(a[finite] - b[finite])) <= limit, name
+    assert np.isnan(many[3, 6]) and not np.all(np.isfinite(many[40, 6:9]))  # invalid leader; the inf solution

@@ -271,7 +271,10 @@ class Recorder:
     def write(self, t_s: float, latest: Mapping[str, Mapping[str, Any]]) -> None:
         """Record the step ending at ``t_s`` from each unit's latest outputs; a part every simulated hour."""
         w = self._writer
-        w.put((t_s, *(x for name, gather in self._by_unit for x in gather(latest[name]))))
+        row = (t_s,)
+        for name, gather in self._by_unit:
+            row += gather(latest[name])
+        w.put(row)
         if w.rows % PART_ROWS == 0:
             self.flush()
 

@@ -88,14 +88,16 @@ def arrow_schema(columns: Sequence[Column], metadata: Mapping[str, str] | None =
 def _table(values: np.ndarray, columns: Sequence[Column], schema):
     """Rows of floats (``values``, one column per :class:`Column`) as an Arrow table of ``schema``."""
     pa, _ = _pa()
+    n = len(values)
     arrays = []
-    for k, c in enumerate(columns):
+    for k, (c, field) in enumerate(zip(columns, schema)):
         x = values[:, k]
-        if c.kind == INTEGER:
-            x = x.astype(np.int32)
-        elif c.kind == BOOLEAN:
-            x = x != 0.0
-        arrays.append(pa.array(np.ascontiguousarray(x)))
+        if c.kind == BOOLEAN:
+            data = np.packbits(x != 0.0, bitorder="little")
+        else:
+            data = np.ascontiguousarray(x.astype(np.int32) if c.kind == INTEGER else x)
+        # from the buffers, not pa.array: that would import pandas (a second per process) to ask whether x is one
+        arrays.append(pa.Array.from_buffers(field.type, n, [None, pa.py_buffer(data)]))
     return pa.Table.from_arrays(arrays, schema=schema)
 
 

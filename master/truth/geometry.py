@@ -36,7 +36,7 @@ import brahe
 import numpy as np
 
 from fmu_support.interface import ROE, RTN
-from master.truth.mean_elements import mean_roe_of_state_pair
+from master.truth.mean_elements import mean_roe_from_ecef, mean_roe_of_state_pair
 from orbit_fmu.elements import cross3, hill_rows, norm, roe_from_elements
 
 OMEGA_EARTH_RAD_S = brahe.OMEGA_EARTH
@@ -169,14 +169,96 @@ class TruthGeometry:
         return [*roe_true.tolist(), *gps, *filt.tolist(), *ctrl.tolist(), u, *roe_mean]
 
     def derive_rows(self, columns: Mapping[str, np.ndarray]) -> np.ndarray:
-        """:meth:`derive` of many rows at once: ``columns`` by name (the units' outputs, one array each),
-        the result one row of :data:`DERIVED_COLUMNS` per row, each as :meth:`derive` gives it."""
-        names = [n for n in INPUTS if n in columns]
-        values = np.column_stack([columns[n] for n in names]).tolist() if names else []
-        out = np.empty((len(values), len(DERIVED_COLUMNS)))
-        for k, row in enumerate(values):
-            out[k] = self.derive(0.0, dict(zip(names, row)))
-        return out
+        """:meth:`derive` of many rows at once, in array arithmetic: ``columns`` by name (the units'
+        outputs of :data:`INPUTS`, one array each), the result one row of :data:`DERIVED_COLUMNS` per row.
+
+        The same equations in the same order of operations; the sums of the matrix products are
+        numpy's elementwise ones where :meth:`derive`'s go through BLAS, so a value may differ from
+        :meth:`derive`'s by an ulp or so (tests/test_truth_side.py holds them to tests/tolerances.py).
+        """
+        def vec(who: str, q: str, frame: str) -> np.ndarray:
+            return np.column_stack([np.asarray(columns[f"{who}_{q}_{frame}_{a}"], dtype=float) for a in ("x", "y", "z")])
+
+        r_c, v_c, r_l = vec("chaser", "r", "ecef"), vec("chaser", "v", "ecef"), vec("leader", "r", "ecef")
+        v_l = vec("leader", "v", "ecef")
+        n = len(r_c)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rows = hill_rows_of_arrays(r_c, inertial_velocities_ecef(r_c, v_c))
+            dr = _apply(rows, r_l - r_c)
+            e_n = rows[:, 2, :]
+            u = arguments_of_latitude_rad(r_c, e_n)
+            inc = np.arccos(np.clip(e_n[:, 2], -1.0, 1.0))
+            koe = {who: brahe.state_eci_to_koe(np.column_stack((vec(who, "r", "eci"), vec(who, "v", "eci"))), brahe.AngleFormat.RADIANS)
+                   for who in ("leader", "chaser")}
+            roe_true = roes_from_elements(np.asarray(koe["leader"], dtype=float).reshape(n, 6),
+                                          np.asarray(koe["chaser"], dtype=float).reshape(n, 6))
+            valid = (np.asarray(columns["leader_nav_valid"]) != 0) & (np.asarray(columns["chaser_nav_valid"]) != 0)
+            baseline = np.column_stack([np.asarray(columns[f"leader_nav_r_ecef_{a}"], dtype=float)
+                                        - np.asarray(columns[f"chaser_nav_r_ecef_{a}"], dtype=float) for a in ("x", "y", "z")])
+            gps = np.where(valid[:, None], _apply(rows, baseline) - dr, np.nan)
+            position = position_matrices(u, inc)
+            filt = _apply(position, np.column_stack([np.asarray(columns[f"roe_est_{c}"], dtype=float) for c in ROE])) - dr
+            ctrl = dr - _apply(position, np.broadcast_to(self.roe_nominal_m, (n, 6)))
+            roe_mean = mean_roe_from_ecef(chaser_r_ecef_m=r_c, chaser_v_ecef_m_s=v_c, leader_r_ecef_m=r_l, leader_v_ecef_m_s=v_l)
+        return np.column_stack((roe_true, gps, filt, ctrl, u, np.asarray(roe_mean).reshape(n, 6)))
+
+
+def _apply(matrices: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    """Row k of the result: matrices[k] @ vectors[k], summed left to right (m)."""
+    out = matrices[:, :, 0] * vectors[:, None, 0]
+    for j in range(1, matrices.shape[2]):
+        out = out + matrices[:, :, j] * vectors[:, None, j]
+    return out
+
+
+def inertial_velocities_ecef(r_ecef_m: np.ndarray, v_ecef_m_s: np.ndarray) -> np.ndarray:
+    """:func:`inertial_velocity_ecef` of rows of positions and velocities (n x 3), m/s."""
+    return np.column_stack((v_ecef_m_s[:, 0] + -OMEGA_EARTH_RAD_S * r_ecef_m[:, 1], v_ecef_m_s[:, 1] + OMEGA_EARTH_RAD_S * r_ecef_m[:, 0],
+                            v_ecef_m_s[:, 2] + 0.0))
+
+
+def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b row by row (n x 3), as :func:`orbit_fmu.elements.cross3` computes each."""
+    return np.column_stack((a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2], a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
+
+
+def _norm_rows(a: np.ndarray) -> np.ndarray:
+    return np.sqrt(a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1] + a[:, 2] * a[:, 2])
+
+
+def hill_rows_of_arrays(r_m: np.ndarray, v_m_s: np.ndarray) -> np.ndarray:
+    """:func:`orbit_fmu.elements.hill_rows` of rows of positions and velocities (n x 3): n x 3 x 3 (Eq. 5)."""
+    h = _cross_rows(r_m, v_m_s)
+    e_r = r_m / _norm_rows(r_m)[:, None]
+    e_n = h / _norm_rows(h)[:, None]
+    return np.stack((e_r, _cross_rows(e_n, e_r), e_n), axis=1)
+
+
+def arguments_of_latitude_rad(r_m: np.ndarray, e_n: np.ndarray) -> np.ndarray:
+    """:func:`argument_of_latitude_rad` of rows of positions and orbit normals (n x 3), rad in [0, 2 pi)."""
+    j = np.column_stack((-e_n[:, 1], e_n[:, 0], np.zeros(len(e_n))))
+    j = j / _norm_rows(j)[:, None]
+    k = _cross_rows(e_n, j)
+    dot = lambda a, b: a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]  # noqa: E731
+    return np.arctan2(dot(k, r_m), dot(j, r_m)) % (2.0 * math.pi)
+
+
+def roes_from_elements(leader: np.ndarray, chaser: np.ndarray) -> np.ndarray:
+    """:func:`orbit_fmu.elements.roe_from_elements` of rows of ``[a, e, i, raan, argp, M]`` (n x 6): Eq. (4), m."""
+    a_l, e_l, i_l, raan_l, w_l, m_l = leader.T
+    a_c, e_c, i_c, raan_c, w_c, m_c = chaser.T
+    wrap = lambda x: (x + math.pi) % (2.0 * math.pi) - math.pi  # noqa: E731
+    return np.column_stack((a_l - a_c, a_c * (e_l * np.cos(w_l) - e_c * np.cos(w_c)), a_c * (e_l * np.sin(w_l) - e_c * np.sin(w_c)),
+                            a_c * (i_l - i_c), a_c * wrap(raan_l - raan_c) * np.sin(i_c), a_c * wrap((w_l + m_l) - (w_c + m_c))))
+
+
+def position_matrices(u_rad: np.ndarray, i_rad: np.ndarray) -> np.ndarray:
+    """:func:`position_matrix` of arrays of u and i: n x 3 x 6 (Eq. 8 at u = u0)."""
+    c, s, cot_i = np.cos(u_rad), np.sin(u_rad), np.cos(i_rad) / np.sin(i_rad)
+    zero, one = np.zeros_like(c), np.ones_like(c)
+    return np.stack((np.stack((one, -c, -s, zero, zero, zero), axis=1),
+                     np.stack((-zero, 2.0 * s, -2.0 * c, zero, cot_i, one), axis=1),
+                     np.stack((zero, zero, zero, s, -c, zero), axis=1)), axis=1)
 
 
 __all__ = ["DERIVED", "DERIVED_COLUMNS", "TruthGeometry", "argument_of_latitude_rad", "hill_rows", "hill_state_matrix",
