@@ -9,7 +9,7 @@ then, on those and without the units:
   columns per part, a Parquet part every simulated hour, the compaction at the end), us per row;
 
 each the median over ``--repeat`` passes of the mean CPU time per row.  ``--profile`` adds a cProfile of
-``derive`` (top ``--top`` by own time).  The digest printed at the end is
+one pass of the recorder (top ``--top`` by cumulative time).  The digest printed at the end is
 :func:`master.results.timeseries.series_digest` of the record the last pass wrote: equal before and after
 a change means the same values, bit for bit.
 
@@ -77,7 +77,7 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", default="scenarios/tandemx_n3.toml")
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--repeat", type=int, default=7)
-    ap.add_argument("--profile", action="store_true", help="cProfile derive() over the rows")
+    ap.add_argument("--profile", action="store_true", help="cProfile one pass of the recorder over the rows")
     ap.add_argument("--top", type=int, default=20)
     args = ap.parse_args(argv)
 
@@ -115,12 +115,16 @@ def main(argv=None) -> int:
     print(f"digest of the record: {digest}; load {load_averages()}")
 
     if args.profile:
-        prof = cProfile.Profile()
-        prof.enable()
-        for t, row in flat:
-            truth.derive(t, row)
-        prof.disable()
-        pstats.Stats(prof).sort_stats("tottime").print_stats(args.top)
+        with tempfile.TemporaryDirectory() as tmp:
+            prof = cProfile.Profile()
+            rec = Recorder(Path(tmp) / SERIES_DIR, recorded, truth, rows_expected=len(rows))
+            prof.enable()
+            rec.open()
+            for t, latest in rows:
+                rec.write(t, latest)
+            rec.close()
+            prof.disable()
+        pstats.Stats(prof).sort_stats("cumulative").print_stats(args.top)
     return 0
 
 

@@ -11,7 +11,7 @@ campaign scaling, the earlier Monte Carlo issue's:
    fmpy's FMU2Slave API and as the master drives it; us per step, median of repeats); goal <= 40 us
    per step;
 3. orbit unit against bare brahe: ``bench_orbit.bare`` / ``unit`` / ``fmu`` / ``master_fmu``, one
-   simulated day; goal FMU through fmpy <= 1.15x bare (judged both through fmpy's FMU2Slave API and
+   simulated day; goal FMU through fmpy <= 1.10x bare (judged both through fmpy's FMU2Slave API and
    as the master drives it);
 4. the closed loop against the physics, side by side in this run: brahe's bare propagation of
    the scenario's two orbits over the loop's days (``bench_orbit.bare`` with the scenario's orbit
@@ -50,7 +50,7 @@ from master.results.provenance import CpuProbe  # noqa: E402
 
 GOAL_FLIGHT_CORE_US = 50.0
 GOAL_GNSS_US = 40.0
-GOAL_ORBIT_RATIO = 1.15
+GOAL_ORBIT_RATIO = 1.10
 GOAL_LOOP_RATIO, STRETCH_LOOP_RATIO = 2.0, 1.5
 GOAL_SCALING = 1.8
 GOAL_RECORD_SIZE = 0.5

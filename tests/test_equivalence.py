@@ -74,3 +74,32 @@ def test_the_replay_limits(tmp_path):
     assert replay(2.0 + 2e-9, 0.002, 2)[0].startswith("roe_est_da: estimate differs by 2e-09 m")
     assert replay(2.0, 0.002 + 2e-12, 2)[0].startswith("cmd_dv_rtn_t: command differs by")
     assert replay(2.0, 0.002, 3)[0].startswith("insm_state: discrete output changed in 1 rows")
+
+
+@pytest.mark.closedloop
+def test_the_replay_feeds_taff_the_ground_plan_as_announced_and_gives_the_runs_outputs(tmp_path, built_fmu):
+    """validation/replay_taff.py on a run whose ground maneuver TAFF learnt 6 h ahead (the default):
+    every taff output of the replay is the run's, bit for bit (the record holds the orbit unit's
+    after-the-fact report; the replay gives taff the announcement, as the master did)."""
+    import dataclasses
+    import subprocess
+
+    from master.engine.cosim import run_scenario
+    from master.experiment.scenario import load_scenario
+    from master.fmutools.build import project_fmus
+
+    for name in ("orbit", "gnss", "taff"):
+        built_fmu(name)
+    base = load_scenario("tandemx_n3").with_days(0.1)
+    scenario = dataclasses.replace(base, orbit={**base.orbit, "ground_man_first": 4000.0})
+    assert scenario.announce_lead_s > 4000.0
+    scenario_file = tmp_path / "announced.toml"
+    run = run_scenario(scenario, tmp_path / "run", quiet=True, checkpoints=False, fmu_paths=project_fmus())
+    assert run.status == "completed" and run.series["chaser_ground_man_count"][-1] == 1
+    scenario_file.write_text(scenario.to_toml())
+    replay = Path(__file__).resolve().parents[1] / "validation" / "replay_taff.py"
+    proc = subprocess.run([sys.executable, str(replay), str(tmp_path / "run"), "--out", str(tmp_path / "replay.csv"),
+                           "--scenario", str(scenario_file)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    columns = compare(tmp_path / "run", tmp_path / "replay.csv", common=True)
+    assert len(columns) > 20 and all(c.max_abs == 0.0 for c in columns), [c.name for c in columns if c.max_abs]

@@ -4,7 +4,8 @@
 
 The flight software of RUN_DIR's run saw, at step k, the inputs the master connected into taff
 (master/experiment/connections.py) as row k of the time series recorded them (repr floats: exact).  This
-feeds the same inputs, with the run plan's start values, into this checkout's taff.fmu (built if
+feeds the same inputs (the ground plan announced ahead as the master announced it, ``[ground]
+announce_lead_s``, master/engine/ground.py), with the run plan's start values, into this checkout's taff.fmu (built if
 stale) through fmpy (the master's ``FmuUnit``, in this process: the slave imports this checkout's
 ``taff_fmu``, as in a run) and writes, per step, the time and taff's outputs (estimates, sigmas, the
 last command, the state machines, the flags).  Replayed by the checkout of the run, it reproduces
@@ -32,6 +33,7 @@ sys.path.insert(0, str(REPO))
 
 from master.experiment.connections import inputs_of  # noqa: E402
 from master.engine.fmi import FmuUnit  # noqa: E402
+from master.engine.ground import ground_announcer  # noqa: E402
 from master.experiment.plan import RunPlan  # noqa: E402
 from master.experiment.scenario import STEP_S, load_scenario  # noqa: E402
 from master.results.timeseries import csv_records  # noqa: E402
@@ -47,6 +49,10 @@ def _typed(text: str, kind: str):
     if kind == "Boolean":
         return text in ("1", "True", "true")
     return int(text)
+
+
+def _number(x, kind: str):
+    return float(x) if kind == "Real" else int(x)
 
 
 def replay(run_dir: Path, out: Path, steps: int | None = None, scenario: str | None = None) -> int:
@@ -66,6 +72,7 @@ def replay(run_dir: Path, out: Path, steps: int | None = None, scenario: str | N
     sources = {kind: [c.src for c in feeds if kinds[c.dst] == kind] for kind in in_ports}
     outputs = [n for n in OUTPUTS if unit.variables[n].type != "String"]
     out_ports = {kind: unit.port([n for n in outputs if unit.variables[n].type == kind]) for kind in sorted({unit.variables[n].type for n in outputs})}
+    ground = ground_announcer(plan)
     done = 0
     with open(out, "w", newline="", encoding="utf-8") as fo:
         rows = csv_records(run_dir)
@@ -80,8 +87,9 @@ def replay(run_dir: Path, out: Path, steps: int | None = None, scenario: str | N
                     unit.instantiate(start_time_s=t_end - STEP_S, stop_time_s=t_end + 1e9)
                     unit.set_parameters(plan.start_values["taff"])
                     unit.exit_initialization()
+                announced = ground.view(t_end, {}) if ground is not None else {}  # what the master gave taff instead of the report
                 for kind, port in in_ports.items():
-                    unit.set(port, [_typed(row[src], kind) for src in sources[kind]])
+                    unit.set(port, [_number(announced[src], kind) if src in announced else _typed(row[src], kind) for src in sources[kind]])
                 unit.do_step(t_end - STEP_S, STEP_S)
                 values = [v for kind, port in out_ports.items() for v in unit.get(port)]
                 writer.writerow([repr(t_end), *(repr(float(v)) if isinstance(v, float) else str(int(v)) for v in values)])
