@@ -6,7 +6,7 @@ consecutive rows and named after its first row, ``part-0000000.parquet``:
 
 - while the run goes, a part is written every simulated hour (:data:`PART_ROWS` rows) and at every
   checkpoint, each to a hidden temporary name first and then renamed, so that a part on disk is
-  always whole: a run killed at any instant (SIGKILL, power loss) leaves a directory readable up to
+  always whole: a process killed at any instant (SIGKILL) leaves a directory readable up to
   its last simulated hour;
 - when the run ends (completed, failed or stopped), the parts are compacted into the single file
   ``part-0000000.parquet`` with a row group per simulated day (:data:`ROW_GROUP_ROWS`): the name
