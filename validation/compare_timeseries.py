@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the record's reader, for a non-CSV argument
+
 
 @dataclass(frozen=True)
 class ColumnDifference:
@@ -70,7 +72,6 @@ def read_timeseries(path: Path) -> tuple[list[str], np.ndarray, list[bool]]:
     Boolean of a record; of a CSV, every value written as an integer)."""
     path = Path(path)
     if path.suffix != ".csv":
-        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
         from master.results.timeseries import REAL, columns_of, read_table, table_series
 
         table = read_table(path)

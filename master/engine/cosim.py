@@ -250,22 +250,20 @@ class Recorder:
         self.directory = Path(directory)
         self.rows_expected = rows_expected
         self.metadata = dict(metadata or {})
-        self._recorded_by_unit = {name: list(names) for name, names in recorded.items()}
+        self._specs = [TIME_COLUMN, *(Column(n, v.type, v.unit, v.description)
+                                      for unit, names in recorded.items() for n in names for v in (INTERFACES[unit][n],)),
+                       *(Column(n, REAL, unit, meaning) for n, (unit, meaning) in DERIVED.items())]
+        """Each column's name, kind, unit and meaning (the record's schema)."""
         self._by_unit = [(name, _gather(tuple(names))) for name, names in recorded.items() if names]
         self.recorded = [n for names in recorded.values() for n in names]
-        self.columns = ["time", *self.recorded, *DERIVED_COLUMNS]
+        self.columns = [c.name for c in self._specs]
         self._derived_from = len(self.columns) - len(DERIVED_COLUMNS)
         self.truth = truth
         self._writer: SeriesWriter | None = None
 
-    def _column_specs(self) -> list[Column]:
-        outputs = [(n, INTERFACES[unit][n]) for unit, names in self._recorded_by_unit.items() for n in names]
-        return [TIME_COLUMN, *(Column(n, v.type, v.unit, v.description) for n, v in outputs),
-                *(Column(n, REAL, unit, meaning) for n, (unit, meaning) in DERIVED.items())]
-
     def open(self, *, resume: Checkpoint | None = None) -> None:
         """Start the record; on resumption, with the rows up to the checkpoint as they were."""
-        self._writer = SeriesWriter(self.directory, self._column_specs(), rows_expected=self.rows_expected, metadata=self.metadata)
+        self._writer = SeriesWriter(self.directory, self._specs, rows_expected=self.rows_expected, metadata=self.metadata)
         self._writer.start(resume.rows if resume is not None else None)
 
     def write(self, t_s: float, latest: Mapping[str, Mapping[str, Any]]) -> None:

@@ -36,7 +36,7 @@ import brahe
 import numpy as np
 
 from fmu_support.interface import ROE, RTN
-from master.truth.mean_elements import mean_roe_from_ecef, mean_roe_of_state_pair
+from master.truth.mean_elements import mean_roe_from_ecef, mean_roe_of_state_pair, wrap_pi
 from orbit_fmu.elements import cross3, hill_rows, norm, roe_from_elements
 
 OMEGA_EARTH_RAD_S = brahe.OMEGA_EARTH
@@ -213,13 +213,12 @@ def _apply(matrices: np.ndarray, vectors: np.ndarray) -> np.ndarray:
 
 def inertial_velocities_ecef(r_ecef_m: np.ndarray, v_ecef_m_s: np.ndarray) -> np.ndarray:
     """:func:`inertial_velocity_ecef` of rows of positions and velocities (n x 3), m/s."""
-    return np.column_stack((v_ecef_m_s[:, 0] + -OMEGA_EARTH_RAD_S * r_ecef_m[:, 1], v_ecef_m_s[:, 1] + OMEGA_EARTH_RAD_S * r_ecef_m[:, 0],
-                            v_ecef_m_s[:, 2] + 0.0))
+    return np.column_stack(_inertial_velocity(r_ecef_m[:, 0], r_ecef_m[:, 1], *v_ecef_m_s.T))
 
 
 def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b row by row (n x 3), as :func:`orbit_fmu.elements.cross3` computes each."""
-    return np.column_stack((a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2], a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
+    """a x b row by row (n x 3): :func:`orbit_fmu.elements.cross3` on the columns."""
+    return np.column_stack(cross3(*a.T, *b.T))
 
 
 def _norm_rows(a: np.ndarray) -> np.ndarray:
@@ -247,9 +246,8 @@ def roes_from_elements(leader: np.ndarray, chaser: np.ndarray) -> np.ndarray:
     """:func:`orbit_fmu.elements.roe_from_elements` of rows of ``[a, e, i, raan, argp, M]`` (n x 6): Eq. (4), m."""
     a_l, e_l, i_l, raan_l, w_l, m_l = leader.T
     a_c, e_c, i_c, raan_c, w_c, m_c = chaser.T
-    wrap = lambda x: (x + math.pi) % (2.0 * math.pi) - math.pi  # noqa: E731
     return np.column_stack((a_l - a_c, a_c * (e_l * np.cos(w_l) - e_c * np.cos(w_c)), a_c * (e_l * np.sin(w_l) - e_c * np.sin(w_c)),
-                            a_c * (i_l - i_c), a_c * wrap(raan_l - raan_c) * np.sin(i_c), a_c * wrap((w_l + m_l) - (w_c + m_c))))
+                            a_c * (i_l - i_c), a_c * wrap_pi(raan_l - raan_c) * np.sin(i_c), a_c * wrap_pi((w_l + m_l) - (w_c + m_c))))
 
 
 def position_matrices(u_rad: np.ndarray, i_rad: np.ndarray) -> np.ndarray:
