@@ -23,7 +23,6 @@ from .frames import (
     inclination_rad,
     inertial_velocity_from_ecef,
     mean_motion_rad_s,
-    norm,
     orbit_averaged_semimajor_axis_m,
     relative_state_in_hill_frame,
     semimajor_axis_m,
@@ -255,18 +254,17 @@ class TaffFlightSoftware:
 
         geometry = relative = None
         if chaser_values is not None:
-            r_c = np.array(chaser_values[:3])
-            v_c = np.array(chaser_values[3:])
+            r_c, v_c = chaser_values[:3], chaser_values[3:]
             v_inertial = inertial_velocity_from_ecef(r_c, v_c)
             rows = hill_frame(r_c, v_inertial)
             a_osc = semimajor_axis_m(r_c, v_inertial)
             if leader_values is not None:
-                r_l = np.array(leader_values[:3])
-                if norm(r_l - r_c) > MAX_SEPARATION_M:
+                r_l = leader_values[:3]
+                if math.dist(r_l, r_c) > MAX_SEPARATION_M:
                     flags |= Flag.INCONSISTENT_PAIR
                 else:
                     relative = relative_state_in_hill_frame(
-                        rows, n_rad_s=mean_motion_rad_s(a_osc), chaser_r_ecef_m=r_c, chaser_v_ecef_m_s=v_c, leader_r_ecef_m=r_l, leader_v_ecef_m_s=np.array(leader_values[3:])
+                        rows, n_rad_s=mean_motion_rad_s(a_osc), chaser_r_ecef_m=r_c, chaser_v_ecef_m_s=v_c, leader_r_ecef_m=r_l, leader_v_ecef_m_s=leader_values[3:]
                     )
             e_n = rows[2]
             self._a_mean_m = orbit_averaged_semimajor_axis_m(self._a_mean_m, a_osc, t_s - self._t_geometry_s)

@@ -110,7 +110,7 @@ def roe_matrix(u_rad: float, i_rad: float, du_since_epoch_rad: float = 0.0) -> n
 
 def roe_from_hill_state(dr_rtn_m: np.ndarray, dv_rtn_m_s: np.ndarray, *, u_rad: float, i_rad: float, n_rad_s: float) -> np.ndarray:
     """ROE (m) from the relative position and velocity in the Hill frame, Eq. (23) at u = u0."""
-    return roe_matrix(u_rad, i_rad) @ np.concatenate((dr_rtn_m, dv_rtn_m_s / n_rad_s))
+    return roe_matrix(u_rad, i_rad) @ np.concatenate((dr_rtn_m, np.divide(dv_rtn_m_s, n_rad_s)))
 
 
 def position_jacobian(u_rad: float, i_rad: float) -> np.ndarray:

@@ -149,7 +149,7 @@ def test_eq24_against_eq23_and_against_a_two_body_propagation():
     lk = leader_elements()._replace(e=0.0001, mean_anomaly_rad=0.3)
     r, v = elements_to_state(*lk)
     dv_rtn = np.array([0.002, 0.01, -0.005])
-    rows = hill_frame(r, v)
+    rows = np.array(hill_frame(r, v))
     times = np.array([0.0, 2000.0])
     (rl, vl), (rc, vc) = propagate([(r, v), (r, v + rows.T @ dv_rtn)], times, j2_on=False)
     dr, dvr, rows_c, n_c = relative_state_hill(chaser_r_ecef_m=rc[-1], chaser_v_ecef_m_s=vc[-1] - np.cross([0, 0, 7.292115146706979e-5], rc[-1]), leader_r_ecef_m=rl[-1], leader_v_ecef_m_s=vl[-1] - np.cross([0, 0, 7.292115146706979e-5], rl[-1]))

@@ -75,12 +75,12 @@ def test_the_units_hill_frames_agree_with_the_flight_softwares():
     from orbit_fmu.elements import rtn_basis
 
     for r, v in _states(200):
-        fsw_rows = fsw_frames.hill_frame(r, v)
+        fsw_rows = np.array(fsw_frames.hill_frame(r, v))
         np.testing.assert_allclose(rtn_basis(np.concatenate((r, v))), fsw_rows.T, rtol=0, atol=tol.UNIT_VECTOR)
         np.testing.assert_allclose(hill_rows(r, v), fsw_rows, rtol=0, atol=tol.UNIT_VECTOR)
         np.testing.assert_allclose(inertial_velocity_ecef(r, v), fsw_frames.inertial_velocity_from_ecef(r, v),
                                    rtol=0, atol=tol.ORBIT_SPEED_M_S)
-        np.testing.assert_allclose(rtn_basis_ecef(r, v), fsw_frames.hill_frame(r, fsw_frames.inertial_velocity_from_ecef(r, v)).T,
+        np.testing.assert_allclose(rtn_basis_ecef(r, v), np.array(fsw_frames.hill_frame(r, fsw_frames.inertial_velocity_from_ecef(r, v))).T,
                                    rtol=0, atol=tol.UNIT_VECTOR)
         np.testing.assert_allclose(hill_rows(r, v) @ hill_rows(r, v).T, np.eye(3), rtol=0, atol=tol.UNIT_VECTOR)  # orthonormal
 
