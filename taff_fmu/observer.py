@@ -148,7 +148,9 @@ class RelativeNavigationFilter:
     t_last_external_maneuver_s: float = -math.inf
     """Epoch of the last ground (not own) maneuver applied: its 2 % error disturbs Da for a while (s)."""
     t_last_jump_s: float = -math.inf
-    """Epoch of the last confirmed re-initialisation: a jump of the relative orbit nobody announced (s)."""
+    """Epoch of the filter's last start from raw solutions (Eq. 23): the first initialisation, one after a
+    propagation gap, or a confirmed re-initialisation after a jump nobody announced (s).  What the
+    controller knew of the relative orbit before that epoch no longer holds."""
     confirmation: RawSolutionRun = field(default_factory=lambda: RawSolutionRun())
     """The raw solutions collected while measurements are rejected: the candidate for a re-initialisation."""
 
@@ -160,6 +162,7 @@ class RelativeNavigationFilter:
     def _start(self, *, t_s: float, x_m: np.ndarray, u_rad: float, i_rad: float, n_rad_s: float, a_m: float) -> None:
         """The filter (re)started from the state x_m at t_s with the configured a-priori covariance."""
         self.x_m = x_m
+        self.t_last_jump_s = t_s
         self.confirmation = RawSolutionRun()
         self.sqrt_p_m = np.diag(np.asarray(self.config.initial_sigma_m, dtype=float))
         self.t_s, self.u_rad, self.i_rad, self.n_rad_s, self.a_m = t_s, u_rad, i_rad, n_rad_s, a_m
@@ -308,7 +311,6 @@ class RelativeNavigationFilter:
     def reinitialize_from_confirmation(self) -> None:
         """Restart from the mean of the confirmed raw solutions (propagated to now) with the a-priori covariance."""
         run = self.confirmation
-        self.t_last_jump_s = self.t_s
         self._start(t_s=self.t_s, x_m=run.sum_m / run.count, u_rad=self.u_rad, i_rad=self.i_rad, n_rad_s=self.n_rad_s, a_m=self.a_m)
 
     def sigma_m(self) -> np.ndarray:

@@ -271,3 +271,68 @@ def test_reaction_answers_execution_errors_only(da_est_m, expected):
                          safety_alarm=False, max_dv_m_s=0.05)
     assert fsm._reaction_due(ctx, other_busy=False) is expected
     assert (fsm.reaction_handled_s == 1000.0) is (da_est_m == 40.0)
+
+
+# -- the acquisition: the filter's first start arms the reaction -------------------------------
+ACQUISITION_DA_M = 8.0
+"""Initial Da offset of the acquisition runs (m): 1.6 sigma of the Monte Carlo's 5 m dispersion."""
+
+
+def acquisition_run(*, reaction: bool, hours: float = 8.0, seed: int = 5):
+    """The closed loop from the first update with the chaser ACQUISITION_DA_M off in Da (the rest nominal)."""
+    tc = Telecommands(inplane_enabled=True, control_period_orbits=3, ground_reaction=reaction)
+    truth = secular_formation(roe0_m=(ACQUISITION_DA_M, -150.0, -259.0, 0.0, 500.0, 65.0), mean_anomaly_rad=0.3, leader_e=LEADER_E)
+    fsw = TaffFlightSoftware(telecommands=tc)
+    records = run_flight(fsw, truth, steps=int(hours * 360), rng=np.random.default_rng(seed), tc=tc)
+    return records, fsw
+
+
+@pytest.fixture(scope="module")
+def acquisition_runs():
+    return {reaction: acquisition_run(reaction=reaction) for reaction in (True, False)}
+
+
+def test_acquisition_gets_a_reaction_pair_at_the_first_usable_estimate(acquisition_runs):
+    """The filter's first start (Eq. 23) arms the reaction as a re-initialisation does: the controller
+    knew nothing of the relative orbit before.  With Da 8 m off (more than 3 sigma_Da once the
+    estimate is usable, sigma_Da < 1.5 m), the first burn is a reaction pair's M1, commanded at the
+    first usable update with fresh data and executed a lead time and a step later (bound: that update
+    + lead + 10 s), which takes Da back to Da^n = 0 within the estimate's error (3 sigma_Da at M1
+    plus the 2 % execution error of the burn, about 0.2 m); M2 half an orbit later."""
+    records, fsw = acquisition_runs[True]
+    t_usable = next(t for t, o, _ in records if o.filter_converged)
+    m1 = next(o.new_command for _, o, _ in records if o.new_command is not None)
+    assert any(o.flags & Flag.REACTION_PLANNED for t, o, _ in records if t <= m1.epoch_s)
+    assert m1.source == "inplane-1" and m1.epoch_s <= t_usable + fsw.tc.cmd_lead_time_s + 10.0 + 10.0
+    sigma_da_at_m1 = next(o.roe_sigma_m[DA] for t, o, _ in records if t >= m1.epoch_s - fsw.tc.cmd_lead_time_s)
+    da_after_m1 = next(x[DA] for t, _, x in records if t > m1.epoch_s)
+    assert abs(da_after_m1) <= 3.0 * sigma_da_at_m1 + 0.02 * ACQUISITION_DA_M
+    m2 = next(c for c in commands_after(records, m1.epoch_s) if c.source == "inplane-2")
+    assert m2.epoch_s == pytest.approx(m1.epoch_s + 0.5 * ORBIT_S, abs=30.0)
+    assert orphaned_first_burns_of(records, fsw) == 0
+
+
+def test_the_acquisition_reaction_bounds_the_along_track_drift(acquisition_runs):
+    """Against the regular cycle alone (reaction off, same noise): the peak |Du - Du^n| of the
+    acquisition within the Du drift of the offset until the reaction's M1 (3 pi |Da| per orbit) plus
+    the regular window (3.5 m) and 2 m of noise, and at most 60 % of the regular cycle's (measured 61
+    against 137 m); the RMS of Du - Du^n over the first 5 orbits, the acquisition, at most half of it
+    (measured 35 against 80 m; the closing pair's De correction lets Du overshoot by up to 46 m)."""
+    peak, rms = {}, {}
+    for reaction in (True, False):
+        records, _ = acquisition_runs[reaction]
+        du = np.array([x[DU] - 65.0 for t, _, x in records if t <= 5.0 * ORBIT_S])
+        peak[reaction], rms[reaction] = float(np.max(np.abs(du))), float(np.sqrt(np.mean(du * du)))
+    records, _ = acquisition_runs[True]
+    m1 = next(o.new_command for _, o, _ in records if o.new_command is not None)
+    assert peak[True] <= 3.0 * math.pi * ACQUISITION_DA_M * m1.epoch_s / ORBIT_S + 3.5 + 2.0
+    assert peak[True] <= 0.6 * peak[False]
+    assert rms[True] <= 0.5 * rms[False]
+
+
+def test_acquisition_without_the_reaction_waits_for_the_regular_cycle(acquisition_runs):
+    """tc_ground_reaction false: no reaction pair; the first burn is the regular cycle's M1 at the
+    Eq. (30) latitude (the behaviour of the paper)."""
+    records, _ = acquisition_runs[False]
+    assert not any(o.flags & Flag.REACTION_PLANNED for _, o, _ in records)
+    assert next(o.new_command for _, o, _ in records if o.new_command is not None).source == "inplane-1"
