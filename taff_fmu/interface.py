@@ -65,7 +65,7 @@ class Flag(IntFlag):
     REINIT_UNCONFIRMED = 1048576
     """Measurements rejected for 30 epochs or more, but the raw solutions do not yet agree under the dynamics: the filter keeps its propagated state."""
     REACTION_PLANNED = 2097152
-    """A ground maneuver (or a detected jump) moved Da beyond three of its 1-sigma from the plan: a correction pair planned at once (docs/taff.md)."""
+    """A ground maneuver (or a start of the filter) moved Da beyond three of its 1-sigma from the plan: a correction pair planned at once (docs/taff.md)."""
 
 
 class InPlaneState(IntEnum):
@@ -131,8 +131,8 @@ TELECOMMANDS = (
     _tc("tc_outofplane_enabled", BOOLEAN, "", False, None, "out-of-plane control on"),
     _tc("tc_drift_compensation", BOOLEAN, "", False, None, "differential-drag drift of Du (Eq. 36, estimated on board) in the control law (off in the paper)"),
     _tc("tc_midcycle_trim", BOOLEAN, "", False, None, "beyond the paper: along-track trim burns within each period re-aim Du at its target"),
-    _tc("tc_ground_reaction", BOOLEAN, "", True, None, "after a ground maneuver (announced or detected) whose execution error moved Da beyond 3 sigma, a correction pair "
-        "at once instead of the next cycle (Sec. III.B); false: only the regular cycle"),
+    _tc("tc_ground_reaction", BOOLEAN, "", True, None, "after a ground maneuver (announced or detected), or a start of the filter, that moved Da beyond 3 sigma from the plan, "
+        "a correction pair at once instead of the next cycle (Sec. III.B); false: only the regular cycle"),
     _tc("tc_paper_du_law", BOOLEAN, "", False, None, "the paper's Du guidance: Eq. (34) as printed, the J2 drift of Du in the window (Eq. 38) instead of Eq. (43)"),
     _tc("tc_control_period_orbits", INTEGER, "", 3, f"[1, {MAX_CONTROL_PERIOD_ORBITS}]", "control period N of Eq. (31), orbits"),
 )

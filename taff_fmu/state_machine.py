@@ -19,7 +19,7 @@ In-plane (Eqs. 19-22, 29-31, 34-38, 43-44):
 | state | name           | action                                                        | transition to next                     |
 |-------|----------------|---------------------------------------------------------------|----------------------------------------|
 | 0     | OFF            | none                                                          | enabled and estimate usable -> 2       |
-| 0-3, 6 | (reaction)    | armed by an applied ground maneuver or a detected jump (tc_ground_reaction) | abs(Da - Da_plan) > 3 sigma_Da, fresh usable data, no regular M1 since: reaction pair, M1 one lead time ahead (Eq. 44 aimed at Da_plan), M2 half an orbit later (Eq. 19 to the next regular M1) -> 3 |
+| 0-3, 6 | (reaction)    | armed by an applied ground maneuver or a start of the filter (tc_ground_reaction) | abs(Da - Da_plan) > 3 sigma_Da, fresh usable data, no regular M1 since: reaction pair, M1 one lead time ahead (Eq. 44 aimed at Da_plan), M2 half an orbit later (Eq. 19 to the next regular M1) -> 3 |
 | 1     | WAIT_CYCLE     | none                                                          | t >= start of next control cycle -> 2  |
 | 2     | PLAN           | guidance; u_M1 (Eq. 30); t_M1, t_M2 moved by whole orbits until [t_M1, t_M2] meets no exclusion window and [t_M1 - lead, t_M2] holds no announced ground maneuver | plan made -> 3 |
 | 3     | FIRST_PENDING  | the same check against windows and ground maneuvers announced since | t >= t_M1 - lead, fresh usable data, both burns (M1 and the planned M2, Eq. 29) within the gate: command M1 -> 4 |
@@ -102,7 +102,7 @@ class StepEvents:
     second_planned: bool = False
     """M2 commanded as the burn planned with M1 (Eq. 29): filter lost since M1, or Eq. (44) beyond the gate."""
     reaction_planned: bool = False
-    """A ground maneuver's (or a detected jump's) Da deviation beyond the noise: a correction pair planned at once."""
+    """A ground maneuver's (or a start of the filter's) Da deviation beyond the noise: a correction pair planned at once."""
 
 
 def next_epoch_at_latitude_s(*, t_s: float, u_now_rad: float, u_target_rad: float, n_rad_s: float, earliest_s: float) -> float:
@@ -303,7 +303,7 @@ class InPlaneStateMachine:
     plan_da_m: float = math.nan
     """The Da the plan in force expects: where its last burn put it (Eq. 44 target, trim, reaction M1) (m); NaN: Da^n."""
     reaction_handled_s: float = -math.inf
-    """Epoch of the last ground maneuver (or detected jump) answered by a pair (reaction or regular)."""
+    """Epoch of the last ground maneuver (or start of the filter) answered by a pair (reaction or regular)."""
     next_m1_earliest_s: float = -math.inf
     """After a reaction pair: the regular first maneuver not before this epoch (the reaction's horizon end, less a quarter orbit)."""
     plan_from_reaction: bool = False
@@ -429,7 +429,7 @@ class InPlaneStateMachine:
 
     # -- the reaction to a ground maneuver (tc_ground_reaction) -------------------------------
     def _event_epoch_s(self, ctx: ControlContext) -> float:
-        """Epoch of the last ground maneuver applied or jump detected by the filter (s)."""
+        """Epoch of the last ground maneuver applied or start of the filter from raw solutions (s)."""
         f = ctx.filt
         return max(f.t_last_external_maneuver_s, f.t_last_jump_s)
 
@@ -438,7 +438,7 @@ class InPlaneStateMachine:
         return self.plan_da_m if math.isfinite(self.plan_da_m) else float(ctx.tc.roe_nominal_m[DA])
 
     def _reaction_due(self, ctx: ControlContext, *, other_busy: bool) -> bool:
-        """States 0-3, 6 -> reaction: a ground maneuver (or detected jump) not yet answered by a pair,
+        """States 0-3, 6 -> reaction: a ground maneuver (or start of the filter) not yet answered by a pair,
         a usable estimate with fresh data, and a Da deviation from the plan beyond the noise
         (:func:`da_deviation_significant`).  No pair of either kind is in progress (states 4-5)."""
         if not ctx.tc.ground_reaction or other_busy or not (ctx.estimate_usable and ctx.fresh_measurement):

@@ -47,9 +47,9 @@ class Telecommands:
     midcycle_trim: bool = _D["tc_midcycle_trim"]
     """Beyond the paper: one along-track trim burn in the middle of each period re-aims Du at its target."""
     ground_reaction: bool = _D["tc_ground_reaction"]
-    """After an applied ground maneuver (announced, or a jump detected by a confirmed re-initialisation)
-    whose execution error moved Da beyond three of its 1-sigma, a correction pair as soon as the
-    estimate is usable, then the regular cycle (docs/taff.md, "Reaction to a ground maneuver");
+    """After an applied ground maneuver (announced) whose execution error moved Da beyond three of its
+    1-sigma, or a start of the filter (the first, or a re-initialisation) that finds Da that far from
+    the plan, a correction pair as soon as the estimate is usable, then the regular cycle (docs/taff.md, "Reaction to a ground maneuver");
     false: the next regular cycle corrects it, as without this telecommand."""
     paper_du_law: bool = _D["tc_paper_du_law"]
     """The paper's Du guidance: Eq. (34) as printed and, unless compensating, the J2 drift of Du in the
