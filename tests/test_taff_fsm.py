@@ -30,8 +30,10 @@ def states_visited(records, attr):
 
 @pytest.fixture(scope="module")
 def inplane_run():
-    """Start 3 m of Da and 20 m of Du off nominal, in-plane control on, N = 3, three periods."""
-    tc = Telecommands(inplane_enabled=True, control_period_orbits=3)
+    """Start 3 m of Da and 20 m of Du off nominal, in-plane control on, N = 3, three periods: the regular
+    cycle alone (tc_ground_reaction off; with it on, the start's Da offset gets a reaction pair first,
+    tests/test_taff_reaction.py)."""
+    tc = Telecommands(inplane_enabled=True, control_period_orbits=3, ground_reaction=False)
     truth = default_formation(roe0_m=(3.0, -145.0, -262.0, 0.0, 500.0, 85.0), mean_anomaly_rad=0.3)
     fsw = TaffFlightSoftware(telecommands=tc)
     return run_flight(fsw, truth, steps=10 * ORBIT_STEPS, rng=np.random.default_rng(5), tc=tc), fsw
