@@ -25,9 +25,9 @@ In-plane (Eqs. 19-22, 29-31, 34-38, 43-44):
 | 3     | FIRST_PENDING  | the same check against windows and ground maneuvers announced since | t >= t_M1 - lead, fresh usable data, both burns (M1 and the planned M2, Eq. 29) within the gate: command M1 -> 4 |
 | 4     | SECOND_PENDING | M2's slot moved by whole orbits out of an exclusion window set since (Da^t re-aimed, Eq. 19) | t >= t_M2 - lead and fresh usable data, or t >= t_M2 - lead/2 whatever the data: command M2 (Eq. 44 from the estimate predicted to t_M2; the planned Eq. 29 burn if the filter was lost or Eq. 44 exceeds the gate) -> 5 |
 | 5     | COMPLETE       | wait for M2 to be executed                                    | t > t_M2 -> 1 (-> 6 with the mid-period trim); after a reaction pair -> 3 (closing pair, then -> 1 as scheduled) or -> 2 (restart) |
-| 6     | TRIM_PENDING   | (option, beyond the paper) wait for the next trim: the rest of the period split among max(1, (T - pi/n) / 5 orbits) trims, or one orbit after a ground maneuver (from 1) | t >= t_trim - lead and fresh data: command the trim -> 6 (next trim) or 1 |
+| 6     | TRIM_PENDING   | (option, beyond the paper) wait for the next trim: the rest of the period split among max(1, (T - pi/n) / 5 orbits) trims, or one orbit after a ground maneuver (from 1); at N >= 6 first the return check, half an orbit after M2 | t >= t_trim - lead and fresh data: command the trim -> 6 (next trim) or 1; the check: Du off the regular line beyond RETURN_MIN_DEVIATION_M: the return trim, its closing trim one orbit later (commanded whatever the estimate and telecommands, as M2) -> 6 or 1 |
 
-SECOND_PENDING ignores "not usable" and a telecommand disabling in-plane control (the machine
+SECOND_PENDING and a return's closing trim ignore "not usable" and a telecommand disabling in-plane control (the machine
 goes to OFF after M2 is commanded); under a passive-safety alarm (Eq. 56) M2 is not inhibited:
 the pair was admitted as a whole (M1 and its planned M2 together must not lower the Eq. 56
 separation) and the along-track drift an M1 alone leaves is the hazard (docs/taff.md).
@@ -126,6 +126,35 @@ TRIM_SPACING_ORBITS = 5.0
 def trims_per_period(span_s: float, orbit_s: float) -> int:
     """Number of trims between the second maneuver and the end of the period (at least one)."""
     return max(1, int(span_s / (TRIM_SPACING_ORBITS * orbit_s)))
+
+
+RETURN_MIN_PERIOD_ORBITS = 6
+"""A return (two trims) follows a pair only at control periods of at least this many orbits, where
+Eq. (43) would spread a Du offset over the whole period (at N = 3 the next pair comes first)."""
+RETURN_CHECK_ORBITS = 0.5
+"""The Du offset from the regular line is checked this long after the second maneuver (orbits):
+at u_M2 + pi, the filter has taken in M2 (measured at N = 15: 0.5 gives 18.4 m along-track std,
+1.0 gives 19.4 m with a one-orbit horizon)."""
+RETURN_HORIZON_ORBITS = 1
+"""A return brings Du back onto the regular line over this many whole orbits: its two trims then
+fall at the same argument of latitude, and their a De changes (Eq. 24) cancel (measured at N = 15:
+one orbit 18.4 m, 125.7 mm/s; two orbits 19.0 m, 113.2 mm/s)."""
+RETURN_MIN_DEVIATION_M = 10.0
+"""No return for a Du offset below this (m): 3 sigma of the estimate's aDu (1.1-1.4 m RMS: 4 m)
+and the offset a pair's Da error of 0.5 m (the largest after a regular pair) leaves half an orbit
+after M2, (3/2) pi x 0.5 = 2.4 m, together 6.4 m; measured at N = 15, 5 m instead of 10 m gives
+two returns more for 0.2 m less along-track std."""
+
+
+def regular_du_line_m(t_s: float, *, du_target_m: float, du_excursion_m: float, t_start_s: float, t_end_s: float) -> float:
+    """aDu of the stationary cycle at t_s, between the second maneuver (t_start_s) and the end of the period (m).
+
+    In the stationary cycle Du ends each period at Du^t (Eq. 37), the pair moves it by the
+    stationary excursion dDu_T (:func:`~taff_fmu.guidance.du_excursion_stationary_m`) and Eq. (43)
+    brings it back to Du^t at the period's end: Du^t + dDu_T (t_e - t) / (t_e - t_M2), its J2 and
+    drag drifts taken as linear over the period.
+    """
+    return du_target_m + du_excursion_m * (t_end_s - t_s) / (t_end_s - t_start_s)
 
 
 def in_exclusion_window(epoch_s: float, windows: tuple[tuple[float, float], ...]) -> bool:
@@ -285,6 +314,15 @@ class InPlaneStateMachine:
     """On-board estimate of the slow drift of Da (differential drag), fed the Du residual of each cycle."""
     t_trim_s: float = math.nan
     trims_left: int = 0
+    return_check_s: float = math.nan
+    """Epoch of the check for a return (Du's offset from the regular line after a pair): the trim
+    pending at this epoch is that check (s); a trim moved or given up since leaves it unmatched."""
+    return_closing: bool = False
+    """The trim pending closes a return: it is commanded whatever the estimate and the telecommands."""
+    return_dv_t_m_s: float = 0.0
+    """Along-track size of the return's first trim (m/s): its opposite is the closing trim's fallback."""
+    return_next_trim_s: float = math.nan
+    """The regular trim a return check gives way to when no return is needed (s)."""
     external_handled_s: float = -math.inf
     # the Du plan in force: the target at its end, and the drift it assumed (for the drift estimate)
     plan_du_target_m: float = math.nan
@@ -342,6 +380,8 @@ class InPlaneStateMachine:
     def step(self, ctx: ControlContext, events: StepEvents, *, other_busy: bool) -> ManeuverCommand | None:
         if self.state == InPlaneState.SECOND_PENDING:
             return self._complete_pair(ctx, events)  # whatever the estimate and the telecommands
+        if self.state == InPlaneState.TRIM_PENDING and self.return_closing:
+            return self._close_return(ctx, events)  # whatever the estimate and the telecommands
         if not ctx.tc.inplane_enabled:
             self.state = InPlaneState.OFF
             return None
@@ -383,6 +423,9 @@ class InPlaneStateMachine:
             if ctx.fresh_measurement:
                 return self._trim(ctx, events)
             if ctx.t_s >= self.t_trim_s - LATEST_COMMAND_LEAD_FRACTION * ctx.tc.cmd_lead_time_s:
+                if self.t_trim_s == self.return_check_s and math.isfinite(self.return_next_trim_s):
+                    self.t_trim_s = self.return_next_trim_s  # no return check: the regular trims go on
+                    return None
                 events.aborted = True
                 self.state = InPlaneState.WAIT_CYCLE  # no trim this period; the cycle goes on
             return None
@@ -704,6 +747,8 @@ class InPlaneStateMachine:
         It halves the lever arm of the Da error of the pair (3/2 n T per metre) and removes a
         ground maneuver's error within the period.
         """
+        if self.t_trim_s == self.return_check_s:
+            return self._start_return(ctx, events)
         f = ctx.filt
         x = f.predict(self.t_trim_s)
         span = self.plan_t_end_s - self.t_trim_s
@@ -843,6 +888,95 @@ class InPlaneStateMachine:
         if ctx.tc.midcycle_trim:
             self.trims_left = trims_per_period(self.plan_t_end_s - self.t2_s, orbit)
             self._schedule_trim(ctx, after_s=self.t2_s)
+            self._schedule_return_check(ctx)
+
+    def _schedule_return_check(self, ctx: ControlContext) -> None:
+        """State 5 -> 6 (option, N >= 6): check Du's offset from the regular line one orbit after M2,
+        before the first regular trim; the return's two trims must fit before that trim's epoch
+        and the period's last two orbits, outside the exclusion windows."""
+        orbit = TWO_PI / ctx.filt.n_rad_s
+        if ctx.tc.control_period_orbits < RETURN_MIN_PERIOD_ORBITS or self.guidance is None:
+            return
+        t_check = self.t2_s + RETURN_CHECK_ORBITS * orbit
+        t_close = t_check + RETURN_HORIZON_ORBITS * orbit
+        windows = ctx.tc.exclusion_windows_s()
+        if t_close > self.plan_t_end_s - 2.0 * orbit or in_exclusion_window(t_check, windows) or in_exclusion_window(t_close, windows):
+            return
+        self.return_next_trim_s = self.t_trim_s if self.state == InPlaneState.TRIM_PENDING else math.nan
+        self.return_check_s = self.t_trim_s = t_check
+        self.state = InPlaneState.TRIM_PENDING
+
+    def _start_return(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
+        """State 6 -> 6 (option): Du off the regular line (:func:`regular_du_line_m`) by more than
+        RETURN_MIN_DEVIATION_M after a pair: a trim aims Du at the line RETURN_HORIZON_ORBITS later
+        (Eq. 19; dv_T = -(n/2)(Da' - Da), Eq. 24), and the closing trim there re-aims Du at the
+        period's target (the regular trim's Eq. 19).  Otherwise the regular trims go on as planned."""
+        self.return_check_s = math.nan
+        f = ctx.filt
+        g = self.guidance
+        orbit = TWO_PI / f.n_rad_s
+        x = f.predict(self.t_trim_s)
+        t_close = self.t_trim_s + RETURN_HORIZON_ORBITS * orbit
+        line = dict(du_target_m=self.plan_du_target_m, du_excursion_m=g.du_excursion_m, t_start_s=self.t2_s, t_end_s=self.plan_t_end_s)
+        offset = float(x[DU]) - regular_du_line_m(self.t_trim_s, **line)
+        command = None
+        if abs(offset) > RETURN_MIN_DEVIATION_M:
+            span = t_close - self.t_trim_s
+            other, _ = self._du_drift_over_m(ctx, span)
+            da_new = da_for_du_target_m(du_now_m=float(x[DU]), du_target_m=regular_du_line_m(t_close, **line), du_drift_other_m=other, n_rad_s=f.n_rad_s, span_s=span)
+            dv_t = -0.5 * f.n_rad_s * (da_new - float(x[DA]))
+            command = _check_and_command(ctx, events, self.t_trim_s, np.array([0.0, dv_t, 0.0]), "inplane-return")
+        if command is not None:
+            self.plan_da_m = da_new
+            self.return_dv_t_m_s = dv_t
+            self.return_closing = True
+            self.t_trim_s = t_close
+            return command
+        if math.isfinite(self.return_next_trim_s):
+            self.t_trim_s = self.return_next_trim_s
+        else:
+            self.state = InPlaneState.WAIT_CYCLE
+        return None
+
+    def _close_return(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
+        """State 6 -> 6 or 1: the closing trim of a return, like M2 commanded whatever happens: moved by
+        whole orbits out of an exclusion window set since; on fresh usable data the regular trim's
+        re-aim of Du at the period's target; from the prediction when the data stay stale until half
+        the lead time is left; the opposite of the first trim (Da back where the pair left it) when
+        in-plane control was disabled, the filter is not initialised or the re-aim exceeds the size
+        limit.  Not inhibited by the passive-safety alarm: the first trim alone is the hazard."""
+        if ctx.t_s < self.t_trim_s - ctx.tc.cmd_lead_time_s:
+            return None
+        if in_exclusion_window(self.t_trim_s, ctx.tc.exclusion_windows_s()):  # a window set since: whole orbits later
+            moved = shift_past_exclusions((self.t_trim_s,), orbit_s=TWO_PI / ctx.filt.n_rad_s, windows=ctx.tc.exclusion_windows_s())
+            if moved is not None:
+                self.t_trim_s = moved[0]
+                events.postponed_by_exclusion = True
+                return None
+        usable = ctx.estimate_usable and ctx.fresh_measurement
+        if not usable and ctx.t_s < self.t_trim_s - SECOND_LAST_CALL_LEAD_FRACTION * ctx.tc.cmd_lead_time_s:
+            return None
+        self.return_closing = False
+        f = ctx.filt
+        dv = np.array([0.0, -self.return_dv_t_m_s, 0.0])
+        if ctx.tc.inplane_enabled and f.initialized:
+            x = f.predict(self.t_trim_s)
+            span = self.plan_t_end_s - self.t_trim_s
+            other, j2 = self._du_drift_over_m(ctx, span)
+            da_new = da_for_du_target_m(du_now_m=float(x[DU]), du_target_m=self.plan_du_target_m, du_drift_other_m=other, n_rad_s=f.n_rad_s, span_s=span)
+            reaim = np.array([0.0, -0.5 * f.n_rad_s * (da_new - float(x[DA])), 0.0])
+            if within_size_limit(reaim, ctx.max_dv_m_s):
+                dv = reaim
+                self._set_plan(self.plan_du_target_m, self.t_trim_s, self.plan_t_end_s, other, j2)
+                self.plan_da_m = da_new
+            else:
+                events.refused_too_large = True
+        t_burn = self.t_trim_s
+        self.trims_left -= 1
+        self.state = InPlaneState.WAIT_CYCLE if ctx.tc.inplane_enabled else InPlaneState.OFF
+        if ctx.tc.inplane_enabled:
+            self._schedule_trim(ctx, after_s=t_burn)
+        return _command(t_burn, dv, "inplane-return-close")
 
     def _schedule_trim(self, ctx: ControlContext, *, after_s: float) -> None:
         """Next trim: the rest of the period after ``after_s`` split evenly among the trims left."""

@@ -19,7 +19,8 @@ from taff_fmu.constants import GM_EARTH_M3_S2
 from taff_fmu.dynamics import maneuver_matrix
 from taff_fmu.flight import AprioriManeuver, Flag, NavSolution, TaffFlightSoftware
 from taff_fmu.roe import DA, DEX, DEY, DU
-from taff_fmu.state_machine import REACTION_SIGMA, ade_after_along_track_burns_m, da_deviation_significant
+from taff_fmu.state_machine import (REACTION_RESTART_MAX_ORBITS, REACTION_SIGMA, RETURN_CHECK_ORBITS, RETURN_HORIZON_ORBITS, RETURN_MIN_DEVIATION_M,
+                                    RETURN_MIN_PERIOD_ORBITS, ade_after_along_track_burns_m, da_deviation_significant, regular_du_line_m)
 from taff_fmu.telecommands import Telecommands
 
 pytestmark = pytest.mark.closedloop
@@ -35,20 +36,21 @@ SMALL_ERROR_M_S = 0.0001
 """0.2 % of 5 cm/s: Da by 0.18 m, inside the steady-state 3-sigma of the Da estimate (3 x 0.11-0.2 m)."""
 
 
-def ground_run(*, error_m_s: float, reaction: bool = True, noise: bool = True, hours: float = 10.0, seed: int = 3, corrupt=None, tc=None, stop=None):
-    """The closed loop through a ground maneuver at T_GROUND_S; returns the records and the flight software.
+def ground_run(*, error_m_s: float, reaction: bool = True, noise: bool = True, hours: float = 10.0, seed: int = 3, corrupt=None, tc=None, stop=None,
+               t_ground_s: float = T_GROUND_S):
+    """The closed loop through a ground maneuver at ``t_ground_s``; returns the records and the flight software.
 
     ``stop(records) -> bool`` ends the loop early (checked at every update)."""
     tc = tc or Telecommands(inplane_enabled=True, control_period_orbits=3, ground_reaction=reaction)
     truth = secular_formation(roe0_m=(0.0, -150.0, -259.0, 0.0, 500.0, 65.0), mean_anomaly_rad=0.3, leader_e=LEADER_E)
-    truth.impulse(T_GROUND_S, 0, (0.0, GROUND_DV_M_S, 0.0))
-    truth.impulse(T_GROUND_S, 1, (0.0, GROUND_DV_M_S + error_m_s, 0.0))
-    announced = tuple(AprioriManeuver(leader, 1, T_GROUND_S, (0.0, GROUND_DV_M_S, 0.0)) for leader in (True, False))
+    truth.impulse(t_ground_s, 0, (0.0, GROUND_DV_M_S, 0.0))
+    truth.impulse(t_ground_s, 1, (0.0, GROUND_DV_M_S + error_m_s, 0.0))
+    announced = tuple(AprioriManeuver(leader, 1, t_ground_s, (0.0, GROUND_DV_M_S, 0.0)) for leader in (True, False))
     fsw = TaffFlightSoftware(telecommands=tc)
     rng = np.random.default_rng(seed)
     sigma = TABLE2_GPS_SIGMA_RTN_M if noise else np.zeros(3)
     records = []
-    for k in range(1, int((T_GROUND_S + hours * 3600.0) / 10.0)):
+    for k in range(1, int((t_ground_s + hours * 3600.0) / 10.0)):
         records += run_flight(fsw, truth, steps=1, rng=rng, sigma_rtn_m=sigma, tc=tc, corrupt=corrupt, start_step=k, apriori=announced)
         if stop is not None and stop(records):
             break
@@ -165,6 +167,21 @@ def orphaned_first_burns_of(records, fsw) -> int:
 
 
 # -- the pair guarantees for reaction pairs ----------------------------------------------------
+def forked(stopped):
+    """(records, flight software, command, truth) of a stopped loop, the last two copied to go on with."""
+    import copy
+
+    records, fsw, command, truth = stopped
+    return records, copy.deepcopy(fsw), command, copy.deepcopy(truth)
+
+
+def isl_outage(t_from_s: float, t_to_s: float):
+    """A ``corrupt`` hook of run_flight: the leader's solution missing (the ISL lost) for t_from_s <= t < t_to_s."""
+    def corrupt(k, chaser, leader):
+        return (chaser, NavSolution.missing()) if t_from_s <= 10.0 * k < t_to_s else (chaser, leader)
+    return corrupt
+
+
 def _reaction_m1_commanded(records) -> bool:
     return any(o.flags & Flag.REACTION_PLANNED for _, o, _ in records[-200:]) and records[-1][1].new_command is not None
 
@@ -185,17 +202,13 @@ def test_reaction_pair_is_completed_through_events_between_its_burns(at_reaction
     """Between the reaction pair's M1 and M2: a 15 min ISL outage ending a minute before M2, a 1 km
     outlier at M2's command time, or an exclusion window telecommanded over M2's slot.  M2 is still
     commanded (at its epoch; one orbit later out of the window), no first burn is left alone."""
-    import copy
-
-    records0, fsw0, m1, truth0 = at_reaction_m1
-    fsw, truth = copy.deepcopy(fsw0), copy.deepcopy(truth0)
+    records0, fsw, m1, truth = forked(at_reaction_m1)
     t2 = fsw.inplane.t2_s
     lead = fsw.tc.cmd_lead_time_s
     tc = fsw.tc
     corrupt = None
     if event == "isl_outage":
-        def corrupt(k, chaser, leader):
-            return (chaser, NavSolution.missing()) if t2 - 60.0 - OUTAGE_S <= 10.0 * k < t2 - 60.0 else (chaser, leader)
+        corrupt = isl_outage(t2 - 60.0 - OUTAGE_S, t2 - 60.0)
     elif event == "outlier":
         k_out = math.ceil((t2 - lead) / 10.0)
 
@@ -336,3 +349,120 @@ def test_acquisition_without_the_reaction_waits_for_the_regular_cycle(acquisitio
     records, _ = acquisition_runs[False]
     assert not any(o.flags & Flag.REACTION_PLANNED for _, o, _ in records)
     assert next(o.new_command for _, o, _ in records if o.new_command is not None).source == "inplane-1"
+
+
+# -- the return after a pair at long periods (tc_midcycle_trim, N >= 6) -------------------------
+RETURN_N = 6
+"""The shortest control period with the return (RETURN_MIN_PERIOD_ORBITS)."""
+T_GROUND_LATE_S = 5.8 * ORBIT_S
+"""A ground maneuver an orbit before the end of the first regular period (its pair at about 0.8 orbit,
+the next 6 orbits later): too late in the period for a reaction (3.5 orbits needed), so the regular
+pair follows it, as the ground maneuvers of ``tandemx_n15_drift_comp`` do."""
+
+
+def late_ground_run(*, error_m_s: float, hours: float = 9.0, stop=None):
+    tc = Telecommands(inplane_enabled=True, control_period_orbits=RETURN_N, midcycle_trim=True)
+    return ground_run(error_m_s=error_m_s, tc=tc, hours=hours, stop=stop, t_ground_s=T_GROUND_LATE_S)
+
+
+def pair_after(records, t_s):
+    """(M1, M2) of the first pair whose M1 comes after t_s."""
+    cmds = commands_after(records, t_s)
+    m1 = next(c for c in cmds if c.source == "inplane-1")
+    return m1, next(c for c in cmds if c.source == "inplane-2" and c.epoch_s > m1.epoch_s)
+
+
+def du_offset_from_line_m(records, fsw, t_s) -> float:
+    """True aDu at t_s minus the regular line of the period in force (m)."""
+    du = next(x[DU] for t, _, x in records if t >= t_s)
+    f = fsw.inplane
+    return du - regular_du_line_m(t_s, du_target_m=f.plan_du_target_m, du_excursion_m=f.guidance.du_excursion_m,
+                                  t_start_s=f.t2_s, t_end_s=f.plan_t_end_s)
+
+
+def test_regular_du_line_runs_from_the_excursion_to_the_target():
+    line = dict(du_target_m=85.0, du_excursion_m=-40.0, t_start_s=100.0, t_end_s=1100.0)
+    assert regular_du_line_m(100.0, **line) == pytest.approx(45.0)
+    assert regular_du_line_m(600.0, **line) == pytest.approx(65.0)
+    assert regular_du_line_m(1100.0, **line) == pytest.approx(85.0)
+    assert RETURN_MIN_PERIOD_ORBITS > REACTION_RESTART_MAX_ORBITS  # N = 3 never returns
+
+
+@pytest.fixture(scope="module")
+def late_runs():
+    return {e: late_ground_run(error_m_s=e) for e in (LARGE_ERROR_M_S, SMALL_ERROR_M_S)}
+
+
+def test_a_pair_after_a_ground_maneuver_is_followed_by_a_return(late_runs):
+    """The regular pair after the ground maneuver (2 mm/s of execution error) leaves Du off the regular
+    line by the drift of the error until it: the return trim comes RETURN_CHECK_ORBITS after M2 and
+    its closing trim RETURN_HORIZON_ORBITS later (same argument of latitude: opposite along-track burns,
+    their De changes cancel), after which the true Du is back within RETURN_MIN_DEVIATION_M of the
+    line (measured: the regular pair 2.4 orbits after the ground maneuver, the offset 59 m at the return
+    trim, 0.6 m after its closing; 2.9 m, no return, for the small error)."""
+    records, fsw = late_runs[LARGE_ERROR_M_S]
+    assert not any(o.flags & Flag.REACTION_PLANNED for t, o, _ in records if t > T_GROUND_LATE_S)
+    _, m2 = pair_after(records, T_GROUND_LATE_S)
+    cmds = commands_after(records, m2.epoch_s)
+    ret = next(c for c in cmds if c.source == "inplane-return")
+    close = next(c for c in cmds if c.source == "inplane-return-close")
+    assert ret.epoch_s == pytest.approx(m2.epoch_s + RETURN_CHECK_ORBITS * ORBIT_S, abs=30.0)
+    assert close.epoch_s == pytest.approx(ret.epoch_s + RETURN_HORIZON_ORBITS * ORBIT_S, abs=1.0)
+    assert close.dv_rtn_m_s[1] * ret.dv_rtn_m_s[1] < 0.0
+    assert abs(du_offset_from_line_m(records, fsw, ret.epoch_s)) > RETURN_MIN_DEVIATION_M
+    assert abs(du_offset_from_line_m(records, fsw, close.epoch_s + 60.0)) <= RETURN_MIN_DEVIATION_M
+    assert orphaned_first_burns_of(records, fsw) == 0
+
+
+def test_no_return_for_an_offset_inside_the_threshold(late_runs):
+    """0.1 mm/s of execution error: the pair after it leaves Du on the line; no return, the regular trim."""
+    records, _ = late_runs[SMALL_ERROR_M_S]
+    sources = {c.source for c in commands_after(records, T_GROUND_LATE_S)}
+    assert "inplane-return" not in sources and "inplane-trim" in sources
+
+
+def _return_commanded(records) -> bool:
+    return records[-1][1].new_command is not None and records[-1][1].new_command.source == "inplane-return"
+
+
+@pytest.fixture(scope="module")
+def at_return():
+    """The noise-free loop stopped at the update where the return trim was commanded."""
+    records, fsw = late_ground_run(error_m_s=LARGE_ERROR_M_S, stop=_return_commanded)
+    ret = records[-1][1].new_command
+    truth = ground_run.truth
+    truth.impulse(ret.epoch_s, 1, ret.dv_rtn_m_s)
+    return records, fsw, ret, truth
+
+
+@pytest.mark.parametrize("event", ["isl_outage", "disabled", "exclusion"])
+def test_return_is_closed_through_events_between_its_trims(at_return, event):
+    """Between the return trim and its closing trim: the ISL lost from before the closing's command time
+    to after its epoch, in-plane control disabled by telecommand, or an exclusion window over the
+    closing's slot.  The closing trim is still commanded: at its epoch from the prediction; as the
+    opposite of the return trim (Da back where the pair left it); one orbit later."""
+    from dataclasses import replace
+
+    records0, fsw, ret, truth = forked(at_return)
+    t_close = fsw.inplane.t_trim_s
+    tc = fsw.tc
+    corrupt = None
+    if event == "isl_outage":
+        corrupt = isl_outage(t_close - 2.0 * fsw.tc.cmd_lead_time_s, t_close + 70.0)
+    elif event == "disabled":
+        tc = replace(tc, inplane_enabled=False)
+    else:
+        tc = replace(tc, exclusion_start_s=t_close - 300.0, exclusion_end_s=t_close + 300.0)
+    records = list(records0)
+    k0 = int(round(records0[-1][0] / 10.0)) + 1
+    records += run_flight(fsw, truth, steps=int((t_close + ORBIT_S + 600.0) / 10.0) - k0, rng=np.random.default_rng(0), sigma_rtn_m=np.zeros(3),
+                          tc=tc, corrupt=corrupt, start_step=k0,
+                          apriori=tuple(AprioriManeuver(b, 1, T_GROUND_LATE_S, (0.0, GROUND_DV_M_S, 0.0)) for b in (True, False)))
+    close = next(c for c in commands_after(records, ret.epoch_s) if c.source == "inplane-return-close")
+    if event == "exclusion":
+        assert close.epoch_s == pytest.approx(t_close + ORBIT_S, abs=30.0)
+    else:
+        assert close.epoch_s == pytest.approx(t_close)
+    if event == "disabled":
+        assert close.dv_rtn_m_s[1] == pytest.approx(-ret.dv_rtn_m_s[1], abs=1e-15)
+    assert close.dv_rtn_m_s[1] * ret.dv_rtn_m_s[1] < 0.0
