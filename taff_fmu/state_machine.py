@@ -20,7 +20,7 @@ In-plane (Eqs. 19-22, 29-31, 34-38, 43-44):
 |-------|----------------|---------------------------------------------------------------|----------------------------------------|
 | 0     | OFF            | none                                                          | enabled and estimate usable -> 2       |
 | 0-3, 6 | (reaction)    | armed by an applied ground maneuver or a start of the filter (tc_ground_reaction) | abs(Da - Da_plan) > 3 sigma_Da, fresh usable data, no regular M1 since: reaction pair, M1 one lead time ahead (Eq. 44 aimed at Da_plan), M2 half an orbit later (Eq. 19 to the next regular M1) -> 3 |
-| 1     | WAIT_CYCLE     | none                                                          | t >= start of next control cycle -> 2  |
+| 1     | WAIT_CYCLE     | (option, N >= 6, with the reaction) a cycle due less than 4 orbits after an announced ground maneuver starts 1.5 orbits and two lead times before it | t >= start of next control cycle -> 2  |
 | 2     | PLAN           | guidance; u_M1 (Eq. 30); t_M1, t_M2 moved by whole orbits until [t_M1, t_M2] meets no exclusion window and [t_M1 - lead, t_M2] holds no announced ground maneuver | plan made -> 3 |
 | 3     | FIRST_PENDING  | the same check against windows and ground maneuvers announced since | t >= t_M1 - lead, fresh usable data, both burns (M1 and the planned M2, Eq. 29) within the gate: command M1 -> 4 |
 | 4     | SECOND_PENDING | M2's slot moved by whole orbits out of an exclusion window set since (Da^t re-aimed, Eq. 19) | t >= t_M2 - lead and fresh usable data, or t >= t_M2 - lead/2 whatever the data: command M2 (Eq. 44 from the estimate predicted to t_M2; the planned Eq. 29 burn if the filter was lost or Eq. 44 exceeds the gate) -> 5 |
@@ -131,6 +131,12 @@ def trims_per_period(span_s: float, orbit_s: float) -> int:
 RETURN_MIN_PERIOD_ORBITS = 6
 """A return (two trims) follows a pair only at control periods of at least this many orbits, where
 Eq. (43) would spread a Du offset over the whole period (at N = 3 the next pair comes first)."""
+ADVANCE_CLEAR_ORBITS = 1.5
+"""A cycle brought forward before an announced ground maneuver starts this many orbits (and two lead
+times) before it: M1 at most an orbit after the cycle's start (Eq. 30), M2 half an orbit later."""
+ADVANCE_AFTER_ORBITS = 4.0
+"""A regular cycle due less than this many orbits after an announced ground maneuver is brought
+forward: later than that, the reaction (REACTION_CLOSING_MIN_ORBITS left in the period) fits first."""
 RETURN_CHECK_ORBITS = 0.5
 """The Du offset from the regular line is checked this long after the second maneuver (orbits):
 at u_M2 + pi, the filter has taken in M2 (measured at N = 15: 0.5 gives 18.4 m along-track std,
@@ -398,6 +404,8 @@ class InPlaneStateMachine:
             if ctx.estimate_usable:
                 self.state = InPlaneState.PLAN
             return None
+        if self.state in (InPlaneState.WAIT_CYCLE, InPlaneState.TRIM_PENDING) and ctx.tc.midcycle_trim:
+            self._advance_before_ground_maneuver(ctx)
         if self.state == InPlaneState.WAIT_CYCLE:
             if ctx.t_s >= self.t_next_cycle_s:
                 self.state = InPlaneState.PLAN if ctx.estimate_usable else InPlaneState.OFF
@@ -719,6 +727,27 @@ class InPlaneStateMachine:
 
     def _set_plan(self, du_target_m: float, t_start_s: float, t_end_s: float, other_m: float, j2_m: float) -> None:
         self.plan_du_target_m, self.plan_t_start_s, self.plan_t_end_s, self.plan_other_m, self.plan_j2_m = du_target_m, t_start_s, t_end_s, other_m, j2_m
+
+    def _advance_before_ground_maneuver(self, ctx: ControlContext) -> None:
+        """States 1, 6 -> 1 (option, N >= 6, with the reaction): a regular cycle due from ADVANCE_CLEAR
+        before to ADVANCE_AFTER_ORBITS after an announced ground maneuver starts ADVANCE_CLEAR before
+        it instead, so that its pair is made before the maneuver and the maneuver's execution error
+        falls early in the next period, where the reaction can correct it and close within the period."""
+        f = ctx.filt
+        if not (ctx.tc.ground_reaction and ctx.tc.control_period_orbits >= RETURN_MIN_PERIOD_ORBITS and f.initialized):
+            return
+        orbit = TWO_PI / f.n_rad_s
+        clear = ADVANCE_CLEAR_ORBITS * orbit + 2.0 * ctx.tc.cmd_lead_time_s
+        upcoming = [m.epoch_s for m in f.pending if not m.own and m.epoch_s > ctx.t_s]
+        if not upcoming:
+            return
+        t_g = min(upcoming)
+        t_start = t_g - clear
+        if not (ctx.t_s < t_start < self.t_next_cycle_s <= t_g + ADVANCE_AFTER_ORBITS * orbit):
+            return
+        self.t_next_cycle_s = t_start
+        if self.state == InPlaneState.TRIM_PENDING and self.t_trim_s > t_start - ctx.tc.cmd_lead_time_s:
+            self.state = InPlaneState.WAIT_CYCLE
 
     def _trim_after_ground_maneuver(self, ctx: ControlContext) -> None:
         """With the trim on, a ground maneuver inside the period brings the trim forward (or adds one)

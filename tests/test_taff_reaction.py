@@ -19,7 +19,7 @@ from taff_fmu.constants import GM_EARTH_M3_S2
 from taff_fmu.dynamics import maneuver_matrix
 from taff_fmu.flight import AprioriManeuver, Flag, NavSolution, TaffFlightSoftware
 from taff_fmu.roe import DA, DEX, DEY, DU
-from taff_fmu.state_machine import (REACTION_RESTART_MAX_ORBITS, REACTION_SIGMA, RETURN_CHECK_ORBITS, RETURN_HORIZON_ORBITS, RETURN_MIN_DEVIATION_M,
+from taff_fmu.state_machine import (ADVANCE_CLEAR_ORBITS, REACTION_RESTART_MAX_ORBITS, REACTION_SIGMA, RETURN_CHECK_ORBITS, RETURN_HORIZON_ORBITS, RETURN_MIN_DEVIATION_M,
                                     RETURN_MIN_PERIOD_ORBITS, ade_after_along_track_burns_m, da_deviation_significant, regular_du_line_m)
 from taff_fmu.telecommands import Telecommands
 
@@ -360,8 +360,10 @@ the next 6 orbits later): too late in the period for a reaction (3.5 orbits need
 pair follows it, as the ground maneuvers of ``tandemx_n15_drift_comp`` do."""
 
 
-def late_ground_run(*, error_m_s: float, hours: float = 9.0, stop=None):
-    tc = Telecommands(inplane_enabled=True, control_period_orbits=RETURN_N, midcycle_trim=True)
+def late_ground_run(*, error_m_s: float, reaction: bool = False, hours: float = 9.0, stop=None):
+    """N = 6 with the trim through the late ground maneuver; without the reaction (the default here) the
+    regular cycle is not brought forward and its pair follows the maneuver."""
+    tc = Telecommands(inplane_enabled=True, control_period_orbits=RETURN_N, midcycle_trim=True, ground_reaction=reaction)
     return ground_run(error_m_s=error_m_s, tc=tc, hours=hours, stop=stop, t_ground_s=T_GROUND_LATE_S)
 
 
@@ -419,6 +421,33 @@ def test_no_return_for_an_offset_inside_the_threshold(late_runs):
     records, _ = late_runs[SMALL_ERROR_M_S]
     sources = {c.source for c in commands_after(records, T_GROUND_LATE_S)}
     assert "inplane-return" not in sources and "inplane-trim" in sources
+
+
+def test_a_cycle_due_after_an_announced_ground_maneuver_is_brought_before_it():
+    """With the reaction on, the regular cycle due an orbit after the announced ground maneuver starts
+    ADVANCE_CLEAR_ORBITS and two lead times before it: its pair is made before the maneuver, whose
+    execution error then falls early in the next period, where the reaction pair and its closing pair
+    correct it.  Against the same run without the reaction (regular pair after the maneuver, then the
+    return): peak |Du - Du^n| after the maneuver at most half (measured 15.7 against 72.3 m), and within
+    the Du drift of the error until the reaction's first slot (3 pi |D| per orbit over 0.75 orbit), the
+    N = 6 window and 2 m of noise."""
+    records, fsw = late_ground_run(error_m_s=LARGE_ERROR_M_S, reaction=True)
+    cmds = commands_of(records)
+    lead = fsw.tc.cmd_lead_time_s
+    firsts = [c for c in cmds if c.source == "inplane-1"]
+    before = [m1 for m1 in firsts if 0.0 < m1.epoch_s < T_GROUND_LATE_S and m1.epoch_s > firsts[0].epoch_s]
+    assert len(before) == 1  # the cycle brought forward
+    m2 = next(c for c in cmds if c.source == "inplane-2" and c.epoch_s > before[0].epoch_s)
+    assert before[0].epoch_s >= T_GROUND_LATE_S - (ADVANCE_CLEAR_ORBITS + 1.0) * ORBIT_S - 2.0 * lead
+    assert m2.epoch_s < T_GROUND_LATE_S
+    assert any(o.flags & Flag.REACTION_PLANNED for t, o, _ in records if t > T_GROUND_LATE_S)
+    d_m = 2.0 * LARGE_ERROR_M_S / N_RAD_S
+    window_m = fsw.inplane.guidance.du_window_half_width_m
+    on = max(abs(x[DU] - 65.0) for t, _, x in records if t >= T_GROUND_LATE_S)
+    off = max(abs(x[DU] - 65.0) for t, _, x in late_ground_run(error_m_s=LARGE_ERROR_M_S, reaction=False)[0] if t >= T_GROUND_LATE_S)
+    assert on <= 0.5 * off
+    assert on <= 3.0 * math.pi * d_m * 0.75 + window_m + 2.0
+    assert orphaned_first_burns_of(records, fsw) == 0
 
 
 def _return_commanded(records) -> bool:
