@@ -163,6 +163,11 @@ def regular_du_line_m(t_s: float, *, du_target_m: float, du_excursion_m: float, 
     return du_target_m + du_excursion_m * (t_end_s - t_s) / (t_end_s - t_start_s)
 
 
+def announced_ground_epochs_s(filt: RelativeNavigationFilter) -> tuple[float, ...]:
+    """Epochs of the ground maneuvers the filter holds as announced and not yet applied (s)."""
+    return tuple(m.epoch_s for m in filt.pending if not m.own)
+
+
 def in_exclusion_window(epoch_s: float, windows: tuple[tuple[float, float], ...]) -> bool:
     """True when epoch_s falls inside one of the maneuver exclusion windows."""
     return any(start <= epoch_s <= end for start, end in windows)
@@ -666,8 +671,7 @@ class InPlaneStateMachine:
         False (-> 1, one orbit later) when no slot is free within 200 orbits."""
         f = ctx.filt
         orbit = TWO_PI / f.n_rad_s
-        ground = tuple(m.epoch_s for m in f.pending if not m.own)
-        placed = place_pair(self.t1_s, self.t2_s, orbit_s=orbit, lead_s=ctx.tc.cmd_lead_time_s, windows=ctx.tc.exclusion_windows_s(), ground_epochs_s=ground)
+        placed = place_pair(self.t1_s, self.t2_s, orbit_s=orbit, lead_s=ctx.tc.cmd_lead_time_s, windows=ctx.tc.exclusion_windows_s(), ground_epochs_s=announced_ground_epochs_s(f))
         if placed is None:
             events.postponed_by_exclusion = True
             self.t_next_cycle_s = ctx.t_s + orbit
@@ -738,7 +742,7 @@ class InPlaneStateMachine:
             return
         orbit = TWO_PI / f.n_rad_s
         clear = ADVANCE_CLEAR_ORBITS * orbit + 2.0 * ctx.tc.cmd_lead_time_s
-        upcoming = [m.epoch_s for m in f.pending if not m.own and m.epoch_s > ctx.t_s]
+        upcoming = [t for t in announced_ground_epochs_s(f) if t > ctx.t_s]
         if not upcoming:
             return
         t_g = min(upcoming)
@@ -778,12 +782,7 @@ class InPlaneStateMachine:
         """
         if self.t_trim_s == self.return_check_s:
             return self._start_return(ctx, events)
-        f = ctx.filt
-        x = f.predict(self.t_trim_s)
-        span = self.plan_t_end_s - self.t_trim_s
-        other, j2 = self._du_drift_over_m(ctx, span)
-        da_new = da_for_du_target_m(du_now_m=float(x[DU]), du_target_m=self.plan_du_target_m, du_drift_other_m=other, n_rad_s=f.n_rad_s, span_s=span)
-        dv_t = -0.5 * f.n_rad_s * (da_new - float(x[DA]))
+        da_new, dv_t, other, j2 = self._reaim_at_period_end(ctx)
         self.state = InPlaneState.WAIT_CYCLE
         self.trims_left -= 1
         command = _check_and_command(ctx, events, self.t_trim_s, np.array([0.0, dv_t, 0.0]), "inplane-trim")
@@ -792,6 +791,16 @@ class InPlaneStateMachine:
             self.plan_da_m = da_new
         self._schedule_trim(ctx, after_s=self.t_trim_s)
         return command
+
+    def _reaim_at_period_end(self, ctx: ControlContext) -> tuple[float, float, float, float]:
+        """The trim at t_trim that re-aims Du at the plan's target at the end of the period, Eqs. (19), (24):
+        ``(Da' m, dv_T m/s, other m, J2 m)``, the last two the drifts over the span (:meth:`_du_drift_over_m`)."""
+        f = ctx.filt
+        x = f.predict(self.t_trim_s)
+        span = self.plan_t_end_s - self.t_trim_s
+        other, j2 = self._du_drift_over_m(ctx, span)
+        da_new = da_for_du_target_m(du_now_m=float(x[DU]), du_target_m=self.plan_du_target_m, du_drift_other_m=other, n_rad_s=f.n_rad_s, span_s=span)
+        return da_new, -0.5 * f.n_rad_s * (da_new - float(x[DA])), other, j2
 
     def _du_drift_over_m(self, ctx: ControlContext, span_s: float) -> tuple[float, float]:
         """(other, J2) Du drifts over span_s for an Eq. (19) re-aim: the J2 one (Eq. 35) pro rata, and
@@ -920,9 +929,9 @@ class InPlaneStateMachine:
             self._schedule_return_check(ctx)
 
     def _schedule_return_check(self, ctx: ControlContext) -> None:
-        """State 5 -> 6 (option, N >= 6): check Du's offset from the regular line one orbit after M2,
-        before the first regular trim; the return's two trims must fit before that trim's epoch
-        and the period's last two orbits, outside the exclusion windows."""
+        """State 5 -> 6 (option, N >= 6): check Du's offset from the regular line RETURN_CHECK_ORBITS after
+        M2, ahead of the regular trims (the first of them kept for after the check); the return's two
+        trims must fall outside the exclusion windows and before the period's last two orbits."""
         orbit = TWO_PI / ctx.filt.n_rad_s
         if ctx.tc.control_period_orbits < RETURN_MIN_PERIOD_ORBITS or self.guidance is None:
             return
@@ -989,11 +998,8 @@ class InPlaneStateMachine:
         f = ctx.filt
         dv = np.array([0.0, -self.return_dv_t_m_s, 0.0])
         if ctx.tc.inplane_enabled and f.initialized:
-            x = f.predict(self.t_trim_s)
-            span = self.plan_t_end_s - self.t_trim_s
-            other, j2 = self._du_drift_over_m(ctx, span)
-            da_new = da_for_du_target_m(du_now_m=float(x[DU]), du_target_m=self.plan_du_target_m, du_drift_other_m=other, n_rad_s=f.n_rad_s, span_s=span)
-            reaim = np.array([0.0, -0.5 * f.n_rad_s * (da_new - float(x[DA])), 0.0])
+            da_new, dv_t, other, j2 = self._reaim_at_period_end(ctx)
+            reaim = np.array([0.0, dv_t, 0.0])
             if within_size_limit(reaim, ctx.max_dv_m_s):
                 dv = reaim
                 self._set_plan(self.plan_du_target_m, self.t_trim_s, self.plan_t_end_s, other, j2)

@@ -423,7 +423,7 @@ def test_no_return_for_an_offset_inside_the_threshold(late_runs):
     assert "inplane-return" not in sources and "inplane-trim" in sources
 
 
-def test_a_cycle_due_after_an_announced_ground_maneuver_is_brought_before_it():
+def test_a_cycle_due_after_an_announced_ground_maneuver_is_brought_before_it(late_runs):
     """With the reaction on, the regular cycle due an orbit after the announced ground maneuver starts
     ADVANCE_CLEAR_ORBITS and two lead times before it: its pair is made before the maneuver, whose
     execution error then falls early in the next period, where the reaction pair and its closing pair
@@ -444,7 +444,7 @@ def test_a_cycle_due_after_an_announced_ground_maneuver_is_brought_before_it():
     d_m = 2.0 * LARGE_ERROR_M_S / N_RAD_S
     window_m = fsw.inplane.guidance.du_window_half_width_m
     on = max(abs(x[DU] - 65.0) for t, _, x in records if t >= T_GROUND_LATE_S)
-    off = max(abs(x[DU] - 65.0) for t, _, x in late_ground_run(error_m_s=LARGE_ERROR_M_S, reaction=False)[0] if t >= T_GROUND_LATE_S)
+    off = max(abs(x[DU] - 65.0) for t, _, x in late_runs[LARGE_ERROR_M_S][0] if t >= T_GROUND_LATE_S)
     assert on <= 0.5 * off
     assert on <= 3.0 * math.pi * d_m * 0.75 + window_m + 2.0
     assert orphaned_first_burns_of(records, fsw) == 0
