@@ -44,6 +44,68 @@ def root_of_sum(root: np.ndarray, other: np.ndarray) -> np.ndarray:
         return np.linalg.qr(np.hstack((root, np.diag(np.sqrt(other)) if diagonal else other)).T, mode="r").T
 
 
+def lower_triangular_inverse_3x3(l00: float, l10: float, l20: float, l11: float, l21: float, l22: float) -> tuple[float, float, float, float, float, float]:
+    """The inverse of a lower-triangular 3x3 matrix, both given as (00, 10, 20, 11, 21, 22)."""
+    i00, i11, i22 = 1.0 / l00, 1.0 / l11, 1.0 / l22
+    i10 = -l10 * i00 * i11
+    i21 = -l21 * i11 * i22
+    i20 = -(l20 * i00 + l21 * i10) * i22
+    return i00, i10, i20, i11, i21, i22
+
+
+def joint_square_root_update(
+    root: np.ndarray, x_m: np.ndarray, g_rows: np.ndarray, measured_m: list[float], sigma_m: tuple[float, float, float], gate_sigma: float
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The three scalar updates of Eq. (53), in Potter's square-root form, made at once: ``(x', S')``,
+    or None when a component would be rejected by the gate (or rounding would need the sequential form).
+
+    With F = G S (3x6, G the rows of Eq. 52) and V = diag(sigma), the innovation covariance
+    A = F F^T + V^2 = W W^T (W lower triangular) holds what the sequential updates compute one by
+    one: the k-th innovation variance alpha_k = W_kk^2, the k-th innovation W_kk (W^-1 nu)_k.  So
+    component k passes the gate when (W^-1 nu)_k^2 <= gate^2, and with every component accepted
+    x' = x + S F^T W^-T W^-1 nu and S' = S - S F^T W^-T (W + V)^-1 F (Andrews, "A square root
+    formulation of the Kalman covariance equations", AIAA Journal 6(6), 1968): S' S'^T = P - P G^T
+    A^-1 G P, the three updates of Eq. (53), and S' is the root the three Potter updates leave.
+    None also when rounding leaves a pivot W_kk^2 below its sigma_k^2 (the sequential form keeps
+    alpha >= sigma^2 whatever the rounding), or for an innovation that is not a number.
+    """
+    f = g_rows @ root
+    (a00, a01, a02), (_, a11, a12), (_, _, a22) = (f @ f.T).tolist()
+    s0, s1, s2 = sigma_m
+    v0, v1, v2 = s0 * s0, s1 * s1, s2 * s2
+    # W: the lower Cholesky factor of A, its pivots checked against sigma^2
+    l00 = math.sqrt(a00 + v0)
+    l10, l20 = a01 / l00, a02 / l00
+    d1 = a11 + v1 - l10 * l10
+    if not d1 >= v1:
+        return None
+    l11 = math.sqrt(d1)
+    l21 = (a12 - l20 * l10) / l11
+    d2 = a22 + v2 - l20 * l20 - l21 * l21
+    if not d2 >= v2:
+        return None
+    l22 = math.sqrt(d2)
+    # the normalised sequential innovations y = W^-1 nu, and their gate
+    h0, h1, h2 = (g_rows @ x_m).tolist()
+    y0 = (measured_m[0] - h0) / l00
+    y1 = (measured_m[1] - h1 - l10 * y0) / l11
+    y2 = (measured_m[2] - h2 - l20 * y0 - l21 * y1) / l22
+    gate2 = gate_sigma * gate_sigma
+    if not (y0 * y0 <= gate2 and y1 * y1 <= gate2 and y2 * y2 <= gate2):
+        return None
+    # W^-T y and M = W^-T (W + V)^-1, from the two inverses (lower triangular)
+    w00, w10, w20, w11, w21, w22 = lower_triangular_inverse_3x3(l00, l10, l20, l11, l21, l22)
+    b00, b10, b20, b11, b21, b22 = lower_triangular_inverse_3x3(l00 + s0, l10, l20, l11 + s1, l21, l22 + s2)
+    weights = (w00 * y0 + w10 * y1 + w20 * y2, w11 * y1 + w21 * y2, w22 * y2)
+    m = np.array((
+        (w00 * b00 + w10 * b10 + w20 * b20, w10 * b11 + w20 * b21, w20 * b22),
+        (w11 * b10 + w21 * b20, w11 * b11 + w21 * b21, w21 * b22),
+        (w22 * b20, w22 * b21, w22 * b22),
+    ))
+    sf = root @ f.T
+    return x_m + sf @ weights, root - sf @ (m @ f)
+
+
 @dataclass(frozen=True)
 class ObserverConfig:
     """Tuning of the observer (see docs/taff.md for where each number comes from)."""
@@ -220,23 +282,47 @@ class RelativeNavigationFilter:
             self.sqrt_p_m = root_of_sum(self.sqrt_p_m, b @ root_dv)
 
     def measurement_update(self, dr_rtn_m: np.ndarray, *, u_rad: float, i_rad: float) -> tuple[int, int]:
-        """Scalar updates with the three relative-position components, Eqs. (52)-(55).
+        """Updates with the three relative-position components, Eqs. (52)-(55).
 
-        Eq. (53) in square-root form (Potter): with f = S^T g and alpha = f.f + sigma^2 (the
-        innovation variance, >= sigma^2 > 0), K = S f / alpha and S' = S - gamma K f^T,
-        gamma = 1 / (1 + sqrt(sigma^2 / alpha)), so that S' S'^T = P - K g^T P exactly: the same
-        update as Eq. (53), and S' S'^T is positive semi-definite for any rounding of S'.
+        Eq. (53) in square-root form, one scalar update per component (Potter): with f = S^T g and
+        alpha = f.f + sigma^2 (the innovation variance, >= sigma^2 > 0), K = S f / alpha and
+        S' = S - gamma K f^T, gamma = 1 / (1 + sqrt(sigma^2 / alpha)), so that S' S'^T = P - K g^T P
+        exactly: the same update as Eq. (53).  The three in sequence are computed at once
+        (:func:`joint_square_root_update`), which gives the same state and root; where a component
+        is rejected, or rounding leaves a joint pivot below its sigma^2, they are made one by one
+        (:meth:`_sequential_update`).
         Returns ``(accepted, rejected)`` component counts; a component whose innovation exceeds
         the gate is rejected.  While the latest epoch had a rejection the estimate is suspect
         (not converged); ``max_rejected_epochs`` such epochs in a row mark the filter for
         re-initialisation.
         """
         g_all = position_jacobian(u_rad, i_rad)
+        measured = [float(v) for v in dr_rtn_m]
+        joint = joint_square_root_update(self.sqrt_p_m, self.x_m, g_all, measured, self.config.measurement_sigma_rtn_m, self.config.gate_sigma)
+        if joint is None:
+            accepted, rejected = self._sequential_update(g_all, measured)
+        else:
+            self.x_m, self.sqrt_p_m = joint
+            accepted, rejected = 3, 0
+        if accepted:
+            self.t_last_update_s = self.t_s
+            self.updates_since_init += 1
+        # a state that keeps disagreeing with any measured component is suspect (a partial
+        # acceptance would otherwise let it diverge behind the gate)
+        if rejected:
+            self.rejected_epochs += 1
+        else:
+            self.rejected_epochs = 0
+            self.confirmation.count = 0  # the state agrees again: no candidate for a re-initialisation
+        return accepted, rejected
+
+    def _sequential_update(self, g_all: np.ndarray, measured: list[float]) -> tuple[int, int]:
+        """The scalar updates of Eq. (53) one component after the other, each gated on the state and
+        root the previous ones left (Potter's form, :meth:`measurement_update`); returns ``(accepted, rejected)``."""
         accepted = rejected = 0
         sigmas = self.config.measurement_sigma_rtn_m
         gate2 = self.config.gate_sigma**2
         root = self.sqrt_p_m
-        measured = [float(v) for v in dr_rtn_m]
         for k in range(3):
             g = g_all[k]
             f = g @ root
@@ -251,16 +337,6 @@ class RelativeNavigationFilter:
             root = root - (1.0 / (alpha + math.sqrt(var_meas * alpha))) * (pg[:, np.newaxis] * f)  # K f^T scaled: np.outer(pg, f)
             accepted += 1
         self.sqrt_p_m = root
-        if accepted:
-            self.t_last_update_s = self.t_s
-            self.updates_since_init += 1
-        # a state that keeps disagreeing with any measured component is suspect (a partial
-        # acceptance would otherwise let it diverge behind the gate)
-        if rejected:
-            self.rejected_epochs += 1
-        else:
-            self.rejected_epochs = 0
-            self.confirmation.count = 0  # the state agrees again: no candidate for a re-initialisation
         return accepted, rejected
 
     @property

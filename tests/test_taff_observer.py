@@ -285,3 +285,82 @@ def test_filter_sigma_is_table2_made_equivalent_white():
     assert factor / n == pytest.approx(var_mean, rel=0.01)
     expected = tuple(round(s * math.sqrt(factor), 2) for s in TABLE2_GPS_SIGMA_RTN_M)
     assert ObserverConfig().measurement_sigma_rtn_m == expected
+
+
+def _random_root_and_state(rng, scale_m):
+    a = rng.normal(0.0, scale_m, (6, 6))
+    return np.linalg.cholesky(a @ a.T + np.eye(6)), rng.normal(0.0, 300.0, 6)
+
+
+def test_joint_update_is_the_three_sequential_potter_updates():
+    """joint_square_root_update gives the state and the very root of three Potter updates in
+    sequence, to rounding, over 300 random roots (0.1 m to 1 km), geometries and sigmas."""
+    from taff_fmu.observer import joint_square_root_update
+    from taff_fmu.roe import position_jacobian
+
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        root, x = _random_root_and_state(rng, rng.uniform(0.1, 1000.0))
+        g = position_jacobian(rng.uniform(0.0, 2.0 * math.pi), rng.uniform(1.5, 1.8))
+        z = list(g @ x + rng.normal(0.0, 20.0, 3))
+        sigma = tuple(rng.uniform(1.0, 50.0, 3))
+        filt = RelativeNavigationFilter(ObserverConfig(measurement_sigma_rtn_m=sigma, gate_sigma=1e9))
+        filt.sqrt_p_m, filt.x_m = root, x.copy()
+        assert filt._sequential_update(g, z) == (3, 0)
+        x_joint, root_joint = joint_square_root_update(root, x, g, z, sigma, 1e9)
+        np.testing.assert_allclose(x_joint, filt.x_m, rtol=0, atol=1e-12 * np.abs(x).max())
+        np.testing.assert_allclose(root_joint, filt.sqrt_p_m, rtol=0, atol=1e-12 * np.abs(root).max())
+
+
+def test_a_rejected_component_is_left_to_the_sequential_updates():
+    """A component outside the gate: the joint update declines, and the sequential updates accept
+    the others on the state each leaves, as Eq. (53) one component at a time."""
+    from taff_fmu.observer import joint_square_root_update
+    from taff_fmu.roe import position_jacobian
+
+    rng = np.random.default_rng(8)
+    root, x = _random_root_and_state(rng, 5.0)
+    g = position_jacobian(0.4, 1.7)
+    for k in range(3):
+        z = g @ x
+        z[k] += 1e4
+        sigma = ObserverConfig().measurement_sigma_rtn_m
+        assert joint_square_root_update(root, x, g, list(z), sigma, 3.0) is None
+        filt, reference = (RelativeNavigationFilter(ObserverConfig(gate_sigma=3.0)) for _ in range(2))
+        for f in (filt, reference):
+            f.sqrt_p_m, f.x_m = root, x.copy()
+        assert filt.measurement_update(z, u_rad=0.4, i_rad=1.7) == (2, 1)
+        assert reference._sequential_update(g, list(z)) == (2, 1)
+        np.testing.assert_array_equal(filt.x_m, reference.x_m)
+        np.testing.assert_array_equal(filt.sqrt_p_m, reference.sqrt_p_m)
+
+
+def test_a_pivot_rounding_left_below_sigma_is_left_to_the_sequential_updates():
+    """Near-degenerate geometry: a 1e6 m root that makes the first two measured directions almost
+    parallel, and 1e-5 m sigma.  The joint pivot of the second component is then rounding noise of
+    about 1e-4 m^2 against its 1e-10 m^2 floor: where it falls below, the joint update declines and
+    measurement_update makes the sequential updates (alpha >= sigma^2 whatever the rounding), bit for
+    bit; either way the state and root stay finite."""
+    import taff_fmu.observer as observer
+    from taff_fmu.roe import position_jacobian
+
+    rng = np.random.default_rng(9)
+    g = position_jacobian(0.0, 1.7)
+    cfg = ObserverConfig(measurement_sigma_rtn_m=(1e-5,) * 3, gate_sigma=1e9)
+    declined = 0
+    for _ in range(40):
+        v = (g[0] - g[1]) / np.linalg.norm(g[0] - g[1])
+        root = rng.uniform(0.5e6, 2e6) * (np.eye(6) - np.outer(v, v)) + 1e-9 * np.outer(v, v)
+        x = rng.normal(0.0, 100.0, 6)
+        z = g @ x + rng.normal(0.0, 1.0, 3)
+        filt, reference = (RelativeNavigationFilter(cfg) for _ in range(2))
+        for f in (filt, reference):
+            f.sqrt_p_m, f.x_m = root, x.copy()
+        assert filt.measurement_update(z, u_rad=0.0, i_rad=1.7) == (3, 0)
+        assert np.all(np.isfinite(filt.sqrt_p_m)) and np.all(np.isfinite(filt.x_m))
+        if observer.joint_square_root_update(root, x, g, list(z), cfg.measurement_sigma_rtn_m, 1e9) is None:
+            declined += 1
+            assert reference._sequential_update(g, list(z)) == (3, 0)
+            np.testing.assert_array_equal(filt.x_m, reference.x_m)
+            np.testing.assert_array_equal(filt.sqrt_p_m, reference.sqrt_p_m)
+    assert 5 <= declined <= 35, declined
