@@ -100,10 +100,9 @@ class Taff(GuardedLifecycle, DataState, ValueTables, Fmi2Slave):
 
     def _write(self, out) -> None:
         """The flight software's outputs into the slave's attributes, in one update (order: ``_OUTPUTS``)."""
-        est, sigma, dv = out.roe_est_m, out.roe_sigma_m, out.cmd_dv_rtn_m_s
         self.__dict__.update(zip(_OUTPUTS, (
-            *(float(est[k]) for k in range(len(ROE_NAMES))), *(float(sigma[k]) for k in range(len(ROE_NAMES))),
-            float(out.cmd_epoch_s), *(float(dv[k]) for k in range(len(RTN))), float(out.min_rn_separation_m),
+            *out.roe_est_m.tolist(), *out.roe_sigma_m.tolist(),
+            float(out.cmd_epoch_s), *map(float, out.cmd_dv_rtn_m_s), float(out.min_rn_separation_m),
             float(out.da_rate_m_s), int(out.fsm_inplane_state), int(out.fsm_outofplane_state), int(out.cmd_id),
             int(out.flags), int(out.tc_refused_count), bool(out.filter_converged), bool(out.safety_alarm))))
 
