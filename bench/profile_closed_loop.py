@@ -7,7 +7,7 @@ are the units' and the master's own work:
 - orbit: ``OrbitModel.update`` (of it, the integration, ``SatellitePropagator.advance_to``, apart);
 - gnss: ``GnssModel.update``;
 - taff: ``TaffFlightSoftware.step`` (the flight core);
-- master: ``TruthGeometry.derive`` (the truth-derived columns, per part) and the record
+- master: ``TruthGeometry.derive_rows`` (the truth-derived columns, per part) and the record
   (``SeriesWriter.put``, a step's outputs into the buffer; ``SeriesWriter.cut``, a Parquet part);
 
 and, beside them, brahe's bare propagation of the scenario's two orbits over the same days
@@ -55,7 +55,7 @@ PIECES = {
     "orbit model": (OrbitModel, "update"),
     "gnss model": (GnssModel, "update"),
     "flight core": (TaffFlightSoftware, "step"),
-    "truth geometry": (TruthGeometry, "derive"),
+    "truth geometry": (TruthGeometry, "derive_rows"),
     "record put": (SeriesWriter, "put"),
     "record cut": (SeriesWriter, "cut"),
 }
