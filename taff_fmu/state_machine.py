@@ -793,14 +793,18 @@ class InPlaneStateMachine:
         return command
 
     def _reaim_at_period_end(self, ctx: ControlContext) -> tuple[float, float, float, float]:
-        """The trim at t_trim that re-aims Du at the plan's target at the end of the period, Eqs. (19), (24):
-        ``(Da' m, dv_T m/s, other m, J2 m)``, the last two the drifts over the span (:meth:`_du_drift_over_m`)."""
-        f = ctx.filt
-        x = f.predict(self.t_trim_s)
-        span = self.plan_t_end_s - self.t_trim_s
+        """The trim at t_trim that re-aims Du at the plan's target at the end of the period (:meth:`_trim_for_du`)."""
+        return self._trim_for_du(ctx, ctx.filt.predict(self.t_trim_s), du_target_m=self.plan_du_target_m, t_end_s=self.plan_t_end_s)
+
+    def _trim_for_du(self, ctx: ControlContext, x_m: np.ndarray, *, du_target_m: float, t_end_s: float) -> tuple[float, float, float, float]:
+        """The trim at t_trim, from the state x_m predicted to it, that brings Du to du_target_m at t_end_s,
+        Eqs. (19), (24): ``(Da' m, dv_T m/s, other m, J2 m)``, the last two the drifts over the span
+        (:meth:`_du_drift_over_m`)."""
+        n = ctx.filt.n_rad_s
+        span = t_end_s - self.t_trim_s
         other, j2 = self._du_drift_over_m(ctx, span)
-        da_new = da_for_du_target_m(du_now_m=float(x[DU]), du_target_m=self.plan_du_target_m, du_drift_other_m=other, n_rad_s=f.n_rad_s, span_s=span)
-        return da_new, -0.5 * f.n_rad_s * (da_new - float(x[DA])), other, j2
+        da_new = da_for_du_target_m(du_now_m=float(x_m[DU]), du_target_m=du_target_m, du_drift_other_m=other, n_rad_s=n, span_s=span)
+        return da_new, -0.5 * n * (da_new - float(x_m[DA])), other, j2
 
     def _du_drift_over_m(self, ctx: ControlContext, span_s: float) -> tuple[float, float]:
         """(other, J2) Du drifts over span_s for an Eq. (19) re-aim: the J2 one (Eq. 35) pro rata, and
@@ -959,10 +963,7 @@ class InPlaneStateMachine:
         offset = float(x[DU]) - regular_du_line_m(self.t_trim_s, **line)
         command = None
         if abs(offset) > RETURN_MIN_DEVIATION_M:
-            span = t_close - self.t_trim_s
-            other, _ = self._du_drift_over_m(ctx, span)
-            da_new = da_for_du_target_m(du_now_m=float(x[DU]), du_target_m=regular_du_line_m(t_close, **line), du_drift_other_m=other, n_rad_s=f.n_rad_s, span_s=span)
-            dv_t = -0.5 * f.n_rad_s * (da_new - float(x[DA]))
+            da_new, dv_t, _, _ = self._trim_for_du(ctx, x, du_target_m=regular_du_line_m(t_close, **line), t_end_s=t_close)
             command = _check_and_command(ctx, events, self.t_trim_s, np.array([0.0, dv_t, 0.0]), "inplane-return")
         if command is not None:
             self.plan_da_m = da_new
