@@ -1,0 +1,5 @@
+import sys
+
+from taff_target.server import main
+
+sys.exit(main())
