@@ -98,7 +98,8 @@ def _stderr(line: str) -> None:
 def run(scenario: Scenario | RunPlan | str | Path | None = None, *, out: Path | str | None = None, days: float | None = None,
         fmus: Mapping[str, str | Path] | None = None, resume: Path | str | None = None, quiet: bool = False, csv: bool = False,
         report: bool = True, command: str = "", log: Callable[[str], None] = _stderr,
-        on_start: Callable[[RunPlan], None] | None = None) -> Run:
+        on_start: Callable[[RunPlan], None] | None = None, target: str | None = None, token_file: Path | str | None = None,
+        link_timeout_s: float = 5.0, realtime: float | None = None, max_misses: int | None = None) -> Run:
     """Run a scenario (:func:`scenario_of`, or its :class:`RunPlan`) into ``out`` (default
     ``runs/<scenario name>``), the FMUs built where stale; returns the :class:`Run` (its summary as
     summary.json holds it, a figure that is no number as None; its series already in memory).
@@ -107,15 +108,21 @@ def run(scenario: Scenario | RunPlan | str | Path | None = None, *, out: Path | 
     ``csv``: also write ``timeseries.csv``.  ``report``: write report.md and the plots (as ``taff
     run``; ``command`` is the command line the report names).  ``log``: where the build's lines go
     (default: stderr).  ``on_start(plan)``: called once the units are set up, before the first step.
+    ``target``: ``HOST:PORT`` of a running ``taff target``: the flight software runs there (its
+    ``token_file``, the shared secret; ``link_timeout_s``: how long a reply may take).  ``realtime``:
+    pace the loop at that many times wall-clock speed; ``max_misses``: stop after more deadline misses.
+    A target that cannot be reached is a failed run (its message names the address), like a failed unit.
     """
-    from master.engine.cosim import run_scenario
+    from master.engine.cosim import Target, run_scenario
     from master.fmutools.build import project_fmus
 
     plan = scenario if isinstance(scenario, RunPlan) else RunPlan.from_scenario(scenario_of(scenario, days=days, fmus=fmus))
     out_dir = Path(out) if out is not None else Path("runs") / plan.name
     paths = project_fmus(plan.project_units(), log=log)
+    link = Target(target, Path(token_file) if token_file else None, link_timeout_s) if target else None
     result = run_scenario(plan, out_dir, quiet=quiet, resume_from=Path(resume) if resume is not None else None,
-                          fmu_paths=paths, on_start=(lambda: on_start(plan)) if on_start is not None else None)
+                          fmu_paths=paths, on_start=(lambda: on_start(plan)) if on_start is not None else None,
+                          target=link, realtime=realtime, max_misses=max_misses)
     if report:
         from master.reports.run_report import write_report
 

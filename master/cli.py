@@ -110,9 +110,17 @@ def _run(args: argparse.Namespace) -> int:
     if plan is None:
         return 2
     out = args.out or f"runs/{scenario.name}"
+    problem = _link_problem(args, plan)
+    if problem:
+        print(f"taff run: {problem}", file=sys.stderr)
+        return 2
 
     def started(plan) -> None:
         print(f"taff run: {scenario.name}, {scenario.days:g} days ({scenario.steps} steps of 10 s) -> {out}", file=sys.stderr)
+        if args.target:
+            print(f"taff run: flight software on the target {args.target}", file=sys.stderr)
+        if args.realtime:
+            print(f"taff run: paced at x{args.realtime:g} real time ({10.0 / args.realtime:g} s a step)", file=sys.stderr)
         if plan.checkpoint_blocker():
             print(f"taff run: checkpoints off: {plan.checkpoint_blocker()}", file=sys.stderr)
         for note in scenario.data_notes():
@@ -121,7 +129,9 @@ def _run(args: argparse.Namespace) -> int:
     try:
         result = api.run(plan, out=out, quiet=args.quiet, resume=args.resume, csv=args.csv, on_start=started,
                          command=" ".join(["taff", "run", *(sys.argv[2:] if len(sys.argv) > 2 else [])]),
-                         log=lambda line: print(f"taff run: {line}", file=sys.stderr))
+                         log=lambda line: print(f"taff run: {line}", file=sys.stderr), target=args.target,
+                         token_file=args.token_file, link_timeout_s=args.link_timeout, realtime=args.realtime,
+                         max_misses=args.max_misses)
     except api.CheckpointError as exc:
         print(f"taff run: cannot resume: {exc}", file=sys.stderr)
         return 2
@@ -148,6 +158,28 @@ def _run(args: argparse.Namespace) -> int:
     return {"completed": 0, "interrupted": 130}.get(result.status, 1)
 
 
+def _link_problem(args: argparse.Namespace, plan) -> str:
+    """Why the options of the link and of real time cannot be used as given ("" when they can)."""
+    if args.target and "taff" in plan.foreign:
+        return "--target runs the project's flight software on a target: it cannot be combined with a foreign taff FMU (--fmu taff=...)"
+    if args.target:
+        from taff_target.server import parse_address
+
+        try:
+            parse_address(args.target)
+        except ValueError as exc:
+            return f"--target: {exc}"
+    if args.token_file and not Path(args.token_file).is_file():
+        return f"--token-file {args.token_file}: no such file"
+    if args.realtime is not None and not args.realtime > 0:
+        return f"--realtime {args.realtime:g}: must be a positive factor (1 is real time, 100 is 100 ms a step)"
+    if args.max_misses is not None and args.max_misses < 0:
+        return f"--max-misses {args.max_misses}: must be >= 0"
+    if not args.link_timeout > 0:
+        return f"--link-timeout {args.link_timeout:g}: must be > 0 s"
+    return ""
+
+
 def _numbers(tree):
     """summary.json's tree with None (a figure that is no number) as nan, for printing."""
     if isinstance(tree, dict):
@@ -169,7 +201,8 @@ def _add_run(subparsers: argparse._SubParsersAction) -> None:
         epilog="example: taff run                               # tandemx_n3, 10 days, into runs/tandemx_n3\n"
                "         taff run tandemx_n15 --out runs/n15 --days 2\n"
                "         taff run --out runs/tandemx_n3 --resume runs/tandemx_n3   # after a crash or Ctrl-C\n"
-               "         taff run --days 0.5 --fmu taff=my_flight_software.fmu --out runs/mine",
+               "         taff run --days 0.5 --fmu taff=my_flight_software.fmu --out runs/mine\n"
+               "         taff run --target 127.0.0.1:7300 --realtime 100   # the flight software on `taff target`, 100 ms a step",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("scenario", nargs="?", default=None, help="scenario name in scenarios/ or a .toml path (default: tandemx_n3)")
@@ -180,6 +213,15 @@ def _add_run(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--resume", metavar="DIR", default=None,
                         help="continue the run in DIR from its checkpoint (written at every completed orbit; same scenario; --out may be DIR)")
     _add_fmu_option(parser)
+    link = parser.add_argument_group("the flight software on a target computer (docs/hil.md)")
+    link.add_argument("--target", metavar="HOST:PORT", default=None, help="run the flight software on a running `taff target` at HOST:PORT")
+    link.add_argument("--token-file", metavar="FILE", default=None, help="the target's shared secret (needed when it has one)")
+    link.add_argument("--link-timeout", metavar="S", type=float, default=5.0,
+                      help="a reply later than this (s) is a lost link: the run stops, its record kept (default 5)")
+    link.add_argument("--realtime", metavar="FACTOR", type=float, default=None,
+                      help="pace the loop at FACTOR times wall-clock speed (1: real time, 10 s a step; 100: 100 ms a step)")
+    link.add_argument("--max-misses", metavar="N", type=int, default=None,
+                      help="with --realtime: stop after more than N deadline misses (default: go on, counting them)")
     parser.set_defaults(handler=_run)
 
 
@@ -442,9 +484,34 @@ def _add_faults(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=_faults)
 
 
+def _target(args: argparse.Namespace) -> int:
+    from taff_target.server import run
+
+    return run(args)
+
+
+def _add_target(subparsers: argparse._SubParsersAction) -> None:
+    from taff_target.server import build_parser
+
+    parser = subparsers.add_parser(
+        "target",
+        help="run the flight software as a process of its own: the target computer of the paper's testbed",
+        description=("Serve the TAFF unit over TCP (CCSDS Space Packets, docs/hil.md), one client at a time: `taff run --target`\n"
+                     "or the standalone FMU with its parameter target_address.  Binds 127.0.0.1 by default; another\n"
+                     "address needs --allow-remote and --token-file.  Malformed packets are refused and logged; the\n"
+                     "target stays up for the next client."),
+        epilog="example: taff target                                  # 127.0.0.1:7300\n"
+               "         taff target --listen 0.0.0.0:7300 --allow-remote --token-file secret.txt",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    build_parser(parser)
+    parser.set_defaults(handler=_target)
+
+
 SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_build,
     _add_run,
+    _add_target,
     _add_report,
     _add_export_csv,
     _add_export_ssp,

@@ -35,9 +35,12 @@ from master.experiment.connections import UNIT_ORDER, inputs_of
 from master.engine.ground import ground_announcer
 from master.engine.hooks import HOOKS_STATE, unit_hooks
 from master.engine.fmi import FmuUnit, UnitError
+from master.engine.realtime import DeadlinesMissed, Pacer
+from master.engine.target_unit import TargetUnit
 from master.experiment.foreign import fmu_identity
 from master.experiment.plan import RunPlan
 from master.results.summary import RunInfo, summarize, write_summary
+from master.results.timing import TimingRecorder, timing_summary
 from master.results.timeseries import REAL, SERIES_DIR, Column, PART_ROWS, SeriesWriter, TIME_COLUMN, parts_of, read_time_series
 from master.experiment.scenario import Scenario
 from master.experiment.schema import INTERFACES, STEP_S
@@ -46,6 +49,16 @@ from master.truth.geometry import DERIVED, DERIVED_COLUMNS, TruthGeometry
 
 class RunStopped(Exception):
     """The run was asked to stop (Ctrl-C or SIGTERM)."""
+
+
+@dataclass(frozen=True)
+class Target:
+    """Where the flight software runs when not in the master's process: a target's address
+    (``taff target``), the token file of its shared secret, and how long a reply may take (s)."""
+
+    address: str
+    token_file: Path | None = None
+    timeout_s: float = 5.0
 
 
 @dataclass
@@ -160,8 +173,9 @@ class CoSimulation:
     ``close()`` frees every instance, whatever happened.
     """
 
-    def __init__(self, plan: RunPlan, fmu_paths: Mapping[str, Path], *, t0_s: float = 0.0):
+    def __init__(self, plan: RunPlan, fmu_paths: Mapping[str, Path], *, t0_s: float = 0.0, target: Target | None = None):
         self.plan = plan
+        self.target = target
         self.fmu_paths = dict(fmu_paths)
         self.t0_s, self.h_s = t0_s, STEP_S
         self.units: dict[str, FmuUnit] = {}
@@ -172,10 +186,18 @@ class CoSimulation:
         self.ground = ground_announcer(plan)
         """The ground plan as uploaded ahead to TAFF (:mod:`master.engine.ground`), or None."""
         self.unit_time_s = {name: 0.0 for name in UNIT_ORDER}
+        self.fsw_cpu_s = self.round_trip_s = 0.0
+        """The flight software's call of the last step: its CPU time where it ran, its wall time as the master saw it (s)."""
+
+    def _unit(self, name: str):
+        if name == "taff" and self.target is not None:
+            t = self.target
+            return TargetUnit(name, t.address, model_description=self.fmu_paths[name], token_file=t.token_file, timeout_s=t.timeout_s)
+        return FmuUnit(name, self.fmu_paths[name])
 
     def setup(self) -> None:
         for name in UNIT_ORDER:
-            self.units[name] = FmuUnit(name, self.fmu_paths[name])
+            self.units[name] = self._unit(name)
         t_end = self.t0_s + self.plan.steps * self.h_s
         for name in UNIT_ORDER:
             unit = self.units[name]
@@ -204,11 +226,24 @@ class CoSimulation:
             if name == "taff" and self.ground is not None:  # the ground plan as uploaded ahead
                 latest = {**latest, "orbit": self.ground.view(t_next, latest["orbit"])}
             w.push(hooks.inputs(latest))
-            w.unit.do_step(t, self.h_s)
+            if name == "taff":
+                self._flight_software_step(w.unit, t)
+            else:
+                w.unit.do_step(t, self.h_s)
             w.pull(self.latest[name])
             hooks.outputs(t_next, self.latest[name])
             self.unit_time_s[name] += time.perf_counter() - c0
         return t_next
+
+    def _flight_software_step(self, unit, t: float) -> None:
+        """The taff unit's step, timed: the flight software's CPU time (the target's own measure,
+        or this thread's around the in-process call) and the call's wall time."""
+        cpu0, wall0 = time.thread_time_ns(), time.perf_counter_ns()
+        unit.do_step(t, self.h_s)
+        wall, cpu = time.perf_counter_ns() - wall0, time.thread_time_ns() - cpu0
+        if isinstance(unit, TargetUnit):
+            cpu, wall = unit.fsw_cpu_ns, unit.round_trip_ns
+        self.fsw_cpu_s, self.round_trip_s = cpu * 1e-9, wall * 1e-9
 
     def row(self) -> dict[str, Any]:
         """The latest outputs of all units, by name (unit order, each unit's in its order)."""
@@ -302,8 +337,11 @@ def _series_metadata(plan: RunPlan) -> dict[str, str]:
     return {"scenario": plan.name, "epoch_utc": str(epoch), "step_s": repr(STEP_S), "seed": str(plan.scenario.seed)}
 
 
-def _unit_record(plan: RunPlan, name: str, path: Path) -> dict[str, Any]:
-    """summary.json's ``units`` entry: which FMU ran, and for a foreign one what it was not given."""
+def _unit_record(plan: RunPlan, name: str, path: Path, target: Target | None = None) -> dict[str, Any]:
+    """summary.json's ``units`` entry: which FMU ran, and for a foreign one what it was not given;
+    for the flight software on a target, the target's address (its build: once connected)."""
+    if target is not None and name == "taff":
+        return {**fmu_identity(Path(path)), "foreign": False, "target": target.address}
     check = plan.foreign.get(name)
     if check is None or Path(path) != check.path:
         return {**fmu_identity(Path(path)), "foreign": False}
@@ -313,7 +351,8 @@ def _unit_record(plan: RunPlan, name: str, path: Path) -> dict[str, Any]:
 
 def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = False, fail_at_step: int | None = None,
                  resume_from: Path | None = None, checkpoints: bool = True,
-                 fmu_paths: Mapping[str, Path], on_start: Callable[[], None] | None = None) -> RunResult:
+                 fmu_paths: Mapping[str, Path], on_start: Callable[[], None] | None = None, target: Target | None = None,
+                 realtime: float | None = None, max_misses: int | None = None) -> RunResult:
     """Run a scenario (or its plan) into ``out_dir``: the time series (``timeseries/``,
     :mod:`master.results.timeseries`), summary.json (the plots: the caller).
 
@@ -325,10 +364,16 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
     in its unit's place instead (:meth:`RunPlan.fmu_paths`).  Nothing is built here.  No checkpoint is written
     when a foreign FMU cannot get and set its state (:meth:`RunPlan.checkpoint_blocker`, said in
     summary.json).  ``on_start``: called once the units are set up (and restored), before the
-    first step.  Raises :class:`CheckpointError` before starting when the checkpoint cannot be
+    first step.  ``target``: the flight software runs on that target (``taff target``) instead
+    of in this process, through the link (:class:`master.engine.target_unit.TargetUnit`).
+    ``realtime``: pace the loop at that many times wall-clock speed (:class:`master.engine.realtime.Pacer`);
+    ``max_misses``: stop after more deadline misses than that (None: go on).  Every step's timings
+    go to ``timing/`` (:mod:`master.results.timing`), their statistics to summary.json's ``timing``.
+    Raises :class:`CheckpointError` before starting when the checkpoint cannot be
     used (the run directory left as it was), :class:`master.experiment.foreign.UnitRefused` when a foreign
-    FMU cannot run.
+    FMU cannot run, ValueError for a real-time factor or a miss count out of range.
     """
+    pacer = Pacer(realtime, STEP_S, max_misses=max_misses)
     plan = scenario if isinstance(scenario, RunPlan) else RunPlan.from_scenario(scenario)
     out_dir = Path(out_dir)
     blocker = plan.checkpoint_blocker()
@@ -337,18 +382,21 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
     resumed = read_checkpoint(resume_from, plan) if resume_from is not None else None
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = plan.fmu_paths(fmu_paths)
-    units = {name: _unit_record(plan, name, paths[name]) for name in UNIT_ORDER}
+    units = {name: _unit_record(plan, name, paths[name], target) for name in UNIT_ORDER}
     steps = plan.steps
-    sim = CoSimulation(plan, paths)
+    sim = CoSimulation(plan, paths, target=target)
     checkpointer = Checkpointer(out_dir, plan) if checkpoints and not blocker else None
     checkpoint_note = (f"off: {blocker}" if blocker else "at every completed orbit") if checkpoints else "not asked for"
     recorder: Recorder | None = None
+    timing: TimingRecorder | None = None
     status, message, t_reached = "completed", "", sim.t0_s
     wall0 = time.perf_counter()
     stop = _StopRequest()
     bar = None
     try:
         sim.setup()
+        if target is not None:
+            units["taff"]["target_build"] = sim.units["taff"].client.target_build
         recorder = Recorder(out_dir / SERIES_DIR, sim.recorded, TruthGeometry(roe_nominal_m=np.array(plan.roe_nominal_m)),
                             rows_expected=steps, metadata=_series_metadata(plan))
         k_first = 0
@@ -359,19 +407,28 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
             k_first = resumed.k_next
             t_reached = sim.t0_s + k_first * sim.h_s
         recorder.open(resume=resumed)
+        timing = TimingRecorder(out_dir, rows_expected=steps, metadata=_series_metadata(plan))
+        timing.open(keep_rows=k_first, earlier=resume_from)
         if on_start is not None:
             on_start()
         bar = _progress(steps, quiet)
         if bar is not None and k_first:
             bar.update(k_first)
+        pacer.start()
         for k in range(k_first, steps):
             if fail_at_step is not None and k == fail_at_step:
                 raise UnitError("taff", "fmi2DoStep", sim.t0_s + k * sim.h_s, "Error (injected by test)")
             t_next = sim.step(k)
             recorder.write(t_next, sim.latest)
             t_reached = t_next
+            lateness = pacer.finish(k - k_first)
+            timing.write(t_next, sim.fsw_cpu_s, sim.round_trip_s, lateness)
+            if (k + 1) % PART_ROWS == 0:
+                timing.flush()
+            pacer.check(lateness)
             if checkpointer is not None and checkpointer.due(k + 1):
                 recorder.flush()
+                timing.flush()
                 unit_states, master = sim.state()
                 checkpointer.write(k_next=k + 1, unit_states=unit_states,
                                    master={**master, "columns": recorder.columns})
@@ -381,7 +438,7 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
                 bar.update(360)
                 wall = time.perf_counter() - wall0
                 bar.set_postfix_str(f"day {t_next / 86400:.2f}, {t_next / max(wall, 1e-9):.0f}x real time", refresh=False)
-    except UnitError as exc:
+    except (UnitError, DeadlinesMissed) as exc:
         status, message = "failed", str(exc)
     except (KeyboardInterrupt, RunStopped) as exc:
         status, message = "interrupted", str(exc) or "interrupted (Ctrl-C)"
@@ -391,11 +448,15 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
         sim.close()
         if recorder is not None:
             recorder.close()
+        if timing is not None:
+            timing.close()
         stop.restore()
     wall = time.perf_counter() - wall0
     unit_time = {**sim.unit_time_s, "master": max(0.0, wall - sum(sim.unit_time_s.values()))}
     if status != "completed":
         message = f"{message}; stopped at t = {t_reached:.0f} s (day {t_reached / 86400:.3f}); rows up to there are in {out_dir / SERIES_DIR}"
+        if target is not None and status == "failed" and checkpointer is not None:
+            message += f"; once the target is back, --resume {out_dir} continues from the last orbit checkpoint"
     info = RunInfo(
         scenario=plan.name,
         days_planned=plan.scenario.days,
@@ -419,8 +480,11 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
         series = read_time_series(out_dir)
     if series is not None and series["time"].size:
         summary = summarize(series, info)
+    if timing is not None:
+        summary["timing"] = timing_summary(timing.series(), step_s=STEP_S, realtime_factor=realtime,
+                                           where=target.address if target is not None else "in-process")
     write_summary(out_dir / "summary.json", summary)
     return RunResult(out_dir, summary, status, series)
 
 
-__all__ = ["CheckpointError", "CoSimulation", "Recorder", "RunResult", "RunStopped", "run_scenario"]
+__all__ = ["CheckpointError", "CoSimulation", "Recorder", "RunResult", "RunStopped", "Target", "run_scenario"]

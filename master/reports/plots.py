@@ -81,3 +81,20 @@ def plot_errors(series: dict[str, np.ndarray], path: Path, *, title: str = "") -
         ax[k].grid(alpha=0.3)
     ax[-1].set_xlabel("time [days]")
     return _save(fig, ax, path, title)
+
+
+def plot_fig8(timing: dict[str, np.ndarray], path: Path, *, title: str = "", paper_s: float = 0.014) -> Path:
+    """The paper's Fig. 8 for this run: the flight software's execution time per call over the run (ms), its mean, the paper's 14 ms."""
+    plt = _pyplot()
+    t_days = timing["time"] / 86400.0
+    ms = timing["fsw_cpu_time"] * 1e3
+    fig, ax = plt.subplots(1, 1, figsize=(9, 3.5))
+    ax.plot(t_days, ms, ".", ms=1.5, color="tab:blue", label="this run, per call")
+    if ms.size:
+        ax.axhline(float(np.nanmean(ms)), color="tab:blue", lw=1, ls="--", label=f"mean {np.nanmean(ms):.3f} ms")
+    ax.axhline(paper_s * 1e3, color="tab:red", lw=1, label=f"paper, 24 MHz LEON-3: {paper_s * 1e3:g} ms")
+    ax.set_yscale("log")
+    ax.set_xlabel("time (days)")
+    ax.set_ylabel("execution time per call (ms)")
+    ax.grid(True, which="both", alpha=0.3)
+    return _save(fig, [ax], path, title)

@@ -9,9 +9,10 @@ from pathlib import Path
 import numpy as np
 
 from master.experiment.plan import orbit_steps
-from master.reports.plots import plot_errors, plot_fig7
+from master.reports.plots import plot_errors, plot_fig7, plot_fig8
 from master.results.summary import RTN, RunInfo, summarize
 from master.results.timeseries import read_time_series
+from master.results.timing import fig8_lines, read_timing, timing_summary
 from master.experiment.schema import INTERFACES, STEP_S
 
 PAPER = {
@@ -74,8 +75,20 @@ def _ground_window_lines(after: dict) -> list[str]:
     ]
 
 
+def _fig8_section(run_dir: Path, run_info: dict, title: str) -> list[str]:
+    """The paper's Fig. 8 from the run's timing record (fig8.png and its table); nothing without one."""
+    timing = read_timing(run_dir)
+    if not timing["time"].size:
+        return []
+    known = run_info.get("timing") or {}
+    summary = timing_summary(timing, step_s=STEP_S, realtime_factor=known.get("realtime_factor"),
+                             where=known.get("flight_software", "in-process"))
+    plot_fig8(timing, run_dir / "fig8.png", title=title)
+    return fig8_lines(summary)
+
+
 def write_report(run_dir: Path, *, command: str = "", series: dict[str, np.ndarray] | None = None) -> Path:
-    """Write report.md and the plots (fig7.png, errors.png) of a run directory; returns the report path.
+    """Write report.md and the plots (fig7.png, errors.png, and fig8.png from the timing record) of a run directory; returns the report path.
 
     ``series``: the run's time series if the caller has it (:attr:`master.engine.cosim.RunResult.series`),
     else read from the record of ``run_dir`` (``timeseries/``).
@@ -161,6 +174,7 @@ def write_report(run_dir: Path, *, command: str = "", series: dict[str, np.ndarr
         f"| ground maneuvers (both satellites) | 5 cm/s every 2 days | {man.get('ground', 0)} |",
         "",
         *_ground_window_lines(summary.get("after_ground_maneuvers", {})),
+        *_fig8_section(run_dir, run_info, title),
         "## Plots",
         "",
         "![Fig. 7 style](fig7.png)",
