@@ -49,6 +49,10 @@ BAD_INPUT = (Flag.CHASER_MISSING | Flag.LEADER_MISSING | Flag.CHASER_INVALID_VAL
 SECOND_BURN_FLAGS = Flag.SECOND_FROM_PREDICTION | Flag.SECOND_PLANNED
 """Flags of a second burn commanded without a fresh, usable estimate (completing a pair)."""
 SHOWN_FLAGS = tuple(f for f in Flag if f.value)
+LATE_MARGIN_S = 120.0
+"""A command that reaches the master this long before its epoch is in time for its burn (s): more
+than half the longest burn TAFF commands (max_dv 0.05 m/s at 40 mN, 1340 kg: 1675 s is refused
+as too long; an in-plane burn of a few mm/s lasts about 100 s)."""
 
 
 @dataclass
@@ -264,6 +268,8 @@ def check(series, fault: Fault, row: FaultRow, status: str, *, orbit_s: float) -
             failed.append("EXCLUSION_POSTPONED never raised")
         if not any(c[0] > fault.end_s for c in _commanded(series).values()):
             failed.append("no maneuver after the window (control did not resume)")
+    elif kind in ("link_latency", "link_drop"):
+        failed += _link_checks(series, fault)
     elif kind == "safety_alarm":
         alarm = series["safety_alarm"] > 0.5
         if not np.any(alarm[window]):
@@ -275,6 +281,28 @@ def check(series, fault: Fault, row: FaultRow, status: str, *, orbit_s: float) -
             failed.append(f"the alarm not cleared over the last {HOLD_S:.0f} s of the window")
     else:
         failed.append(f"no expectation defined for kind {kind!r}")
+    return failed
+
+
+def _link_checks(series, fault: Fault) -> list[str]:
+    """A late or lost reply: every command issued while the link was late or down reaches the
+    thrusters with the first reply that gets through, executed at its epoch if that is still ahead of
+    its burn's start, else refused by the orbit unit (PAST_START); none executed twice or late."""
+    failed = []
+    t = series["time"]
+    commanded, executed = _commanded(series), _executed(series)
+    issued = {i: int(np.flatnonzero((series["cmd_id"] == i))[0]) for i in commanded}
+    hit = [i for i, k in issued.items() if fault.start_s <= t[k] <= fault.end_s + fault.delay_s]
+    if not hit:
+        failed.append("no command reached the master during the fault (the fault was not exercised)")
+    for i in hit:
+        epoch, seen = commanded[i][0], float(t[issued[i]])
+        if i in executed and abs(executed[i][0] - epoch) > 1e-6:
+            failed.append(f"command {i} executed at {executed[i][0]:.0f} s, not at its epoch {epoch:.0f} s")
+        if seen >= epoch and i in executed:
+            failed.append(f"command {i} executed although it reached the master after its epoch")
+        if seen < epoch - LATE_MARGIN_S and i not in executed:
+            failed.append(f"command {i} reached the master {epoch - seen:.0f} s before its epoch but was not executed")
     return failed
 
 

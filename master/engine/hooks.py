@@ -13,7 +13,9 @@ with three explicit methods that :meth:`master.engine.cosim.CoSimulation.step` c
   command the thrusters never receive or receive scaled (orbit), a withheld a-priori
   announcement and the ground's telecommands (taff);
 - :meth:`UnitHooks.outputs` (what the unit produced, corrupted in place): NaN or frozen
-  navigation solutions (gnss), so that the record shows what TAFF saw.
+  navigation solutions (gnss), so that the record shows what TAFF saw; the taff unit's replies
+  late or lost on the link (``link_latency``, ``link_drop``), so that the record shows what the
+  master got.
 
 A unit without a fault on its wires gets a :class:`UnitHooks`: it reads ``latest`` as it is.
 All decisions depend only on the time and the values seen, so a resumed run repeats them; what
@@ -22,6 +24,7 @@ a hooks object decided and saw so far is its part of a checkpoint (:data:`HOOKS_
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -122,10 +125,26 @@ class NavHooks(UnitHooks):
 
 class TaffHooks(UnitHooks):
     """taff: the ground's telecommands (a ``telecommand`` fault's set at its ``start_s``, the
-    previous values set back at its ``end_s``) and the a-priori reports, one withheld for good
-    when an ``unannounced_maneuver`` fault's window holds its epoch."""
+    previous values set back at its ``end_s``), the a-priori reports, one withheld for good
+    when an ``unannounced_maneuver`` fault's window holds its epoch, and the link's replies.
 
-    def __init__(self, unannounced: tuple[Fault, ...], telecommand: tuple[Fault, ...], *, telecommands_before: Mapping[str, Any]):
+    The link, in simulated time (so a run is reproducible): the reply of the update reaching t
+    arrives at t, or ``ceil(delay_s / h)`` steps later when a ``link_latency`` fault is active at
+    t, or never under a ``link_drop`` fault; at each update the master holds the newest reply
+    (by the time it was sent) that has arrived.  A maneuver command persists in every later reply
+    (``cmd_id`` and its epoch), so a late or lost reply delays it to the next one that arrives."""
+
+    def __init__(self, unannounced: tuple[Fault, ...], telecommand: tuple[Fault, ...], *, telecommands_before: Mapping[str, Any],
+                 link: tuple[Fault, ...] = (), step_s: float = 10.0):
+        self.link = link
+        self.step_s = step_s
+        self._link_pending: dict[int, dict[str, float]] = {}
+        """Replies on their way, by the step (update time / h) they arrive at."""
+        self._link_sent = {}
+        """The send time of each pending reply, by its arrival step."""
+        self._link_held: dict[str, float] = {}
+        self._link_held_sent = -1.0
+        self.replies_late = self.replies_lost = 0
         self.unannounced = unannounced
         self.telecommand = tuple(sorted(telecommand, key=lambda f: f.start_s))
         self._tc_before = dict(telecommands_before)
@@ -162,6 +181,39 @@ class TaffHooks(UnitHooks):
                 self._apriori_forwarded[who] = {n: orbit[n] for n in names}
         return view
 
+    def outputs(self, t_s: float, values: dict[str, Any]) -> None:
+        if self.link:
+            self.link_view(t_s, values)
+
+    def _arrival_step(self, t_s: float) -> int | None:
+        """The step the reply sent at ``t_s`` arrives at (None: lost)."""
+        k = round(t_s / self.step_s)
+        for f in self.link:
+            if f.active(t_s):
+                if f.kind == "link_drop":
+                    return None
+                k = max(k, round(t_s / self.step_s) + math.ceil(f.delay_s / self.step_s - 1e-9))
+        return k
+
+    def link_view(self, t_s: float, values: dict[str, Any]) -> None:
+        """The reply the master holds at ``t_s`` in place of the one just sent (edited in place)."""
+        k_now = round(t_s / self.step_s)
+        arrive = self._arrival_step(t_s)
+        if arrive is None:
+            self.replies_lost += 1
+        elif arrive > k_now:
+            self.replies_late += 1
+            self._link_pending[arrive] = dict(values)
+            self._link_sent[arrive] = t_s
+        else:
+            self._link_held, self._link_held_sent = dict(values), t_s
+        for k in sorted(k for k in self._link_pending if k <= k_now):
+            sent, reply = self._link_sent.pop(k), self._link_pending.pop(k)
+            if sent > self._link_held_sent:
+                self._link_held, self._link_held_sent = reply, sent
+        if self._link_held:
+            values.update(self._link_held)
+
     def telecommand_changes(self, t_s: float) -> dict[str, Any]:
         """The telecommands that change at the update reaching ``t_s`` (empty when none)."""
         changes: dict[str, Any] = {}
@@ -188,11 +240,12 @@ def unit_hooks(faults: tuple[Fault, ...], *, telecommands_before: Mapping[str, A
         return tuple(f for f in faults if f.kind in kinds)
 
     thruster, nav = of("thruster_failure", "thruster_scale"), of("nan_solution", "stuck_solution")
-    unannounced, telecommand = of("unannounced_maneuver"), of("telecommand")
+    unannounced, telecommand, link = of("unannounced_maneuver"), of("telecommand"), of("link_latency", "link_drop")
     return {
         "orbit": ThrusterHooks(thruster) if thruster else UnitHooks(),
         "gnss": NavHooks(nav) if nav else UnitHooks(),
-        "taff": TaffHooks(unannounced, telecommand, telecommands_before=telecommands_before) if unannounced or telecommand else UnitHooks(),
+        "taff": (TaffHooks(unannounced, telecommand, telecommands_before=telecommands_before, link=link)
+                 if unannounced or telecommand or link else UnitHooks()),
     }
 
 
@@ -205,7 +258,9 @@ HOOKS_STATE = Keys({
     "taff": ByClass(_NO_FAULT, Attrs(TaffHooks, {
         "_tc_next": INT, "telecommands": Named(NUMBER), "_apriori_forwarded": Named(Named(NUMBER)),
         "_withheld": SetOf(Tuple(STR, INT)), "announcements_withheld": INT,
-    }, fixed=("unannounced", "telecommand", "_tc_before", "_tc_events"))),
+        "_link_pending": DictOf(INT, Named(NUMBER)), "_link_sent": DictOf(INT, NUMBER), "_link_held": Named(NUMBER),
+        "_link_held_sent": NUMBER, "replies_late": INT, "replies_lost": INT,
+    }, fixed=("unannounced", "telecommand", "_tc_before", "_tc_events", "link", "step_s"))),
 })
 """What each unit's hooks decided and saw so far (their part of a checkpoint, as JSON); the rest
 is the plan's faults, rebuilt on resumption."""

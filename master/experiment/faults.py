@@ -16,6 +16,8 @@ of its kind.  Where each kind is injected (docs/faults.md has the expected behav
 | ``unannounced_maneuver`` | ``target`` | master, orbit -> taff: the a-priori report of a ground maneuver whose epoch is in the window is never passed on |
 | ``telecommand`` | any ``tc_*`` keys (checked for type only: a refused value is what such a fault tests), ``expect`` "refused" (default) / "accepted" | master, the ``ground`` source wired to the taff inputs: the set at ``start_s``, the previous values at ``end_s`` |
 | ``exclusion_window`` | | telecommands ``tc_exclusion_start`` = ``start_s``, ``tc_exclusion_end`` = ``end_s`` from t = 0 |
+| ``link_latency`` | ``delay_s`` (0..86400) | master, on the taff -> master link: each reply sent in the window reaches the master ``delay_s`` later (rounded up to whole steps); until then the master holds the newest reply it has |
+| ``link_drop`` | | master, the taff -> master link: every reply sent in the window is lost; the master holds the last one it got |
 | ``safety_alarm`` | | nothing: the window in which the scenario's formation is expected to fall below the passive-safety threshold (Eq. 56) |
 
 The faults on the wires live in the master (the units stay unaware of the test); the ones the
@@ -55,6 +57,8 @@ KINDS: dict[str, KindSpec] = {
     "telecommand": KindSpec(keys=("expect",)),  # plus tc_* keys, checked against the [telecommands] schema
     "exclusion_window": KindSpec(),
     "safety_alarm": KindSpec(),
+    "link_latency": KindSpec(keys=("delay_s",)),
+    "link_drop": KindSpec(),
 }
 COMMON_KEYS = ("kind", "start_s", "end_s", "target", "description")
 NAN_VALUES = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
@@ -78,6 +82,7 @@ class Fault:
     scale: float = 1.0
     telecommands: dict[str, Any] = field(default_factory=dict)
     expect: str = "refused"
+    delay_s: float = 0.0
 
     def active(self, t_s: float) -> bool:
         return self.start_s <= t_s < self.end_s
@@ -95,6 +100,8 @@ class Fault:
             table["value"] = self.value
         elif self.kind == "thruster_scale":
             table["scale"] = self.scale
+        elif self.kind == "link_latency":
+            table["delay_s"] = self.delay_s
         elif self.kind == "telecommand":
             table.update(self.telecommands)
             if self.expect != "refused":
@@ -111,6 +118,8 @@ class Fault:
             parts.append(self.value)
         elif self.kind == "thruster_scale":
             parts.append(f"x{self.scale:g}")
+        elif self.kind == "link_latency":
+            parts.append(f"{self.delay_s:g} s")
         elif self.kind == "telecommand":
             parts.append(", ".join(f"{k} = {v!r}" for k, v in self.telecommands.items()))
             if self.expect != "refused":
@@ -175,6 +184,10 @@ def parse_fault(source: str, index: int, raw: Any, *, t_max_s: float = 1e8) -> F
         values["scale"] = _number(where, "scale", raw["scale"], 0.0, 2.0)
     elif kind == "thruster_failure":
         values["scale"] = 0.0
+    elif kind == "link_latency":
+        if "delay_s" not in raw:
+            raise _error(f"{where} (link_latency) delay_s: missing (expected seconds in [0, 86400])")
+        values["delay_s"] = _number(where, "delay_s", raw["delay_s"], 0.0, 86400.0)
     elif kind == "telecommand":
         tcs = {k: v for k, v in raw.items() if k.startswith("tc_")}
         if not tcs:
