@@ -13,7 +13,8 @@ file's header):
   is given: the FMU starts it at ``fmi2Instantiate``, one process per instance;
 - without it the FMU is *link-only*: it needs the parameter ``target_address``
   (``tcp://HOST:PORT`` of a running ``taff target``), and without one its
-  ``fmi2EnterInitializationMode`` fails with a message saying so.
+  ``fmi2ExitInitializationMode`` fails with a message saying so (FMI 2.0 sets parameters up to and in
+  initialization mode, so the link is made at ``fmi2ExitInitializationMode``).
 
 ``modelDescription.xml`` is taff.fmu's (the same variables, units, ModelStructure, InitialUnknowns)
 with the modelIdentifier ``taff_standalone``, a GUID of its own (derived from taff.fmu's, the

@@ -17,13 +17,14 @@
  *    `--fd 3 --parent-pid <host pid> --quiet`, every other descriptor closed, its own process
  *    group), so that its start-up overlaps the host's set-up and an executable that cannot be run
  *    fails fmi2Instantiate.  An FMU built without a target (link-only) instantiates, and
- *    fmi2EnterInitializationMode fails with a message asking for target_address.
+ *    fmi2ExitInitializationMode fails with a message asking for target_address.
  *  - target_address `tcp://HOST:PORT` or `HOST:PORT` (HOST alone: port 7300): a running target,
  *    over TCP (TCP_NODELAY).  A started target of the FMU's own is then stopped unused.
  *  The link (connection, greeting, digest check, HELLO with the token's proof, INSTANTIATE) is made
- *  at the first call that needs the target: fmi2EnterInitializationMode, or an fmi2GetFMUstate /
- *  fmi2SetFMUstate / fmi2DeSerializeFMUstate before it.  FMI sets parameters after fmi2Instantiate,
- *  so target_address is known only then; it cannot change once the link is made.
+ *  at the first call that needs the target: fmi2ExitInitializationMode (it sends INITIALIZE), or an
+ *  fmi2GetFMUstate / fmi2SetFMUstate before it.  FMI 2.0 sets parameters after fmi2Instantiate, up
+ *  to and in initialization mode (the C example host sets its start values there), so
+ *  target_address is known only then; it cannot change once the link is made.
  *
  * Environment.  TAFF_TARGET_TOKEN_FILE: the file holding the target's shared secret (surrounding
  * whitespace stripped, as the target's --token-file): the HELLO carries HMAC-SHA256(secret, the
@@ -712,7 +713,7 @@ static int ensure_link(Instance *in, const char *call) {
     } else if (in->fd < 0) {
         in->broken = 1;
         say_link(in, fmi2Error, MODEL ": %s failed: this FMU carries no target of its own (built link-only, no resources/target/): set "
-                 "the parameter target_address (tcp://HOST:PORT of a running `taff target`) before fmi2EnterInitializationMode", call);
+                 "the parameter target_address (tcp://HOST:PORT of a running `taff target`) before fmi2ExitInitializationMode", call);
         return -1;
     }
     return handshake(in, call);
@@ -808,7 +809,9 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
         }
         snprintf(exe, n, "%s%s", in->resources, TARGET_RELATIVE);
         struct stat st;
-        int has_target = stat(exe, &st) == 0;
+        int has_target = stat(exe, &st) == 0 && S_ISREG(st.st_mode);
+        if (has_target && access(exe, X_OK) != 0) /* unzipped by a host that drops the modes (Python's zipfile does) */
+            chmod(exe, st.st_mode | (st.st_mode & 0444) >> 2);
         if (has_target && spawn_target(in, exe)) {
             free(exe);
             free_instance(in);
@@ -899,7 +902,6 @@ EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
         say(in, fmi2Error, MODEL ": fmi2EnterInitializationMode is allowed only after fmi2Instantiate or fmi2Reset");
         return fmi2Error;
     }
-    if (ensure_link(in, "fmi2EnterInitializationMode")) return fmi2Error;
     in->phase = INITIALIZATION;
     return fmi2OK;
 }
@@ -911,6 +913,7 @@ EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
         say(in, fmi2Error, MODEL ": fmi2ExitInitializationMode outside initialization mode");
         return fmi2Error;
     }
+    if (ensure_link(in, "fmi2ExitInitializationMode")) return fmi2Error;
     /* INITIALIZE: f64 start time, u8 stop time defined, f64 stop time, PARAMETERS, INPUTS */
     unsigned char *p = in->sbuf;
     p[0] = TL_INITIALIZE;
@@ -1096,7 +1099,7 @@ EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], 
         if (!strcmp(value, in->address)) continue;
         if (in->linked) {
             say(in, fmi2Error, MODEL ": fmi2SetString: target_address cannot change once the link to the target %s is made "
-                "(at fmi2EnterInitializationMode)", in->peer);
+                "(at fmi2ExitInitializationMode)", in->peer);
             return fmi2Error;
         }
         char *s = copy(value);

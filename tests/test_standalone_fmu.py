@@ -1,0 +1,628 @@
+"""The standalone TAFF FMU (master/fmutools/standalone.py, master/fmutools/native/taff_standalone.c).
+
+Built here from ``fmus/taff.fmu`` into a temporary folder, twice: link-only (no target of its own:
+it runs on a ``python -m taff_target`` subprocess through ``target_address``), and with a
+"frozen" target that is a two-line script running this interpreter's ``taff_target`` (so that the
+FMU's own start of its target, fork + exec with ``--fd``, is tested without PyInstaller).  Driven
+by fmpy with the same synthetic navigation solutions as ``fmus/taff.fmu`` (a J2 truth, GPS-like
+noise, an outage of the leader's solution, in-plane control on):
+
+- its outputs equal taff.fmu's bit for bit, step for step, on a target over TCP and on its own target;
+- fmi2GetFMUstate / SetFMUstate and serialize / deserialize round trips give the same outputs
+  bit for bit, and a state serialized by taff.fmu continues in the standalone FMU;
+- two instances in one process, stepped in turns with different inputs, are independent;
+- a killed target, or one that stops answering, is fmi2Error within a few seconds with one log
+  line naming the target's address, the call and the time, and every later call fails;
+- its own target is reaped by fmi2FreeInstance, and exits when the host is killed;
+- a target with a token refuses the FMU without TAFF_TARGET_TOKEN_FILE (or with a wrong one) and
+  accepts it with the right one; a target of another build is refused with both builds named;
+- fmpy validate and fmutool -check pass; the binary needs libc only and exports only fmi2*;
+- SHA-256 and HMAC-SHA256 of the shim equal Python's;
+- the C example host (docs/examples/fmi2_c_host.c) runs it, in a process where no Python is
+  visible (tests/hostless.py), and gives taff.fmu's outputs.
+
+No timing is asserted but the bounds of a lost link (a few seconds).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import hmac
+import math
+import os
+import re
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.logging import addLoggerProxy
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                       fmi2CallbackLoggerTYPE)
+
+from master.fmutools import native_loader
+from master.fmutools.standalone import ADDRESS_VARIABLE, MODEL_IDENTIFIER, SOURCE, build_standalone
+from master.fmutools.validation import validate_fmu
+from taff_target.layout import INPUTS, INTERFACE, OUTPUTS
+
+pytestmark = pytest.mark.fmu
+
+REPO = Path(__file__).resolve().parents[1]
+C_HOST_SOURCE = REPO / "docs" / "examples" / "fmi2_c_host.c"
+STEPS = 240
+OUTAGE = range(120, 131)  # steps without the leader's solution (NaN, invalid)
+NAV = [f"{who}_nav_{q}_ecef_{a}" for who in ("leader", "chaser") for q in ("r", "v") for a in "xyz"]
+VALID = ["leader_nav_valid", "chaser_nav_valid"]
+START = {"tc_inplane_enabled": True, "tc_outofplane_enabled": True}
+"""Set in initialization mode (control on: the state machines move)."""
+LOST_WITHIN_S = 5.0
+
+
+# --------------------------------------------------------------------------- inputs, targets, a driver
+
+def synthetic_inputs(seed: int, steps: int = STEPS) -> list[dict]:
+    """Navigation solutions (ECEF) of a J2 truth, with noise on the leader's; the leader missing in OUTAGE."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    from synthetic import TABLE2_GPS_SIGMA_RTN_M, cross3, default_formation, rtn_rows
+    from taff_fmu.constants import OMEGA_EARTH_RAD_S
+
+    truth, rng, rows = default_formation(), np.random.default_rng(seed), []
+    for k in range(steps):
+        truth.step_to(10.0 * (k + 1))
+        (rl, vl), (rc, vc) = truth.ecef(0), truth.ecef(1)
+        noise = rtn_rows(rc, vc + cross3((0.0, 0.0, OMEGA_EARTH_RAD_S), rc)).T @ (rng.standard_normal(3) * TABLE2_GPS_SIGMA_RTN_M)
+        leader = [*(rl + noise), *vl]
+        row = dict(zip(NAV, [float(x) for x in (*leader, *rc, *vc)]), leader_nav_valid=True, chaser_nav_valid=True)
+        if k in OUTAGE:
+            row.update({n: math.nan for n in NAV[:6]}, leader_nav_valid=False)
+        rows.append(row)
+    return rows
+
+
+class Target:
+    """``python -m taff_target --listen 127.0.0.1:0 ARGS`` in a subprocess (its log in a file)."""
+
+    def __init__(self, log_dir: Path, *args: str):
+        self.log = log_dir / f"target-{time.monotonic_ns()}.log"
+        with open(self.log, "w") as err:
+            self.proc = subprocess.Popen([sys.executable, "-m", "taff_target", "--listen", "127.0.0.1:0", *args], cwd=REPO,
+                                         stdout=subprocess.DEVNULL, stderr=err)
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline:
+            m = re.search(r"serving tcp://([\d.]+:\d+)", self.log.read_text())
+            if m:
+                self.address = f"tcp://{m.group(1)}"
+                return
+            assert self.proc.poll() is None, f"the target exited: {self.log.read_text()}"
+            time.sleep(0.02)
+        raise AssertionError(f"the target did not start: {self.log.read_text()}")
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait(timeout=10)
+
+
+@pytest.fixture()
+def targets(tmp_path):
+    """Factory ``(*args) -> Target``; every target is killed at the end of the test."""
+    started: list[Target] = []
+
+    def start(*args: str) -> Target:
+        started.append(Target(tmp_path, *args))
+        return started[-1]
+
+    yield start
+    for t in started:
+        t.stop()
+
+
+class Unit:
+    """One fmpy instance of an FMU with a logger that keeps every message."""
+
+    def __init__(self, fmu: Path, unzipped: Path, name: str = "taff", *, logging_on: bool = True):
+        md = read_model_description(str(fmu))
+        self.md = md
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.messages: list[tuple[int, str, str]] = []
+        self._logger = fmi2CallbackLoggerTYPE(self._log)
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = self._logger
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(ctypes.byref(callbacks))  # formats the varargs of the message (fmpy's own)
+        self.callbacks = callbacks
+        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipped), modelIdentifier=md.coSimulation.modelIdentifier,
+                               instanceName=name)
+        self.slave.instantiate(callbacks=callbacks, loggingOn=logging_on)
+        self.outputs = [(v.valueReference, v.type) for v in md.modelVariables if v.causality == "output"]
+        self.time = 0.0
+
+    def _log(self, env, instance, status, category, message):
+        self.messages.append((status, (category or b"").decode(), (message or b"").decode()))
+
+    def text(self) -> str:
+        return "\n".join(m for _, _, m in self.messages)
+
+    def initialize(self, address: str | None = None, start: dict | None = None) -> None:
+        s = self.slave
+        if address is not None:
+            s.setString([self.vr[ADDRESS_VARIABLE]], [address])
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        for name, value in {**START, **(start or {})}.items():
+            (s.setBoolean if isinstance(value, bool) else s.setReal)([self.vr[name]], [value])
+        s.exitInitializationMode()
+
+    def values(self) -> bytes:
+        """Every output, bit for bit."""
+        s, out = self.slave, []
+        for vr, kind in self.outputs:
+            if kind == "Real":
+                out.append(struct.pack(">d", s.getReal([vr])[0]))
+            elif kind == "Integer":
+                out.append(struct.pack(">i", s.getInteger([vr])[0]))
+            else:
+                out.append(b"\1" if s.getBoolean([vr])[0] else b"\0")
+        return b"".join(out)
+
+    def step(self, k: int, row: dict) -> bytes:
+        s = self.slave
+        s.setReal([self.vr[n] for n in NAV], [row[n] for n in NAV])
+        s.setBoolean([self.vr[n] for n in VALID], [row[n] for n in VALID])
+        s.doStep(10.0 * k, 10.0)
+        self.time = 10.0 * (k + 1)
+        return self.values()
+
+    def run(self, rows: list[dict], first: int = 0) -> list[bytes]:
+        return [self.step(first + k, row) for k, row in enumerate(rows)]
+
+    def free(self) -> None:
+        try:
+            self.slave.terminate()
+        except FMICallException:
+            pass
+        self.slave.freeInstance()
+
+
+def _target_script(folder: Path) -> Path:
+    """A stand-in for the frozen target: ``taff-target`` running this interpreter's taff_target."""
+    folder.mkdir(parents=True, exist_ok=True)
+    script = folder / "taff-target"
+    script.write_text(f'#!/bin/sh\nexec "{sys.executable}" -m taff_target "$@"\n', encoding="utf-8")
+    script.chmod(0o755)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def fmus(built_fmu, tmp_path_factory):
+    """{"taff", "link", "own"}: (fmu, unzipped folder) of taff.fmu, the link-only and the own-target standalone FMU."""
+    root = tmp_path_factory.mktemp("standalone")
+    taff = built_fmu("taff")
+    link = build_standalone(taff_fmu=taff, out=root / "link.fmu", frozen_target=None, work_dir=root / "work_link", log=lambda m: None)
+    own = build_standalone(taff_fmu=taff, out=root / "own.fmu", frozen_target=_target_script(root / "frozen"),
+                           work_dir=root / "work_own", log=lambda m: None)
+    return {name: (path, Path(extract(str(path), unzipdir=str(root / f"unzipped_{name}"))))
+            for name, path in (("taff", taff), ("link", link), ("own", own))}
+
+
+@pytest.fixture(scope="module")
+def inputs():
+    return synthetic_inputs(31)
+
+
+@pytest.fixture(scope="module")
+def reference(fmus, inputs):
+    """taff.fmu's outputs after every step, for ``inputs``."""
+    unit = Unit(*fmus["taff"])
+    unit.initialize()
+    out = unit.run(inputs)
+    unit.free()
+    return out
+
+
+def _child_pid(unit: Unit) -> int:
+    m = re.search(r"started the target .* \(pid (\d+)\)", unit.text())
+    assert m, unit.text()
+    return int(m.group(1))
+
+
+def _gone(pid: int) -> bool:
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (FileNotFoundError, ProcessLookupError):
+        return True
+    return fields[0] in ("Z", "X")
+
+
+# --------------------------------------------------------------------------- the outputs are taff.fmu's
+
+def test_the_reference_is_not_trivial(reference, inputs):
+    """The comparisons below compare something: the filter ran and the outputs change over the run."""
+    assert len(set(reference)) > STEPS // 2
+    assert len(reference) == len(inputs) == STEPS
+
+
+def test_outputs_equal_taff_fmu_bit_for_bit_over_tcp(fmus, inputs, reference, targets):
+    target = targets()
+    unit = Unit(*fmus["link"])
+    unit.initialize(target.address)
+    got = unit.run(inputs)
+    unit.free()
+    differ = [k for k, (a, b) in enumerate(zip(got, reference)) if a != b]
+    assert not differ, f"{len(differ)} steps differ, the first {differ[0]}"
+    assert f"linked to the target {target.address}" in unit.text()
+
+
+def test_outputs_equal_taff_fmu_on_its_own_target_and_free_reaps_it(fmus, inputs, reference):
+    unit = Unit(*fmus["own"])
+    pid = _child_pid(unit)
+    assert not _gone(pid)
+    unit.initialize()
+    got = unit.run(inputs)
+    assert got == reference
+    unit.free()
+    assert _gone(pid), "fmi2FreeInstance left its target running"
+
+
+def test_a_comparison_would_see_a_difference(fmus, inputs, reference, targets):
+    """A changed input changes the outputs: the equality above is not blind."""
+    target = targets()
+    unit = Unit(*fmus["link"])
+    unit.initialize(target.address)
+    changed = [dict(r) for r in inputs[:40]]
+    changed[30]["chaser_nav_r_ecef_x"] += 1.0
+    got = unit.run(changed)
+    unit.free()
+    assert got[:30] == reference[:30] and got[30:] != reference[30:40]
+
+
+# --------------------------------------------------------------------------- FMU state across the link
+
+def test_state_get_set_and_serialize_round_trip(fmus, inputs, reference, targets):
+    target = targets()
+    unit = Unit(*fmus["link"])
+    unit.initialize(target.address)
+    k0, n = 100, 40
+    assert unit.run(inputs[:k0]) == reference[:k0]
+    s = unit.slave
+    state = s.getFMUstate()
+    blob = s.serializeFMUstate(state)
+    first = unit.run(inputs[k0:k0 + n], k0)
+    assert first == reference[k0:k0 + n]
+    s.setFMUstate(state)
+    assert unit.values() == reference[k0 - 1], "fmi2SetFMUstate did not bring the outputs back"
+    assert unit.run(inputs[k0:k0 + n], k0) == first
+    copy = s.deSerializeFMUstate(blob)
+    s.setFMUstate(copy)
+    assert unit.run(inputs[k0:k0 + n], k0) == first
+    s.freeFMUstate(copy)
+    s.freeFMUstate(state)
+    unit.free()
+
+
+def test_a_state_serialized_by_taff_fmu_continues_in_the_standalone_fmu(fmus, inputs, reference, targets):
+    """The serialized state is the unit's data-only format: the same bytes as taff.fmu's."""
+    taff = Unit(*fmus["taff"])
+    taff.initialize()
+    k0 = 60
+    taff.run(inputs[:k0])
+    blob = taff.slave.serializeFMUstate(taff.slave.getFMUstate())
+    taff.free()
+    target = targets()
+    unit = Unit(*fmus["link"])
+    unit.initialize(target.address)
+    unit.slave.setFMUstate(unit.slave.deSerializeFMUstate(blob))
+    assert unit.run(inputs[k0:k0 + 30], k0) == reference[k0:k0 + 30]
+    with pytest.raises(FMICallException):
+        unit.slave.setFMUstate(unit.slave.deSerializeFMUstate(blob[:-7] + b"garbage"))
+    assert "FMU state refused" in unit.text()
+    assert unit.run(inputs[k0 + 30:k0 + 35], k0 + 30) == reference[k0 + 30:k0 + 35], "a refused state changed the instance"
+    unit.free()
+
+
+# --------------------------------------------------------------------------- two instances
+
+def test_two_instances_in_one_process_are_independent(fmus, inputs, reference):
+    other_inputs = synthetic_inputs(7, 120)
+    solo = Unit(*fmus["taff"], name="solo")
+    solo.initialize(start={"tc_inplane_enabled": False, "meas_sigma_r": 30.0})
+    other_reference = solo.run(other_inputs)
+    solo.free()
+    a, b = Unit(*fmus["own"], name="a"), Unit(*fmus["own"], name="b")
+    assert _child_pid(a) != _child_pid(b)
+    a.initialize()
+    b.initialize(start={"tc_inplane_enabled": False, "meas_sigma_r": 30.0})
+    got_a, got_b = [], []
+    for k, (ra, rb) in enumerate(zip(inputs, other_inputs)):
+        got_a.append(a.step(k, ra))
+        got_b.append(b.step(k, rb))
+    assert got_a == reference[:len(got_a)]
+    assert got_b == other_reference
+    assert got_a != got_b
+    a.free()
+    b.free()
+
+
+# --------------------------------------------------------------------------- a lost link
+
+def _assert_one_lost_line(unit: Unit, address: str, call: str, t: float, why: str) -> None:
+    lines = [m for status, cat, m in unit.messages if status >= 3 and cat == "taffLink"]
+    assert len(lines) == 1, lines
+    line = lines[0]
+    assert address in line and call in line and f"t = {t:.17g} s" in line and why in line, line
+
+
+def test_a_killed_target_is_fmi2error_naming_the_address(fmus, inputs, reference, targets):
+    target = targets()
+    unit = Unit(*fmus["link"])
+    unit.initialize(target.address)
+    assert unit.run(inputs[:20]) == reference[:20]
+    target.proc.kill()
+    target.proc.wait()
+    t0 = time.monotonic()
+    with pytest.raises(FMICallException):
+        unit.step(20, inputs[20])
+    assert time.monotonic() - t0 < LOST_WITHIN_S
+    _assert_one_lost_line(unit, target.address, "fmi2DoStep", 200.0, "")
+    for call in (lambda: unit.step(21, inputs[21]), unit.slave.getFMUstate, lambda: unit.slave.getReal([0]), unit.slave.terminate,
+                 unit.slave.reset):
+        with pytest.raises(FMICallException):
+            call()
+    unit.slave.freeInstance()
+
+
+def test_a_silent_target_is_fmi2error_after_the_link_timeout(fmus, inputs, targets, monkeypatch):
+    monkeypatch.setenv("TAFF_LINK_TIMEOUT_S", "0.5")
+    target = targets()
+    unit = Unit(*fmus["link"])
+    unit.initialize(target.address)
+    unit.run(inputs[:5])
+    os.kill(target.proc.pid, signal.SIGSTOP)
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(FMICallException):
+            unit.step(5, inputs[5])
+        assert 0.4 < time.monotonic() - t0 < LOST_WITHIN_S
+    finally:
+        os.kill(target.proc.pid, signal.SIGCONT)
+    _assert_one_lost_line(unit, target.address, "fmi2DoStep", 50.0, "no answer within 0.5 s")
+    unit.slave.freeInstance()
+
+
+def test_a_bad_address_or_none_fails_at_initialization_with_a_message(fmus, tmp_path):
+    with socket.socket() as s:  # a port nobody serves
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    unit = Unit(*fmus["link"])
+    with pytest.raises(FMICallException):
+        unit.initialize(f"127.0.0.1:{port}")
+    assert f"target tcp://127.0.0.1:{port}: cannot connect: Connection refused" in unit.text()
+    unit.slave.freeInstance()
+    unit = Unit(*fmus["link"])
+    with pytest.raises(FMICallException):
+        unit.initialize()
+    assert "carries no target of its own" in unit.text() and "target_address" in unit.text()
+    unit.slave.freeInstance()
+
+
+def test_its_own_target_exits_when_the_host_is_killed(fmus, tmp_path):
+    fmu, unzipped = fmus["own"]
+    host = textwrap.dedent(f"""
+        import sys, time
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        from test_standalone_fmu import Unit, synthetic_inputs
+        from pathlib import Path
+        unit = Unit(Path({str(fmu)!r}), Path({str(unzipped)!r}))
+        unit.initialize()
+        unit.run(synthetic_inputs(3, 5))
+        print(unit.text(), flush=True)
+        print("ready", flush=True)
+        time.sleep(60)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", host], cwd=REPO, stdout=subprocess.PIPE, text=True)
+    try:
+        out = ""
+        for line in proc.stdout:
+            out += line
+            if line.strip() == "ready":
+                break
+        m = re.search(r"started the target .* \(pid (\d+)\)", out)
+        assert m, out
+        pid = int(m.group(1))
+        assert not _gone(pid)
+    finally:
+        proc.kill()
+        proc.wait()
+    deadline = time.monotonic() + LOST_WITHIN_S
+    while not _gone(pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert _gone(pid), "the FMU's target outlived its host"
+
+
+# --------------------------------------------------------------------------- authentication, builds
+
+def test_a_token_protected_target_needs_the_token(fmus, inputs, reference, targets, tmp_path, monkeypatch):
+    token = tmp_path / "token"
+    token.write_bytes(b"  correct horse battery staple\n")
+    target = targets("--token-file", str(token))
+    monkeypatch.delenv("TAFF_TARGET_TOKEN_FILE", raising=False)
+    unit = Unit(*fmus["link"])
+    with pytest.raises(FMICallException):
+        unit.initialize(target.address)
+    assert "requires a token" in unit.text() and "TAFF_TARGET_TOKEN_FILE" in unit.text()
+    unit.slave.freeInstance()
+
+    wrong = tmp_path / "wrong"
+    wrong.write_bytes(b"correct horse battery stapler")
+    monkeypatch.setenv("TAFF_TARGET_TOKEN_FILE", str(wrong))
+    unit = Unit(*fmus["link"])
+    with pytest.raises(FMICallException):
+        unit.initialize(target.address)
+    assert "refused the connection: not authenticated" in unit.text()
+    unit.slave.freeInstance()
+
+    monkeypatch.setenv("TAFF_TARGET_TOKEN_FILE", str(token))
+    unit = Unit(*fmus["link"])
+    unit.initialize(target.address)
+    assert unit.run(inputs[:10]) == reference[:10]
+    unit.free()
+
+
+def test_a_target_of_another_build_is_refused_naming_both(fmus):
+    """A fake target greeting with another interface digest (taff_target's own framing and encodings)."""
+    from taff_target import messages as msg
+    from taff_target.layout import APID_IN, APID_OUT, GREETING
+    from taff_target.packets import PacketLink, PacketType
+
+    server = socket.create_server(("127.0.0.1", 0))
+    port = server.getsockname()[1]
+
+    def serve():
+        conn, _ = server.accept()
+        link = PacketLink(conn, sends=PacketType.TM, apids_in=(APID_IN,))
+        link.send(APID_OUT, msg.greeting(GREETING, bytes(range(32)), bytes(16), False, "taff-cosim 9.9, interface 000102030405"))
+        time.sleep(1.0)
+        link.close()
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    unit = Unit(*fmus["link"])
+    with pytest.raises(FMICallException):
+        unit.initialize(f"127.0.0.1:{port}")
+    text = unit.text()
+    assert "another build: target 'taff-cosim 9.9, interface 000102030405' (protocol 1, interface 000102030405)" in text, text
+    assert f"this FMU '{MODEL_IDENTIFIER} FMU (taff-cosim" in text
+    unit.slave.freeInstance()
+    thread.join(5)
+    server.close()
+
+
+# --------------------------------------------------------------------------- the FMU as a file
+
+def test_the_fmu_validates_and_has_taff_fmus_variables(fmus):
+    taff, link, own = (fmus[n][0] for n in ("taff", "link", "own"))
+    assert validate_fmu(link) == [] and validate_fmu(own) == []
+    base, md = read_model_description(str(taff)), read_model_description(str(link))
+    assert md.coSimulation.modelIdentifier == MODEL_IDENTIFIER and md.guid != base.guid
+    assert not md.coSimulation.needsExecutionTool and md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    same = lambda v: (v.name, v.valueReference, v.type, v.causality, v.variability, v.initial, v.start, v.unit, v.min, v.max)
+    assert [same(v) for v in md.modelVariables[:-1]] == [same(v) for v in base.modelVariables]
+    last = md.modelVariables[-1]
+    assert (last.name, last.valueReference, last.type, last.causality, last.start) == (ADDRESS_VARIABLE, len(INTERFACE), "String", "parameter", "")
+    deps = lambda m: [(u.variable.name, [d.name for d in (u.dependencies or [])]) for u in m.initialUnknowns]
+    assert deps(md) == deps(base) and [o.variable.name for o in md.outputs] == [o.variable.name for o in base.outputs]
+    assert "taffLink" in zipfile.ZipFile(link).read("modelDescription.xml").decode()
+    with zipfile.ZipFile(own) as zf:
+        assert "resources/target/taff-target" in zf.namelist()
+    with zipfile.ZipFile(link) as zf:
+        assert not any(n.startswith("resources/target/") for n in zf.namelist())
+
+
+def test_the_binary_links_libc_only_and_exports_only_fmi2(fmus, tmp_path):
+    binary = fmus["link"][1] / "binaries" / "linux64" / f"{MODEL_IDENTIFIER}.so"
+    readelf = subprocess.run(["readelf", "-d", str(binary)], capture_output=True, text=True, check=True).stdout
+    needed = re.findall(r"\(NEEDED\).*\[(.+)\]", readelf)
+    assert needed == ["libc.so.6"], needed
+    nm = subprocess.run(["nm", "-D", "--defined-only", str(binary)], capture_output=True, text=True, check=True).stdout
+    exported = {line.split()[-1] for line in nm.splitlines() if line.split()[1] in "TDBRW"}
+    assert exported and all(name.startswith("fmi2") for name in exported), sorted(exported)
+    assert {"fmi2Instantiate", "fmi2DoStep", "fmi2GetFMUstate", "fmi2DeSerializeFMUstate", "fmi2FreeInstance"} <= exported
+    assert b"libpython" not in binary.read_bytes()
+
+
+def test_sha256_and_hmac_equal_pythons(tmp_path):
+    program = tmp_path / "sha.c"
+    program.write_text(textwrap.dedent("""
+        #include <stdio.h>
+        #include "taff_sha256.c"
+        static unsigned char key[300], msg[300];
+        int main(void) {
+            unsigned char mac[32], digest[32];
+            for (int kn = 0; kn < 300; kn += 13) for (int mn = 0; mn < 300; mn += 7) {
+                for (int i = 0; i < kn; i++) key[i] = (unsigned char)(i * 31 + kn);
+                for (int i = 0; i < mn; i++) msg[i] = (unsigned char)(i * 17 + mn + 1);
+                taff_hmac_sha256(key, (size_t)kn, msg, (size_t)mn, mac);
+                taff_sha256(msg, (size_t)mn, digest);
+                printf("%d %d ", kn, mn);
+                for (int i = 0; i < 32; i++) printf("%02x", mac[i]);
+                printf(" ");
+                for (int i = 0; i < 32; i++) printf("%02x", digest[i]);
+                printf("\\n");
+            }
+            return 0;
+        }
+    """))
+    exe = tmp_path / "sha"
+    cc = native_loader.find_c_compiler()
+    subprocess.run([*cc, "-std=c11", "-O2", "-Wall", "-Wextra", "-Wno-unused-function", f"-I{SOURCE.parent}", "-o", str(exe), str(program)],
+                   check=True, capture_output=True)
+    lines = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.splitlines()
+    assert len(lines) == len(range(0, 300, 13)) * len(range(0, 300, 7))
+    for line in lines:
+        kn, mn, mac, digest = line.split()
+        key = bytes((i * 31 + int(kn)) % 256 for i in range(int(kn)))
+        msg = bytes((i * 17 + int(mn) + 1) % 256 for i in range(int(mn)))
+        assert mac == hmac.new(key, msg, hashlib.sha256).hexdigest(), (kn, mn)
+        assert digest == hashlib.sha256(msg).hexdigest(), (kn, mn)
+
+
+# --------------------------------------------------------------------------- the C example host, without Python
+
+def test_the_c_example_host_runs_it_where_no_python_is_visible(fmus, inputs, reference, targets, tmp_path):
+    import hostless
+
+    fmu, unzipped = fmus["link"]
+    md = read_model_description(str(fmu))
+    cc = native_loader.find_c_compiler()
+    host = tmp_path / "fmi2_c_host"
+    subprocess.run([*cc, "-std=c11", "-O2", "-o", str(host), str(C_HOST_SOURCE), "-ldl"], check=True, capture_output=True)
+    target = targets()
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    kinds = {v.name: v.type.lower() for v in md.modelVariables}
+    steps = 60
+    plan = [f"fmu {unzipped} {MODEL_IDENTIFIER} {md.guid}", f"step 10.0 {steps}", f"set string {vr[ADDRESS_VARIABLE]} {target.address}",
+            *(f"set boolean {vr[n]} 1" for n in START), *(f"input real {vr[n]}" for n in NAV), *(f"input boolean {vr[n]}" for n in VALID),
+            *(f"output {kinds[n]} {vr[n]}" for n in OUTPUTS.names)]
+    (tmp_path / "plan.txt").write_text("\n".join(plan) + "\n")
+    (tmp_path / "inputs.txt").write_text("".join(" ".join([*(repr(r[n]) for n in NAV), *(str(int(r[n])) for n in VALID)]) + "\n"
+                                                 for r in inputs[:steps]))
+    argv = [str(host), str(tmp_path / "plan.txt"), str(tmp_path / "inputs.txt"), str(tmp_path / "outputs.txt")]
+    hidden = hostless.available()
+    if hidden:
+        assert hostless.no_python_visible(keep=[tmp_path, unzipped]) == []
+        argv = hostless.python_free_command(argv, keep=[tmp_path, unzipped])
+    proc = subprocess.run(argv, env={"PATH": "/usr/bin:/bin"}, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = [line.split() for line in (tmp_path / "outputs.txt").read_text().splitlines()]
+    assert len(rows) == steps
+    names = OUTPUTS.names
+    for k, row in enumerate(rows):
+        want = reference[k]
+        at = 0
+        for name, text in zip(names, row[1:]):
+            kind = kinds[name]
+            if kind == "real":
+                expected = struct.unpack(">d", want[at:at + 8])[0]
+                got = float(text)
+                assert got == expected or (math.isnan(got) and math.isnan(expected)), (k, name, text, expected)
+                at += 8
+            elif kind == "integer":
+                assert int(text) == struct.unpack(">i", want[at:at + 4])[0], (k, name)
+                at += 4
+            else:
+                assert int(text) == want[at], (k, name)
+                at += 1
+    if not hidden:
+        pytest.skip("ran with an empty environment only: no unprivileged user namespaces (unshare -rm) here to hide Python")
