@@ -417,6 +417,35 @@ def test_a_bad_address_or_none_fails_at_initialization_with_a_message(fmus, tmp_
     unit.slave.freeInstance()
 
 
+def test_its_own_target_killed_is_fmi2error_naming_it_and_the_signal(fmus, inputs, reference):
+    unit = Unit(*fmus["own"])
+    pid = _child_pid(unit)
+    unit.initialize()
+    assert unit.run(inputs[:10]) == reference[:10]
+    os.kill(pid, signal.SIGKILL)
+    t0 = time.monotonic()
+    with pytest.raises(FMICallException):
+        unit.step(10, inputs[10])
+    assert time.monotonic() - t0 < LOST_WITHIN_S
+    _assert_one_lost_line(unit, f"resources/target/taff-target (pid {pid}", "fmi2DoStep", 100.0, "(the target was killed by signal 9)")
+    with pytest.raises(FMICallException):
+        unit.step(11, inputs[11])
+    unit.slave.freeInstance()
+
+
+def test_target_address_set_stops_its_own_target_and_uses_the_address(fmus, inputs, reference, targets):
+    target = targets()
+    unit = Unit(*fmus["own"])
+    pid = _child_pid(unit)
+    unit.initialize(target.address)
+    assert _gone(pid), "its own target still runs"
+    assert f"linked to the target {target.address}" in unit.text()
+    assert unit.run(inputs[:20]) == reference[:20]
+    with pytest.raises(FMICallException):  # fixed once the values went to the target
+        unit.slave.setString([unit.vr[ADDRESS_VARIABLE]], ["127.0.0.1:1"])
+    unit.free()
+
+
 def test_its_own_target_exits_when_the_host_is_killed(fmus, tmp_path):
     fmu, unzipped = fmus["own"]
     host = textwrap.dedent(f"""

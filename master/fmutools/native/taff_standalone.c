@@ -12,19 +12,21 @@
  * input) and keeps the reply's outputs; fmi2SetFMUstate keeps every value of its reply.
  *
  * The target, when and where.
- *  - target_address empty (the default): the FMU's own target, <resources>/target/taff-target.
- *    It is started at fmi2Instantiate (fork + exec, one end of a socketpair(AF_UNIX) as
+ *  - The FMU's own target, <resources>/target/taff-target, when the FMU carries one: started and
+ *    linked at fmi2Instantiate (fork + exec, one end of a socketpair(AF_UNIX) as
  *    `--fd 3 --parent-pid <host pid> --quiet`, every other descriptor closed, its own process
- *    group), so that its start-up overlaps the host's set-up and an executable that cannot be run
- *    fails fmi2Instantiate.  An FMU built without a target (link-only) instantiates, and
- *    fmi2ExitInitializationMode fails with a message asking for target_address.
- *  - target_address `tcp://HOST:PORT` or `HOST:PORT` (HOST alone: port 7300): a running target,
- *    over TCP (TCP_NODELAY).  A started target of the FMU's own is then stopped unused.
- *  The link (connection, greeting, digest check, HELLO with the token's proof, INSTANTIATE) is made
- *  at the first call that needs the target: fmi2ExitInitializationMode (it sends INITIALIZE), or an
- *  fmi2GetFMUstate / fmi2SetFMUstate before it.  FMI 2.0 sets parameters after fmi2Instantiate, up
- *  to and in initialization mode (the C example host sets its start values there), so
- *  target_address is known only then; it cannot change once the link is made.
+ *    group; then the link: greeting, digest check, HELLO, INSTANTIATE), so a target that cannot
+ *    start fails fmi2Instantiate (NULL, logged) and the target's 10 s handshake limit never meets
+ *    a host that takes its time before initialising.
+ *  - target_address `tcp://HOST:PORT` or `HOST:PORT` (HOST alone: port 7300) set: a running target
+ *    over TCP (TCP_NODELAY), linked at the first call that needs the target:
+ *    fmi2ExitInitializationMode (it sends INITIALIZE), or an fmi2GetFMUstate / fmi2SetFMUstate
+ *    before it.  FMI 2.0 sets parameters after fmi2Instantiate, up to and in initialization mode
+ *    (the C example host sets its start values there), so the address is known only then.  The
+ *    FMU's own target, if it was started, is then stopped unused (FREE, reaped).
+ *  - neither (a link-only FMU, target_address empty): fmi2ExitInitializationMode fails with a
+ *    message asking for target_address.
+ *  target_address cannot change once the instance's values went to a target (INITIALIZE or a state).
  *
  * Environment.  TAFF_TARGET_TOKEN_FILE: the file holding the target's shared secret (surrounding
  * whitespace stripped, as the target's --token-file): the HELLO carries HMAC-SHA256(secret, the
@@ -133,7 +135,10 @@ typedef struct {
     int fd;             /* -1: none */
     pid_t child;        /* the FMU's own target, 0: none */
     int linked, broken; /* handshake done; the link is lost (every call fmi2Error) */
+    int own_link;       /* linked to the FMU's own target */
+    int committed;      /* the target holds this instance's values (INITIALIZE or a state sent): target_address is fixed */
     char peer[1024];    /* the target as messages name it */
+    const char *hint;   /* said after the reason of a lost link */
     char target_build[256];
     double timeout_s;
     uint16_t count_out, count_in[2]; /* 14-bit sequence counts: APID_IN; APID_OUT, APID_EVENTS */
@@ -195,8 +200,24 @@ __attribute__((format(printf, 3, 4))) static fmi2Status link_lost(Instance *in, 
     vsnprintf(why, sizeof why, fmt, ap);
     va_end(ap);
     in->broken = 1;
-    say_link(in, fmi2Error, MODEL ": target %s: %s, in %s at t = %.17g s; the instance is unusable (every later call returns fmi2Error)",
-             in->peer[0] ? in->peer : "(none)", why, call, in->time);
+    char ended[96] = "";
+    if (in->child > 0) { /* the FMU's own target: how it ended, if it did (it closes its socket as it exits) */
+        for (int k = 0; k < 50; k++) {
+            int st;
+            pid_t r = waitpid(in->child, &st, WNOHANG);
+            if (r == in->child) {
+                if (WIFEXITED(st)) snprintf(ended, sizeof ended, " (the target exited with status %d)", WEXITSTATUS(st));
+                else if (WIFSIGNALED(st)) snprintf(ended, sizeof ended, " (the target was killed by signal %d)", WTERMSIG(st));
+                in->child = 0;
+                break;
+            }
+            if (r < 0 && errno != EINTR) break;
+            struct timespec ts = {0, 4000000};
+            nanosleep(&ts, NULL);
+        }
+    }
+    say_link(in, fmi2Error, MODEL ": target %s: %s%s%s, in %s at t = %.17g s; the instance is unusable (every later call returns fmi2Error)",
+             in->peer[0] ? in->peer : "(none)", why, ended, in->hint ? in->hint : "", call, in->time);
     return fmi2Error;
 }
 
@@ -638,7 +659,9 @@ static int handshake(Instance *in, const char *call) {
     size_t n;
     char why[1024];
     set_timeout(in->fd, in->child ? (in->timeout_s > START_TIMEOUT_S ? in->timeout_s : START_TIMEOUT_S) : in->timeout_s);
+    in->hint = in->child ? "" : " (a target serves one client at a time: is another client connected to it?)";
     reply_kind kind = await_reply(in, TL_GREETING, call, &d, &n);
+    in->hint = "";
     if (kind == REPLY_REFUSED) return in->broken = 1, -1;
     if (kind != REPLY_OK) return -1;
     set_timeout(in->fd, in->timeout_s);
@@ -697,18 +720,30 @@ static int handshake(Instance *in, const char *call) {
     return 0;
 }
 
-/* The link, made if not yet (module comment): 0, or -1 (logged). */
+/* The FMU's own target, linked at instantiate, not wanted (target_address set): FREE, close, reap. */
+static void drop_own_target(Instance *in) {
+    if (in->linked && !in->broken) {
+        char why[256];
+        in->sbuf[0] = TL_FREE;
+        send_message(in, in->sbuf, 1, why, sizeof why);
+    }
+    close_link(in);
+    reap(in, REAP_TIMEOUT_S);
+    in->own_link = 0;
+    in->peer[0] = 0;
+    say_link(in, fmi2OK, MODEL ": target_address is set: the FMU's own target is stopped unused");
+}
+
+/* The link, made if not yet (module comment), and the instance committed to it: 0, or -1 (logged). */
 static int ensure_link(Instance *in, const char *call) {
     if (in->broken) {
         say_link(in, fmi2Error, MODEL ": %s: the link to the target %s was lost earlier", call, in->peer);
         return -1;
     }
+    if (in->address && *in->address && (in->own_link || in->child)) drop_own_target(in);
+    in->committed = 1;
     if (in->linked) return 0;
     if (in->address && *in->address) {
-        if (in->child) { /* a target of our own, started at instantiate, not wanted */
-            close_link(in);
-            reap(in, 0.0);
-        }
         if (connect_tcp(in, call)) return -1;
     } else if (in->fd < 0) {
         in->broken = 1;
@@ -812,12 +847,13 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
         int has_target = stat(exe, &st) == 0 && S_ISREG(st.st_mode);
         if (has_target && access(exe, X_OK) != 0) /* unzipped by a host that drops the modes (Python's zipfile does) */
             chmod(exe, st.st_mode | (st.st_mode & 0444) >> 2);
-        if (has_target && spawn_target(in, exe)) {
-            free(exe);
+        int failed = has_target && (spawn_target(in, exe) || handshake(in, "fmi2Instantiate"));
+        free(exe);
+        if (failed) {
             free_instance(in);
             return NULL;
         }
-        free(exe);
+        in->own_link = has_target;
     } else if (resourceLocation && *resourceLocation) {
         say_link(in, fmi2Warning, MODEL ": resource location %s is not a file URI: the FMU's own target cannot be started (target_address needed)",
                  resourceLocation);
@@ -1097,7 +1133,7 @@ EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], 
             return fmi2Error;
         }
         if (!strcmp(value, in->address)) continue;
-        if (in->linked) {
+        if (in->committed) {
             say(in, fmi2Error, MODEL ": fmi2SetString: target_address cannot change once the link to the target %s is made "
                 "(at fmi2ExitInitializationMode)", in->peer);
             return fmi2Error;
