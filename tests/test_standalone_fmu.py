@@ -609,49 +609,88 @@ def test_sha256_and_hmac_equal_pythons(tmp_path):
 
 # --------------------------------------------------------------------------- the C example host, without Python
 
-def test_the_c_example_host_runs_it_where_no_python_is_visible(fmus, inputs, reference, targets, tmp_path):
+def _c_host_outputs(fmu: Path, unzipped: Path, inputs: list[dict], work: Path, *, address: str | None = None,
+                    hidden: bool) -> list[list[str]]:
+    """The C example host's outputs (one row of text per step) driving ``fmu`` with ``inputs``, its
+    start values as in :meth:`Unit.initialize` (set in initialization mode); run where no Python is
+    visible when ``hidden`` (tests/hostless.py), else in an empty environment."""
     import hostless
 
-    fmu, unzipped = fmus["link"]
     md = read_model_description(str(fmu))
-    cc = native_loader.find_c_compiler()
-    host = tmp_path / "fmi2_c_host"
-    subprocess.run([*cc, "-std=c11", "-O2", "-o", str(host), str(C_HOST_SOURCE), "-ldl"], check=True, capture_output=True)
-    target = targets()
+    host = work / "fmi2_c_host"
+    subprocess.run([*native_loader.find_c_compiler(), "-std=c11", "-O2", "-o", str(host), str(C_HOST_SOURCE), "-ldl"], check=True,
+                   capture_output=True)
     vr = {v.name: v.valueReference for v in md.modelVariables}
     kinds = {v.name: v.type.lower() for v in md.modelVariables}
-    steps = 60
-    plan = [f"fmu {unzipped} {MODEL_IDENTIFIER} {md.guid}", f"step 10.0 {steps}", f"set string {vr[ADDRESS_VARIABLE]} {target.address}",
-            *(f"set boolean {vr[n]} 1" for n in START), *(f"input real {vr[n]}" for n in NAV), *(f"input boolean {vr[n]}" for n in VALID),
+    plan = [f"fmu {unzipped} {MODEL_IDENTIFIER} {md.guid}", f"step 10.0 {len(inputs)}",
+            *([f"set string {vr[ADDRESS_VARIABLE]} {address}"] if address else []), *(f"set boolean {vr[n]} 1" for n in START),
+            *(f"input real {vr[n]}" for n in NAV), *(f"input boolean {vr[n]}" for n in VALID),
             *(f"output {kinds[n]} {vr[n]}" for n in OUTPUTS.names)]
-    (tmp_path / "plan.txt").write_text("\n".join(plan) + "\n")
-    (tmp_path / "inputs.txt").write_text("".join(" ".join([*(repr(r[n]) for n in NAV), *(str(int(r[n])) for n in VALID)]) + "\n"
-                                                 for r in inputs[:steps]))
-    argv = [str(host), str(tmp_path / "plan.txt"), str(tmp_path / "inputs.txt"), str(tmp_path / "outputs.txt")]
-    hidden = hostless.available()
+    (work / "plan.txt").write_text("\n".join(plan) + "\n")
+    (work / "inputs.txt").write_text("".join(" ".join([*(repr(r[n]) for n in NAV), *(str(int(r[n])) for n in VALID)]) + "\n"
+                                             for r in inputs))
+    argv = [str(host), str(work / "plan.txt"), str(work / "inputs.txt"), str(work / "outputs.txt")]
     if hidden:
-        assert hostless.no_python_visible(keep=[tmp_path, unzipped]) == []
-        argv = hostless.python_free_command(argv, keep=[tmp_path, unzipped])
+        assert hostless.no_python_visible(keep=[work, unzipped]) == []
+        argv = hostless.python_free_command(argv, keep=[work, unzipped])
     proc = subprocess.run(argv, env={"PATH": "/usr/bin:/bin"}, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    rows = [line.split() for line in (tmp_path / "outputs.txt").read_text().splitlines()]
-    assert len(rows) == steps
-    names = OUTPUTS.names
-    for k, row in enumerate(rows):
-        want = reference[k]
+    return [line.split()[1:] for line in (work / "outputs.txt").read_text().splitlines()]
+
+
+def _assert_rows_equal(rows: list[list[str]], reference: list[bytes]) -> None:
+    """The C host's text rows (reals as %.17g: exact) against Unit.values() bytes."""
+    assert len(rows) == len(reference)
+    kinds = {v.name: v.type for v in INTERFACE}
+    for k, (row, want) in enumerate(zip(rows, reference)):
         at = 0
-        for name, text in zip(names, row[1:]):
-            kind = kinds[name]
-            if kind == "real":
-                expected = struct.unpack(">d", want[at:at + 8])[0]
-                got = float(text)
+        for name, text in zip(OUTPUTS.names, row, strict=True):
+            if kinds[name] == "Real":
+                expected, got = struct.unpack(">d", want[at:at + 8])[0], float(text)
                 assert got == expected or (math.isnan(got) and math.isnan(expected)), (k, name, text, expected)
                 at += 8
-            elif kind == "integer":
+            elif kinds[name] == "Integer":
                 assert int(text) == struct.unpack(">i", want[at:at + 4])[0], (k, name)
                 at += 4
             else:
                 assert int(text) == want[at], (k, name)
                 at += 1
-    if not hidden:
+
+
+def test_the_c_example_host_runs_it_where_no_python_is_visible(fmus, inputs, reference, targets, tmp_path):
+    """The link-only FMU in the C host, Python hidden; the target (Python) outside, over TCP."""
+    import hostless
+
+    target = targets()
+    steps = 60
+    rows = _c_host_outputs(*fmus["link"], inputs[:steps], tmp_path, address=target.address, hidden=hostless.available())
+    _assert_rows_equal(rows, reference[:steps])
+    if not hostless.available():
         pytest.skip("ran with an empty environment only: no unprivileged user namespaces (unshare -rm) here to hide Python")
+
+
+@pytest.fixture(scope="module")
+def frozen_fmu(built_fmu, tmp_path_factory):
+    """The standalone FMU with the target frozen by master/fmutools/freeze.py (PyInstaller), unzipped."""
+    import importlib.util
+
+    if importlib.util.find_spec("PyInstaller") is None or importlib.util.find_spec("master.fmutools.freeze") is None:
+        pytest.skip('no PyInstaller (pip install -e ".[standalone]") or no master/fmutools/freeze.py')
+    from master.fmutools.freeze import freeze_target
+
+    root = tmp_path_factory.mktemp("frozen")
+    entry = root / "entry.py"
+    entry.write_text("import sys\nfrom taff_target.server import main\nsys.exit(main())\n")
+    folder = freeze_target(entry, root / "dist", work_dir=root / "work", log=lambda m: None)
+    fmu = build_standalone(taff_fmu=built_fmu("taff"), out=root / "frozen.fmu", frozen_target=folder, work_dir=root / "build",
+                           log=lambda m: None)
+    return fmu, Path(extract(str(fmu), unzipdir=str(root / "unzipped")))
+
+
+def test_with_its_frozen_target_it_runs_in_the_c_host_where_no_python_is_visible(frozen_fmu, inputs, reference, tmp_path):
+    """The whole standalone FMU, target included, with no Python of the machine visible: taff.fmu's outputs."""
+    import hostless
+
+    if not hostless.available():
+        pytest.skip("no unprivileged user namespaces (unshare -rm) here to hide Python")
+    _assert_rows_equal(_c_host_outputs(*frozen_fmu, inputs, tmp_path, hidden=True), reference)
