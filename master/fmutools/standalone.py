@@ -10,11 +10,14 @@ file's header):
 
 - ``resources/target/`` holds the target frozen with its interpreter and numpy (the folder of
   :func:`master.fmutools.freeze.freeze_target`, executable ``taff-target``) when ``frozen_target``
-  is given: the FMU starts it at ``fmi2Instantiate``, one process per instance;
-- without it the FMU is *link-only*: it needs the parameter ``target_address``
-  (``tcp://HOST:PORT`` of a running ``taff target``), and without one its
-  ``fmi2ExitInitializationMode`` fails with a message saying so (FMI 2.0 sets parameters up to and in
-  initialization mode, so the link is made at ``fmi2ExitInitializationMode``).
+  is given: each instance starts its own at ``fmi2Instantiate`` and links to it there (fork + exec
+  on a socketpair; a target that cannot start fails ``fmi2Instantiate``), one process per instance,
+  ended by ``fmi2FreeInstance``;
+- with the parameter ``target_address`` (``tcp://HOST:PORT`` of a running ``taff target``) it links
+  over TCP instead, at ``fmi2ExitInitializationMode`` (FMI 2.0 sets parameters after
+  ``fmi2Instantiate``, up to and in initialization mode); a target of its own is then stopped unused;
+- without a frozen target the FMU is *link-only*: it needs ``target_address``, and without one its
+  ``fmi2ExitInitializationMode`` fails with a message saying so.
 
 ``modelDescription.xml`` is taff.fmu's (the same variables, units, ModelStructure, InitialUnknowns)
 with the modelIdentifier ``taff_standalone``, a GUID of its own (derived from taff.fmu's, the

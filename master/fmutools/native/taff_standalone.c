@@ -1200,9 +1200,7 @@ static fmi2Status set_state(Instance *in, const unsigned char *bytes, size_t n, 
     at += get_block(in, r + at, TL_PARAMETERS_VRS, TL_PARAMETERS_COUNT);
     at += get_block(in, r + at, TL_INPUTS_VRS, TL_INPUTS_COUNT);
     get_block(in, r + at, TL_OUTPUTS_VRS, TL_OUTPUTS_COUNT);
-    if (st <= fmi2Warning) {
-        in->phase = STEPPING; /* a state is taken after initialisation: steps may follow */
-    }
+    if (st <= fmi2Warning && in->phase == TERMINATED) in->phase = STEPPING; /* steps may follow a restored state */
     return st;
 }
 
