@@ -73,7 +73,8 @@ LOST_WITHIN_S = 5.0
 
 def synthetic_inputs(seed: int, steps: int = STEPS) -> list[dict]:
     """Navigation solutions (ECEF) of a J2 truth, with noise on the leader's; the leader missing in OUTAGE."""
-    sys.path.insert(0, str(Path(__file__).parent))
+    if str(Path(__file__).parent) not in sys.path:
+        sys.path.insert(0, str(Path(__file__).parent))
     from synthetic import TABLE2_GPS_SIGMA_RTN_M, cross3, default_formation, rtn_rows
     from taff_fmu.constants import OMEGA_EARTH_RAD_S
 
@@ -687,6 +688,7 @@ def frozen_fmu(built_fmu, tmp_path_factory):
     return fmu, Path(extract(str(fmu), unzipdir=str(root / "unzipped")))
 
 
+@pytest.mark.closedloop  # the slower tier: PyInstaller freezes the target (15 to 25 s)
 def test_with_its_frozen_target_it_runs_in_the_c_host_where_no_python_is_visible(frozen_fmu, inputs, reference, tmp_path):
     """The whole standalone FMU, target included, with no Python of the machine visible: taff.fmu's outputs."""
     import hostless
