@@ -289,6 +289,22 @@ def test_a_comparison_would_see_a_difference(fmus, inputs, reference, targets):
     assert got[:30] == reference[:30] and got[30:] != reference[30:40]
 
 
+def test_the_flight_softwares_log_reaches_the_host_as_taff_fmus_does(fmus, targets):
+    """An out-of-range parameter: the unit's message, category and status, as taff.fmu gives them (EVENT packets)."""
+    def messages(name, address=None):
+        unit = Unit(*fmus[name])
+        try:
+            unit.initialize(address, start={"meas_sigma_r": -1.0})
+        except FMICallException:
+            pass
+        unit.slave.freeInstance()
+        return [m for m in unit.messages if m[1] != "taffLink"]
+
+    want = messages("taff")
+    assert any("meas_sigma_r" in text and status == 3 for status, _, text in want), want
+    assert messages("link", targets().address) == want
+
+
 # --------------------------------------------------------------------------- FMU state across the link
 
 def test_state_get_set_and_serialize_round_trip(fmus, inputs, reference, targets):
