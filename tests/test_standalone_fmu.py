@@ -555,6 +555,106 @@ def test_a_target_of_another_build_is_refused_naming_both(fmus):
     server.close()
 
 
+class FakeTarget:
+    """A target in a thread, speaking the link with taff_target's own framing and encodings, that
+    answers GET_STATE with ``state`` (segmented when long), keeps what SET_STATE sends and answers
+    it with distinct values, sends an EVENT before each reply; ``bad_count``: its GET_STATE reply
+    carries a wrong sequence count."""
+
+    def __init__(self, state: bytes, *, bad_count: bool = False):
+        self.state, self.bad_count, self.received = state, bad_count, []
+        self.server = socket.create_server(("127.0.0.1", 0))
+        self.address = "127.0.0.1:%d" % self.server.getsockname()[1]
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+        self.thread.start()
+
+    @staticmethod
+    def values() -> list:
+        """Every variable's value in block order (PARAMETERS, INPUTS, OUTPUTS): distinct, by value reference."""
+        from taff_target.layout import BLOCKS
+
+        return [float(vr) + 0.5 if v.type == "Real" else vr if v.type == "Integer" else vr % 2
+                for b in BLOCKS for vr, v in zip(b.value_references, b.variables)]
+
+    def _serve(self):
+        from taff_target.packets import LinkLost
+
+        try:
+            self._session()
+        except LinkLost:  # the FMU left (a test of a broken link)
+            pass
+        finally:
+            self.server.close()
+
+    def _session(self):
+        from taff_target import messages as msg
+        from taff_target.layout import (APID_EVENTS, APID_IN, APID_OUT, FREE, GET_STATE, GREETING, INSTANTIATE, INTERFACE_DIGEST,
+                                        REPLY, SET_STATE, HELLO)
+        from taff_target.packets import PacketLink, PacketType
+
+        conn, _ = self.server.accept()
+        link = PacketLink(conn, sends=PacketType.TM, apids_in=(APID_IN,))
+        link.send(APID_OUT, msg.greeting(GREETING, INTERFACE_DIGEST, bytes(16), False, "fake"))
+        replies = 1
+        while True:
+            _, data = link.receive()
+            code = data[0]
+            if code == FREE:
+                break
+            link.send(APID_EVENTS, msg.EVENT.pack(0x90, 1) + msg.text("logStatusWarning") + msg.text(f"fake target: request 0x{code:02X}"))
+            if code == HELLO:
+                reply = msg.status_reply(HELLO | REPLY, 0, msg.text(""))
+            elif code == INSTANTIATE:
+                reply = msg.status_reply(INSTANTIATE | REPLY, 0)
+            elif code == GET_STATE:
+                reply = msg.status_reply(GET_STATE | REPLY, 0, msg.blob(self.state))
+            elif code == SET_STATE:
+                self.received.append(msg.Reader(data).blob())
+                reply = msg.ALL_VALUES.pack(SET_STATE | REPLY, 1, *self.values())
+            if code == GET_STATE and self.bad_count:  # a well-formed packet with sequence count replies + 5
+                link.send_raw(struct.pack(">HHH", APID_OUT, 0xC000 | (replies + 5), len(reply) - 1) + reply)
+            else:
+                link.send(APID_OUT, reply)
+            replies += 1
+        link.close()
+
+
+def test_long_states_travel_segmented_both_ways_and_set_state_brings_every_value(fmus):
+    state = bytes((i * 7 + i // 251) % 256 for i in range(200_000))  # > 65536: three segments and a last
+    fake = FakeTarget(state)
+    unit = Unit(*fmus["link"])
+    s = unit.slave
+    s.setString([unit.vr[ADDRESS_VARIABLE]], [fake.address])
+    got = s.getFMUstate()  # links first (before initialisation)
+    assert bytes(s.serializeFMUstate(got)) == state
+    other = state[::-1]
+    status = s.fmi2SetFMUstate(s.component, s.deSerializeFMUstate(other))
+    assert status == 1, "the reply's status (Warning) is the call's"
+    assert fake.received == [other]
+    from taff_target.layout import BLOCKS
+
+    vrs = [vr for b in BLOCKS for vr in b.value_references]
+    kinds = {vr: v.type for vr, v in enumerate(INTERFACE)}
+    read = [s.getReal([vr])[0] if kinds[vr] == "Real" else s.getInteger([vr])[0] if kinds[vr] == "Integer" else int(s.getBoolean([vr])[0])
+            for vr in vrs]
+    assert read == FakeTarget.values()
+    events = [m for st, cat, m in unit.messages if cat == "logStatusWarning"]
+    assert events == [f"fake target: request 0x{c:02X}" for c in (1, 2, 7, 8)], unit.messages
+    s.freeInstance()
+    fake.thread.join(5)
+    assert not fake.thread.is_alive()
+
+
+def test_a_reply_out_of_sequence_breaks_the_link_with_a_message(fmus):
+    fake = FakeTarget(b"state", bad_count=True)
+    unit = Unit(*fmus["link"])
+    unit.slave.setString([unit.vr[ADDRESS_VARIABLE]], [fake.address])
+    with pytest.raises(FMICallException):
+        unit.slave.getFMUstate()
+    _assert_one_lost_line(unit, f"tcp://{fake.address}", "fmi2GetFMUstate", 0.0, "unreadable reply: sequence count 8 on APID 0x101, expected 3")
+    unit.slave.freeInstance()
+
+
 # --------------------------------------------------------------------------- the FMU as a file
 
 def test_the_fmu_validates_and_has_taff_fmus_variables(fmus):
