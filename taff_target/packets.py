@@ -5,7 +5,10 @@ Each message of :mod:`taff_target.layout` travels as the packet data field of on
 secondary header, the stream's APID, sequence flags and a 14-bit sequence count per APID, the
 data length minus one), or, when longer than 65536 bytes (an FMU state may be), as a group of
 segmented packets (first, continuation..., last) whose data fields concatenate to it.  The
-headers are built and parsed by the ``spacepackets`` package.
+header's words come from the ``spacepackets`` package: each APID's packet identification word is
+``PacketId(...).raw()`` and each sequence control word ``PacketSeqCtrl(...).raw()``, made once per
+APID and flag; a received header whose identification word is not one this end expects is parsed
+by ``SpacePacketHeader.unpack`` to say what is wrong with it.
 
 A packet that breaks the framing (another version or packet type, a secondary header, an unknown
 APID, a sequence count out of order, a segment out of place, a message above
@@ -16,12 +19,15 @@ goes silent past the socket's timeout raises :class:`LinkLost`.
 from __future__ import annotations
 
 import socket
+import struct
 
-from spacepackets.ccsds.spacepacket import SpacePacketHeader, PacketType, SequenceFlags
+from spacepackets.ccsds.spacepacket import PacketId, PacketSeqCtrl, PacketType, SequenceFlags, SpacePacketHeader
 
 from taff_target.layout import MAX_MESSAGE, MAX_PACKET_DATA
 
 HEADER_BYTES = 6
+_WORDS = struct.Struct(">HHH")
+_COUNT_MASK = 0x3FFF
 
 
 class LinkLost(ConnectionError):
@@ -61,13 +67,22 @@ class PacketLink:
         self._reader = sock.makefile("rb", buffering=65536)
         self._count_out: dict[int, int] = {}
         self._count_in: dict[int, int] = {}
+        self._id_out: dict[int, int] = {}
+        """Packet identification word of each APID this end sends (spacepackets' PacketId)."""
+        self._id_in = {PacketId(self.expects, False, apid).raw(): apid for apid in apids_in}
+        """The identification words this end accepts, to their APID."""
+        self._flags_word = {f: PacketSeqCtrl(f, 0).raw() for f in SequenceFlags}
+        """The sequence control word of each flag with count 0 (the count is OR-ed in)."""
+        self._flags_of = {w >> 14: f for f, w in self._flags_word.items()}
 
     # -- sending ----------------------------------------------------------------------------------
     def _header(self, apid: int, flags: SequenceFlags, length: int) -> bytes:
         count = self._count_out.get(apid, 0)
-        self._count_out[apid] = (count + 1) % 16384
-        return SpacePacketHeader(packet_type=self.sends, apid=apid, seq_count=count, data_len=length - 1,
-                                 sec_header_flag=False, seq_flags=flags).pack()
+        self._count_out[apid] = (count + 1) & _COUNT_MASK
+        word = self._id_out.get(apid)
+        if word is None:
+            word = self._id_out[apid] = PacketId(self.sends, False, apid).raw()
+        return _WORDS.pack(word, self._flags_word[flags] | count, length - 1)
 
     def packets(self, apid: int, message: bytes) -> bytes:
         """The packet(s) of ``message`` on ``apid``, as bytes ready to send."""
@@ -94,23 +109,29 @@ class PacketLink:
     # -- receiving --------------------------------------------------------------------------------
     def _packet(self) -> tuple[int, SequenceFlags, bytes]:
         raw = _read_exact(self._reader, HEADER_BYTES)
+        ident, control, length = _WORDS.unpack(raw)
+        apid = self._id_in.get(ident)
+        if apid is None:
+            raise PacketRefused(self._why_not(raw))
+        expected = self._count_in.get(apid, 0)
+        if control & _COUNT_MASK != expected:
+            raise PacketRefused(f"sequence count {control & _COUNT_MASK} on APID 0x{apid:03X}, expected {expected}")
+        self._count_in[apid] = (expected + 1) & _COUNT_MASK
+        return apid, self._flags_of[control >> 14], _read_exact(self._reader, length + 1)
+
+    def _why_not(self, raw: bytes) -> str:
+        """Why a header whose identification word this end does not accept is refused (spacepackets' reading of it)."""
         try:
             header = SpacePacketHeader.unpack(raw)
         except Exception as exc:  # noqa: BLE001 - spacepackets raises ValueError and others
-            raise PacketRefused(f"unreadable primary header {raw.hex()}: {exc}") from None
+            return f"unreadable primary header {raw.hex()}: {exc}"
         if header.ccsds_version != 0:
-            raise PacketRefused(f"packet version {header.ccsds_version}, expected 0")
+            return f"packet version {header.ccsds_version}, expected 0"
         if header.packet_type != self.expects:
-            raise PacketRefused(f"packet type {header.packet_type.name}, expected {self.expects.name}")
+            return f"packet type {header.packet_type.name}, expected {self.expects.name}"
         if header.sec_header_flag:
-            raise PacketRefused("secondary header flag set: this link's packets have none")
-        if header.apid not in self.apids_in:
-            raise PacketRefused(f"APID 0x{header.apid:03X} is not one this end receives ({', '.join(f'0x{a:03X}' for a in self.apids_in)})")
-        expected = self._count_in.get(header.apid, 0)
-        if header.seq_count != expected:
-            raise PacketRefused(f"sequence count {header.seq_count} on APID 0x{header.apid:03X}, expected {expected}")
-        self._count_in[header.apid] = (expected + 1) % 16384
-        return header.apid, header.seq_flags, _read_exact(self._reader, header.data_len + 1)
+            return "secondary header flag set: this link's packets have none"
+        return f"APID 0x{header.apid:03X} is not one this end receives ({', '.join(f'0x{a:03X}' for a in self.apids_in)})"
 
     def receive(self) -> tuple[int, bytes]:
         """The next message: (APID, its bytes), segments joined."""

@@ -32,6 +32,7 @@ import socket
 import sys
 import threading
 import time
+from operator import itemgetter
 from pathlib import Path
 
 from taff_target import messages as msg
@@ -62,27 +63,38 @@ def read_token(path: Path) -> bytes:
 
 
 class _Typed:
-    """A block's values between the wire and the slave: per FMI type, the references and the
-    positions in the block, so that a block is set or got by the slave's own typed entry points."""
+    """A block's values between the wire and the slave, through the slave's own typed entry points
+    (``set_real``/``get_real``, ...: what pythonfmu's C layer calls), per FMI type: its value
+    references and its positions in the block.  A Boolean is set as a Python bool, as pythonfmu
+    sets it; got, it travels as 0/1."""
 
     def __init__(self, block: Block):
         self.groups = []
-        for kind, cast in (("Real", float), ("Integer", int), ("Boolean", bool)):
+        for kind in ("Real", "Integer", "Boolean"):
             pos = [i for i, v in enumerate(block.variables) if v.type == kind]
             if pos:
-                self.groups.append((kind.lower(), [block.value_references[i] for i in pos], pos, cast))
+                take = itemgetter(*pos) if len(pos) > 1 else (lambda values, _i=pos[0]: (values[_i],))
+                self.groups.append((kind.lower(), [block.value_references[i] for i in pos], pos, take))
+        order = [i for _kind, _vrs, pos, _take in self.groups for i in pos]
+        self.sorted = order == list(range(len(block.variables)))
+        """The block holds its Reals, then its Integers, then its Booleans: a get is a concatenation."""
         self.n = len(block.variables)
 
     def set(self, slave, values) -> None:
-        for kind, vrs, pos, cast in self.groups:
-            getattr(slave, f"set_{kind}")(vrs, [cast(values[i]) for i in pos])
+        for kind, vrs, _pos, take in self.groups:
+            picked = take(values)
+            getattr(slave, f"set_{kind}")(vrs, list(map(bool, picked)) if kind == "boolean" else list(picked))
 
     def get(self, slave) -> list:
+        if self.sorted:
+            out = []
+            for kind, vrs, _pos, _take in self.groups:
+                out += getattr(slave, f"get_{kind}")(vrs)
+            return out
         out = [0] * self.n
-        for kind, vrs, pos, _cast in self.groups:
-            got = getattr(slave, f"get_{kind}")(vrs)
-            for i, x in zip(pos, got):
-                out[i] = int(bool(x)) if kind == "boolean" else x
+        for kind, vrs, pos, _take in self.groups:
+            for i, x in zip(pos, getattr(slave, f"get_{kind}")(vrs)):
+                out[i] = x
         return out
 
 
