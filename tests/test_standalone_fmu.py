@@ -372,6 +372,37 @@ def test_two_instances_in_one_process_are_independent(fmus, inputs, reference):
     b.free()
 
 
+def test_two_instances_on_two_threads_at_once_are_independent(fmus, inputs, reference):
+    """Instantiated, initialised and stepped concurrently (ctypes lets go of the GIL in every FMI call)."""
+    other_inputs = synthetic_inputs(7, 120)
+    solo = Unit(*fmus["taff"], name="solo")
+    solo.initialize(start={"tc_inplane_enabled": False})
+    other_reference = solo.run(other_inputs)
+    solo.free()
+    results: dict[str, list[bytes]] = {}
+    errors: list[BaseException] = []
+    barrier = threading.Barrier(2)
+
+    def work(name, rows, start):
+        try:
+            barrier.wait(10)
+            unit = Unit(*fmus["own"], name=name)
+            unit.initialize(start=start)
+            results[name] = unit.run(rows)
+            unit.free()
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=work, args=("a", inputs[:120], None)),
+               threading.Thread(target=work, args=("b", other_inputs, {"tc_inplane_enabled": False}))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(120)
+    assert not errors, errors
+    assert results["a"] == reference[:120] and results["b"] == other_reference
+
+
 # --------------------------------------------------------------------------- a lost link
 
 def _assert_one_lost_line(unit: Unit, address: str, call: str, t: float, why: str) -> None:
