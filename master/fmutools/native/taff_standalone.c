@@ -747,8 +747,13 @@ static int ensure_link(Instance *in, const char *call) {
         if (connect_tcp(in, call)) return -1;
     } else if (in->fd < 0) {
         in->broken = 1;
-        say_link(in, fmi2Error, MODEL ": %s failed: this FMU carries no target of its own (built link-only, no resources/target/): set "
-                 "the parameter target_address (tcp://HOST:PORT of a running `taff target`) before fmi2ExitInitializationMode", call);
+        if (in->resources)
+            say_link(in, fmi2Error, MODEL ": %s failed: this FMU carries no target of its own (built link-only, no resources/target/): set "
+                     "the parameter target_address (tcp://HOST:PORT of a running `taff target`) before fmi2ExitInitializationMode", call);
+        else
+            say_link(in, fmi2Error, MODEL ": %s failed: the host gave fmi2Instantiate no file:// resource location, so the FMU's own target "
+                     "(resources/target/taff-target) cannot be found: set the parameter target_address (tcp://HOST:PORT of a running "
+                     "`taff target`) before fmi2ExitInitializationMode", call);
         return -1;
     }
     return handshake(in, call);
