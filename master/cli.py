@@ -29,11 +29,56 @@ def _add_build(subparsers: argparse._SubParsersAction) -> None:
             "only when what determines it changed (its package, fmu_support, the modelDescription\n"
             "post-processor, the native loader, pythonfmu's version), unless --force is given."),
         epilog="example: taff build            # all FMUs that are stale\n"
-               "         taff build --force taff",
+               "         taff build --force taff\n"
+               "         taff build --standalone     # fmus/taff-standalone.fmu: no Python needed on the host (docs/hosts.md)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     build.add_arguments(parser)
-    parser.set_defaults(handler=build.run_from_args)
+    parser.add_argument("--standalone", action="store_true",
+                        help="make fmus/taff-standalone.fmu: a C shim and the flight software frozen with its interpreter "
+                             "and numpy (needs pip install -e \".[standalone]\" and a C compiler)")
+    parser.add_argument("--link-only", action="store_true",
+                        help="with --standalone: no frozen target inside (the FMU then needs target_address; no PyInstaller needed)")
+    parser.set_defaults(handler=_build)
+
+
+def _build(args: argparse.Namespace) -> int:
+    from master.fmutools import build
+
+    if not args.standalone:
+        if args.link_only:
+            print("taff build: --link-only goes with --standalone", file=sys.stderr)
+            return 2
+        return build.run_from_args(args)
+    return _build_standalone(args)
+
+
+def _build_standalone(args: argparse.Namespace) -> int:
+    """``taff build --standalone``: fmus/taff.fmu (its modelDescription), the frozen target, the shim, the FMU."""
+    import time
+
+    from master.fmutools.build import FMU_DIR, REPO_ROOT, ensure_built
+
+    log = lambda msg: print(f"taff build: {msg}", flush=True)  # noqa: E731
+    t0 = time.monotonic()
+    work = REPO_ROOT / "build" / "standalone"
+    try:
+        from master.fmutools.standalone import StandaloneBuildError, build_standalone
+
+        taff = ensure_built("taff", force=args.force, log=log)
+        frozen = None
+        if not args.link_only:
+            from master.fmutools.freeze import freeze_target, launcher_script
+
+            log("freezing the target with PyInstaller (one folder; a minute or two)")
+            frozen = freeze_target(launcher_script("taff_target", work / "freeze"), work / "dist", work_dir=work / "freeze", log=log)
+        out = build_standalone(taff_fmu=taff, out=FMU_DIR / "taff-standalone.fmu", frozen_target=frozen, work_dir=work / "shim", log=log)
+    except (StandaloneBuildError, RuntimeError, OSError) as exc:
+        print(f"taff build: cannot build the standalone FMU: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
+    log(f"{out.relative_to(REPO_ROOT) if out.is_relative_to(REPO_ROOT) else out}: {out.stat().st_size / 1e6:.1f} MB zipped, "
+        f"{time.monotonic() - t0:.0f} s in all")
+    return 0
 
 
 def _scenario_or_none(command: str, name: str | None, days: float | None = None, fmus: Sequence[str] = ()):

@@ -169,10 +169,30 @@ def generate() -> str:
         " `<who>_rx_outages`, `<who>_outlier_windows`, `<who>_outlier_rtn_*`; the taff inputs `tc_*` (set by"
         " the master at `start_s`, restored at `end_s`); and, on the wires, the connections `<who>_nav_*`"
         " (gnss -> taff), `cmd_*` (taff -> orbit) and `apriori_<who>_man_*` (orbit -> taff), whose values the"
-        " master replaces during the window (`master/experiment/faults.py`).",
+        " master replaces during the window (`master/experiment/faults.py`); the link faults hold back or drop"
+        " the taff unit's outputs as the master receives them.",
         "",
+        *_link_section(),
     ]
     return "\n".join(lines)
+
+
+def _link_section() -> list[str]:
+    """The hardware-in-the-loop link's packets (``taff_target/layout.py``) and the timing record."""
+    from master.results.timing import COLUMNS
+    from taff_target.layout import packet_table
+
+    lines = ["## The hardware-in-the-loop link (`taff_target/layout.py`; docs/hil.md)", "",
+             "CCSDS Space Packets (CCSDS 133.0-B-2) over TCP between a client (`taff run --target`, the standalone FMU) and"
+             " `taff target`: 6-byte primary header, no secondary header, one APID per stream, a 14-bit sequence count per"
+             " APID and direction, messages above 65536 bytes segmented. Each packet data field is a message: a service"
+             " code, then its body; the FMU values travel as the blocks below, generated from the taff unit's interface.", "",
+             packet_table().rstrip("\n"), "",
+             "## A run's timing record (`master/results/timing.py`)", "",
+             "`timing/` beside `timeseries/` (Parquet, written the same way), kept out of the time series that the byte-identity"
+             " and equivalence checks compare:", ""]
+    lines += _table(("column", "unit", "meaning"), [(f"`{c.name}`", c.unit, c.description) for c in COLUMNS])
+    return lines + [""]
 
 
 def main(argv: list[str] | None = None) -> int:

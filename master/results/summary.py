@@ -71,6 +71,9 @@ SUMMARY_KEYS = {
              "(interface defaults its start values differ from)",
     "checkpoints": "whether checkpoints were written (at every completed orbit; off, and why, when a foreign FMU cannot get and set its state)",
     "data_notes": "where the run takes Earth orientation or space weather from the predictions of the files brahe ships (empty: all measured)",
+    "timing": "the flight software's calls (timing/): flight_software (in-process or the target's address), steps, fsw_cpu_time_s and "
+              "round_trip_time_s and lateness_s as {mean, median, p99, max} (s), cpu_load (mean CPU time / 10 s), realtime_factor, "
+              "deadline_misses, and the paper's Fig. 8 figures beside them",
 }
 """Every key of summary.json, with its meaning (docs/interfaces.md is generated from it)."""
 
