@@ -277,6 +277,20 @@ def test_outputs_equal_taff_fmu_on_its_own_target_and_free_reaps_it(fmus, inputs
     assert _gone(pid), "fmi2FreeInstance left its target running"
 
 
+def test_reset_gives_a_fresh_instance_on_the_same_target(fmus, inputs, reference):
+    unit = Unit(*fmus["own"])
+    pid = _child_pid(unit)
+    unit.initialize(start={"meas_sigma_r": 30.0})
+    unit.run(inputs[:30])
+    unit.slave.reset()
+    start = next(float(v.default) for v in INTERFACE if v.name == "meas_sigma_r")
+    assert start != 30.0 and unit.slave.getReal([unit.vr["meas_sigma_r"]]) == [start], "fmi2Reset kept a value set before it"
+    unit.initialize()
+    assert unit.run(inputs[:30]) == reference[:30]
+    assert _child_pid(unit) == pid and not _gone(pid)
+    unit.free()
+
+
 def test_a_comparison_would_see_a_difference(fmus, inputs, reference, targets):
     """A changed input changes the outputs: the equality above is not blind."""
     target = targets()
