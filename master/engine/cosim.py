@@ -471,6 +471,8 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
         units=units,
         checkpoints=checkpoint_note,
         data_notes=plan.scenario.data_notes(),
+        timing=timing_summary(timing.series(), step_s=STEP_S, realtime_factor=realtime,
+                              where=target.address if target is not None else "in-process") if timing is not None else None,
     )
     summary = {"scenario": plan.name, "status": status, "message": message, "stopped_at_s": t_reached, "wall_time_s": wall,
                "units": units, "checkpoints": checkpoint_note, "data_notes": list(info.data_notes)}
@@ -480,9 +482,7 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
         series = read_time_series(out_dir)
     if series is not None and series["time"].size:
         summary = summarize(series, info)
-    if timing is not None:
-        summary["timing"] = timing_summary(timing.series(), step_s=STEP_S, realtime_factor=realtime,
-                                           where=target.address if target is not None else "in-process")
+    summary["timing"] = info.timing
     write_summary(out_dir / "summary.json", summary)
     return RunResult(out_dir, summary, status, series)
 

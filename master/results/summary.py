@@ -42,6 +42,8 @@ class RunInfo:
     """Per unit, which FMU ran (``units`` of summary.json)."""
     checkpoints: str = ""
     data_notes: tuple[str, ...] = ()
+    timing: dict | None = None
+    """The statistics of the run's timing record (:func:`master.results.timing.timing_summary`)."""
     """Where Earth orientation or space weather come from the bundled files' predictions."""
 
 
@@ -140,6 +142,7 @@ def summarize(series: dict[str, np.ndarray], info: RunInfo) -> dict:
         "units": info.units,
         "checkpoints": info.checkpoints,
         "data_notes": list(info.data_notes),
+        "timing": info.timing,
     }
 
 
