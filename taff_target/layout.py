@@ -22,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import struct
 from dataclasses import dataclass
+from functools import cached_property
 
 from fmu_support.interface import BOOLEAN, INPUT, INTEGER, OUTPUT, PARAMETER, REAL, Var
 from taff_fmu.interface import INTERFACE
@@ -51,17 +52,17 @@ class Block:
     variables: tuple[Var, ...]
     value_references: tuple[int, ...]
 
-    @property
+    @cached_property
     def format(self) -> str:
         """The block's ``struct`` format (big-endian, no padding)."""
         return ">" + "".join(_CODE[v.type] for v in self.variables)
 
-    @property
+    @cached_property
     def size(self) -> int:
         """Bytes of the block."""
         return struct.calcsize(self.format)
 
-    @property
+    @cached_property
     def names(self) -> tuple[str, ...]:
         return tuple(v.name for v in self.variables)
 
@@ -137,10 +138,13 @@ MAX_MESSAGE = 4 * 1024 * 1024
 """Largest message either side accepts (an FMU state travels segmented); a longer one is refused as oversized."""
 
 
+_REQUEST_SIZES = {INITIALIZE: 1 + 17 + PARAMETERS.size + INPUTS.size, STEP: 1 + 16 + INPUTS.size,
+                  RESET: 1, TERMINATE: 1, GET_STATE: 1, FREE: 1}
+
+
 def request_size(code: int) -> int | None:
     """The exact length of a fixed-size request (code byte included), None for a variable one."""
-    return {INITIALIZE: 1 + 17 + PARAMETERS.size + INPUTS.size, STEP: 1 + 16 + INPUTS.size,
-            RESET: 1, TERMINATE: 1, GET_STATE: 1, FREE: 1}.get(code)
+    return _REQUEST_SIZES.get(code)
 
 
 def _digest_text() -> str:
