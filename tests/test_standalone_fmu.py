@@ -60,13 +60,24 @@ pytestmark = pytest.mark.fmu
 
 REPO = Path(__file__).resolve().parents[1]
 C_HOST_SOURCE = REPO / "docs" / "examples" / "fmi2_c_host.c"
-STEPS = 240
+STEPS = 700  # the filter converges at step 404, the first command comes at 587
 OUTAGE = range(120, 131)  # steps without the leader's solution (NaN, invalid)
 NAV = [f"{who}_nav_{q}_ecef_{a}" for who in ("leader", "chaser") for q in ("r", "v") for a in "xyz"]
+TELECOMMANDS = ["tc_roe_nominal_dey", "tc_roe_nominal_diy", "tc_safety_threshold", "tc_cmd_lead_time"]
+"""Telecommands fed every step: from step 620 (after the first command) a wider nominal formation
+and a passive-safety threshold above the flown formation's separation (safety_alarm), from step
+660 a lead time below its range (refused: tc_refused_count)."""
+REALS = NAV + TELECOMMANDS
 VALID = ["leader_nav_valid", "chaser_nav_valid"]
 START = {"tc_inplane_enabled": True, "tc_outofplane_enabled": True}
 """Set in initialization mode (control on: the state machines move)."""
 LOST_WITHIN_S = 5.0
+OUTPUT_STRUCT = struct.Struct(OUTPUTS.format)
+
+
+def decode(values: bytes) -> dict:
+    """Unit.values() by output name."""
+    return dict(zip(OUTPUTS.names, OUTPUT_STRUCT.unpack(values)))
 
 
 # --------------------------------------------------------------------------- inputs, targets, a driver
@@ -84,7 +95,9 @@ def synthetic_inputs(seed: int, steps: int = STEPS) -> list[dict]:
         (rl, vl), (rc, vc) = truth.ecef(0), truth.ecef(1)
         noise = rtn_rows(rc, vc + cross3((0.0, 0.0, OMEGA_EARTH_RAD_S), rc)).T @ (rng.standard_normal(3) * TABLE2_GPS_SIGMA_RTN_M)
         leader = [*(rl + noise), *vl]
-        row = dict(zip(NAV, [float(x) for x in (*leader, *rc, *vc)]), leader_nav_valid=True, chaser_nav_valid=True)
+        row = dict(zip(NAV, [float(x) for x in (*leader, *rc, *vc)]), leader_nav_valid=True, chaser_nav_valid=True,
+                   tc_roe_nominal_dey=-259.0 if k < 620 else -600.0, tc_roe_nominal_diy=500.0 if k < 620 else 1000.0,
+                   tc_safety_threshold=100.0 if k < 620 else 300.0, tc_cmd_lead_time=600.0 if k < 660 else 10.0)
         if k in OUTAGE:
             row.update({n: math.nan for n in NAV[:6]}, leader_nav_valid=False)
         rows.append(row)
@@ -148,6 +161,8 @@ class Unit:
                                instanceName=name)
         self.slave.instantiate(callbacks=callbacks, loggingOn=logging_on)
         self.outputs = [(v.valueReference, v.type) for v in md.modelVariables if v.causality == "output"]
+        assert [vr for vr, _ in self.outputs] == list(OUTPUTS.value_references)
+        self._reals, self._integers, self._booleans = ([vr for vr, t in self.outputs if t == kind] for kind in ("Real", "Integer", "Boolean"))
         self.time = 0.0
 
     def _log(self, env, instance, status, category, message):
@@ -167,20 +182,16 @@ class Unit:
         s.exitInitializationMode()
 
     def values(self) -> bytes:
-        """Every output, bit for bit."""
-        s, out = self.slave, []
-        for vr, kind in self.outputs:
-            if kind == "Real":
-                out.append(struct.pack(">d", s.getReal([vr])[0]))
-            elif kind == "Integer":
-                out.append(struct.pack(">i", s.getInteger([vr])[0]))
-            else:
-                out.append(b"\1" if s.getBoolean([vr])[0] else b"\0")
-        return b"".join(out)
+        """Every output, bit for bit, in OUTPUTS order (Real: binary64, Integer: int32, Boolean: a byte), as the link carries them."""
+        s = self.slave
+        got = dict(zip(self._reals, s.getReal(self._reals)))
+        got.update(zip(self._integers, s.getInteger(self._integers)))
+        got.update(zip(self._booleans, (int(bool(b)) for b in s.getBoolean(self._booleans))))
+        return OUTPUT_STRUCT.pack(*(got[vr] for vr, _ in self.outputs))
 
     def step(self, k: int, row: dict) -> bytes:
         s = self.slave
-        s.setReal([self.vr[n] for n in NAV], [row[n] for n in NAV])
+        s.setReal([self.vr[n] for n in REALS], [row[n] for n in REALS])
         s.setBoolean([self.vr[n] for n in VALID], [row[n] for n in VALID])
         s.doStep(10.0 * k, 10.0)
         self.time = 10.0 * (k + 1)
@@ -250,9 +261,14 @@ def _gone(pid: int) -> bool:
 # --------------------------------------------------------------------------- the outputs are taff.fmu's
 
 def test_the_reference_is_not_trivial(reference, inputs):
-    """The comparisons below compare something: the filter ran and the outputs change over the run."""
-    assert len(set(reference)) > STEPS // 2
-    assert len(reference) == len(inputs) == STEPS
+    """The comparisons below compare something: every kind of output changes over the run (the
+    filter converges, the state machines move, a command comes, the safety alarm rises, a
+    telecommand is refused)."""
+    assert len(reference) == len(inputs) == STEPS and len(set(reference)) > STEPS // 2
+    rows = [decode(v) for v in reference]
+    for name in ("roe_est_da", "cmd_epoch", "fsm_inplane_state", "fsm_outofplane_state", "cmd_id", "nav_flags", "tc_refused_count",
+                 "filter_converged", "safety_alarm"):
+        assert len({repr(r[name]) for r in rows}) > 1, f"{name} never changes"
 
 
 def test_outputs_equal_taff_fmu_bit_for_bit_over_tcp(fmus, inputs, reference, targets):
@@ -325,7 +341,7 @@ def test_state_get_set_and_serialize_round_trip(fmus, inputs, reference, targets
     target = targets()
     unit = Unit(*fmus["link"])
     unit.initialize(target.address)
-    k0, n = 100, 40
+    k0, n = 600, 60  # across the first command (587) and the alarm (620)
     assert unit.run(inputs[:k0]) == reference[:k0]
     s = unit.slave
     state = s.getFMUstate()
@@ -347,7 +363,7 @@ def test_a_state_serialized_by_taff_fmu_continues_in_the_standalone_fmu(fmus, in
     """The serialized state is the unit's data-only format: the same bytes as taff.fmu's."""
     taff = Unit(*fmus["taff"])
     taff.initialize()
-    k0 = 60
+    k0 = 580
     taff.run(inputs[:k0])
     blob = taff.slave.serializeFMUstate(taff.slave.getFMUstate())
     taff.free()
@@ -786,10 +802,10 @@ def _c_host_outputs(fmu: Path, unzipped: Path, inputs: list[dict], work: Path, *
     kinds = {v.name: v.type.lower() for v in md.modelVariables}
     plan = [f"fmu {unzipped} {MODEL_IDENTIFIER} {md.guid}", f"step 10.0 {len(inputs)}",
             *([f"set string {vr[ADDRESS_VARIABLE]} {address}"] if address else []), *(f"set boolean {vr[n]} 1" for n in START),
-            *(f"input real {vr[n]}" for n in NAV), *(f"input boolean {vr[n]}" for n in VALID),
+            *(f"input real {vr[n]}" for n in REALS), *(f"input boolean {vr[n]}" for n in VALID),
             *(f"output {kinds[n]} {vr[n]}" for n in OUTPUTS.names)]
     (work / "plan.txt").write_text("\n".join(plan) + "\n")
-    (work / "inputs.txt").write_text("".join(" ".join([*(repr(r[n]) for n in NAV), *(str(int(r[n])) for n in VALID)]) + "\n"
+    (work / "inputs.txt").write_text("".join(" ".join([*(repr(r[n]) for n in REALS), *(str(int(r[n])) for n in VALID)]) + "\n"
                                              for r in inputs))
     argv = [str(host), str(work / "plan.txt"), str(work / "inputs.txt"), str(work / "outputs.txt")]
     if hidden:
@@ -803,20 +819,10 @@ def _c_host_outputs(fmu: Path, unzipped: Path, inputs: list[dict], work: Path, *
 def _assert_rows_equal(rows: list[list[str]], reference: list[bytes]) -> None:
     """The C host's text rows (reals as %.17g: exact) against Unit.values() bytes."""
     assert len(rows) == len(reference)
-    kinds = {v.name: v.type for v in INTERFACE}
     for k, (row, want) in enumerate(zip(rows, reference)):
-        at = 0
-        for name, text in zip(OUTPUTS.names, row, strict=True):
-            if kinds[name] == "Real":
-                expected, got = struct.unpack(">d", want[at:at + 8])[0], float(text)
-                assert got == expected or (math.isnan(got) and math.isnan(expected)), (k, name, text, expected)
-                at += 8
-            elif kinds[name] == "Integer":
-                assert int(text) == struct.unpack(">i", want[at:at + 4])[0], (k, name)
-                at += 4
-            else:
-                assert int(text) == want[at], (k, name)
-                at += 1
+        for (name, expected), text in zip(decode(want).items(), row, strict=True):
+            got = float(text) if isinstance(expected, float) else int(text)
+            assert got == expected or (math.isnan(got) and math.isnan(expected)), (k, name, text, expected)
 
 
 def test_the_c_example_host_runs_it_where_no_python_is_visible(fmus, inputs, reference, targets, tmp_path):
