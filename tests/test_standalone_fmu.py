@@ -4,22 +4,30 @@ Built here from ``fmus/taff.fmu`` into a temporary folder, twice: link-only (no 
 it runs on a ``python -m taff_target`` subprocess through ``target_address``), and with a
 "frozen" target that is a two-line script running this interpreter's ``taff_target`` (so that the
 FMU's own start of its target, fork + exec with ``--fd``, is tested without PyInstaller).  Driven
-by fmpy with the same synthetic navigation solutions as ``fmus/taff.fmu`` (a J2 truth, GPS-like
-noise, an outage of the leader's solution, in-plane control on):
+by fmpy with the same synthetic inputs as ``fmus/taff.fmu``: 700 steps of navigation solutions of
+a J2 truth with GPS-like noise and an outage of the leader's, control on, telecommands that raise
+the safety alarm and one that is refused (every kind of output changes: checked):
 
-- its outputs equal taff.fmu's bit for bit, step for step, on a target over TCP and on its own target;
+- its outputs equal taff.fmu's bit for bit, step for step, on a target over TCP and on its own
+  target; fmi2Reset gives a fresh instance; the flight software's log arrives as taff.fmu's;
 - fmi2GetFMUstate / SetFMUstate and serialize / deserialize round trips give the same outputs
   bit for bit, and a state serialized by taff.fmu continues in the standalone FMU;
-- two instances in one process, stepped in turns with different inputs, are independent;
+- a fake target (taff_target's own framing) checks what the real one cannot: a 200 kB state
+  segmented both ways, every value of a SET_STATE reply, events before replies, a reply out of
+  sequence;
+- two instances in one process, stepped in turns or on two threads at once, are independent;
 - a killed target, or one that stops answering, is fmi2Error within a few seconds with one log
-  line naming the target's address, the call and the time, and every later call fails;
-- its own target is reaped by fmi2FreeInstance, and exits when the host is killed;
+  line naming the target, the call and the time, and every later call fails; a bad address or
+  none fails initialisation with a message;
+- its own target is reaped by fmi2FreeInstance, stopped when target_address is set, named with
+  its signal when killed, and exits when the host is killed;
 - a target with a token refuses the FMU without TAFF_TARGET_TOKEN_FILE (or with a wrong one) and
   accepts it with the right one; a target of another build is refused with both builds named;
 - fmpy validate and fmutool -check pass; the binary needs libc only and exports only fmi2*;
 - SHA-256 and HMAC-SHA256 of the shim equal Python's;
-- the C example host (docs/examples/fmi2_c_host.c) runs it, in a process where no Python is
-  visible (tests/hostless.py), and gives taff.fmu's outputs.
+- the C example host (docs/examples/fmi2_c_host.c) runs it where no Python is visible
+  (tests/hostless.py): link-only with the target outside, and (closedloop tier: PyInstaller)
+  with its target frozen by master/fmutools/freeze.py; both give taff.fmu's outputs.
 
 No timing is asserted but the bounds of a lost link (a few seconds).
 """
