@@ -63,10 +63,15 @@ def read_token(path: Path) -> bytes:
 
 
 class _Typed:
-    """A block's values between the wire and the slave, through the slave's own typed entry points
-    (``set_real``/``get_real``, ...: what pythonfmu's C layer calls), per FMI type: its value
-    references and its positions in the block.  A Boolean is set as a Python bool, as pythonfmu
-    sets it; got, it travels as 0/1."""
+    """A block's values between the wire and the slave, as pythonfmu's C layer moves them: through
+    the slave's typed entry points (``set_real``/``get_real``, ...: per FMI type, its value
+    references and its positions in the block).  A Boolean is set as a Python bool, as pythonfmu
+    sets it; got, it travels as 0/1.
+
+    When every variable of the block is a plain attribute of the slave, those entry points
+    (:class:`fmu_support.slave.ValueTables`) come down to one ``__dict__.update`` for a set and one
+    gather (Integers through ``int()``) for a get: :meth:`set` and :meth:`get` then do exactly that,
+    once for the whole block instead of once per type."""
 
     def __init__(self, block: Block):
         self.groups = []
@@ -75,21 +80,35 @@ class _Typed:
             if pos:
                 take = itemgetter(*pos) if len(pos) > 1 else (lambda values, _i=pos[0]: (values[_i],))
                 self.groups.append((kind.lower(), [block.value_references[i] for i in pos], pos, take))
-        order = [i for _kind, _vrs, pos, _take in self.groups for i in pos]
-        self.sorted = order == list(range(len(block.variables)))
-        """The block holds its Reals, then its Integers, then its Booleans: a get is a concatenation."""
+        self.names = block.names
+        self.booleans = tuple(i for i, v in enumerate(block.variables) if v.type == "Boolean")
+        self.integers = tuple(i for i, v in enumerate(block.variables) if v.type == "Integer")
+        self.gather = itemgetter(*self.names)
         self.n = len(block.variables)
 
-    def set(self, slave, values) -> None:
+    def plain(self, slave) -> bool:
+        """Whether every variable of the block is a plain attribute of ``slave`` (the direct path holds)."""
+        d = slave.__dict__
+        return all(n in d and "." not in n and not hasattr(type(slave), n) for n in self.names)
+
+    def set(self, slave, values, plain: bool = False) -> None:
+        """Set the block's ``values`` on ``slave`` (``plain``: by the direct path)."""
+        if plain:
+            values = list(values)
+            for i in self.booleans:
+                values[i] = bool(values[i])
+            slave.__dict__.update(zip(self.names, values))
+            return
         for kind, vrs, _pos, take in self.groups:
             picked = take(values)
             getattr(slave, f"set_{kind}")(vrs, list(map(bool, picked)) if kind == "boolean" else list(picked))
 
-    def get(self, slave) -> list:
-        if self.sorted:
-            out = []
-            for kind, vrs, _pos, _take in self.groups:
-                out += getattr(slave, f"get_{kind}")(vrs)
+    def get(self, slave, plain: bool = False) -> list:
+        """The block's values of ``slave`` (``plain``: by the direct path)."""
+        if plain:
+            out = list(self.gather(slave.__dict__))
+            for i in self.integers:
+                out[i] = int(out[i])
             return out
         out = [0] * self.n
         for kind, vrs, pos, _take in self.groups:
@@ -109,12 +128,16 @@ class Session:
         self.slave = None
         self.name = "taff"
         self.initialized = False
+        self.plain = False
+        """Every variable a plain attribute of the slave: blocks set and got by the direct path (:class:`_Typed`)."""
 
     # -- the unit --------------------------------------------------------------------------------
     def _new_slave(self):
         from taff_fmu.taff_slave import Taff
 
-        return Taff(instance_name=self.name)
+        slave = Taff(instance_name=self.name)
+        self.plain = all(t.plain(slave) for t in (_PARAMS, _INPUTS, _OUTPUTS))
+        return slave
 
     def _events(self) -> None:
         """What the unit logged since the last request, as EVENT packets (before the reply)."""
@@ -159,20 +182,20 @@ class Session:
         s = self.slave
         s.setup_experiment(start, stop if stop_defined else None, None)
         s.enter_initialization_mode()
-        _PARAMS.set(s, params)
-        _INPUTS.set(s, inputs)
+        _PARAMS.set(s, params, self.plain)
+        _INPUTS.set(s, inputs, self.plain)
         s.exit_initialization_mode()
         self.initialized = True
-        return msg.STATUS_OUTPUTS.pack(INITIALIZE | REPLY, OK, *_OUTPUTS.get(s))
+        return msg.STATUS_OUTPUTS.pack(INITIALIZE | REPLY, OK, *_OUTPUTS.get(s, self.plain))
 
     def _step(self, data: bytes) -> bytes:
         values = msg.STEP_REQUEST.unpack(data)
         s = self.slave
-        _INPUTS.set(s, values[3:])
+        _INPUTS.set(s, values[3:], self.plain)
         c0 = time.thread_time_ns()
         ok = s.do_step(values[1], values[2])
         cpu_ns = time.thread_time_ns() - c0
-        return msg.STEP_REPLY.pack(STEP | REPLY, self._status(ok), cpu_ns, *_OUTPUTS.get(s))
+        return msg.STEP_REPLY.pack(STEP | REPLY, self._status(ok), cpu_ns, *_OUTPUTS.get(s, self.plain))
 
     def _reset(self, data: bytes) -> bytes:
         self.slave, self.initialized = self._new_slave(), False
@@ -196,7 +219,7 @@ class Session:
         state = s._fmu_state_from_bytes(blob)
         s._set_fmu_state(state)
         status = ERROR if state.refused else OK
-        return msg.ALL_VALUES.pack(SET_STATE | REPLY, status, *_PARAMS.get(s), *_INPUTS.get(s), *_OUTPUTS.get(s))
+        return msg.ALL_VALUES.pack(SET_STATE | REPLY, status, *_PARAMS.get(s), *_INPUTS.get(s), *_OUTPUTS.get(s, self.plain))
 
     def _free(self, data: bytes) -> None:
         self.slave = None
