@@ -852,12 +852,10 @@ def frozen_fmu(built_fmu, tmp_path_factory):
 
     if importlib.util.find_spec("PyInstaller") is None or importlib.util.find_spec("master.fmutools.freeze") is None:
         pytest.skip('no PyInstaller (pip install -e ".[standalone]") or no master/fmutools/freeze.py')
-    from master.fmutools.freeze import freeze_target
+    from master.fmutools.freeze import freeze_target, launcher_script
 
     root = tmp_path_factory.mktemp("frozen")
-    entry = root / "entry.py"
-    entry.write_text("import sys\nfrom taff_target.server import main\nsys.exit(main())\n")
-    folder = freeze_target(entry, root / "dist", work_dir=root / "work", log=lambda m: None)
+    folder = freeze_target(launcher_script("taff_target", root / "work"), root / "dist", work_dir=root / "work", log=lambda m: None)
     fmu = build_standalone(taff_fmu=built_fmu("taff"), out=root / "frozen.fmu", frozen_target=folder, work_dir=root / "build",
                            log=lambda m: None)
     return fmu, Path(extract(str(fmu), unzipdir=str(root / "unzipped")))
