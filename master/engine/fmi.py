@@ -55,6 +55,18 @@ class UnitError(RuntimeError):
         super().__init__(f"unit '{unit}' failed in {call} at t = {time_s:.1f} s: status {status}{detail}{logged}")
 
 
+def port_type(unit: str, variables: Mapping[str, Any], names: tuple[str, ...], time_s: float) -> str:
+    """The one FMI type of the variables ``names`` of a port (``variables``: the unit's, by name);
+    an unknown name is a :class:`UnitError`, a mix of types a ValueError."""
+    missing = [n for n in names if n not in variables]
+    if missing:
+        raise UnitError(unit, "port", time_s, "unknown variables", missing)
+    kinds = {variables[n].type for n in names}
+    if len(kinds) != 1:
+        raise ValueError(f"{unit}: a port holds one type, got {kinds} for {names}")
+    return kinds.pop()
+
+
 class Port:
     """A fixed group of variables of one type, with its ctypes arrays allocated once and its
     FMI functions (``fmi2Get<kind>``, ``fmi2Set<kind>`` of ``functions``) looked up once."""
@@ -151,13 +163,8 @@ class FmuUnit:
 
     def port(self, names: Iterable[str]) -> Port:
         names = tuple(names)
-        missing = [n for n in names if n not in self.variables]
-        if missing:
-            raise UnitError(self.name, "port", self.time_s, "unknown variables", missing)
-        kinds = {self.variables[n].type for n in names}
-        if len(kinds) != 1:
-            raise ValueError(f"{self.name}: a port holds one type, got {kinds} for {names}")
-        port = Port(names, [self.variables[n].valueReference for n in names], kinds.pop(), self._fn)
+        kind = port_type(self.name, self.variables, names, self.time_s)
+        port = Port(names, [self.variables[n].valueReference for n in names], kind, self._fn)
         self._ports.append(port)
         return port
 

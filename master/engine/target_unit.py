@@ -22,7 +22,7 @@ from typing import Any, Iterable, Mapping
 
 from fmpy import read_model_description
 
-from master.engine.fmi import STATUS_NAMES, UnitError
+from master.engine.fmi import STATUS_NAMES, UnitError, port_type
 from taff_target.client import DEFAULT_TIMEOUT_S, LinkLost, TargetClient, TargetRefused
 from taff_target.layout import INPUTS, OUTPUTS, PARAMETERS, BLOCKS
 from taff_target.server import parse_address
@@ -122,13 +122,8 @@ class TargetUnit:
 
     def port(self, names: Iterable[str]) -> TargetPort:
         names = tuple(names)
-        missing = [n for n in names if n not in self.values]
-        if missing:
-            raise UnitError(self.name, "port", self.time_s, "unknown variables", missing)
-        kinds = {self.variables[n].type for n in names}
-        if len(kinds) != 1:
-            raise ValueError(f"{self.name}: a port holds one type, got {kinds} for {names}")
-        return TargetPort(names, kinds.pop())
+        linked = {n: self.variables[n] for n in names if n in self.values}
+        return TargetPort(names, port_type(self.name, linked, names, self.time_s))
 
     def get(self, port: TargetPort) -> list:
         return list(port.gather(self.values))
