@@ -28,7 +28,7 @@ then validated by ``fmpy validate`` and ``fmutool -check`` (:func:`master.fmutoo
 
     from master.fmutools.standalone import build_standalone
     build_standalone(taff_fmu=Path("fmus/taff.fmu"), out=Path("fmus/taff-standalone.fmu"),
-                     frozen_target=folder, work_dir=Path("/tmp/standalone"))
+                     frozen_target=folder, work_dir=Path("build/standalone/shim"))
 """
 
 from __future__ import annotations
