@@ -850,8 +850,8 @@ def frozen_fmu(built_fmu, tmp_path_factory):
     """The standalone FMU with the target frozen by master/fmutools/freeze.py (PyInstaller), unzipped."""
     import importlib.util
 
-    if importlib.util.find_spec("PyInstaller") is None or importlib.util.find_spec("master.fmutools.freeze") is None:
-        pytest.skip('no PyInstaller (pip install -e ".[standalone]") or no master/fmutools/freeze.py')
+    if importlib.util.find_spec("PyInstaller") is None:
+        pytest.fail('no PyInstaller: pip install -e ".[test]" (or ".[standalone]") installs it', pytrace=False)
     from master.fmutools.freeze import freeze_target, launcher_script
 
     root = tmp_path_factory.mktemp("frozen")
@@ -869,3 +869,46 @@ def test_with_its_frozen_target_it_runs_in_the_c_host_where_no_python_is_visible
     if not hostless.available():
         pytest.skip("no unprivileged user namespaces (unshare -rm) here to hide Python")
     _assert_rows_equal(_c_host_outputs(*frozen_fmu, inputs, tmp_path, hidden=True), reference)
+
+
+@pytest.mark.closedloop  # PyInstaller freezes the target; libcosim runs 200 steps of the three units
+def test_libcosimc_and_libcosimpy_run_the_ssp_export_with_it_in_taffs_place_as_with_taff_fmu(frozen_fmu, built_fmu, tmp_path):
+    """libcosim's C library, and libcosimpy, run the testbed exported by taff export-ssp with the
+    standalone FMU (its own frozen target) in taff's place: after 200 steps every taff output equals
+    that of the same SSP with fmus/taff.fmu in libcosimc, bit for bit, and no target process is left
+    behind.  (The orbit and gnss FMUs of the SSP are pythonfmu's: the host needs Python for them,
+    so this runs in an empty environment rather than with Python hidden; the standalone FMU alone
+    runs with Python hidden in the C host, above.)"""
+    import importlib.util
+    import json
+
+    from master.experiment.connections import UNIT_ORDER
+    from master.experiment.plan import RunPlan
+    from master.experiment.scenario import load_scenario
+    from master.export.ssp import export_ssp
+
+    spec = importlib.util.find_spec("libcosimpy")
+    lib = Path(spec.origin).parent / "libcosimc" / "libcosimc.so"
+    host = tmp_path / "ssp_host"
+    subprocess.run(["cc", "-O2", "-o", str(host), str(Path(__file__).with_name("native") / "libcosim_ssp_host.c"), f"-L{lib.parent}",
+                    f"-l:{lib.name}", f"-Wl,-rpath,{lib.parent}", "-lm"], check=True)
+    plan = RunPlan.from_scenario(load_scenario("tandemx_n3"))
+    wanted = [f"taff:{v.name}" for v in OUTPUTS.variables]
+    values = {}
+    for kind, taff in (("standalone", frozen_fmu[0]), ("taff.fmu", built_fmu("taff"))):
+        paths = {**{u: built_fmu(u) for u in UNIT_ORDER}, "taff": taff}
+        ssp = export_ssp(plan, tmp_path / f"{kind}.ssp", fmu_paths=paths)
+        run = subprocess.run([str(host), str(ssp), "200", *wanted], capture_output=True, text=True, timeout=600,
+                             env={"PATH": "/usr/bin:/bin", **{k: os.environ[k] for k in ("OPENBLAS_CORETYPE",) if k in os.environ}})
+        assert run.returncode == 0, run.stderr[-3000:]
+        values[kind] = json.loads(run.stdout.strip().splitlines()[-1])["values"]
+    assert values["standalone"] == values["taff.fmu"]
+    assert not math.isnan(values["standalone"]["taff:roe_est_da"])
+    # and libcosimpy (Python) on the same SSP
+    py = subprocess.run([sys.executable, str(Path(__file__).with_name("libcosim_ssp_host.py")), str(tmp_path / "standalone.ssp"), "200",
+                         *wanted], cwd=tmp_path, capture_output=True, text=True, timeout=600,
+                        env={k: v for k, v in os.environ.items() if k != "PYTHONPATH"})
+    assert py.returncode == 0, py.stderr[-3000:]
+    assert json.loads(py.stdout.strip().splitlines()[-1])["values"] == values["taff.fmu"]
+    left = subprocess.run(["pgrep", "-a", "-x", "taff-target"], capture_output=True, text=True).stdout
+    assert not left.strip(), left

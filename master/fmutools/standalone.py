@@ -212,7 +212,7 @@ def build_standalone(*, taff_fmu: Path, out: Path, frozen_target: Path | None, w
     log(f"built {out} {kind}: {size / 1e6:.1f} MB zipped, in {time.monotonic() - t0:.1f} s; passes fmpy validate"
         + (" and fmutool -check" if fmutool_available() else ""))
     if size > MAX_ZIPPED_BYTES:
-        log(f"warning: {out} is {size / 1e6:.1f} MB zipped, above the {MAX_ZIPPED_BYTES / 1e6:.0f} MB limit of issue 31")
+        log(f"warning: {out} is {size / 1e6:.1f} MB zipped, above the {MAX_ZIPPED_BYTES / 1e6:.0f} MB an FMU carrying the flight software should stay under (docs/hosts.md)")
     return out
 
 
