@@ -269,12 +269,26 @@ def _handshake(link: PacketLink, token: bytes | None) -> str:
     return client_build
 
 
-def serve_connection(sock: socket.socket, peer: str, token: bytes | None, *, idle_timeout_s: float | None = None) -> None:
-    """One client, from greeting to FREE or to its leaving; never raises (what went wrong is logged)."""
-    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1) if sock.family in (socket.AF_INET, socket.AF_INET6) else None
+def _tcp_options(sock: socket.socket) -> None:
+    """No Nagle delay; keepalive probes, so that a client whose machine vanished is noticed within
+    about two minutes (60 s idle, then 6 probes 10 s apart) instead of holding the target forever."""
+    if sock.family not in (socket.AF_INET, socket.AF_INET6):
+        return
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_KEEPALIVE, 1)
+    for name, value in (("TCP_KEEPIDLE", 60), ("TCP_KEEPINTVL", 10), ("TCP_KEEPCNT", 6)):
+        if hasattr(socket, name):
+            sock.setsockopt(socket.IPPROTO_TCP, getattr(socket, name), value)
+
+
+def serve_connection(sock: socket.socket, peer: str, token: bytes | None, *, idle_timeout_s: float | None = None,
+                     handshake_timeout_s: float | None = HANDSHAKE_TIMEOUT_S) -> None:
+    """One client, from greeting to FREE or to its leaving; never raises (what went wrong is logged).
+    ``handshake_timeout_s``: how long the client may take to answer the greeting (None: no limit)."""
+    _tcp_options(sock)
     link = PacketLink(sock, sends=PacketType.TM, apids_in=(APID_IN,))
     try:
-        sock.settimeout(HANDSHAKE_TIMEOUT_S)
+        sock.settimeout(handshake_timeout_s)
         client = _handshake(link, token)
         log.info("client %s (%s) connected", peer, client)
         sock.settimeout(idle_timeout_s)
@@ -324,15 +338,39 @@ def listen(host: str, port: int) -> socket.socket:
     return server
 
 
+def refuse_busy(conn: socket.socket, peer: str, serving: str) -> None:
+    """A client that comes while another is served: one REFUSED message saying so, then the close."""
+    log.warning("refused %s: busy serving %s", peer, serving)
+    link = PacketLink(conn, sends=PacketType.TM, apids_in=(APID_IN,))
+    try:
+        conn.settimeout(2.0)
+        link.send(APID_OUT, bytes((REFUSED,)) + msg.text(f"busy: this target serves one client at a time, now {serving}"))
+    except LinkLost:
+        pass
+    finally:
+        link.close()
+
+
 def serve_forever(server: socket.socket, token: bytes | None, *, idle_timeout_s: float | None, once: bool = False,
                   ready=None) -> None:
-    """Accept and serve clients one at a time (``once``: only the first)."""
+    """Serve clients one at a time, each in a thread of its own (``once``: only the first); a client
+    that comes while another is served is refused at once, as busy."""
     if ready is not None:
         ready(server.getsockname())
+    session: threading.Thread | None = None
+    serving = ""
     while True:
         conn, addr = server.accept()
-        serve_connection(conn, f"{addr[0]}:{addr[1]}", token, idle_timeout_s=idle_timeout_s)
+        peer = f"{addr[0]}:{addr[1]}"
+        if session is not None and session.is_alive():
+            refuse_busy(conn, peer, serving)
+            continue
+        serving = peer
+        session = threading.Thread(target=serve_connection, args=(conn, peer, token), kwargs={"idle_timeout_s": idle_timeout_s},
+                                   name=f"client {peer}", daemon=True)
+        session.start()
         if once:
+            session.join()
             return
 
 
@@ -352,8 +390,9 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
                    help=f"address to serve (default 127.0.0.1:{DEFAULT_PORT}; port 0: any free port, printed)")
     p.add_argument("--allow-remote", action="store_true", help="allow an address other than the loopback (needs --token-file)")
     p.add_argument("--token-file", type=Path, help="shared secret a client must prove it holds (HMAC-SHA256 of the greeting's nonce)")
-    p.add_argument("--idle-timeout", type=float, default=600.0, metavar="S",
-                   help="drop a client silent this long (s, default 600; 0: never)")
+    p.add_argument("--idle-timeout", type=float, default=0.0, metavar="S",
+                   help="drop a client silent this long (s; default 0: never, a vanished client's machine is noticed by TCP keepalive "
+                        "within about two minutes)")
     p.add_argument("--once", action="store_true", help="serve one client, then exit")
     p.add_argument("--fd", type=int, help=argparse.SUPPRESS)  # a connected socket handed over by the standalone FMU
     p.add_argument("--parent-pid", type=int, help=argparse.SUPPRESS)
@@ -374,7 +413,7 @@ def run(args: argparse.Namespace) -> int:
         if args.parent_pid:
             _watch_parent(args.parent_pid)
         sock = socket.socket(fileno=args.fd)
-        serve_connection(sock, "the FMU", token, idle_timeout_s=None)
+        serve_connection(sock, "the FMU", token, idle_timeout_s=None, handshake_timeout_s=None)
         return 0
     try:
         host, port = parse_address(args.listen)

@@ -19,6 +19,7 @@ import re
 import socket
 import struct
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -196,8 +197,8 @@ def test_a_token_target_refuses_a_client_without_it_or_with_another(target_addre
     wrong.write_text("guess\n")
     right.write_text("secret\n")
     with pytest.raises(TargetRefused, match="not authenticated"):
-        TargetClient(address, token_file=wrong)
-    client = TargetClient(address, token_file=right)
+        _connect_when_free(address, token_file=wrong)
+    client = _connect_when_free(address, token_file=right)
     assert client.instantiate("taff") == 0
     client.free()
 
@@ -224,7 +225,7 @@ def test_a_garbage_client_is_dropped_and_the_next_one_served(target_address):
         raw.sendall(b"\xff" * 64)  # no Space Packet
         data = raw.recv(512)
         assert b"APID" in data or b"packet" in data  # the REFUSED message, then the close
-    client = TargetClient(address)
+    client = _connect_when_free(address)
     assert client.instantiate("taff") == 0
     client.free()
 
@@ -336,3 +337,25 @@ def test_the_target_itself_refuses_a_hello_of_another_build_naming_both(target_a
     assert re.search(r"different builds: client 'an old build' .*interface 000000000000.*target 'taff-cosim .*interface "
                      + layout.INTERFACE_DIGEST.hex()[:12], r.text())
     link.close()
+
+
+def test_a_second_client_is_refused_as_busy_while_one_is_served(target_address):
+    address = target_address()
+    first = TargetClient(address)
+    with pytest.raises(TargetRefused, match="busy: this target serves one client at a time"):
+        TargetClient(address)
+    first.free()
+    _connect_when_free(address).free()
+
+
+def _connect_when_free(address: str, **options) -> TargetClient:
+    """A client of ``address`` once the previous client's session has ended (its thread closes the
+    connection a moment after the client left); another refusal is raised."""
+    for _ in range(100):
+        try:
+            return TargetClient(address, **options)
+        except TargetRefused as exc:
+            if "busy" not in str(exc):
+                raise
+            time.sleep(0.02)
+    pytest.fail("the target stayed busy after its client left")

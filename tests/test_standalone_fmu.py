@@ -469,6 +469,17 @@ def test_a_killed_target_is_fmi2error_naming_the_address(fmus, inputs, reference
     unit.slave.freeInstance()
 
 
+def _wait_stopped(pid: int) -> None:
+    """Until every thread of ``pid`` has stopped (SIGSTOP takes effect asynchronously, thread by thread)."""
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline:
+        states = {Path(f"/proc/{pid}/task/{t}/stat").read_text().rsplit(")", 1)[1].split()[0] for t in os.listdir(f"/proc/{pid}/task")}
+        if states == {"T"}:
+            return
+        time.sleep(0.001)
+    raise AssertionError(f"process {pid} did not stop")
+
+
 def test_a_silent_target_is_fmi2error_after_the_link_timeout(fmus, inputs, targets, monkeypatch):
     monkeypatch.setenv("TAFF_LINK_TIMEOUT_S", "0.5")
     target = targets()
@@ -477,6 +488,7 @@ def test_a_silent_target_is_fmi2error_after_the_link_timeout(fmus, inputs, targe
     unit.run(inputs[:5])
     os.kill(target.proc.pid, signal.SIGSTOP)
     try:
+        _wait_stopped(target.proc.pid)
         t0 = time.monotonic()
         with pytest.raises(FMICallException):
             unit.step(5, inputs[5])
