@@ -2,8 +2,8 @@
  * fmi2ExitInitializationMode) and the wall time of every fmi2DoStep, on a monotonic clock.
  *
  *   cc -O2 -o link_host bench/link_host.c -ldl
- *   unzip -q fmus/taff-standalone.fmu -d /tmp/sa
- *   ./link_host /tmp/sa GUID STEPS [ADDRESS]     # ADDRESS: tcp://HOST:PORT of a running taff target
+ *   unzip -q fmus/taff-standalone.fmu -d sa
+ *   ./link_host sa GUID STEPS [ADDRESS]     # ADDRESS: tcp://HOST:PORT of a running taff target
  *
  * Prints one line per figure ("startup_s 0.41", "step_us_median 95.2", "step_us_p99 180.0") and the
  * per-step times to stdout as "step_us <value>" lines when TIMES=1 is set.  The inputs are the FMU's

@@ -52,8 +52,9 @@ def test_resume_from_the_last_completed_orbit_is_bit_for_bit(tmp_path, built):
     # summary.json from the rows in memory, the resumed run's first 569 parsed from the checkpoint: as from the file
     assert_series_is_the_files(whole)
     assert_series_is_the_files(resumed)
-    wall = ("wall_time_s", "unit_time_s")
+    wall = ("wall_time_s", "unit_time_s", "timing")  # measured, different from run to run by nature
     assert {k: v for k, v in resumed.summary.items() if k not in wall} == {k: v for k, v in whole.summary.items() if k not in wall}
+    assert resumed.summary["timing"]["steps"] == whole.summary["timing"]["steps"] == 1296  # the timing record continued too
     series = read_time_series(tmp_path / "run")
     # the faults were exercised after the checkpoint: maneuvers executed at half their size, a refusal
     assert series["tc_refused_count"][-1] == 1 and resumed.summary["telecommands_refused"]["at_s"] == [7000.0]
