@@ -251,6 +251,16 @@ def test_summary_keys_are_the_documented_ones(tmp_path):
     assert set(summarize(series, info)) == set(SUMMARY_KEYS)
 
 
+def test_hil_doc_packet_table_is_generated_and_current():
+    """docs/hil.md's packet table is taff_target/layout.py's, between its markers."""
+    from master.export.interface_doc import HIL_DOC_PATH, hil_doc
+    from taff_target.layout import packet_table
+
+    text = HIL_DOC_PATH.read_text(encoding="utf-8")
+    assert text == hil_doc(text), "docs/hil.md's packet table is stale: python -m master.export.interface_doc --write"
+    assert packet_table() in text
+
+
 def test_the_connection_table_fits_the_interfaces_and_a_bad_row_is_refused():
     check_table(CONNECTIONS, INTERFACES)  # what the import of master.experiment.connections did
     for c in CONNECTIONS:
