@@ -96,6 +96,52 @@ def _closed_loop(days: float, repeat: int, address: str, work: Path) -> dict:
     return {"walls_s": walls, "median_s": med, "ratio": med["target"] / med["in-process"]}
 
 
+PATHS = (("Python client -> taff target (TCP)", "python", "rt_us_median", "rt_us_p99"),
+         ("standalone FMU, its own frozen target (socketpair)", "own", "step_us_median", "step_us_p99"),
+         ("standalone FMU -> taff target (TCP, target_address)", "tcp", "step_us_median", "step_us_p99"))
+"""Each measured path: its name, its key in :func:`measure`'s result, the keys of its median and p99."""
+
+
+def measure(*, steps: int = 5000, repeat: int = 3, days: float | None = 10.0, fmu: Path = REPO / "fmus" / "taff-standalone.fmu") -> dict:
+    """Every figure of the module docstring (``days`` None: no closed loop), as a dict."""
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        host = _c_host(work)
+        folder, guid = _unzip(fmu, work)
+        proc, address = start_target("--quiet")
+        try:
+            r = {"python": [_python_client(address, steps) for _ in range(repeat)],
+                 "own": [_run_host(host, folder, guid, steps) for _ in range(repeat)],
+                 "tcp": [_run_host(host, folder, guid, steps, f"tcp://{address}") for _ in range(repeat)]}
+            r["fsw_us"] = statistics.median(x["fsw_us_median"] for x in r["python"])
+            r["paths"] = {key: {"median_us": statistics.median(x[m] for x in r[key]), "p99_us": statistics.median(x[p] for x in r[key])}
+                          for _name, key, m, p in PATHS}
+            for key, fig in r["paths"].items():
+                fig["added_us"] = fig["median_us"] - r["fsw_us"]
+            r["startup_s"] = {key: [x["startup_s"] for x in r[key]] for key in ("own", "tcp")}
+            r["closed_loop"] = _closed_loop(days, max(1, min(repeat, 2)), address, work) if days else None
+        finally:
+            proc.kill()
+    return r
+
+
+def markdown(r: dict) -> list[str]:
+    """The figures as Markdown lines."""
+    lines = [f"Flight software CPU per call for these inputs (median of medians): {r['fsw_us']:.1f} us.", "",
+             "| path | step median (us) | p99 (us) | added on top of the flight software (median, us) | start-up (s) |",
+             "|---|---:|---:|---:|---|"]
+    for name, key, _m, _p in PATHS:
+        fig = r["paths"][key]
+        start = ", ".join(f"{x:.2f}" for x in r["startup_s"][key]) if key in r["startup_s"] else "-"
+        lines.append(f"| {name} | {fig['median_us']:.1f} | {fig['p99_us']:.1f} | {fig['added_us']:.1f} | {start} |")
+    loop = r["closed_loop"]
+    if loop:
+        lines += ["", f"Closed loop (`taff run --days D`, in turns): in-process {', '.join(f'{x:.1f}' for x in loop['walls_s']['in-process'])} s,"
+                      f" with `--target` on localhost {', '.join(f'{x:.1f}' for x in loop['walls_s']['target'])} s; ratio of the medians"
+                      f" {loop['ratio']:.3f}."]
+    return lines
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--steps", type=int, default=5000, help="steps of each round-trip measurement (default 5000)")
@@ -103,35 +149,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--days", type=float, default=10.0, help="simulated days of each closed-loop run (default 10)")
     p.add_argument("--no-closed-loop", action="store_true")
     args = p.parse_args(argv)
-    fmu = REPO / "fmus" / "taff-standalone.fmu"
-    print(f"# bench_link, {time.strftime('%Y-%m-%d %H:%M')} UTC, {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-          f"load {os.getloadavg()[0]:.1f}")
-    with tempfile.TemporaryDirectory() as tmp:
-        work = Path(tmp)
-        host = _c_host(work)
-        folder, guid = _unzip(fmu, work)
-        proc, address = start_target("--quiet")
-        try:
-            py = [_python_client(address, args.steps) for _ in range(args.repeat)]
-            own = [_run_host(host, folder, guid, args.steps) for _ in range(args.repeat)]
-            tcp = [_run_host(host, folder, guid, args.steps, f"tcp://{address}") for _ in range(args.repeat)]
-            fsw = statistics.median(r["fsw_us_median"] for r in py)
-            print(f"flight software CPU per call (these inputs, median of medians): {fsw:.1f} us")
-            print("| path | step median (us) | p99 (us) | added on top of the flight software (median, us) | start-up (s) |")
-            print("|---|---|---|---|---|")
-            for name, runs, key_m, key_p in (("Python client -> taff target (TCP)", py, "rt_us_median", "rt_us_p99"),
-                                             ("standalone FMU, its own frozen target (socketpair)", own, "step_us_median", "step_us_p99"),
-                                             ("standalone FMU -> taff target (TCP, target_address)", tcp, "step_us_median", "step_us_p99")):
-                med = statistics.median(r[key_m] for r in runs)
-                p99 = statistics.median(r[key_p] for r in runs)
-                start = ", ".join(f"{r['startup_s']:.2f}" for r in runs) if "startup_s" in runs[0] else "-"
-                print(f"| {name} | {med:.1f} | {p99:.1f} | {med - fsw:.1f} | {start} |")
-            if not args.no_closed_loop:
-                loop = _closed_loop(args.days, max(1, min(args.repeat, 2)), address, work)
-                print(f"closed loop, {args.days:g} days: in-process {loop['walls_s']['in-process']} s, with --target "
-                      f"{loop['walls_s']['target']} s; ratio of the medians {loop['ratio']:.3f}")
-        finally:
-            proc.kill()
+    print(f"# bench_link, {time.strftime('%Y-%m-%d %H:%M')} UTC, {platform.machine()}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}")
+    print("\n".join(markdown(measure(steps=args.steps, repeat=args.repeat, days=None if args.no_closed_loop else args.days))))
     return 0
 
 

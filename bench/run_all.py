@@ -22,7 +22,12 @@ campaign scaling, the earlier Monte Carlo issue's:
 5. a campaign of 8 short runs on a LocalCluster of 1 and of 2 worker processes: throughput,
    speed-up and scaling efficiency (goal >= 1.8x); runs shortened (``--campaign-days``);
 6. the committed Monte Carlo evidence (validation/montecarlo_n3/campaign.json, read, not run
-   here: it takes tens of minutes): runs, days, wall time and machine; goal >= 50 runs of 10 days.
+   here: it takes tens of minutes): runs, days, wall time and machine; goal >= 50 runs of 10 days;
+7. the hardware-in-the-loop link (``bench_link.measure``, docs/hil.md): the round trip per step the
+   standalone FMU adds on top of the flight software's own CPU time (goal median <= 60 us, p99 <=
+   250 us), its start-up at instantiate (goal <= 2 s), and the closed loop with ``--target`` on
+   localhost beside the in-process loop, in turns (goal <= 1.15x).  Needs fmus/taff-standalone.fmu
+   with its frozen target (``taff build --standalone``); skipped with a note when it is not there.
 
 The load averages before and after each part, and the cores other processes kept busy meanwhile
 (psutil), are recorded: on a shared machine the figures are only as clean as the load says.
@@ -56,6 +61,12 @@ GOAL_SCALING = 1.8
 GOAL_RECORD_SIZE = 0.5
 """The columnar record at most half the size of the same time series as CSV."""
 GOAL_MC_RUNS, GOAL_MC_DAYS = 50, 10.0
+GOAL_LINK_MEDIAN_US, GOAL_LINK_P99_US = 60.0, 250.0
+"""Round trip per step the standalone FMU adds on top of the flight software's own time (one machine)."""
+GOAL_LINK_STARTUP_S = 2.0
+GOAL_TARGET_LOOP_RATIO = 1.15
+"""The closed loop with --target on localhost against the in-process loop."""
+STANDALONE_FMU = ROOT / "fmus" / "taff-standalone.fmu"
 MC_EVIDENCE = ROOT / "validation" / "montecarlo_n3" / "campaign.json"
 
 
@@ -204,6 +215,7 @@ def goals(r: dict) -> list[tuple[str, str, str, str]]:
          f"<= {GOAL_RECORD_SIZE:g}", _verdict(loop["record_bytes"] <= GOAL_RECORD_SIZE * loop["csv_bytes"])),
         ("campaign throughput, 1 -> 2 workers", f"{speedup:.2f}x", f">= {GOAL_SCALING:g}x", _verdict(speedup >= GOAL_SCALING)),
     ]
+    rows += _link_goals(r.get("link"))
     if mc is None:
         rows.append(("Monte Carlo evidence in validation/", "none committed", f">= {GOAL_MC_RUNS} runs of {GOAL_MC_DAYS:g} days", "MISSED"))
     else:
@@ -211,6 +223,41 @@ def goals(r: dict) -> list[tuple[str, str, str, str]]:
         rows.append((f"Monte Carlo evidence ({mc['path']})", f"{mc['completed']} of {mc['runs']} runs of {mc['days']:g} days completed",
                      f">= {GOAL_MC_RUNS} runs of {GOAL_MC_DAYS:g} days", _verdict(ok)))
     return rows
+
+
+def _link_goals(link: dict | None) -> list[tuple[str, str, str, str]]:
+    """The goals of part 7 (none when it did not run)."""
+    if not link:
+        return []
+    own = link["paths"]["own"]
+    added_p99 = own["p99_us"] - link["fsw_us"]
+    startup = max(link["startup_s"]["own"])
+    rows = [
+        ("standalone FMU, round trip added per step on top of the flight software, median", f"{own['added_us']:.1f} us",
+         f"<= {GOAL_LINK_MEDIAN_US:g} us", _verdict(own["added_us"] <= GOAL_LINK_MEDIAN_US)),
+        ("standalone FMU, round trip added per step, p99", f"{added_p99:.1f} us", f"<= {GOAL_LINK_P99_US:g} us",
+         _verdict(added_p99 <= GOAL_LINK_P99_US)),
+        ("standalone FMU, start-up at instantiate (its own frozen target), worst of the repeats", f"{startup:.2f} s",
+         f"<= {GOAL_LINK_STARTUP_S:g} s", _verdict(startup <= GOAL_LINK_STARTUP_S)),
+    ]
+    loop = link.get("closed_loop")
+    if loop:
+        days = link["days"]
+        rows.append((f"closed loop tandemx_n3 {days:g} d with --target on localhost / in-process, in turns (wall)",
+                     f"{loop['ratio']:.2f}x ({loop['median_s']['target']:.1f} s / {loop['median_s']['in-process']:.1f} s)",
+                     f"<= {GOAL_TARGET_LOOP_RATIO:g}x", _verdict(loop["ratio"] <= GOAL_TARGET_LOOP_RATIO)))
+    return rows
+
+
+def bench_link(days: float, steps: int, repeat: int) -> dict | None:
+    """Part 7 (bench_link.measure), or None without the standalone FMU's frozen target."""
+    import zipfile
+
+    if not STANDALONE_FMU.is_file() or "resources/target/taff-target" not in zipfile.ZipFile(STANDALONE_FMU).namelist():
+        return None
+    import bench_link
+
+    return {**bench_link.measure(steps=steps, repeat=repeat, days=days, fmu=STANDALONE_FMU), "days": days}
 
 
 def _markdown(r: dict, args: argparse.Namespace) -> str:
@@ -318,6 +365,18 @@ def _markdown(r: dict, args: argparse.Namespace) -> str:
              if mc["machine"] else "- wall time and machine: not recorded in campaign.json (a campaign written before they were)"),
             "",
         ]
+    lines += ["## 7. The hardware-in-the-loop link (`bench/bench_link.py`, docs/hil.md)", ""]
+    if r.get("link") is None:
+        lines += ["Not measured: no fmus/taff-standalone.fmu with its frozen target (`taff build --standalone`).", ""]
+    else:
+        import bench_link
+
+        lines += bench_link.markdown(r["link"]) + [
+            "",
+            "\"Added\" is a path's median minus the flight software's own CPU time for the same inputs (the C host gives the"
+            " FMU's start values: the flight core's shortest path); start-up is fmi2Instantiate to the end of"
+            " fmi2ExitInitializationMode. The closed loop runs in turns, in-process then with `--target`, the ratio of their"
+            " median wall times.", ""]
     lines += [
         "## Notes",
         "",
@@ -349,11 +408,14 @@ def main(argv=None) -> int:
     ap.add_argument("--campaign-runs", type=int, default=8)
     ap.add_argument("--campaign-days", type=float, default=0.5)
     ap.add_argument("--campaign-repeats", type=int, default=2, help="campaigns per worker count, interleaved; the best is used")
+    ap.add_argument("--link-steps", type=int, default=5000, help="steps of each round-trip measurement of the link")
+    ap.add_argument("--link-repeats", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="tiny lengths: checks the script, not the product")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "RESULTS.md")
     args = ap.parse_args(argv)
     if args.quick:
         args.calls, args.gnss_days, args.orbit_days, args.loop_days, args.campaign_days = 500, 0.05, 0.1, 0.2, 0.05
+        args.link_steps, args.link_repeats = 500, 1
     from master.fmutools.build import UNITS, ensure_built
 
     for name in UNITS:  # built before any timing
@@ -377,22 +439,24 @@ def main(argv=None) -> int:
 
     with tempfile.TemporaryDirectory(prefix="taff-bench-") as tmp:
         work = Path(tmp)
-        say("1/5 flight-core call ...")
+        say("1/7 flight-core call ...")
         r["flight_core"] = bench_flight_core(args.calls)
-        say(f"    median {r['flight_core']['median_us']:.1f} us\n2/5 gnss unit ({args.gnss_days:g} day x {args.gnss_repeats}) ...")
+        say(f"    median {r['flight_core']['median_us']:.1f} us\n2/7 gnss unit ({args.gnss_days:g} day x {args.gnss_repeats}) ...")
         r["gnss"] = bench_gnss(args.gnss_days, args.gnss_repeats)
-        say(f"    model {r['gnss']['model_us'][0]:.1f} us, fmu {r['gnss']['fmu_us'][0]:.1f} us\n3/5 orbit unit vs bare brahe ({args.orbit_days:g} day) ...")
+        say(f"    model {r['gnss']['model_us'][0]:.1f} us, fmu {r['gnss']['fmu_us'][0]:.1f} us\n3/7 orbit unit vs bare brahe ({args.orbit_days:g} day) ...")
         r["orbit"] = bench_orbit(args.orbit_days)
         say(f"    CPU: bare {r['orbit']['bare_s'][1]:.2f} s, unit {r['orbit']['unit_s'][1]:.2f} s, fmu {r['orbit']['fmu_s'][1]:.2f} s\n"
-            f"4/5 bare brahe and closed loop ({args.loop_days:g} days) ...")
+            f"4/7 bare brahe and closed loop ({args.loop_days:g} days) ...")
         r["closed_loop"] = bench_closed_loop(args.loop_days, work)
         say(f"    bare {r['closed_loop']['bare_cpu_s']:.1f} s, loop {r['closed_loop']['cpu_s']:.1f} s CPU ({r['closed_loop']['cpu_ratio']:.2f}x)\n"
-            f"5/5 campaign of {args.campaign_runs} x {args.campaign_days:g} day on 1 and 2 workers ...")
+            f"5/7 campaign of {args.campaign_runs} x {args.campaign_days:g} day on 1 and 2 workers ...")
         # interleaved 1, 2, 1, 2 ... workers: contention by other sessions drifts over minutes, and the
         # best of each count is the least disturbed measurement of it
         r["campaign_all"] = [bench_campaign(args.campaign_runs, args.campaign_days, w, work)
                              for _ in range(args.campaign_repeats) for w in (1, 2)]
         r["campaign"] = [min((c for c in r["campaign_all"] if c["workers"] == w), key=lambda c: c["runs_phase_s"]) for w in (1, 2)]
+        say(f"7/7 the hardware-in-the-loop link ({args.link_steps} steps x {args.link_repeats}, closed loop {args.loop_days:g} days x 2) ...")
+        r["link"] = bench_link(args.loop_days, args.link_steps, args.link_repeats)
     r["montecarlo"] = montecarlo_evidence()
     r["load_end"] = _load()
     r["total_s"] = time.perf_counter() - t_start
