@@ -2,7 +2,8 @@
 
 The flight software is rebuilt from the state's parameters (:meth:`taff_fmu.taff_slave.Taff._build`),
 then given back what evolves: the filter (its configuration stays as built), both state machines
-and the drift estimate, the telecommands in force and the last seen, the last output, the
+(each phase by its class, with its data; the in-plane cycle, Du plan, latches and guidance) and the
+drift estimate, the telecommands in force and the last seen, the last output, the
 a-priori maneuvers already taken, the last solutions (for the stale-solution check) and the
 orbit-averaged semi-major axis.  Every attribute of these objects is declared below, as state or
 as fixed configuration: an attribute added to one of them without a declaration makes the state
@@ -11,16 +12,19 @@ unwritable (tests/test_fmu_state.py), so the state and its loader cannot drift a
 
 from __future__ import annotations
 
+import dataclasses
+
 from fmu_support.interface import BOOLEAN, INTEGER, REAL
-from fmu_support.state_format import (BOOL, FLOAT, INT, STR, Attrs, EnumOf, Keys, Nullable, Record, SetOf, Seq, Tuple,
+from fmu_support.state_format import (BOOL, FLOAT, INT, STR, Attrs, ByClass, EnumOf, Keys, Nullable, Record, SetOf, Seq, Tuple,
                                       dataclass_fields, f8, floats)
 
 from .drift import DriftEstimator
 from .flight import FlightOutput, TaffFlightSoftware
 from .guidance import CycleGuidance
-from .interface import TELECOMMANDS, InPlaneState, OutOfPlaneState
+from .inplane_state import PHASES, ClosingSlot, Cycle, DuPlan, Latches, Pair, PairKind
+from .interface import TELECOMMANDS
 from .observer import KnownManeuver, RawSolutionRun, RelativeNavigationFilter
-from .state_machine import InPlaneStateMachine, ManeuverCommand, OutOfPlaneStateMachine
+from .state_machine import OOP_PHASES, InPlaneStateMachine, ManeuverCommand, OutOfPlaneStateMachine
 from .telecommands import Telecommands
 
 TELECOMMAND_SET = Record(Telecommands, dataclass_fields(Telecommands, roe_nominal_m=floats(6)))
@@ -32,12 +36,27 @@ CYCLE_GUIDANCE = Record(CycleGuidance, dataclass_fields(CycleGuidance, ade_desir
 FILTER = Attrs(RelativeNavigationFilter, dataclass_fields(
     RelativeNavigationFilter, fixed=("config",), x_m=f8(6), sqrt_p_m=f8(6, 6), pending=Seq(KNOWN_MANEUVER),
     confirmation=RAW_SOLUTION_RUN), fixed=("config",))
+CLOSING_SLOT = Record(ClosingSlot, {name: FLOAT for name in ClosingSlot._fields})
+PAIR = Record(Pair, dataclass_fields(Pair, kind=EnumOf(PairKind), closing=Nullable(CLOSING_SLOT)))
+_PHASE_DATA = {"pair": PAIR, "stale_kind": Nullable(EnumOf(PairKind))}
+
+
+def _phase_record(cls: type) -> Record:
+    """A phase class's record: its floats as annotated, its pair and stale kind as declared above."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    return Record(cls, dataclass_fields(cls, **{name: spec for name, spec in _PHASE_DATA.items() if name in names}))
+
+
+INPLANE_PHASE = ByClass(*(_phase_record(cls) for cls in PHASES))
+"""The in-plane phase: one of the phase classes with its data (taff_fmu/inplane_state.py)."""
 INPLANE = Attrs(InPlaneStateMachine, dataclass_fields(
-    InPlaneStateMachine, state=EnumOf(InPlaneState), guidance=Nullable(CYCLE_GUIDANCE),
-    plan_ade_m=Nullable(floats(2)), closing=Nullable(floats(5)),
+    InPlaneStateMachine, phase=INPLANE_PHASE, cycle=Record(Cycle, dataclass_fields(Cycle)),
+    plan=Record(DuPlan, dataclass_fields(DuPlan, ade_m=Nullable(floats(2)))), latches=Record(Latches, dataclass_fields(Latches)),
+    guidance=Nullable(CYCLE_GUIDANCE),
     drift=Attrs(DriftEstimator, dataclass_fields(DriftEstimator, fixed=("gain", "reference_span_orbits")),
                 fixed=("gain", "reference_span_orbits"))))
-OUTOFPLANE = Attrs(OutOfPlaneStateMachine, dataclass_fields(OutOfPlaneStateMachine, state=EnumOf(OutOfPlaneState)))
+OUTOFPLANE = Attrs(OutOfPlaneStateMachine, dataclass_fields(
+    OutOfPlaneStateMachine, phase=ByClass(*(Record(cls, dataclass_fields(cls)) for cls in OOP_PHASES))))
 OUTPUT = Record(FlightOutput, dataclass_fields(
     FlightOutput, roe_est_m=f8(6), roe_sigma_m=f8(6), cmd_dv_rtn_m_s=floats(3), new_command=Nullable(MANEUVER_COMMAND)))
 

@@ -6,6 +6,7 @@ declared; a declaration out of date makes the state unwritable rather than silen
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -159,6 +160,29 @@ def test_a_slave_refuses_a_state_without_raising_and_stays_as_it_was(name):
         slave._set_fmu_state(state)
         assert "FMU state refused" in slave.log_queue[-1].msg and why in slave.log_queue[-1].msg
         assert slave._get_fmu_state().data == before
+
+
+def test_a_state_of_the_layout_before_the_phases_is_refused_by_its_digest():
+    """tests/data/taff_state_before_phases.bin: the taff slave's state after three steps with its default
+    parameters, in the layout where the in-plane machine was 32 loose fields (a state code, flags, the
+    closing slot as a 5-tuple).  The layout's digest covers the declaration: the state is refused
+    whole, with the reason logged, and the slave goes on as it was."""
+    from taff_fmu.taff_slave import Taff
+
+    data = (Path(__file__).parent / "data" / "taff_state_before_phases.bin").read_bytes()
+    with pytest.raises(StateRefused, match="a state of another taff interface or state declaration"):
+        Taff.STATE.decode(data)
+    slave = Taff(instance_name="taff")
+    slave.exit_initialization_mode()
+    for k in range(3):
+        assert slave.do_step(10.0 * k, 10.0)
+    before = slave._get_fmu_state().data
+    state = Taff._fmu_state_from_bytes(data)
+    assert "digest" in state.refused
+    slave._set_fmu_state(state)
+    assert "FMU state refused" in slave.log_queue[-1].msg
+    assert slave._get_fmu_state().data == before
+    assert slave.do_step(30.0, 10.0)
 
 
 def _plain_slave(name: str):

@@ -17,6 +17,7 @@ from taff_fmu.flight import AprioriManeuver, Flag, NavSolution, TaffFlightSoftwa
 from taff_fmu.observer import RelativeNavigationFilter
 from taff_fmu.roe import DA, DU
 from taff_fmu.safety import min_rn_separation_m
+from taff_fmu.inplane_state import Pair, PairKind, SecondPending
 from taff_fmu.state_machine import ControlContext, InPlaneState, InPlaneStateMachine, StepEvents, pair_blocked
 from taff_fmu.telecommands import Telecommands
 
@@ -117,14 +118,14 @@ def test_filter_lost_between_the_burns_commands_the_planned_second_burn(base):
     loop executes M1 exactly, so the planned burn lands Da on its target."""
     run = fork(base)
     run.truth.impulse(run.t1_s + 60.0, 0, (0.3, 0.0, 0.0))  # 0: the leader
-    planned = run.fsw.inplane.dv2_planned_m_s
+    planned, target = run.fsw.inplane.dv2_planned_m_s, run.fsw.inplane.da_target_m
     advance(run, run.t2_s + 600.0)
     t_issue, out = second_burn(run)
     assert any(o.flags & Flag.FILTER_REINITIALIZED for t, o, _ in run.records if run.t1_s < t < t_issue)
     assert out.flags & Flag.SECOND_PLANNED and not out.filter_converged
     assert out.new_command.epoch_s == pytest.approx(base.t2_s) and out.new_command.dv_rtn_m_s == (0.0, planned, 0.0)
     x_after = next(x for t, _, x in run.records if t > base.t2_s)
-    assert x_after[DA] == pytest.approx(run.fsw.inplane.da_target_m, abs=DA_AIM_TOLERANCE_M)
+    assert x_after[DA] == pytest.approx(target, abs=DA_AIM_TOLERANCE_M)
 
 
 def test_second_burn_under_a_safety_alarm_raised_between_the_burns_is_not_inhibited():
@@ -175,13 +176,19 @@ def test_pair_blocked_by_windows_and_ground_maneuvers():
     assert not pair_blocked(1000.0, 4000.0, windows=(), ground_epochs_s=(399.0, 4001.0), **kw)
 
 
+def _machine_at_second_burn() -> InPlaneStateMachine:
+    """An in-plane machine with M1 commanded at 0 s: M2 due at 2845 s, Da^t -0.3 m, planned as 2 mm/s."""
+    pair = Pair(PairKind.REGULAR, t1_s=0.0, t2_s=2845.0, u1_rad=math.nan, da_target_m=-0.3, dv2_planned_m_s=0.002)
+    return InPlaneStateMachine(phase=SecondPending(pair))
+
+
 def test_uninitialised_filter_still_completes_the_pair():
     """The machine alone: a lost filter (not initialised) at M2's last call gives the planned burn, at
     its epoch, flagged; with control disabled meanwhile, moved by -(n/2)(0 - Da^t) to aim at Da = 0."""
     filt = RelativeNavigationFilter()
     filt.n_rad_s = 2.0 * math.pi / 5690.0
     for enabled, expected in ((True, 0.002), (False, 0.002 - 0.5 * filt.n_rad_s * 0.3)):
-        fsm = InPlaneStateMachine(state=InPlaneState.SECOND_PENDING, t1_s=0.0, t2_s=2845.0, da_target_m=-0.3, dv2_planned_m_s=0.002)
+        fsm = _machine_at_second_burn()
         ctx = ControlContext(t_s=2845.0 - 290.0, estimate_usable=False, fresh_measurement=False, filt=filt, tc=Telecommands(inplane_enabled=enabled), safety_alarm=False, max_dv_m_s=0.05)
         events = StepEvents()
         command = fsm.step(ctx, events, other_busy=False)
@@ -194,7 +201,7 @@ def test_flight_software_completes_the_pair_while_its_filter_is_uninitialised():
     when) a pair is in progress; the command is fed back as a pending maneuver of the filter."""
     fsw = TaffFlightSoftware(telecommands=Telecommands(inplane_enabled=True))
     fsw.filter.n_rad_s = 2.0 * math.pi / 5690.0
-    fsw.inplane = InPlaneStateMachine(state=InPlaneState.SECOND_PENDING, t1_s=0.0, t2_s=2845.0, da_target_m=-0.3, dv2_planned_m_s=0.002)
+    fsw.inplane = _machine_at_second_burn()
     out = fsw.step(2845.0 - 290.0, chaser=NavSolution.missing(), leader=NavSolution.missing())
     assert out.new_command is not None and out.flags & Flag.SECOND_PLANNED and out.cmd_id == 1
     assert [m.epoch_s for m in fsw.filter.pending] == [2845.0]

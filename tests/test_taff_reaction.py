@@ -271,7 +271,8 @@ def test_reaction_answers_execution_errors_only(da_est_m, expected):
     3 sigma, a reaction for 3 m, none beyond REACTION_MAX_DEVIATION_M (15 m: an estimate gone wrong,
     as in the unannounced_maneuver fault, not an execution error) -- then marked answered."""
     from taff_fmu.observer import RelativeNavigationFilter
-    from taff_fmu.state_machine import REACTION_MAX_DEVIATION_M, ControlContext, InPlaneState, InPlaneStateMachine
+    from taff_fmu.inplane_state import DuPlan, WaitCycle
+    from taff_fmu.state_machine import REACTION_MAX_DEVIATION_M, ControlContext, InPlaneStateMachine
 
     assert 3.0 < REACTION_MAX_DEVIATION_M < 40.0
     filt = RelativeNavigationFilter()
@@ -279,7 +280,7 @@ def test_reaction_answers_execution_errors_only(da_est_m, expected):
     filt.x_m = np.array([da_est_m, -150.0, -259.0, 0.0, 500.0, 65.0])
     filt.sqrt_p_m = np.diag([0.2, 0.5, 0.5, 0.5, 0.5, 1.0])
     filt.t_last_external_maneuver_s = 1000.0
-    fsm = InPlaneStateMachine(state=InPlaneState.WAIT_CYCLE, plan_da_m=0.0, plan_t_end_s=1000.0 + 15 * ORBIT_S)
+    fsm = InPlaneStateMachine(phase=WaitCycle(), plan=DuPlan(da_m=0.0, t_end_s=1000.0 + 15 * ORBIT_S))
     ctx = ControlContext(t_s=3000.0, estimate_usable=True, fresh_measurement=True, filt=filt, tc=Telecommands(inplane_enabled=True),
                          safety_alarm=False, max_dv_m_s=0.05)
     assert fsm._reaction_due(ctx, other_busy=False) is expected
@@ -374,12 +375,12 @@ def pair_after(records, t_s):
     return m1, next(c for c in cmds if c.source == "inplane-2" and c.epoch_s > m1.epoch_s)
 
 
-def du_offset_from_line_m(records, fsw, t_s) -> float:
-    """True aDu at t_s minus the regular line of the period in force (m)."""
+def du_offset_from_line_m(records, fsw, t_s, *, t2_s: float) -> float:
+    """True aDu at t_s minus the regular line of the period in force, from the pair's M2 at t2_s (m)."""
     du = next(x[DU] for t, _, x in records if t >= t_s)
     f = fsw.inplane
-    return du - regular_du_line_m(t_s, du_target_m=f.plan_du_target_m, du_excursion_m=f.guidance.du_excursion_m,
-                                  t_start_s=f.t2_s, t_end_s=f.plan_t_end_s)
+    return du - regular_du_line_m(t_s, du_target_m=f.plan.du_target_m, du_excursion_m=f.guidance.du_excursion_m,
+                                  t_start_s=t2_s, t_end_s=f.plan.t_end_s)
 
 
 def test_regular_du_line_runs_from_the_excursion_to_the_target():
@@ -411,8 +412,8 @@ def test_a_pair_after_a_ground_maneuver_is_followed_by_a_return(late_runs):
     assert ret.epoch_s == pytest.approx(m2.epoch_s + RETURN_CHECK_ORBITS * ORBIT_S, abs=30.0)
     assert close.epoch_s == pytest.approx(ret.epoch_s + RETURN_HORIZON_ORBITS * ORBIT_S, abs=1.0)
     assert close.dv_rtn_m_s[1] * ret.dv_rtn_m_s[1] < 0.0
-    assert abs(du_offset_from_line_m(records, fsw, ret.epoch_s)) > RETURN_MIN_DEVIATION_M
-    assert abs(du_offset_from_line_m(records, fsw, close.epoch_s + 60.0)) <= RETURN_MIN_DEVIATION_M
+    assert abs(du_offset_from_line_m(records, fsw, ret.epoch_s, t2_s=m2.epoch_s)) > RETURN_MIN_DEVIATION_M
+    assert abs(du_offset_from_line_m(records, fsw, close.epoch_s + 60.0, t2_s=m2.epoch_s)) <= RETURN_MIN_DEVIATION_M
     assert orphaned_first_burns_of(records, fsw) == 0
 
 
