@@ -26,6 +26,7 @@ from .frames import (
     orbit_averaged_semimajor_axis_m,
     relative_state_in_hill_frame,
     semimajor_axis_m,
+    Vector3,
 )
 from .interface import INTERFACE, Flag
 from .observer import KnownManeuver, ObserverConfig, RelativeNavigationFilter
@@ -136,6 +137,12 @@ _EVENT_FLAGS = tuple(
 
 _FILTER_REINITIALIZED = int(Flag.FILTER_REINITIALIZED)
 """The bit as a plain int, tested at every update."""
+
+
+Geometry = tuple[float, float, float, float]
+"""The chaser's orbit at an update: (u rad, i rad, n rad/s, the orbit-averaged a m)."""
+Relative = tuple[Vector3, Vector3]
+"""The relative state in the chaser's Hill frame: (dr_rtn m, dv_rtn m/s), Eqs. (45)-(46)."""
 
 
 def _event_flags(events: StepEvents) -> int:
@@ -251,26 +258,37 @@ class TaffFlightSoftware:
         chaser_flag, chaser_values = self._solution_flag("chaser", chaser, Flag.CHASER_MISSING, Flag.CHASER_INVALID_VALUES, Flag.CHASER_STALE)
         leader_flag, leader_values = self._solution_flag("leader", leader, Flag.LEADER_MISSING, Flag.LEADER_INVALID_VALUES, Flag.LEADER_STALE)
         flags = chaser_flag | leader_flag
-
         geometry = relative = None
         if chaser_values is not None:
-            r_c, v_c = chaser_values[:3], chaser_values[3:]
-            v_inertial = inertial_velocity_from_ecef(r_c, v_c)
-            rows = hill_frame(r_c, v_inertial)
-            a_osc = semimajor_axis_m(r_c, v_inertial)
-            if leader_values is not None:
-                r_l = leader_values[:3]
-                if math.dist(r_l, r_c) > MAX_SEPARATION_M:
-                    flags |= Flag.INCONSISTENT_PAIR
-                else:
-                    relative = relative_state_in_hill_frame(
-                        rows, n_rad_s=mean_motion_rad_s(a_osc), chaser_r_ecef_m=r_c, chaser_v_ecef_m_s=v_c, leader_r_ecef_m=r_l, leader_v_ecef_m_s=leader_values[3:]
-                    )
-            e_n = rows[2]
-            self._a_mean_m = orbit_averaged_semimajor_axis_m(self._a_mean_m, a_osc, t_s - self._t_geometry_s)
-            self._t_geometry_s = t_s
-            geometry = (argument_of_latitude_rad(r_c, e_n), inclination_rad(e_n), mean_motion_rad_s(self._a_mean_m), self._a_mean_m)
+            pair_flag, geometry, relative = self._geometry(t_s, chaser_values, leader_values)
+            flags |= pair_flag
+        return self._filter_update(t_s, flags, geometry, relative)
 
+    def _geometry(self, t_s: float, chaser_values: tuple[float, ...], leader_values: tuple[float, ...] | None) -> tuple[Flag | int, Geometry, Relative | None]:
+        """From the chaser's solution: the geometry (u, i, n, the orbit-averaged a) and, with the leader's,
+        the relative state in the Hill frame; ``(flags, geometry, relative)``, relative None when the
+        pair is inconsistent (or the leader's solution missing)."""
+        flags = 0
+        relative = None
+        r_c, v_c = chaser_values[:3], chaser_values[3:]
+        v_inertial = inertial_velocity_from_ecef(r_c, v_c)
+        rows = hill_frame(r_c, v_inertial)
+        a_osc = semimajor_axis_m(r_c, v_inertial)
+        if leader_values is not None:
+            r_l = leader_values[:3]
+            if math.dist(r_l, r_c) > MAX_SEPARATION_M:
+                flags = Flag.INCONSISTENT_PAIR
+            else:
+                relative = relative_state_in_hill_frame(
+                    rows, n_rad_s=mean_motion_rad_s(a_osc), chaser_r_ecef_m=r_c, chaser_v_ecef_m_s=v_c, leader_r_ecef_m=r_l, leader_v_ecef_m_s=leader_values[3:]
+                )
+        e_n = rows[2]
+        self._a_mean_m = orbit_averaged_semimajor_axis_m(self._a_mean_m, a_osc, t_s - self._t_geometry_s)
+        self._t_geometry_s = t_s
+        return flags, (argument_of_latitude_rad(r_c, e_n), inclination_rad(e_n), mean_motion_rad_s(self._a_mean_m), self._a_mean_m), relative
+
+    def _filter_update(self, t_s: float, flags: Flag | int, geometry: Geometry | None, relative: Relative | None) -> tuple[Flag | int, bool]:
+        """Filter initialisation (or its loss after too long a propagation), time and measurement updates."""
         f = self.filter
         if f.initialized and t_s - f.t_s > f.config.max_propagation_s:
             f.initialized = False

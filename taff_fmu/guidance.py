@@ -143,6 +143,21 @@ class CycleGuidance:
         return other
 
 
+def _du_law(ade_n: np.ndarray, dphi: float, du_j2: float, *, n_orbits: int, compensate_drift: bool, paper_du_law: bool) -> tuple[float, bool]:
+    """(Du excursion m, J2 in Eq. 43) of the cycle's Du law: the stationary excursion of the pair with the
+    J2 drift in the law; the paper's (Eq. 34 as printed, :func:`plan_cycle`), the J2 drift in the
+    window unless compensating."""
+    if paper_du_law:
+        excursion = du_excursion_maneuver_pair_m(ade_nominal_m=ade_n, phase_drift_rad=dphi)
+        j2_in_law = compensate_drift
+        if not j2_in_law:
+            excursion = excursion + du_j2
+    else:
+        excursion = du_excursion_stationary_m(ade_nominal_m=ade_n, phase_drift_rad=dphi, n_orbits=n_orbits)
+        j2_in_law = True
+    return excursion, j2_in_law
+
+
 def plan_cycle(
     *,
     roe_nominal_m: np.ndarray,
@@ -169,14 +184,7 @@ def plan_cycle(
     dphi = eccentricity_phase_drift_rad(n_rad_s=n_rad_s, a_m=a_m, i_rad=i_rad, period_s=period)
     di_t = inclination_drift_m(adix_m=adi_n[0], n_rad_s=n_rad_s, a_m=a_m, i_rad=i_rad, period_s=period)
     du_j2 = du_drift_j2_m(adix_m=adi_n[0], n_rad_s=n_rad_s, a_m=a_m, i_rad=i_rad, period_s=period)
-    if paper_du_law:
-        excursion = du_excursion_maneuver_pair_m(ade_nominal_m=ade_n, phase_drift_rad=dphi)
-        j2_in_law = compensate_drift
-        if not j2_in_law:
-            excursion = excursion + du_j2
-    else:
-        excursion = du_excursion_stationary_m(ade_nominal_m=ade_n, phase_drift_rad=dphi, n_orbits=n_orbits)
-        j2_in_law = True
+    excursion, j2_in_law = _du_law(ade_n, dphi, du_j2, n_orbits=n_orbits, compensate_drift=compensate_drift, paper_du_law=paper_du_law)
     guidance = CycleGuidance(
         ade_desired_m=desired_eccentricity_vector_m(ade_n, dphi),
         adi_desired_m=desired_inclination_vector_m(adi_n, di_t),

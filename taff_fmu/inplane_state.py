@@ -5,7 +5,7 @@ A phase's class attribute ``code`` is the :class:`~taff_fmu.interface.InPlaneSta
 (``fsm_inplane_state``); ``busy`` says whether the out-of-plane machine must wait.  Three phases
 report 3-5 (a pair, whatever its :class:`PairKind`), three report 6 (a trim, a return check, a
 return's closing trim).  docs/taff.md has the phases and their transitions
-(:data:`taff_fmu.inplane_transitions.TRANSITIONS`).
+(:data:`taff_fmu.transitions.INPLANE_TRANSITIONS`).
 """
 
 from __future__ import annotations

@@ -70,10 +70,29 @@ def joint_square_root_update(
     alpha >= sigma^2 whatever the rounding), or for an innovation that is not a number.
     """
     f = g_rows @ root
-    (a00, a01, a02), (_, a11, a12), (_, _, a22) = (f @ f.T).tolist()
+    w = _innovation_factor((f @ f.T).tolist(), sigma_m)
+    if w is None:
+        return None
+    l00, l10, l20, l11, l21, l22 = w
+    # the normalised sequential innovations y = W^-1 nu, and their gate
+    h0, h1, h2 = (g_rows @ x_m).tolist()
+    y0 = (measured_m[0] - h0) / l00
+    y1 = (measured_m[1] - h1 - l10 * y0) / l11
+    y2 = (measured_m[2] - h2 - l20 * y0 - l21 * y1) / l22
+    gate2 = gate_sigma * gate_sigma
+    if not (y0 * y0 <= gate2 and y1 * y1 <= gate2 and y2 * y2 <= gate2):
+        return None
+    weights, m = _update_weights(w, sigma_m, (y0, y1, y2))
+    sf = root @ f.T
+    return x_m + sf @ weights, root - sf @ (m @ f)
+
+
+def _innovation_factor(ff: list[list[float]], sigma_m: tuple[float, float, float]) -> tuple[float, ...] | None:
+    """W: the lower Cholesky factor of A = F F^T + V^2 (``ff`` = F F^T), as (W00, W10, W20, W11, W21, W22);
+    None when rounding leaves a pivot W_kk^2 below its sigma_k^2 (:func:`joint_square_root_update`)."""
+    (a00, a01, a02), (_, a11, a12), (_, _, a22) = ff
     s0, s1, s2 = sigma_m
     v0, v1, v2 = s0 * s0, s1 * s1, s2 * s2
-    # W: the lower Cholesky factor of A, its pivots checked against sigma^2
     l00 = math.sqrt(a00 + v0)
     l10, l20 = a01 / l00, a02 / l00
     d1 = a11 + v1 - l10 * l10
@@ -84,16 +103,14 @@ def joint_square_root_update(
     d2 = a22 + v2 - l20 * l20 - l21 * l21
     if not d2 >= v2:
         return None
-    l22 = math.sqrt(d2)
-    # the normalised sequential innovations y = W^-1 nu, and their gate
-    h0, h1, h2 = (g_rows @ x_m).tolist()
-    y0 = (measured_m[0] - h0) / l00
-    y1 = (measured_m[1] - h1 - l10 * y0) / l11
-    y2 = (measured_m[2] - h2 - l20 * y0 - l21 * y1) / l22
-    gate2 = gate_sigma * gate_sigma
-    if not (y0 * y0 <= gate2 and y1 * y1 <= gate2 and y2 * y2 <= gate2):
-        return None
-    # W^-T y and M = W^-T (W + V)^-1, from the two inverses (lower triangular)
+    return l00, l10, l20, l11, l21, math.sqrt(d2)
+
+
+def _update_weights(w: tuple[float, ...], sigma_m: tuple[float, float, float], y: tuple[float, float, float]) -> tuple[tuple[float, float, float], np.ndarray]:
+    """W^-T y and M = W^-T (W + V)^-1 of :func:`joint_square_root_update`, from the two inverses (lower triangular)."""
+    l00, l10, l20, l11, l21, l22 = w
+    s0, s1, s2 = sigma_m
+    y0, y1, y2 = y
     w00, w10, w20, w11, w21, w22 = lower_triangular_inverse_3x3(l00, l10, l20, l11, l21, l22)
     b00, b10, b20, b11, b21, b22 = lower_triangular_inverse_3x3(l00 + s0, l10, l20, l11 + s1, l21, l22 + s2)
     weights = (w00 * y0 + w10 * y1 + w20 * y2, w11 * y1 + w21 * y2, w22 * y2)
@@ -102,8 +119,7 @@ def joint_square_root_update(
         (w11 * b10 + w21 * b20, w11 * b11 + w21 * b21, w21 * b22),
         (w22 * b20, w22 * b21, w22 * b22),
     ))
-    sf = root @ f.T
-    return x_m + sf @ weights, root - sf @ (m @ f)
+    return weights, m
 
 
 @dataclass(frozen=True)
