@@ -13,7 +13,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, replace
-from typing import ClassVar, NamedTuple
+from typing import NamedTuple
 
 from .interface import InPlaneState
 
@@ -113,77 +113,69 @@ class Latches:
 
 
 # -- the phases ------------------------------------------------------------------------------------
-@dataclass(frozen=True)
+def phase(code: enum.IntEnum, *, busy: bool):
+    """A phase class: a frozen dataclass of its data, with class attributes ``code`` (the output) and
+    ``busy`` (the other machine waits while it is active)."""
+    def make(cls: type) -> type:
+        cls.code, cls.busy = code, busy
+        return dataclass(frozen=True)(cls)
+    return make
+
+
+@phase(InPlaneState.OFF, busy=False)
 class Off:
     """State 0: in-plane control disabled, or the estimate not usable."""
 
-    code: ClassVar[InPlaneState] = InPlaneState.OFF
-    busy: ClassVar[bool] = False
     stale_kind: PairKind | None = None
     """A reaction or closing pair disabled before it completed: its kind stays until a plan is made
     (state 2), and no reaction is planned until then."""
 
 
-@dataclass(frozen=True)
+@phase(InPlaneState.WAIT_CYCLE, busy=False)
 class WaitCycle:
     """State 1: waiting for the next control cycle."""
 
-    code: ClassVar[InPlaneState] = InPlaneState.WAIT_CYCLE
-    busy: ClassVar[bool] = False
 
-
-@dataclass(frozen=True)
+@phase(InPlaneState.PLAN, busy=False)
 class Plan:
     """State 2: the cycle's pair is to be planned (when the out-of-plane machine is idle)."""
 
-    code: ClassVar[InPlaneState] = InPlaneState.PLAN
-    busy: ClassVar[bool] = False
     stale_kind: PairKind | None = None
     """As :attr:`Off.stale_kind`."""
 
 
-@dataclass(frozen=True)
+@phase(InPlaneState.FIRST_PENDING, busy=True)
 class FirstPending:
     """State 3: the pair is planned, its first maneuver not yet commanded."""
 
-    code: ClassVar[InPlaneState] = InPlaneState.FIRST_PENDING
-    busy: ClassVar[bool] = True
     pair: Pair
 
 
-@dataclass(frozen=True)
+@phase(InPlaneState.SECOND_PENDING, busy=True)
 class SecondPending:
     """State 4: M1 commanded, M2 to be commanded whatever happens (protected)."""
 
-    code: ClassVar[InPlaneState] = InPlaneState.SECOND_PENDING
-    busy: ClassVar[bool] = True
     pair: Pair
 
 
-@dataclass(frozen=True)
+@phase(InPlaneState.COMPLETE, busy=True)
 class Complete:
     """State 5: M2 commanded, waiting for its epoch."""
 
-    code: ClassVar[InPlaneState] = InPlaneState.COMPLETE
-    busy: ClassVar[bool] = True
     pair: Pair
 
 
-@dataclass(frozen=True)
+@phase(InPlaneState.TRIM_PENDING, busy=True)
 class TrimPending:
     """State 6: a mid-period trim (or a trim one orbit after a ground maneuver) is pending."""
 
-    code: ClassVar[InPlaneState] = InPlaneState.TRIM_PENDING
-    busy: ClassVar[bool] = True
     t_trim_s: float
 
 
-@dataclass(frozen=True)
+@phase(InPlaneState.TRIM_PENDING, busy=True)
 class ReturnCheck:
     """State 6: Du's offset from the regular line is checked at ``t_check_s`` (half an orbit after M2)."""
 
-    code: ClassVar[InPlaneState] = InPlaneState.TRIM_PENDING
-    busy: ClassVar[bool] = True
     t_check_s: float
     t2_s: float
     """Epoch of the pair's M2: the start of the regular line (s)."""
@@ -191,12 +183,10 @@ class ReturnCheck:
     """The regular trim the check gives way to when no return is needed (s); NaN: none."""
 
 
-@dataclass(frozen=True)
+@phase(InPlaneState.TRIM_PENDING, busy=True)
 class ReturnClosing:
     """State 6: a return's closing trim, commanded whatever the estimate and the telecommands (protected)."""
 
-    code: ClassVar[InPlaneState] = InPlaneState.TRIM_PENDING
-    busy: ClassVar[bool] = True
     t_close_s: float
     return_dv_t_m_s: float
     """Along-track size of the return's first trim (m/s): its opposite is the closing trim's fallback."""

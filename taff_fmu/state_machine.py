@@ -1,9 +1,11 @@
 """Finite state machines of the in-plane and out-of-plane control sequences (Fig. 5).
 
-The paper gives the GRAFCET chart without its text; the states, actions and transitions
-below are this implementation's definition (docs/taff.md has the same tables).  A state's
-action runs at every 10 s update while the state is active; a transition fires only from the
-active state.
+The paper gives the GRAFCET chart without its text; the phases (:mod:`taff_fmu.inplane_state`,
+and the out-of-plane ones below) and the transitions (:mod:`taff_fmu.transitions`, whose rows
+docs/taff.md's state tables and diagrams are generated from) are this implementation's
+definition.  A phase's action runs at every 10 s update while it is active; a transition fires
+only from the active phase.  Each machine runs by one dispatch (``match`` on its phase); the
+planners are pure functions (:mod:`taff_fmu.inplane_planning`).
 
 A pair of along-track burns is one maneuver: the first (M1) raises Da by metres (Eq. 29) and
 only the second (M2, Eq. 44) takes it back; an M1 left alone makes Du drift by 3 pi Da per
@@ -14,39 +16,17 @@ is disabled by telecommand, and the states that need the estimate (PLAN, FIRST_P
 TRIM_PENDING, out-of-plane PENDING) abort to OFF when it is not usable -- no pair, trim or
 cross-track maneuver is ever started from such an estimate.
 
-In-plane (Eqs. 19-22, 29-31, 34-38, 43-44):
-
-| state | name           | action                                                        | transition to next                     |
-|-------|----------------|---------------------------------------------------------------|----------------------------------------|
-| 0     | OFF            | none                                                          | enabled and estimate usable -> 2       |
-| 0-3, 6 | (reaction)    | armed by an applied ground maneuver or a start of the filter (tc_ground_reaction) | abs(Da - Da_plan) > 3 sigma_Da, fresh usable data, no regular M1 since: reaction pair, M1 one lead time ahead (Eq. 44 aimed at Da_plan), M2 half an orbit later (Eq. 19 to the next regular M1) -> 3 |
-| 1     | WAIT_CYCLE     | (option, N >= 6, with the reaction) a cycle due less than 4 orbits after an announced ground maneuver starts 1.5 orbits and two lead times before it | t >= start of next control cycle -> 2  |
-| 2     | PLAN           | guidance; u_M1 (Eq. 30); t_M1, t_M2 moved by whole orbits until [t_M1, t_M2] meets no exclusion window and [t_M1 - lead, t_M2] holds no announced ground maneuver | plan made -> 3 |
-| 3     | FIRST_PENDING  | the same check against windows and ground maneuvers announced since | t >= t_M1 - lead, fresh usable data, both burns (M1 and the planned M2, Eq. 29) within the gate: command M1 -> 4 |
-| 4     | SECOND_PENDING | M2's slot moved by whole orbits out of an exclusion window set since (Da^t re-aimed, Eq. 19) | t >= t_M2 - lead and fresh usable data, or t >= t_M2 - lead/2 whatever the data: command M2 (Eq. 44 from the estimate predicted to t_M2; the planned Eq. 29 burn if the filter was lost or Eq. 44 exceeds the gate) -> 5 |
-| 5     | COMPLETE       | wait for M2 to be executed                                    | t > t_M2 -> 1 (-> 6 with the mid-period trim); after a reaction pair -> 3 (closing pair, then -> 1 as scheduled) or -> 2 (restart) |
-| 6     | TRIM_PENDING   | (option, beyond the paper) wait for the next trim: the rest of the period split among max(1, (T - pi/n) / 5 orbits) trims, or one orbit after a ground maneuver (from 1); at N >= 6 first the return check, half an orbit after M2 | t >= t_trim - lead and fresh data: command the trim -> 6 (next trim) or 1; the check: Du off the regular line beyond RETURN_MIN_DEVIATION_M: the return trim, its closing trim one orbit later (commanded whatever the estimate and telecommands, as M2) -> 6 or 1 |
-
-SECOND_PENDING and a return's closing trim ignore "not usable" and a telecommand disabling in-plane control (the machine
-goes to OFF after M2 is commanded); under a passive-safety alarm (Eq. 56) M2 is not inhibited:
-the pair was admitted as a whole (M1 and its planned M2 together must not lower the Eq. 56
-separation) and the along-track drift an M1 alone leaves is the hazard (docs/taff.md).
-
-Out-of-plane (Eqs. 21-22, 25):
-
-| state | name     | action                                                  | transition                                   |
-|-------|----------|---------------------------------------------------------|----------------------------------------------|
-| 0     | OFF      | none                                                    | enabled and estimate usable -> 1             |
-| 1     | MONITOR  | compare Di with Di^man                                  | |dDi| > tolerance, in-plane idle -> 2       |
-| 2     | PENDING  | wait                                                    | t >= t_M - lead: command (Eq. 25) -> 3       |
-| 3     | COMPLETE | wait one orbit after the maneuver for the filter        | t > t_M + one orbit -> 1                     |
+SECOND_PENDING and a return's closing trim ignore "not usable" and a telecommand disabling in-plane
+control (the machine goes to OFF after M2 is commanded); under a passive-safety alarm (Eq. 56) M2
+is not inhibited: the pair was admitted as a whole (M1 and its planned M2 together must not lower
+the Eq. 56 separation) and the along-track drift an M1 alone leaves is the hazard (docs/taff.md).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import ClassVar, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -54,12 +34,12 @@ from .control import out_of_plane_maneuver
 from .drift import DriftEstimator
 from .guidance import CycleGuidance, plan_cycle
 from .inplane_planning import (MAX_DELAY_ORBITS, REACTION_HORIZON_MIN_ORBITS, DriftModel, Due, Gate, ade_after_along_track_burns_m,
-                               burns_worsen_safety, closing_pair_slot, da_for_du_target_m, delay_by_orbits, expected_ade_m, gate,
+                               burns_worsen_safety, da_for_du_target_m, delay_by_orbits, expected_ade_m, gate,
                                in_exclusion_window, lead_time, next_epoch_at_latitude_mod_pi_s, next_epoch_at_latitude_s, pair_blocked,
                                pair_burns, pair_clear, past_window, points_clear, reaction_burns, regular_du_line_m, regular_first_slot,
                                second_burn, trim_for_du, within_size_limit)
-from .inplane_state import (PHASES, ClosingSlot, Complete, Cycle, DuPlan, FirstPending, Latches, Off, Pair, PairKind, Phase, Plan,
-                            ReturnCheck, ReturnClosing, SecondPending, TrimPending, WaitCycle, trim_epoch_s)
+from .inplane_state import (PHASES, Complete, Cycle, DuPlan, FirstPending, Latches, Off, Pair, PairKind, Phase, Plan,
+                            ReturnCheck, ReturnClosing, SecondPending, TrimPending, WaitCycle, phase, trim_epoch_s)
 from .interface import InPlaneState, OutOfPlaneState
 from .observer import RelativeNavigationFilter
 from .roe import DA, DEX, DEY, DIX, DIY, DU
@@ -182,6 +162,13 @@ def da_deviation_significant(*, da_est_m: float, da_plan_m: float, sigma_da_m: f
     return abs(da_est_m - da_plan_m) > k_sigma * sigma_da_m
 
 
+def cycle_guidance(ctx: ControlContext, *, da_rate_m_s: float = 0.0, compensate_drift: bool = False, paper_du_law: bool = False) -> CycleGuidance:
+    """The guidance of a control cycle from the telecommands and the filter's orbit (:func:`plan_cycle`, Eqs. 20-22, 31, 34-38)."""
+    f = ctx.filt
+    return plan_cycle(roe_nominal_m=np.asarray(ctx.tc.roe_nominal_m, dtype=float), n_orbits=ctx.tc.control_period_orbits, n_rad_s=f.n_rad_s,
+                      a_m=f.a_m, i_rad=f.i_rad, da_rate_m_s=da_rate_m_s, compensate_drift=compensate_drift, paper_du_law=paper_du_law)
+
+
 def _command(epoch_s: float, dv: np.ndarray, source: str) -> ManeuverCommand:
     return ManeuverCommand(epoch_s, (float(dv[0]), float(dv[1]), float(dv[2])), source)
 
@@ -222,8 +209,21 @@ def _stale_kind(phase: Phase) -> PairKind | None:
     return None
 
 
+class _Phased:
+    """What a machine with a ``phase`` reports: ``state``, the phase's output code (``fsm_inplane_state``,
+    ``fsm_outofplane_state``), and ``busy`` (the other machine waits)."""
+
+    @property
+    def state(self) -> InPlaneState | OutOfPlaneState:
+        return self.phase.code
+
+    @property
+    def busy(self) -> bool:
+        return self.phase.busy
+
+
 @dataclass
-class InPlaneStateMachine:
+class InPlaneStateMachine(_Phased):
     """In-plane control sequence: a pair of along-track maneuvers per control period.
 
     Its phase (:mod:`taff_fmu.inplane_state`) carries the data of the step it is in; the cycle's
@@ -240,16 +240,7 @@ class InPlaneStateMachine:
     drift: DriftEstimator = field(default_factory=DriftEstimator)
     """On-board estimate of the slow drift of Da (differential drag), fed the Du residual of each cycle."""
 
-    # -- what the outputs and the tests read ------------------------------------------------------
-    @property
-    def state(self) -> InPlaneState:
-        """The output code of the phase (``fsm_inplane_state``)."""
-        return self.phase.code
-
-    @property
-    def busy(self) -> bool:
-        return self.phase.busy
-
+    # -- what the outputs and the tests read (and ``state``, ``busy``) ----------------------------------
     @property
     def pair(self) -> Pair | None:
         """The pair planned or in progress (states 3-5), else None."""
@@ -292,17 +283,7 @@ class InPlaneStateMachine:
         return DriftModel(self.guidance, self.da_drift_rate_m_s, ctx.filt.n_rad_s)
 
     def _guidance(self, ctx: ControlContext) -> CycleGuidance:
-        f = ctx.filt
-        return plan_cycle(
-            roe_nominal_m=np.asarray(ctx.tc.roe_nominal_m, dtype=float),
-            n_orbits=ctx.tc.control_period_orbits,
-            n_rad_s=f.n_rad_s,
-            a_m=f.a_m,
-            i_rad=f.i_rad,
-            da_rate_m_s=self.da_drift_rate_m_s,
-            compensate_drift=ctx.tc.drift_compensation,
-            paper_du_law=ctx.tc.paper_du_law,
-        )
+        return cycle_guidance(ctx, da_rate_m_s=self.da_drift_rate_m_s, compensate_drift=ctx.tc.drift_compensation, paper_du_law=ctx.tc.paper_du_law)
 
     # -- the dispatch ------------------------------------------------------------------------------------
     def step(self, ctx: ControlContext, events: StepEvents, *, other_busy: bool) -> ManeuverCommand | None:
@@ -772,38 +753,28 @@ class InPlaneStateMachine:
 
 
 # -- the out-of-plane machine -------------------------------------------------------------------------
-@dataclass(frozen=True)
+@phase(OutOfPlaneState.OFF, busy=False)
 class OopOff:
     """Out-of-plane state 0: disabled, or no usable estimate yet."""
 
-    code: ClassVar[OutOfPlaneState] = OutOfPlaneState.OFF
-    busy: ClassVar[bool] = False
 
-
-@dataclass(frozen=True)
+@phase(OutOfPlaneState.MONITOR, busy=False)
 class Monitor:
     """Out-of-plane state 1: Di compared with Di^man at every update."""
 
-    code: ClassVar[OutOfPlaneState] = OutOfPlaneState.MONITOR
-    busy: ClassVar[bool] = False
 
-
-@dataclass(frozen=True)
+@phase(OutOfPlaneState.PENDING, busy=True)
 class OopPending:
     """Out-of-plane state 2: the cross-track maneuver planned at u_M (Eq. 25)."""
 
-    code: ClassVar[OutOfPlaneState] = OutOfPlaneState.PENDING
-    busy: ClassVar[bool] = True
     t_m_s: float
     u_m_rad: float
 
 
-@dataclass(frozen=True)
+@phase(OutOfPlaneState.COMPLETE, busy=True)
 class OopComplete:
     """Out-of-plane state 3: commanded; the filter takes it in for an orbit after its epoch."""
 
-    code: ClassVar[OutOfPlaneState] = OutOfPlaneState.COMPLETE
-    busy: ClassVar[bool] = True
     t_m_s: float
 
 
@@ -812,30 +783,14 @@ OOP_PHASES: tuple[type, ...] = (OopOff, Monitor, OopPending, OopComplete)
 
 
 @dataclass
-class OutOfPlaneStateMachine:
+class OutOfPlaneStateMachine(_Phased):
     """Out-of-plane control: one cross-track maneuver when Di leaves its tolerance (Eq. 25)."""
 
     phase: OopPhase = field(default_factory=OopOff)
 
-    @property
-    def state(self) -> OutOfPlaneState:
-        """The output code of the phase (``fsm_outofplane_state``)."""
-        return self.phase.code
-
-    @property
-    def busy(self) -> bool:
-        return self.phase.busy
-
     def _correction_m(self, ctx: ControlContext, x: np.ndarray) -> np.ndarray:
-        f = ctx.filt
-        g = plan_cycle(
-            roe_nominal_m=np.asarray(ctx.tc.roe_nominal_m, dtype=float),
-            n_orbits=ctx.tc.control_period_orbits,
-            n_rad_s=f.n_rad_s,
-            a_m=f.a_m,
-            i_rad=f.i_rad,
-        )
-        return g.adi_desired_m - np.array((x[DIX], x[DIY]))
+        """dDi = Di^man - Di of the state x, Di^man of the cycle's guidance (Eqs. 21-22) (m)."""
+        return cycle_guidance(ctx).adi_desired_m - np.array((x[DIX], x[DIY]))
 
     def step(self, ctx: ControlContext, events: StepEvents, *, other_busy: bool) -> ManeuverCommand | None:
         """One update: disabled -> 0; a pending maneuver without a usable estimate aborts to 0; else the phase's action."""

@@ -21,6 +21,10 @@ that does not read the run plan).
 864 steps, with a ground maneuver and an ISL outage pulled into it so that the a-priori inputs
 and the invalid-leader path are exercised) and its time series, the reference that the external
 hosts replay into taff.fmu (tests/test_external_host.py, tests/test_native_hosts.py).
+
+In the closed-loop tests of the state machines (:data:`RECORDED_MODULES`) every transition the
+machines take is recorded (tests/transition_recorder.py); a module whose loops took one that
+taff_fmu/transitions.py does not declare fails at its teardown, naming it.
 """
 
 from __future__ import annotations
@@ -119,6 +123,24 @@ def recorded_taff_run(tmp_path_factory):
         rows = list(csv.DictReader(f))
     assert len(rows) == scenario.steps
     return scenario, csv_path, rows
+
+
+RECORDED_MODULES = ("test_taff_reaction", "test_taff_pairs", "test_taff_fsm", "test_taff_state")
+"""The test modules whose closed loops have their state machines' transitions checked against the rows."""
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _declared_transitions(request):
+    """In :data:`RECORDED_MODULES`: record the machines' transitions over the module, check them at its end."""
+    if request.module.__name__.rsplit(".", 1)[-1] not in RECORDED_MODULES:
+        yield None
+        return
+    from transition_recorder import TransitionRecorder
+
+    with TransitionRecorder() as recorder:
+        yield recorder
+    undeclared = recorder.undeclared()
+    assert not undeclared, f"transitions taken in {request.module.__name__} that taff_fmu/transitions.py does not declare: {undeclared}"
 
 
 # --------------------------------------------------------------------------- test tiers
