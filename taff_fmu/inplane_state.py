@@ -126,10 +126,6 @@ def phase(code: enum.IntEnum, *, busy: bool):
 class Off:
     """State 0: in-plane control disabled, or the estimate not usable."""
 
-    stale_kind: PairKind | None = None
-    """A reaction or closing pair disabled before it completed: its kind stays until a plan is made
-    (state 2), and no reaction is planned until then."""
-
 
 @phase(InPlaneState.WAIT_CYCLE, busy=False)
 class WaitCycle:
@@ -139,9 +135,6 @@ class WaitCycle:
 @phase(InPlaneState.PLAN, busy=False)
 class Plan:
     """State 2: the cycle's pair is to be planned (when the out-of-plane machine is idle)."""
-
-    stale_kind: PairKind | None = None
-    """As :attr:`Off.stale_kind`."""
 
 
 @phase(InPlaneState.FIRST_PENDING, busy=True)

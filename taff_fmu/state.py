@@ -38,11 +38,11 @@ FILTER = Attrs(RelativeNavigationFilter, dataclass_fields(
     confirmation=RAW_SOLUTION_RUN), fixed=("config",))
 CLOSING_SLOT = Record(ClosingSlot, {name: FLOAT for name in ClosingSlot._fields})
 PAIR = Record(Pair, dataclass_fields(Pair, kind=EnumOf(PairKind), closing=Nullable(CLOSING_SLOT)))
-_PHASE_DATA = {"pair": PAIR, "stale_kind": Nullable(EnumOf(PairKind))}
+_PHASE_DATA = {"pair": PAIR}
 
 
 def _phase_record(cls: type) -> Record:
-    """A phase class's record: its floats as annotated, its pair and stale kind as declared above."""
+    """A phase class's record: its floats as annotated, its pair as declared above."""
     names = {f.name for f in dataclasses.fields(cls)}
     return Record(cls, dataclass_fields(cls, **{name: spec for name, spec in _PHASE_DATA.items() if name in names}))
 

@@ -199,16 +199,6 @@ _REACTION_FROM = (Off, WaitCycle, Plan, FirstPending, TrimPending, ReturnCheck)
 """Phases a reaction pair may replace (no pair of either kind in progress)."""
 
 
-def _stale_kind(phase: Phase) -> PairKind | None:
-    """The kind of a reaction or closing pair a disabled machine leaves behind (:attr:`Off.stale_kind`)."""
-    match phase:
-        case Off(stale_kind=kind) | Plan(stale_kind=kind):
-            return kind
-        case FirstPending(pair=pair) | Complete(pair=pair) if pair.kind is not PairKind.REGULAR:
-            return pair.kind
-    return None
-
-
 class _Phased:
     """What a machine with a ``phase`` reports: ``state``, the phase's output code (``fsm_inplane_state``,
     ``fsm_outofplane_state``), and ``busy`` (the other machine waits)."""
@@ -294,8 +284,8 @@ class InPlaneStateMachine(_Phased):
             return self._complete_pair(ctx, events, phase.pair)  # whatever the estimate and the telecommands
         if isinstance(phase, ReturnClosing):
             return self._close_return(ctx, events, phase)  # whatever the estimate and the telecommands
-        if not ctx.tc.inplane_enabled:
-            self.phase = Off(_stale_kind(phase))
+        if not ctx.tc.inplane_enabled:  # a reaction (and its horizon for the next plan) ends here too
+            self.phase, self.cycle = Off(), replace(self.cycle, m1_earliest_s=-math.inf)
             return None
         if isinstance(phase, _NEED_ESTIMATE) and not ctx.estimate_usable:
             events.aborted = True
@@ -307,9 +297,9 @@ class InPlaneStateMachine(_Phased):
         if isinstance(phase, (WaitCycle, TrimPending, ReturnCheck)) and ctx.tc.midcycle_trim:
             self._advance_before_ground_maneuver(ctx)
         match self.phase:
-            case Off(stale_kind=kind):
+            case Off():
                 if ctx.estimate_usable:
-                    self.phase = Plan(kind)
+                    self.phase = Plan()
             case WaitCycle():
                 self._wait_cycle(ctx)
             case Plan():
@@ -433,12 +423,12 @@ class InPlaneStateMachine(_Phased):
     def _reaction_due(self, ctx: ControlContext, *, other_busy: bool) -> bool:
         """States 0-3, 6 -> reaction: a ground maneuver (or start of the filter) not yet answered by a pair,
         a usable estimate with fresh data, and a Da deviation from the plan beyond the noise
-        (:func:`da_deviation_significant`).  No pair of either kind is in progress (states 4-5), none
-        planned nor left behind by a disabled machine."""
+        (:func:`da_deviation_significant`).  No pair of either kind is in progress (states 4-5), nor
+        a reaction or closing pair planned."""
         if not ctx.tc.ground_reaction or other_busy or not (ctx.estimate_usable and ctx.fresh_measurement):
             return False
         phase = self.phase
-        if not isinstance(phase, _REACTION_FROM) or _stale_kind(phase) is not None:
+        if not isinstance(phase, _REACTION_FROM) or (isinstance(phase, FirstPending) and phase.pair.kind is not PairKind.REGULAR):
             return False
         if not self._event_epoch_s(ctx) > self.latches.reaction_handled_s:
             return False

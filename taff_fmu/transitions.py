@@ -38,11 +38,11 @@ class Transition:
 
 INPLANE_TRANSITIONS: tuple[Transition, ...] = (
     Transition(IDLE + ("FirstPending", "Complete") + TRIMS, "in-plane control disabled by telecommand (a reaction or closing "
-               "pair's kind stays, `Off.stale_kind`, until a plan is made)", "step", ("Off",)),
+               "pair ends, and with it the reaction's horizon for the next plan)", "step", ("Off",)),
     Transition(("Plan", "FirstPending") + TRIMS, "the estimate not usable", "step", ("Off",), ("aborted",)),
     Transition(IDLE + ("FirstPending",) + TRIMS, "`tc_ground_reaction`; a ground maneuver (or a start of the filter) not yet "
                "answered, fresh usable data, abs(Da - Da_plan) > 3 sigma_Da and at most 15 m, at N > 5 at least 3.5 orbits of the "
-               "plan left; no reaction or closing pair planned or left stale; out-of-plane idle: the reaction pair, M1 a lead time "
+               "plan left; no reaction or closing pair planned; out-of-plane idle: the reaction pair, M1 a lead time "
                "(and a step) ahead, M2 half an orbit later", "_plan_reaction", ("FirstPending",), ("reaction_planned",)),
     Transition(("Off",), "the estimate usable", "step", ("Plan",)),
     Transition(("WaitCycle",), "t >= start of the next cycle (-> Off without a usable estimate)", "_wait_cycle", ("Plan", "Off")),

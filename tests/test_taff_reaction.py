@@ -287,6 +287,32 @@ def test_reaction_answers_execution_errors_only(da_est_m, expected):
     assert (fsm.reaction_handled_s == 1000.0) is (da_est_m == 40.0)
 
 
+
+def test_issue_32_in_plane_control_disabled_during_a_reaction_pair_leaves_nothing_behind():
+    """Issue 32: disabled while a reaction pair waits for its M2's epoch (state 5), the machine goes to 0
+    and, re-enabled, answers the next ground maneuver's deviation at once (as the trigger test's 3 m)
+    and plans its next regular pair without the reaction's horizon: the pair ended with the control."""
+    from taff_fmu.observer import RelativeNavigationFilter
+    from taff_fmu.inplane_state import Complete, Cycle, DuPlan, FirstPending, Off, Pair, PairKind
+    from taff_fmu.state_machine import ControlContext, InPlaneStateMachine, StepEvents
+
+    filt = RelativeNavigationFilter()
+    filt.initialized, filt.n_rad_s = True, N_RAD_S
+    filt.x_m = np.array([3.0, -150.0, -259.0, 0.0, 500.0, 65.0])
+    filt.sqrt_p_m = np.diag([0.2, 0.5, 0.5, 0.5, 0.5, 1.0])
+    filt.t_last_external_maneuver_s = 1000.0
+    reaction = Pair(PairKind.REACTION, t1_s=-ORBIT_S, t2_s=-0.5 * ORBIT_S, u1_rad=0.0, da_target_m=0.0, dv2_planned_m_s=0.0)
+    fsm = InPlaneStateMachine(phase=Complete(reaction), cycle=Cycle(m1_earliest_s=2.0 * ORBIT_S),
+                              plan=DuPlan(da_m=0.0, t_end_s=1000.0 + 15 * ORBIT_S))
+    for t_s, enabled in ((2990.0, False), (3000.0, True)):
+        ctx = ControlContext(t_s=t_s, estimate_usable=True, fresh_measurement=True, filt=filt,
+                             tc=Telecommands(inplane_enabled=enabled), safety_alarm=False, max_dv_m_s=0.05)
+        events = StepEvents()
+        fsm.step(ctx, events, other_busy=False)
+        if not enabled:
+            assert isinstance(fsm.phase, Off) and fsm.cycle.m1_earliest_s == -math.inf
+    assert events.reaction_planned and isinstance(fsm.phase, FirstPending) and fsm.phase.pair.kind is PairKind.REACTION
+
 # -- the acquisition: the filter's first start arms the reaction -------------------------------
 ACQUISITION_DA_M = 8.0
 """Initial Da offset of the acquisition runs (m): 1.6 sigma of the Monte Carlo's 5 m dispersion."""

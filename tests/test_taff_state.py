@@ -40,7 +40,7 @@ def _schedule(t_s: float, tc: Telecommands) -> Telecommands:
 def _inputs_and_outputs(n_orbits: int, hours: float):
     """The closed loop through a ground maneuver (2 mm/s execution error), Di 30 m off nominal (an
     out-of-plane maneuver), with the telecommands of :func:`_schedule`: each update's inputs and
-    output, and the phases (the in-plane one with its pair's or stale kind, the out-of-plane one)."""
+    output, and the phases (the in-plane one with its pair's kind, the out-of-plane one)."""
     t_ground = 3.2 * ORBIT_S
     truth = secular_formation(roe0_m=NOMINAL_ROE_M[:4] + (NOMINAL_ROE_M[4] + 30.0, NOMINAL_ROE_M[5]), mean_anomaly_rad=0.3, leader_e=LEADER_E)
     truth.impulse(t_ground, 0, (0.0, GROUND_DV_M_S, 0.0))
@@ -62,7 +62,7 @@ def _inputs_and_outputs(n_orbits: int, hours: float):
         run_flight(fsw, truth, steps=1, rng=rng, tc=_schedule(10.0 * k, base), start_step=k, apriori=apriori)
         outputs.append(repr(fsw.snapshot()))
         phase = fsw.inplane.phase
-        kind = phase.pair.kind if hasattr(phase, "pair") else getattr(phase, "stale_kind", None)
+        kind = phase.pair.kind if hasattr(phase, "pair") else None
         phases.append((type(phase), kind, type(fsw.outofplane.phase)))
     del fsw.step
     return inputs, outputs, phases, fsw
@@ -101,14 +101,3 @@ def test_the_state_taken_in_every_phase_continues_bit_for_bit(recorded):
         continued, _ = _replayed(inputs, k + 1, k + 1 + N_AFTER, fresh)
         assert continued == outputs[k + 1:k + 1 + N_AFTER], f"state taken in {phases[k]} at update {k}"
 
-
-def test_a_stale_pair_kind_of_the_disable_path_is_kept_by_the_state():
-    """Off and Plan carry the kind of a reaction or closing pair disabled before it completed
-    (it keeps the reaction off until a plan is made): the state keeps it."""
-    from taff_fmu.inplane_state import Off, PairKind, Plan
-
-    for phase in (Off(PairKind.REACTION), Plan(PairKind.CLOSING), Off()):
-        fsw = TaffFlightSoftware()
-        fsw.inplane.phase = phase
-        tree = decode_tree(encode_tree(FLIGHT_SOFTWARE.dump(fsw, "model")))
-        assert FLIGHT_SOFTWARE.restore(TaffFlightSoftware(), tree, "model").inplane.phase == phase
