@@ -5,8 +5,8 @@ then commits.  Nothing here changes an object it is given.
 Two policies serve every phase:
 
 - :func:`delay_by_orbits`: delay epochs by whole orbits (the same orbit locations, Eq. 30) until
-  they are clear; the pairs (and the out-of-plane maneuver, the return's closing trim) give up
-  after :data:`MAX_DELAY_ORBITS`, M2 never does, a trim is dropped at once (``max_orbits=0``);
+  they are clear; the pairs (and the out-of-plane maneuver) give up after :data:`MAX_DELAY_ORBITS`,
+  M2 and a return's closing trim never do, a trim is dropped at once (``max_orbits=0``);
 - :func:`lead_time`: a command is due from the lead time before its epoch on ready data; past its
   last call it is missed (M1, a trim, the out-of-plane maneuver) or commanded anyway (M2, a
   return's closing trim).

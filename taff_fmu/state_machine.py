@@ -698,7 +698,7 @@ class InPlaneStateMachine(_Phased):
 
     def _close_return(self, ctx: ControlContext, events: StepEvents, closing: ReturnClosing) -> ManeuverCommand | None:
         """State 6 -> 6 or 1: the closing trim of a return, like M2 commanded whatever happens: moved by
-        whole orbits out of an exclusion window set since (commanded in it past MAX_DELAY_ORBITS); on
+        whole orbits past an exclusion window set since (never giving up, as M2's slot); on
         fresh usable data the regular trim's re-aim of Du at the period's target; from the prediction
         when the data stay stale until half the lead time is left; the opposite of the first trim (Da
         back where the pair left it) when in-plane control was disabled, the filter is not initialised
@@ -709,9 +709,10 @@ class InPlaneStateMachine(_Phased):
                         last_call_fraction=SECOND_LAST_CALL_LEAD_FRACTION, anyway=True)
         if due is Due.EARLY:
             return None
-        moved = delay_by_orbits((t_close,), orbit_s=TWO_PI / ctx.filt.n_rad_s, skip=points_clear(ctx.tc.exclusion_windows_s()))
-        if moved is not None and moved[0] != t_close:  # a window set since: whole orbits later
-            self.phase = replace(closing, t_close_s=moved[0])
+        orbit = TWO_PI / ctx.filt.n_rad_s
+        (moved,) = delay_by_orbits((t_close,), orbit_s=orbit, skip=past_window(ctx.tc.exclusion_windows_s(), orbit_s=orbit), max_orbits=None)
+        if moved != t_close:  # a window set since: whole orbits later
+            self.phase = replace(closing, t_close_s=moved)
             events.postponed_by_exclusion = True
             return None
         if due is Due.WAIT:

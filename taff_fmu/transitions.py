@@ -90,7 +90,7 @@ INPLANE_TRANSITIONS: tuple[Transition, ...] = (
                "closing trim one orbit later; else the regular trim after it (or none)", "_start_return",
                ("ReturnClosing", "TrimPending", "WaitCycle"), ("refused_too_large", "inhibited_by_safety"), "19, 24, 56"),
     Transition(("ReturnClosing",), "whatever the estimate and the telecommands: moved by whole orbits out of an exclusion window "
-               "(within 200 orbits); t >= t_close - lead on fresh usable data, or t >= t_close - lead/2: the re-aim at the "
+               "(never giving up); t >= t_close - lead on fresh usable data, or t >= t_close - lead/2: the re-aim at the "
                "period's target, else the opposite of the return trim; -> Off when disabled", "_close_return",
                ("ReturnClosing", "WaitCycle", "Off"), ("postponed_by_exclusion", "refused_too_large"), "19, 24"),
 )

@@ -313,6 +313,27 @@ def test_issue_32_in_plane_control_disabled_during_a_reaction_pair_leaves_nothin
             assert isinstance(fsm.phase, Off) and fsm.cycle.m1_earliest_s == -math.inf
     assert events.reaction_planned and isinstance(fsm.phase, FirstPending) and fsm.phase.pair.kind is PairKind.REACTION
 
+
+def test_issue_32_a_returns_closing_trim_is_never_commanded_inside_an_exclusion_window():
+    """Issue 32: an exclusion window over a return's closing trim that lasts longer than 200 orbits moves
+    the trim past its end (whole orbits, as M2's slot), as a short one does; it is not commanded in it."""
+    from taff_fmu.observer import RelativeNavigationFilter
+    from taff_fmu.inplane_state import ReturnClosing
+    from taff_fmu.state_machine import ControlContext, InPlaneStateMachine, StepEvents
+
+    filt = RelativeNavigationFilter()
+    filt.n_rad_s = N_RAD_S
+    t_close = 50_000.0
+    for orbits in (3, 250):
+        tc = Telecommands(inplane_enabled=True, exclusion_start_s=t_close - 300.0, exclusion_end_s=t_close + orbits * ORBIT_S)
+        fsm = InPlaneStateMachine(phase=ReturnClosing(t_close, 0.001))
+        ctx = ControlContext(t_s=t_close - 200.0, estimate_usable=True, fresh_measurement=True, filt=filt, tc=tc, safety_alarm=False,
+                             max_dv_m_s=0.05)
+        events = StepEvents()
+        assert fsm.step(ctx, events, other_busy=False) is None and events.postponed_by_exclusion
+        assert isinstance(fsm.phase, ReturnClosing) and fsm.phase.t_close_s > tc.exclusion_end_s
+        assert fsm.phase.t_close_s == pytest.approx(t_close + (orbits + 1) * ORBIT_S, abs=1e-6)
+
 # -- the acquisition: the filter's first start arms the reaction -------------------------------
 ACQUISITION_DA_M = 8.0
 """Initial Da offset of the acquisition runs (m): 1.6 sigma of the Monte Carlo's 5 m dispersion."""
