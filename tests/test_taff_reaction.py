@@ -271,7 +271,8 @@ def test_reaction_answers_execution_errors_only(da_est_m, expected):
     3 sigma, a reaction for 3 m, none beyond REACTION_MAX_DEVIATION_M (15 m: an estimate gone wrong,
     as in the unannounced_maneuver fault, not an execution error) -- then marked answered."""
     from taff_fmu.observer import RelativeNavigationFilter
-    from taff_fmu.state_machine import REACTION_MAX_DEVIATION_M, ControlContext, InPlaneState, InPlaneStateMachine
+    from taff_fmu.inplane_state import DuPlan, WaitCycle
+    from taff_fmu.state_machine import REACTION_MAX_DEVIATION_M, ControlContext, InPlaneStateMachine
 
     assert 3.0 < REACTION_MAX_DEVIATION_M < 40.0
     filt = RelativeNavigationFilter()
@@ -279,12 +280,59 @@ def test_reaction_answers_execution_errors_only(da_est_m, expected):
     filt.x_m = np.array([da_est_m, -150.0, -259.0, 0.0, 500.0, 65.0])
     filt.sqrt_p_m = np.diag([0.2, 0.5, 0.5, 0.5, 0.5, 1.0])
     filt.t_last_external_maneuver_s = 1000.0
-    fsm = InPlaneStateMachine(state=InPlaneState.WAIT_CYCLE, plan_da_m=0.0, plan_t_end_s=1000.0 + 15 * ORBIT_S)
+    fsm = InPlaneStateMachine(phase=WaitCycle(), plan=DuPlan(da_m=0.0, t_end_s=1000.0 + 15 * ORBIT_S))
     ctx = ControlContext(t_s=3000.0, estimate_usable=True, fresh_measurement=True, filt=filt, tc=Telecommands(inplane_enabled=True),
                          safety_alarm=False, max_dv_m_s=0.05)
     assert fsm._reaction_due(ctx, other_busy=False) is expected
     assert (fsm.reaction_handled_s == 1000.0) is (da_est_m == 40.0)
 
+
+
+def test_issue_32_in_plane_control_disabled_during_a_reaction_pair_leaves_nothing_behind():
+    """Issue 32: disabled while a reaction pair waits for its M2's epoch (state 5), the machine goes to 0
+    and, re-enabled, answers the next ground maneuver's deviation at once (as the trigger test's 3 m)
+    and plans its next regular pair without the reaction's horizon: the pair ended with the control."""
+    from taff_fmu.observer import RelativeNavigationFilter
+    from taff_fmu.inplane_state import Complete, Cycle, DuPlan, FirstPending, Off, Pair, PairKind
+    from taff_fmu.state_machine import ControlContext, InPlaneStateMachine, StepEvents
+
+    filt = RelativeNavigationFilter()
+    filt.initialized, filt.n_rad_s = True, N_RAD_S
+    filt.x_m = np.array([3.0, -150.0, -259.0, 0.0, 500.0, 65.0])
+    filt.sqrt_p_m = np.diag([0.2, 0.5, 0.5, 0.5, 0.5, 1.0])
+    filt.t_last_external_maneuver_s = 1000.0
+    reaction = Pair(PairKind.REACTION, t1_s=-ORBIT_S, t2_s=-0.5 * ORBIT_S, u1_rad=0.0, da_target_m=0.0, dv2_planned_m_s=0.0)
+    fsm = InPlaneStateMachine(phase=Complete(reaction), cycle=Cycle(m1_earliest_s=2.0 * ORBIT_S),
+                              plan=DuPlan(da_m=0.0, t_end_s=1000.0 + 15 * ORBIT_S))
+    for t_s, enabled in ((2990.0, False), (3000.0, True)):
+        ctx = ControlContext(t_s=t_s, estimate_usable=True, fresh_measurement=True, filt=filt,
+                             tc=Telecommands(inplane_enabled=enabled), safety_alarm=False, max_dv_m_s=0.05)
+        events = StepEvents()
+        fsm.step(ctx, events, other_busy=False)
+        if not enabled:
+            assert isinstance(fsm.phase, Off) and fsm.cycle.m1_earliest_s == -math.inf
+    assert events.reaction_planned and isinstance(fsm.phase, FirstPending) and fsm.phase.pair.kind is PairKind.REACTION
+
+
+def test_issue_32_a_returns_closing_trim_is_never_commanded_inside_an_exclusion_window():
+    """Issue 32: an exclusion window over a return's closing trim that lasts longer than 200 orbits moves
+    the trim past its end (whole orbits, as M2's slot), as a short one does; it is not commanded in it."""
+    from taff_fmu.observer import RelativeNavigationFilter
+    from taff_fmu.inplane_state import ReturnClosing
+    from taff_fmu.state_machine import ControlContext, InPlaneStateMachine, StepEvents
+
+    filt = RelativeNavigationFilter()
+    filt.n_rad_s = N_RAD_S
+    t_close = 50_000.0
+    for orbits in (3, 250):
+        tc = Telecommands(inplane_enabled=True, exclusion_start_s=t_close - 300.0, exclusion_end_s=t_close + orbits * ORBIT_S)
+        fsm = InPlaneStateMachine(phase=ReturnClosing(t_close, 0.001))
+        ctx = ControlContext(t_s=t_close - 200.0, estimate_usable=True, fresh_measurement=True, filt=filt, tc=tc, safety_alarm=False,
+                             max_dv_m_s=0.05)
+        events = StepEvents()
+        assert fsm.step(ctx, events, other_busy=False) is None and events.postponed_by_exclusion
+        assert isinstance(fsm.phase, ReturnClosing) and fsm.phase.t_close_s > tc.exclusion_end_s
+        assert fsm.phase.t_close_s == pytest.approx(t_close + (orbits + 1) * ORBIT_S, abs=1e-6)
 
 # -- the acquisition: the filter's first start arms the reaction -------------------------------
 ACQUISITION_DA_M = 8.0
@@ -374,12 +422,12 @@ def pair_after(records, t_s):
     return m1, next(c for c in cmds if c.source == "inplane-2" and c.epoch_s > m1.epoch_s)
 
 
-def du_offset_from_line_m(records, fsw, t_s) -> float:
-    """True aDu at t_s minus the regular line of the period in force (m)."""
+def du_offset_from_line_m(records, fsw, t_s, *, t2_s: float) -> float:
+    """True aDu at t_s minus the regular line of the period in force, from the pair's M2 at t2_s (m)."""
     du = next(x[DU] for t, _, x in records if t >= t_s)
     f = fsw.inplane
-    return du - regular_du_line_m(t_s, du_target_m=f.plan_du_target_m, du_excursion_m=f.guidance.du_excursion_m,
-                                  t_start_s=f.t2_s, t_end_s=f.plan_t_end_s)
+    return du - regular_du_line_m(t_s, du_target_m=f.plan.du_target_m, du_excursion_m=f.guidance.du_excursion_m,
+                                  t_start_s=t2_s, t_end_s=f.plan.t_end_s)
 
 
 def test_regular_du_line_runs_from_the_excursion_to_the_target():
@@ -411,8 +459,8 @@ def test_a_pair_after_a_ground_maneuver_is_followed_by_a_return(late_runs):
     assert ret.epoch_s == pytest.approx(m2.epoch_s + RETURN_CHECK_ORBITS * ORBIT_S, abs=30.0)
     assert close.epoch_s == pytest.approx(ret.epoch_s + RETURN_HORIZON_ORBITS * ORBIT_S, abs=1.0)
     assert close.dv_rtn_m_s[1] * ret.dv_rtn_m_s[1] < 0.0
-    assert abs(du_offset_from_line_m(records, fsw, ret.epoch_s)) > RETURN_MIN_DEVIATION_M
-    assert abs(du_offset_from_line_m(records, fsw, close.epoch_s + 60.0)) <= RETURN_MIN_DEVIATION_M
+    assert abs(du_offset_from_line_m(records, fsw, ret.epoch_s, t2_s=m2.epoch_s)) > RETURN_MIN_DEVIATION_M
+    assert abs(du_offset_from_line_m(records, fsw, close.epoch_s + 60.0, t2_s=m2.epoch_s)) <= RETURN_MIN_DEVIATION_M
     assert orphaned_first_burns_of(records, fsw) == 0
 
 
