@@ -825,7 +825,8 @@ class OutOfPlaneStateMachine(_Phased):
         if shifted is None:
             events.postponed_by_exclusion = True
             return
-        events.postponed_by_exclusion = shifted[0] != t_m
+        if shifted[0] != t_m:  # a flag another machine raised at this update stays
+            events.postponed_by_exclusion = True
         self.phase = OopPending(shifted[0], u_m)
 
     def _pending(self, ctx: ControlContext, events: StepEvents, pending: OopPending) -> ManeuverCommand | None:

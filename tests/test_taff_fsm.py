@@ -173,3 +173,20 @@ def test_drift_compensation_learns_the_differential_drag_and_removes_the_du_bias
     expected_rate = 2.0 * f_t / (2 * math.pi / ORBIT_S)
     assert 0.7 < results[(True, False)][0] / expected_rate < 2.5
     assert abs(results[(True, True)][1]) < 0.5 * abs(results[(False, False)][1])
+
+
+def test_issue_32_the_out_of_plane_machine_keeps_a_postponement_the_in_plane_one_flagged_at_the_same_update():
+    """Issue 32: at an update where the in-plane machine postponed its pair (EXCLUSION_POSTPONED raised)
+    and the out-of-plane one plans a maneuver that needs no delay, the flag stays raised."""
+    from taff_fmu.observer import RelativeNavigationFilter
+    from taff_fmu.state_machine import ControlContext, Monitor, OopPending, OutOfPlaneStateMachine, StepEvents
+
+    filt = RelativeNavigationFilter()
+    filt.initialize(t_s=0.0, dr_rtn_m=np.zeros(3), dv_rtn_m_s=np.zeros(3), u_rad=0.0, i_rad=math.radians(97.44), n_rad_s=2 * math.pi / ORBIT_S, a_m=6892e3)
+    filt.x_m = np.array([0.0, -150.0, -259.0, 0.0, 560.0, 65.0])  # Di 60 m off nominal: beyond the tolerance
+    tc = Telecommands(outofplane_enabled=True)
+    ctx = ControlContext(t_s=0.0, estimate_usable=True, fresh_measurement=True, filt=filt, tc=tc, safety_alarm=False, max_dv_m_s=0.05)
+    events = StepEvents(postponed_by_exclusion=True)
+    machine = OutOfPlaneStateMachine(phase=Monitor())
+    assert machine.step(ctx, events, other_busy=False) is None and isinstance(machine.phase, OopPending)
+    assert events.postponed_by_exclusion
