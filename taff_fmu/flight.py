@@ -33,7 +33,6 @@ from .observer import KnownManeuver, ObserverConfig, RelativeNavigationFilter
 from .safety import min_rn_separation_m
 from .state_machine import (
     ControlContext,
-    InPlaneState,
     InPlaneStateMachine,
     ManeuverCommand,
     OutOfPlaneStateMachine,
@@ -365,9 +364,10 @@ class TaffFlightSoftware:
         out.t_s = t_s
         out.new_command = None
         if not f.initialized:
-            # no estimate: nothing starts, but a pair in progress is still completed (planned M2)
+            # no estimate: nothing starts, but a pair in progress is still completed (planned M2), and a
+            # return's closing trim is commanded (the opposite of the return trim)
             events = StepEvents()
-            if self.inplane.state == InPlaneState.SECOND_PENDING:
+            if self.inplane.protected:
                 ctx = self._control_context(t_s, usable=False, fresh=False, alarm=False, filter_reset=True)
                 command = self.inplane.step(ctx, events, other_busy=self.outofplane.busy)
                 if command is not None:

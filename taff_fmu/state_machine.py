@@ -232,6 +232,11 @@ class InPlaneStateMachine(_Phased):
 
     # -- what the outputs and the tests read (and ``state``, ``busy``) ----------------------------------
     @property
+    def protected(self) -> bool:
+        """A pair's M2 or a return's closing trim is pending: stepped whatever the estimate (even without one)."""
+        return isinstance(self.phase, _PROTECTED)
+
+    @property
     def pair(self) -> Pair | None:
         """The pair planned or in progress (states 3-5), else None."""
         return getattr(self.phase, "pair", None)

@@ -196,6 +196,20 @@ def test_uninitialised_filter_still_completes_the_pair():
         assert events.second_planned and fsm.state == InPlaneState.COMPLETE
 
 
+def test_issue_32_a_returns_closing_trim_is_commanded_while_the_filter_is_uninitialised():
+    """Issue 32: TaffFlightSoftware steps the in-plane machine without a filter also when a return's
+    closing trim is pending: at its last call it is commanded as the opposite of the return trim."""
+    from taff_fmu.inplane_state import ReturnClosing
+
+    fsw = TaffFlightSoftware(telecommands=Telecommands(inplane_enabled=True))
+    fsw.filter.n_rad_s = 2.0 * math.pi / 5690.0
+    fsw.inplane = InPlaneStateMachine(phase=ReturnClosing(2845.0, 0.001))
+    out = fsw.step(2845.0 - 290.0, chaser=NavSolution.missing(), leader=NavSolution.missing())
+    assert out.new_command is not None and out.cmd_id == 1
+    assert out.new_command.source == "inplane-return-close" and out.new_command.dv_rtn_m_s == (0.0, -0.001, 0.0)
+    assert out.new_command.epoch_s == 2845.0 and [m.epoch_s for m in fsw.filter.pending] == [2845.0]
+
+
 def test_flight_software_completes_the_pair_while_its_filter_is_uninitialised():
     """TaffFlightSoftware steps the in-plane machine while the filter is not initialised when (and only
     when) a pair is in progress; the command is fed back as a pending maneuver of the filter."""
