@@ -28,6 +28,7 @@ import ipaddress
 import logging
 import os
 import secrets
+import select
 import socket
 import sys
 import threading
@@ -123,8 +124,10 @@ _PARAMS, _INPUTS, _OUTPUTS = _Typed(PARAMETERS), _Typed(INPUTS), _Typed(OUTPUTS)
 class Session:
     """One client's instance of the unit, and the requests it may send in each phase."""
 
-    def __init__(self, link: PacketLink):
+    def __init__(self, link: PacketLink, *, poll_s: float = 0.0):
         self.link = link
+        self.poll_s = poll_s
+        """After each reply, watch the socket this long without sleeping (s; 0: block at once)."""
         self.slave = None
         self.name = "taff"
         self.initialized = False
@@ -225,6 +228,13 @@ class Session:
         self.slave = None
         return None
 
+    def _poll(self) -> None:
+        """Watch the socket for the next request for up to ``poll_s`` without sleeping: an idle core
+        takes tens of microseconds to wake, a watching one none (the next request is read either way)."""
+        sock, deadline = self.link.sock, time.perf_counter() + self.poll_s
+        while not select.select((sock,), (), (), 0)[0] and time.perf_counter() < deadline:
+            pass
+
     _HANDLERS = {INSTANTIATE: _instantiate, INITIALIZE: _initialize, STEP: _step, RESET: _reset, TERMINATE: _terminate,
                  GET_STATE: _get_state, SET_STATE: _set_state, FREE: _free}
 
@@ -232,6 +242,8 @@ class Session:
     def serve(self) -> None:
         """Requests until FREE or the client leaves; a message it cannot read is answered REFUSED."""
         while True:
+            if self.poll_s:
+                self._poll()
             _apid, data = self.link.receive()
             try:
                 reply = self.handle(data)
@@ -282,7 +294,7 @@ def _tcp_options(sock: socket.socket) -> None:
 
 
 def serve_connection(sock: socket.socket, peer: str, token: bytes | None, *, idle_timeout_s: float | None = None,
-                     handshake_timeout_s: float | None = HANDSHAKE_TIMEOUT_S) -> None:
+                     handshake_timeout_s: float | None = HANDSHAKE_TIMEOUT_S, poll_s: float = 0.0) -> None:
     """One client, from greeting to FREE or to its leaving; never raises (what went wrong is logged).
     ``handshake_timeout_s``: how long the client may take to answer the greeting (None: no limit)."""
     _tcp_options(sock)
@@ -292,7 +304,7 @@ def serve_connection(sock: socket.socket, peer: str, token: bytes | None, *, idl
         client = _handshake(link, token)
         log.info("client %s (%s) connected", peer, client)
         sock.settimeout(idle_timeout_s)
-        Session(link).serve()
+        Session(link, poll_s=poll_s).serve()
         log.info("client %s left", peer)
     except PacketRefused as exc:
         log.warning("refused %s: %s", peer, exc)
@@ -352,7 +364,7 @@ def refuse_busy(conn: socket.socket, peer: str, serving: str) -> None:
 
 
 def serve_forever(server: socket.socket, token: bytes | None, *, idle_timeout_s: float | None, once: bool = False,
-                  ready=None) -> None:
+                  ready=None, poll_s: float = 0.0) -> None:
     """Serve clients one at a time, each in a thread of its own (``once``: only the first); a client
     that comes while another is served is refused at once, as busy."""
     if ready is not None:
@@ -366,7 +378,7 @@ def serve_forever(server: socket.socket, token: bytes | None, *, idle_timeout_s:
             refuse_busy(conn, peer, serving)
             continue
         serving = peer
-        session = threading.Thread(target=serve_connection, args=(conn, peer, token), kwargs={"idle_timeout_s": idle_timeout_s},
+        session = threading.Thread(target=serve_connection, args=(conn, peer, token), kwargs={"idle_timeout_s": idle_timeout_s, "poll_s": poll_s},
                                    name=f"client {peer}", daemon=True)
         session.start()
         if once:
@@ -393,6 +405,9 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
     p.add_argument("--idle-timeout", type=float, default=0.0, metavar="S",
                    help="drop a client silent this long (s; default 0: never, a vanished client's machine is noticed by TCP keepalive "
                         "within about two minutes)")
+    p.add_argument("--poll-ms", type=float, default=0.0, metavar="MS",
+                   help="after each reply, watch for the next request this long without sleeping (ms; default 0). A dedicated "
+                        "target computer can spend a core on it: the round trip loses the wake-up of an idle core (docs/hil.md)")
     p.add_argument("--once", action="store_true", help="serve one client, then exit")
     p.add_argument("--fd", type=int, help=argparse.SUPPRESS)  # a connected socket handed over by the standalone FMU
     p.add_argument("--parent-pid", type=int, help=argparse.SUPPRESS)
@@ -413,7 +428,7 @@ def run(args: argparse.Namespace) -> int:
         if args.parent_pid:
             _watch_parent(args.parent_pid)
         sock = socket.socket(fileno=args.fd)
-        serve_connection(sock, "the FMU", token, idle_timeout_s=None, handshake_timeout_s=None)
+        serve_connection(sock, "the FMU", token, idle_timeout_s=None, handshake_timeout_s=None, poll_s=max(args.poll_ms, 0.0) / 1e3)
         return 0
     try:
         host, port = parse_address(args.listen)
@@ -435,7 +450,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"taff target: serving tcp://{address[0]}:{address[1]} ({build_name()}){', token required' if token else ''}",
               file=sys.stderr, flush=True)
     try:
-        serve_forever(server, token, idle_timeout_s=idle, once=args.once, ready=ready)
+        serve_forever(server, token, idle_timeout_s=idle, once=args.once, ready=ready, poll_s=max(args.poll_ms, 0.0) / 1e3)
     except KeyboardInterrupt:
         pass
     finally:

@@ -359,3 +359,28 @@ def _connect_when_free(address: str, **options) -> TargetClient:
                 raise
             time.sleep(0.02)
     pytest.fail("the target stayed busy after its client left")
+
+
+def test_a_polling_target_answers_as_a_sleeping_one():
+    """--poll-ms changes when the target reads a request, never what it answers."""
+    srv = server.listen("127.0.0.1", 0)
+    threading.Thread(target=server.serve_forever, args=(srv, None), kwargs={"idle_timeout_s": 30.0, "poll_s": 0.002},
+                     daemon=True).start()
+    host, port = srv.getsockname()
+    client = TargetClient(f"{host}:{port}")
+    client.instantiate("taff")
+    status, _ = client.initialize(0.0, None, _defaults(layout.PARAMETERS), _inputs_at(0))
+    polled = [client.step(10.0 * k, 10.0, _inputs_at(k + 1))[2] for k in range(30)]
+    client.free()
+    local = Taff(instance_name="taff")
+    local.setup_experiment(0.0, None, None)
+    local.enter_initialization_mode()
+    server._INPUTS.set(local, _inputs_at(0))
+    local.exit_initialization_mode()
+    slept = []
+    for k in range(30):
+        server._INPUTS.set(local, _inputs_at(k + 1))
+        local.do_step(10.0 * k, 10.0)
+        slept.append(tuple(server._OUTPUTS.get(local)))
+    assert status == 0 and struct.pack(">" + layout.OUTPUTS.format[1:] * 30, *sum(polled, ())) == \
+        struct.pack(">" + layout.OUTPUTS.format[1:] * 30, *sum(slept, ()))
