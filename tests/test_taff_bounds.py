@@ -1,4 +1,4 @@
-"""Bounds on the flight software's shape (issue 32): no function of taff_fmu/ longer than
+"""Bounds on the flight software's shape: no function of taff_fmu/ longer than
 MAX_FUNCTION_LINES, and an in-plane machine of at most MAX_INPLANE_FIELDS fields."""
 
 from __future__ import annotations

@@ -175,8 +175,8 @@ def test_drift_compensation_learns_the_differential_drag_and_removes_the_du_bias
     assert abs(results[(True, True)][1]) < 0.5 * abs(results[(False, False)][1])
 
 
-def test_issue_32_the_out_of_plane_machine_keeps_a_postponement_the_in_plane_one_flagged_at_the_same_update():
-    """Issue 32: at an update where the in-plane machine postponed its pair (EXCLUSION_POSTPONED raised)
+def test_the_out_of_plane_machine_keeps_a_postponement_the_in_plane_one_flagged_at_the_same_update():
+    """At an update where the in-plane machine postponed its pair (EXCLUSION_POSTPONED raised)
     and the out-of-plane one plans a maneuver that needs no delay, the flag stays raised."""
     from taff_fmu.observer import RelativeNavigationFilter
     from taff_fmu.state_machine import ControlContext, Monitor, OopPending, OutOfPlaneStateMachine, StepEvents

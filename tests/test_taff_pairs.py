@@ -196,8 +196,8 @@ def test_uninitialised_filter_still_completes_the_pair():
         assert events.second_planned and fsm.state == InPlaneState.COMPLETE
 
 
-def test_issue_32_a_returns_closing_trim_is_commanded_while_the_filter_is_uninitialised():
-    """Issue 32: TaffFlightSoftware steps the in-plane machine without a filter also when a return's
+def test_a_returns_closing_trim_is_commanded_while_the_filter_is_uninitialised():
+    """TaffFlightSoftware steps the in-plane machine without a filter also when a return's
     closing trim is pending: at its last call it is commanded as the opposite of the return trim."""
     from taff_fmu.inplane_state import ReturnClosing
 

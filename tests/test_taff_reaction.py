@@ -288,8 +288,8 @@ def test_reaction_answers_execution_errors_only(da_est_m, expected):
 
 
 
-def test_issue_32_in_plane_control_disabled_during_a_reaction_pair_leaves_nothing_behind():
-    """Issue 32: disabled while a reaction pair waits for its M2's epoch (state 5), the machine goes to 0
+def test_in_plane_control_disabled_during_a_reaction_pair_leaves_nothing_behind():
+    """Disabled while a reaction pair waits for its M2's epoch (state 5), the machine goes to 0
     and, re-enabled, answers the next ground maneuver's deviation at once (as the trigger test's 3 m)
     and plans its next regular pair without the reaction's horizon: the pair ended with the control."""
     from taff_fmu.observer import RelativeNavigationFilter
@@ -314,8 +314,8 @@ def test_issue_32_in_plane_control_disabled_during_a_reaction_pair_leaves_nothin
     assert events.reaction_planned and isinstance(fsm.phase, FirstPending) and fsm.phase.pair.kind is PairKind.REACTION
 
 
-def test_issue_32_a_returns_closing_trim_is_never_commanded_inside_an_exclusion_window():
-    """Issue 32: an exclusion window over a return's closing trim that lasts longer than 200 orbits moves
+def test_a_returns_closing_trim_is_never_commanded_inside_an_exclusion_window():
+    """An exclusion window over a return's closing trim that lasts longer than 200 orbits moves
     the trim past its end (whole orbits, as M2's slot), as a short one does; it is not commanded in it."""
     from taff_fmu.observer import RelativeNavigationFilter
     from taff_fmu.inplane_state import ReturnClosing

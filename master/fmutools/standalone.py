@@ -67,7 +67,7 @@ LOG_CATEGORIES = (
 )
 """The FMU's log categories: pythonfmu's (the flight software's events keep theirs) and the link's."""
 MAX_ZIPPED_BYTES = 40 * 1024 * 1024
-"""Issue 31's limit on the FMU's size (a larger one is built, and said)."""
+"""The largest size of the FMU zipped, bytes (a larger one is built, and said)."""
 
 
 class StandaloneBuildError(RuntimeError):
