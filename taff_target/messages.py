@@ -9,7 +9,7 @@ from __future__ import annotations
 import struct
 from typing import Any, Sequence
 
-from taff_target.layout import INPUTS, OUTPUTS, PARAMETERS, Block
+from taff_target.layout import INPUTS, OUTPUTS, PARAMETERS, PROTOCOL_VERSION, Block
 
 _U8, _U16, _U32, _U64 = struct.Struct(">B"), struct.Struct(">H"), struct.Struct(">I"), struct.Struct(">Q")
 _TIMES = struct.Struct(">dd")
@@ -78,8 +78,6 @@ def block(b: Block, values: Sequence[Any]) -> bytes:
 
 
 def greeting(code: int, digest: bytes, nonce: bytes, token_required: bool, build: str) -> bytes:
-    from taff_target.layout import PROTOCOL_VERSION
-
     return bytes((code,)) + _GREETING.pack(PROTOCOL_VERSION, digest, nonce, int(token_required)) + text(build)
 
 
@@ -93,8 +91,6 @@ def read_greeting(data: bytes) -> tuple[int, bytes, bytes, bool, str]:
 
 
 def hello(code: int, digest: bytes, proof: bytes, build: str) -> bytes:
-    from taff_target.layout import PROTOCOL_VERSION
-
     return bytes((code,)) + _HELLO.pack(PROTOCOL_VERSION, digest, proof) + text(build)
 
 
