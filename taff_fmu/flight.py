@@ -12,10 +12,11 @@ it had to do without a fresh, usable estimate (``SECOND_FROM_PREDICTION``, ``SEC
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from . import events as ev
 from .drift import DriftEstimator
 from .frames import (
     argument_of_latitude_rad,
@@ -138,6 +139,23 @@ _FILTER_REINITIALIZED = int(Flag.FILTER_REINITIALIZED)
 """The bit as a plain int, tested at every update."""
 
 
+_WHY_NOT_USABLE = {int(Flag.CHASER_MISSING): "no valid solution", int(Flag.LEADER_MISSING): "no valid solution",
+                   int(Flag.CHASER_INVALID_VALUES): "implausible values", int(Flag.LEADER_INVALID_VALUES): "implausible values",
+                   int(Flag.CHASER_STALE): "solution frozen (repeated bit for bit)", int(Flag.LEADER_STALE): "solution frozen (repeated bit for bit)",
+                   int(Flag.INCONSISTENT_PAIR): f"more than {MAX_SEPARATION_M / 1e3:g} km from the chaser's"}
+"""Why a solution is not used, by its flag (the gap events' reason)."""
+
+
+def telecommand_changes(old: Telecommands, new: Telecommands) -> str:
+    """The telecommands ``new`` changes from ``old``, as ``name=value`` (a NaN equal to a NaN)."""
+    changed = []
+    for f in fields(Telecommands):
+        a, b = getattr(old, f.name), getattr(new, f.name)
+        if a != b and not (isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b)):
+            changed.append(f"{f.name}={b!r}")
+    return ", ".join(changed) or "none"
+
+
 Geometry = tuple[float, float, float, float]
 """The chaser's orbit at an update: (u rad, i rad, n rad/s, the orbit-averaged a m)."""
 Relative = tuple[Vector3, Vector3]
@@ -173,6 +191,13 @@ class TaffFlightSoftware:
         self._last_solution: dict[str, tuple | None] = {"chaser": None, "leader": None}
         self._a_mean_m = math.nan
         self._t_geometry_s = -math.inf
+        self.watch = ev.Watch()
+        self.events: list[ev.Event] = []
+        """The events raised at the last update (:mod:`taff_fmu.events`), in order."""
+
+    def _raise(self, kind: ev.EventType, *args) -> None:
+        """An event of this update (its time: the update's)."""
+        self.events.append(ev.Event(self._last_t_s, kind, args))
 
     # -- the entry point ------------------------------------------------------------------
     def step(
@@ -186,12 +211,15 @@ class TaffFlightSoftware:
     ) -> FlightOutput:
         """One 10 s update.  Never raises; see the module docstring."""
         flags = 0
+        self.events = []
         try:
             if not (isinstance(t_s, (int, float)) and math.isfinite(t_s)) or t_s <= self._last_t_s:
                 out = self.snapshot()
                 out.flags = int(Flag.TIME_INVALID)
                 out.new_command = None
                 self.out = out
+                t = float(t_s) if isinstance(t_s, (int, float)) else math.nan
+                self.events.append(ev.Event(t, ev.TIME_INVALID, (t,)))
                 return out
             self._last_t_s = float(t_s)
             flags |= self._accept_telecommands(tc)
@@ -203,6 +231,7 @@ class TaffFlightSoftware:
             flags |= Flag.INTERNAL_ERROR
             self.out.new_command = None
             self.out.tc_last_refusal = f"internal error: {type(exc).__name__}: {exc}"
+            self._raise(ev.INTERNAL_ERROR, f"{type(exc).__name__}: {exc}")
         self.out.flags = int(flags)
         return self.out
 
@@ -215,7 +244,9 @@ class TaffFlightSoftware:
         if problems:
             self.out.tc_refused_count += 1
             self.out.tc_last_refusal = "; ".join(problems)
+            self._raise(ev.TELECOMMANDS_REFUSED, self.out.tc_last_refusal)
             return Flag.TELECOMMAND_REFUSED
+        self._raise(ev.TELECOMMANDS_ACCEPTED, telecommand_changes(self.tc, tc))
         self.tc = tc
         return 0
 
@@ -227,10 +258,15 @@ class TaffFlightSoftware:
             if key in self._known_apriori or m.count <= 0:
                 continue
             dv = np.asarray(m.dv_rtn_m_s, dtype=float)
+            who = "leader" if m.by_leader else "chaser"
             if not (math.isfinite(m.epoch_s) and dv.shape == (3,) and np.all(np.isfinite(dv)) and np.linalg.norm(dv) < 10.0):
                 flags |= Flag.APRIORI_INVALID
+                if key not in self.watch.refused_announcements:
+                    self.watch.refused_announcements.add(key)
+                    self._raise(ev.GROUND_MANEUVER_REFUSED, who, key[1])
                 continue
             self._known_apriori.add(key)
+            self._raise(ev.GROUND_MANEUVER_ANNOUNCED, who, key[1], float(m.epoch_s), *map(float, dv))
             self.filter.add_maneuver(
                 KnownManeuver(float(m.epoch_s), tuple(float(v) for v in dv), bool(m.by_leader), cfg.maneuver_magnitude_sigma, 0.0)
             )
@@ -258,10 +294,20 @@ class TaffFlightSoftware:
         leader_flag, leader_values = self._solution_flag("leader", leader, Flag.LEADER_MISSING, Flag.LEADER_INVALID_VALUES, Flag.LEADER_STALE)
         flags = chaser_flag | leader_flag
         geometry = relative = None
+        pair_flag = 0
         if chaser_values is not None:
             pair_flag, geometry, relative = self._geometry(t_s, chaser_values, leader_values)
             flags |= pair_flag
+        self._watch_gaps(t_s, chaser_flag, leader_flag or pair_flag)
         return self._filter_update(t_s, flags, geometry, relative)
+
+    def _watch_gaps(self, t_s: float, chaser_flag: int, leader_flag: int) -> None:
+        """The navigation gap (the chaser's solution) and the ISL gap (the leader's) begun or ended at this update."""
+        w = self.watch
+        w.nav_gap_since_s = ev.watch_gap(w.nav_gap_since_s, t_s, _WHY_NOT_USABLE.get(int(chaser_flag), ""), ev.NAV_GAP_BEGAN, ev.NAV_GAP_ENDED,
+                                         self._raise)
+        w.isl_gap_since_s = ev.watch_gap(w.isl_gap_since_s, t_s, _WHY_NOT_USABLE.get(int(leader_flag), ""), ev.ISL_GAP_BEGAN, ev.ISL_GAP_ENDED,
+                                         self._raise)
 
     def _geometry(self, t_s: float, chaser_values: tuple[float, ...], leader_values: tuple[float, ...] | None) -> tuple[Flag | int, Geometry, Relative | None]:
         """From the chaser's solution: the geometry (u, i, n, the orbit-averaged a) and, with the leader's,
@@ -292,10 +338,14 @@ class TaffFlightSoftware:
         if f.initialized and t_s - f.t_s > f.config.max_propagation_s:
             f.initialized = False
             flags |= Flag.FILTER_REINITIALIZED
+            self._raise(ev.FILTER_REINITIALIZED, f"more than {f.config.max_propagation_s:g} s since its last update: restarts from the next "
+                        "consistent pair of solutions")
         if not f.initialized:
             if relative is not None and geometry is not None:
                 u, inc, n, a = geometry
                 f.initialize(t_s=t_s, dr_rtn_m=relative[0], dv_rtn_m_s=relative[1], u_rad=u, i_rad=inc, n_rad_s=n, a_m=a)
+                self.watch.rejecting_since_s = math.nan
+                self._raise(ev.FILTER_STARTED)
             return flags, False
         if geometry is not None:
             u, inc, n, a = geometry
@@ -309,6 +359,7 @@ class TaffFlightSoftware:
             if rejected:
                 flags |= Flag.MEASUREMENT_REJECTED
                 f.offer_raw_solution(relative[0], relative[1])
+            self._watch_rejections(t_s)
         if f.needs_reinitialization:  # (this epoch had no accepted full measurement: fresh is False)
             flags |= self._reinitialize_if_confirmed()
         return flags, fresh
@@ -320,9 +371,24 @@ class TaffFlightSoftware:
         ``REINIT_UNCONFIRMED`` and command nothing (the estimate is not usable while rejecting)."""
         f = self.filter
         if f.confirmation.count >= f.config.reinit_confirmation_epochs:
+            self._raise(ev.FILTER_REINITIALIZED, f"measurements rejected for {f.rejected_epochs} epochs; the raw solutions agree over "
+                        f"{f.confirmation.count} epochs: restarted from them")
             f.reinitialize_from_confirmation()
+            self.watch.rejecting_since_s = math.nan
             return Flag.FILTER_REINITIALIZED
+        if f.rejected_epochs == f.config.max_rejected_epochs:
+            self._raise(ev.REINIT_UNCONFIRMED, f.rejected_epochs)
         return Flag.REINIT_UNCONFIRMED
+
+    def _watch_rejections(self, t_s: float) -> None:
+        """A rejection run (epochs with a measurement rejected by the innovation gate) begun or ended at this update."""
+        w, rejecting = self.watch, self.filter.rejected_epochs > 0
+        if rejecting and math.isnan(w.rejecting_since_s):
+            w.rejecting_since_s = t_s
+            self._raise(ev.MEASUREMENTS_REJECTED)
+        elif not rejecting and not math.isnan(w.rejecting_since_s):
+            self._raise(ev.MEASUREMENTS_ACCEPTED, t_s - w.rejecting_since_s)
+            w.rejecting_since_s = math.nan
 
     def _stale(self, who: str, values: tuple[float, ...]) -> bool:
         """A plausible solution (its six floats) bit-identical to the previous plausible one of the same receiver.
@@ -357,6 +423,7 @@ class TaffFlightSoftware:
         out.cmd_epoch_s = command.epoch_s
         out.cmd_dv_rtn_m_s = command.dv_rtn_m_s
         out.new_command = command
+        self._raise(ev.COMMAND_ISSUED, out.cmd_id, command.source, command.epoch_s, *command.dv_rtn_m_s)
 
     def _control(self, t_s: float, fresh_measurement: bool, *, filter_reset: bool = False) -> Flag:
         f = self.filter
@@ -366,7 +433,7 @@ class TaffFlightSoftware:
         if not f.initialized:
             # no estimate: nothing starts, but a pair in progress is still completed (planned M2), and a
             # return's closing trim is commanded (the opposite of the return trim)
-            events = StepEvents()
+            events = StepEvents(t_s=t_s, raised=self.events)
             if self.inplane.protected:
                 ctx = self._control_context(t_s, usable=False, fresh=False, alarm=False, filter_reset=True)
                 command = self.inplane.step(ctx, events, other_busy=self.outofplane.busy)
@@ -380,8 +447,10 @@ class TaffFlightSoftware:
         usable = f.converged(variances)
         separation = min_rn_separation_m(f.x_m)
         alarm = separation < self.tc.safety_threshold_m
+        if alarm != out.safety_alarm:
+            self._raise(*((ev.SAFETY_ALARM_RAISED, separation, self.tc.safety_threshold_m) if alarm else (ev.SAFETY_ALARM_CLEARED, separation)))
         ctx = self._control_context(t_s, usable=usable, fresh=fresh_measurement, alarm=alarm, filter_reset=filter_reset)
-        events = StepEvents()
+        events = StepEvents(t_s=t_s, raised=self.events)
         command = self.inplane.step(ctx, events, other_busy=self.outofplane.busy)
         if command is None:
             command = self.outofplane.step(ctx, events, other_busy=self.inplane.busy)

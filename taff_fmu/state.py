@@ -4,8 +4,9 @@ The flight software is rebuilt from the state's parameters (:meth:`taff_fmu.taff
 then given back what evolves: the filter (its configuration stays as built), both state machines
 (each phase by its class, with its data; the in-plane cycle, Du plan, latches and guidance) and the
 drift estimate, the telecommands in force and the last seen, the last output, the
-a-priori maneuvers already taken, the last solutions (for the stale-solution check) and the
-orbit-averaged semi-major axis.  Every attribute of these objects is declared below, as state or
+a-priori maneuvers already taken, the last solutions (for the stale-solution check), the
+orbit-averaged semi-major axis and what the events watch (gaps and rejection runs in progress, the
+announcements refused).  The events of the last update are reported once and not kept.  Every attribute of these objects is declared below, as state or
 as fixed configuration: an attribute added to one of them without a declaration makes the state
 unwritable (tests/test_fmu_state.py), so the state and its loader cannot drift apart.
 """
@@ -19,6 +20,7 @@ from fmu_support.state_format import (BOOL, FLOAT, INT, STR, Attrs, ByClass, Enu
                                       dataclass_fields, f8, floats)
 
 from .drift import DriftEstimator
+from .events import Watch
 from .flight import FlightOutput, TaffFlightSoftware
 from .guidance import CycleGuidance
 from .inplane_state import PHASES, ClosingSlot, Cycle, DuPlan, Latches, Pair, PairKind
@@ -72,7 +74,8 @@ FLIGHT_SOFTWARE = Attrs(TaffFlightSoftware, {
     "_last_solution": Keys({who: Nullable(floats(6)) for who in ("chaser", "leader")}),
     "_a_mean_m": FLOAT,
     "_t_geometry_s": FLOAT,
-}, fixed=("controller_config",))
+    "watch": Attrs(Watch, dataclass_fields(Watch, refused_announcements=SetOf(Tuple(BOOL, INT)))),
+}, fixed=("controller_config", "events"))
 """The flight software's evolving state (its controller configuration is rebuilt from the parameters)."""
 
 _TC_INPUT_SPEC = {REAL: FLOAT, INTEGER: INT, BOOLEAN: BOOL}

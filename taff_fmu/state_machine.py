@@ -30,6 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import events as ev
 from .control import out_of_plane_maneuver
 from .drift import DriftEstimator
 from .guidance import CycleGuidance, plan_cycle
@@ -74,7 +75,7 @@ class ControlContext(NamedTuple):
 
 @dataclass
 class StepEvents:
-    """Side results of one update, for the flight software's flags."""
+    """Side results of one update: the flight software's flags, and the events raised (:mod:`taff_fmu.events`)."""
 
     inhibited_by_safety: bool = False
     postponed_by_exclusion: bool = False
@@ -88,13 +89,26 @@ class StepEvents:
     """M2 commanded as the burn planned with M1 (Eq. 29): filter lost since M1, or Eq. (44) beyond the gate."""
     reaction_planned: bool = False
     """A ground maneuver's (or a start of the filter's) Da deviation beyond the noise: a correction pair planned at once."""
+    t_s: float = math.nan
+    """The update's time (s), the time of the events raised."""
+    raised: list = field(default_factory=list)
+    """The events raised at this update (:class:`taff_fmu.events.Event`), in order."""
 
-    def refused(self, verdict: Gate) -> None:
-        """Raise the flag of a gate's refusal."""
+    def emit(self, kind: ev.EventType, *args) -> None:
+        """Raise an event of type ``kind`` with these arguments (in its declared order)."""
+        self.raised.append(ev.Event(self.t_s, kind, args))
+
+    def refused(self, verdict: Gate) -> str:
+        """Raise the flag of a gate's refusal; returns why, for its event."""
         if verdict is Gate.TOO_LARGE:
             self.refused_too_large = True
         elif verdict is Gate.SAFETY:
             self.inhibited_by_safety = True
+        return GATE_REASON.get(verdict, str(verdict))
+
+
+GATE_REASON = {Gate.TOO_LARGE: "beyond max_dv", Gate.SAFETY: "would lower the Eq. (56) separation under the safety alarm"}
+"""Why the gate refused burns, as the events say it."""
 
 
 TRIM_SPACING_ORBITS = 5.0
@@ -173,11 +187,16 @@ def _command(epoch_s: float, dv: np.ndarray, source: str) -> ManeuverCommand:
     return ManeuverCommand(epoch_s, (float(dv[0]), float(dv[1]), float(dv[2])), source)
 
 
-def _check_and_command(ctx: ControlContext, events: StepEvents, epoch_s: float, dv: np.ndarray, source: str) -> ManeuverCommand | None:
-    """The gate of a single burn (trim, out-of-plane): size limit and the passive-safety inhibition (Eq. 56)."""
+def _check_and_command(ctx: ControlContext, events: StepEvents, epoch_s: float, dv: np.ndarray, source: str, what: str) -> ManeuverCommand | None:
+    """The gate of a single burn (a trim of kind ``what``, or the out-of-plane one): size limit and the
+    passive-safety inhibition (Eq. 56); refused, the burn is dropped (its event says why)."""
     verdict = gate(ctx, ((epoch_s, dv),))
     if verdict is not Gate.PASS:
-        events.refused(verdict)
+        reason = f"refused, {events.refused(verdict)}"
+        if source == "outofplane":
+            events.emit(ev.OOP_DROPPED, epoch_s, reason)
+        else:
+            events.emit(ev.TRIM_DROPPED, what, epoch_s, reason)
         return None
     return _command(epoch_s, dv, source)
 
@@ -197,6 +216,8 @@ _NEED_ESTIMATE = (Plan, FirstPending, TrimPending, ReturnCheck)
 """Phases that abort to OFF when the estimate is not usable."""
 _REACTION_FROM = (Off, WaitCycle, Plan, FirstPending, TrimPending, ReturnCheck)
 """Phases a reaction pair may replace (no pair of either kind in progress)."""
+_TRIM_NAME = {TrimPending: "trim", ReturnCheck: "return check"}
+"""What the events call the burn or check a state-6 phase waits for."""
 
 
 class _Phased:
@@ -289,24 +310,19 @@ class InPlaneStateMachine(_Phased):
             return self._complete_pair(ctx, events, phase.pair)  # whatever the estimate and the telecommands
         if isinstance(phase, ReturnClosing):
             return self._close_return(ctx, events, phase)  # whatever the estimate and the telecommands
-        if not ctx.tc.inplane_enabled:  # a reaction (and its horizon for the next plan) ends here too
-            self.phase, self.cycle = Off(), replace(self.cycle, m1_earliest_s=-math.inf)
+        if self._to_off(ctx, events, phase):
             return None
-        if isinstance(phase, _NEED_ESTIMATE) and not ctx.estimate_usable:
-            events.aborted = True
-            self.phase = Off()
-            return None
-        if self._reaction_due(ctx, other_busy=other_busy):
+        if self._reaction_due(ctx, events, other_busy=other_busy):
             self._plan_reaction(ctx, events)
             return None
         if isinstance(phase, (WaitCycle, TrimPending, ReturnCheck)) and ctx.tc.midcycle_trim:
-            self._advance_before_ground_maneuver(ctx)
+            self._advance_before_ground_maneuver(ctx, events)
         match self.phase:
             case Off():
                 if ctx.estimate_usable:
                     self.phase = Plan()
             case WaitCycle():
-                self._wait_cycle(ctx)
+                self._wait_cycle(ctx, events)
             case Plan():
                 if not other_busy:
                     self._plan(ctx, events)
@@ -314,21 +330,36 @@ class InPlaneStateMachine(_Phased):
                 return self._first_pending(ctx, events, pair)
             case Complete(pair=pair):
                 if ctx.t_s > pair.t2_s:
-                    self._finish_cycle(ctx, pair)
+                    self._finish_cycle(ctx, events, pair)
             case TrimPending() | ReturnCheck():
                 return self._trim_pending(ctx, events)
             case _:  # unknown phase: fall back to the safe one
                 self.phase = Off()
         return None
 
+    def _to_off(self, ctx: ControlContext, events: StepEvents, phase: Phase) -> bool:
+        """The pre-emptions to OFF: in-plane control disabled (a reaction, and its horizon for the next plan,
+        ends here too), or a phase that needs the estimate without a usable one (aborted)."""
+        if not ctx.tc.inplane_enabled:
+            if not isinstance(phase, Off):
+                events.emit(ev.CONTROL_DISABLED, "in-plane", type(phase).__name__)
+            self.phase, self.cycle = Off(), replace(self.cycle, m1_earliest_s=-math.inf)
+            return True
+        if isinstance(phase, _NEED_ESTIMATE) and not ctx.estimate_usable:
+            events.aborted = True
+            events.emit(ev.CONTROL_ABORTED, "in-plane", type(phase).__name__)
+            self.phase = Off()
+            return True
+        return False
+
     # -- states 1-3: the cycle and its pair ----------------------------------------------------------
-    def _wait_cycle(self, ctx: ControlContext) -> None:
+    def _wait_cycle(self, ctx: ControlContext, events: StepEvents) -> None:
         """State 1: the next cycle starts (-> 2, or 0 without a usable estimate); before it, with the
         trim, a ground maneuver inside the period brings a trim (-> 6)."""
         if ctx.t_s >= self.cycle.t_next_cycle_s:
             self.phase = Plan() if ctx.estimate_usable else Off()
         elif ctx.tc.midcycle_trim:
-            self._trim_after_ground_maneuver(ctx)
+            self._trim_after_ground_maneuver(ctx, events)
 
     def _plan(self, ctx: ControlContext, events: StepEvents) -> None:
         """State 2 -> 3: guidance of the cycle, location of the first maneuver (Eq. 30), exclusion windows.
@@ -342,6 +373,7 @@ class InPlaneStateMachine(_Phased):
         orbit = TWO_PI / f.n_rad_s
         self.cycle = replace(self.cycle, m1_earliest_s=-math.inf)
         self.phase = FirstPending(Pair(PairKind.REGULAR, t1, t1 + 0.5 * orbit, u1))
+        events.emit(ev.PAIR_PLANNED, "regular", t1, t1 + 0.5 * orbit)
         self._keep_pair_clear(ctx, events)
 
     def _keep_pair_clear(self, ctx: ControlContext, events: StepEvents) -> bool:
@@ -351,16 +383,22 @@ class InPlaneStateMachine(_Phased):
         f = ctx.filt
         pair = self.phase.pair
         orbit = TWO_PI / f.n_rad_s
+        windows = ctx.tc.exclusion_windows_s()
         placed = delay_by_orbits((pair.t1_s, pair.t2_s), orbit_s=orbit, skip=pair_clear(
-            lead_s=ctx.tc.cmd_lead_time_s, windows=ctx.tc.exclusion_windows_s(), ground_epochs_s=announced_ground_epochs_s(f)))
+            lead_s=ctx.tc.cmd_lead_time_s, windows=windows, ground_epochs_s=announced_ground_epochs_s(f)))
         if placed is None:
             events.postponed_by_exclusion = True
             self.cycle = replace(self.cycle, t_next_cycle_s=ctx.t_s + orbit)
             self.phase = WaitCycle()
+            events.emit(ev.CYCLE_SKIPPED, f"no slot for the {pair.kind.name.lower()} pair clear of the exclusion windows and ground "
+                        f"maneuvers within {MAX_DELAY_ORBITS} orbits", self.cycle.t_next_cycle_s)
             return False
         if placed[0] != pair.t1_s:
             events.postponed_by_exclusion = True
             self.phase = FirstPending(replace(pair, t1_s=placed[0], t2_s=placed[1]))
+            in_window = pair_blocked(pair.t1_s, pair.t2_s, lead_s=ctx.tc.cmd_lead_time_s, windows=windows, ground_epochs_s=())
+            events.emit(ev.PAIR_POSTPONED, pair.kind.name.lower(), round((placed[0] - pair.t1_s) / orbit),
+                        "exclusion window" if in_window else "announced ground maneuver", pair.t1_s, placed[0])
         return True
 
     def _first_pending(self, ctx: ControlContext, events: StepEvents, pair: Pair) -> ManeuverCommand | None:
@@ -380,7 +418,7 @@ class InPlaneStateMachine(_Phased):
             return self._first(ctx, events, pair)
         if due is Due.MISSED:
             events.aborted = True
-            self._skip_cycle(ctx)
+            self._skip_cycle(ctx, events, f"no fresh data for the {pair.kind.name.lower()} pair's M1 by a quarter of the lead time")
         return None
 
     def _first(self, ctx: ControlContext, events: StepEvents, pair: Pair) -> ManeuverCommand | None:
@@ -402,18 +440,19 @@ class InPlaneStateMachine(_Phased):
         first, second = np.array([0.0, dv1, 0.0]), np.array([0.0, dv2, 0.0])
         verdict = gate(ctx, ((pair.t1_s, first), (pair.t2_s, second)))  # the pair is one maneuver
         if verdict is not Gate.PASS:
-            events.refused(verdict)
-            self._skip_cycle(ctx)
+            events.emit(ev.PAIR_REFUSED, "regular", events.refused(verdict), dv1, dv2)
+            self._skip_cycle(ctx, events, "the pair refused")
             return None
         self.plan = self.plan.with_span(g.adu_target_m, pair.t1_s, pair.t1_s + g.period_s, g.du_drift_other_m, g.du_drift_j2_m)
         self.latches = replace(self.latches, reaction_handled_s=self._event_epoch_s(ctx))  # the pair corrects what the estimate shows now
         self.phase = SecondPending(replace(pair, da_target_m=da_t, dv2_planned_m_s=dv2, filter_lost=False, second_moved=False))
         return _command(pair.t1_s, first, "inplane-1")
 
-    def _skip_cycle(self, ctx: ControlContext) -> None:
-        """A command was refused or inhibited: no maneuver this cycle, try again one orbit later (-> 1)."""
+    def _skip_cycle(self, ctx: ControlContext, events: StepEvents, reason: str) -> None:
+        """A command was refused or inhibited, or missed: no maneuver this cycle, try again one orbit later (-> 1)."""
         self.cycle = replace(self.cycle, t_next_cycle_s=ctx.t_s + TWO_PI / ctx.filt.n_rad_s)
         self.phase = WaitCycle()
+        events.emit(ev.CYCLE_SKIPPED, reason, self.cycle.t_next_cycle_s)
 
     # -- the reaction to a ground maneuver (tc_ground_reaction) -------------------------------
     def _event_epoch_s(self, ctx: ControlContext) -> float:
@@ -425,7 +464,12 @@ class InPlaneStateMachine(_Phased):
         """The Da the plan in force expects (m): ``plan.da_m``, Da^n before any burn."""
         return self.plan.da_m if math.isfinite(self.plan.da_m) else float(ctx.tc.roe_nominal_m[DA])
 
-    def _reaction_due(self, ctx: ControlContext, *, other_busy: bool) -> bool:
+    def _da_deviation(self, ctx: ControlContext) -> tuple[float, float]:
+        """The estimated Da minus the plan's (m), and the estimate's 1-sigma of Da (m)."""
+        f = ctx.filt
+        return float(f.x_m[DA]) - self._plan_da(ctx), math.sqrt(float(np.sum(f.sqrt_p_m[DA] ** 2)))
+
+    def _reaction_due(self, ctx: ControlContext, events: StepEvents, *, other_busy: bool) -> bool:
         """States 0-3, 6 -> reaction: a ground maneuver (or start of the filter) not yet answered by a pair,
         a usable estimate with fresh data, and a Da deviation from the plan beyond the noise
         (:func:`da_deviation_significant`).  No pair of either kind is in progress (states 4-5), nor
@@ -438,8 +482,7 @@ class InPlaneStateMachine(_Phased):
         if not self._event_epoch_s(ctx) > self.latches.reaction_handled_s:
             return False
         f = ctx.filt
-        sigma_da = math.sqrt(float(np.sum(f.sqrt_p_m[DA] ** 2)))
-        deviation = float(f.x_m[DA]) - self._plan_da(ctx)
+        deviation, sigma_da = self._da_deviation(ctx)
         if not da_deviation_significant(da_est_m=float(f.x_m[DA]), da_plan_m=self._plan_da(ctx), sigma_da_m=sigma_da):
             return False
         left = self.plan.t_end_s - ctx.t_s if math.isfinite(self.plan.t_end_s) else 0.0  # of the plan in force
@@ -447,6 +490,9 @@ class InPlaneStateMachine(_Phased):
         too_late = ctx.tc.control_period_orbits > REACTION_RESTART_MAX_ORBITS and not left >= REACTION_CLOSING_MIN_ORBITS * TWO_PI / f.n_rad_s
         if too_large or too_late:  # too late: the regular pair, due soon, corrects it
             self.latches = replace(self.latches, reaction_handled_s=self._event_epoch_s(ctx))
+            events.emit(ev.REACTION_DECLINED, f"beyond {REACTION_MAX_DEVIATION_M:g} m, not an execution error: the regular cycle corrects it"
+                        if too_large else f"less than {REACTION_CLOSING_MIN_ORBITS:g} orbits of the period left: the regular pair corrects it",
+                        deviation, self._event_epoch_s(ctx))
             return False
         return True
 
@@ -460,6 +506,9 @@ class InPlaneStateMachine(_Phased):
         u1 = (f.u_rad + f.n_rad_s * (t1 - ctx.t_s)) % TWO_PI
         events.reaction_planned = True
         self.phase = FirstPending(Pair(PairKind.REACTION, t1, t1 + 0.5 * orbit, u1))
+        deviation, sigma_da = self._da_deviation(ctx)
+        events.emit(ev.REACTION_PLANNED, deviation, abs(deviation) / sigma_da, self._event_epoch_s(ctx))
+        events.emit(ev.PAIR_PLANNED, "reaction", t1, t1 + 0.5 * orbit)
         self._keep_pair_clear(ctx, events)
 
     def _first_reaction(self, ctx: ControlContext, events: StepEvents, pair: Pair) -> ManeuverCommand | None:
@@ -475,7 +524,7 @@ class InPlaneStateMachine(_Phased):
         self.latches = replace(self.latches, reaction_handled_s=self._event_epoch_s(ctx))
         verdict = gate(ctx, ((pair.t1_s, r.first), (pair.t2_s, r.second)))
         if verdict is not Gate.PASS:
-            events.refused(verdict)
+            events.emit(ev.PAIR_REFUSED, "reaction", events.refused(verdict), float(r.first[1]), float(r.second[1]))
             self.phase = Plan()
             return None
         self.plan = replace(self.plan.with_span(r.du_aim_m, pair.t2_s, r.t_end_s, r.other_m, r.j2_m), from_reaction=True)
@@ -501,7 +550,7 @@ class InPlaneStateMachine(_Phased):
         first, second = np.array([0.0, dv1, 0.0]), np.array([0.0, dv2, 0.0])
         verdict = gate(ctx, ((pair.t1_s, first), (pair.t2_s, second)))
         if verdict is not Gate.PASS:
-            events.refused(verdict)
+            events.emit(ev.PAIR_REFUSED, "closing", events.refused(verdict), dv1, dv2)
             self.phase = Plan()
             return None
         self.plan = replace(self.plan.with_span(du_target, pair.t1_s, t_end, other, j2), from_reaction=True)
@@ -530,10 +579,14 @@ class InPlaneStateMachine(_Phased):
         b = second_burn(ctx.filt, pair, self.plan, usable=ctx.estimate_usable, inplane_enabled=ctx.tc.inplane_enabled,
                         max_dv_m_s=ctx.max_dv_m_s, drift=self._drift_model(ctx))
         events.refused_too_large |= b.refused_too_large
+        kind = pair.kind.name.lower()
         if b.planned:
             events.second_planned = True
+            events.emit(ev.SECOND_PLANNED, kind, "Eq. (44) beyond max_dv" if b.refused_too_large else "the filter lost since M1")
         else:
             events.second_from_prediction = due is Due.LAST_CALL
+            if due is Due.LAST_CALL:
+                events.emit(ev.SECOND_FROM_PREDICTION, kind)
         self.plan = b.plan
         return _command(pair.t2_s, b.dv, "inplane-2")
 
@@ -546,13 +599,16 @@ class InPlaneStateMachine(_Phased):
         late = ctx.t_s - (t2 - LATEST_COMMAND_LEAD_FRACTION * ctx.tc.cmd_lead_time_s)
         if late > 0.0:
             t2 += math.ceil(late / orbit) * orbit
+        late_t2 = t2
         (t2,) = delay_by_orbits((t2,), orbit_s=orbit, skip=past_window(windows, orbit_s=orbit), max_orbits=None)
         if t2 == pair.t2_s:
             return pair
         events.second_moved = True
+        events.emit(ev.SECOND_MOVED, pair.kind.name.lower(), "exclusion window" if t2 != late_t2 else "updates missed past its last call",
+                    pair.t2_s, t2)
         return replace(pair, t2_s=t2, second_moved=True)
 
-    def _finish_cycle(self, ctx: ControlContext, pair: Pair) -> None:
+    def _finish_cycle(self, ctx: ControlContext, events: StepEvents, pair: Pair) -> None:
         """State 5 -> 1: the next cycle is planned so that its first maneuver falls one period after this one.
         After a reaction pair, 5 -> 3 (the closing pair) or 5 -> 2 (the regular cycle resumes at once, its
         M1 at the reaction's horizon end); after a closing pair, 5 -> 1 as the regular cycle was scheduled."""
@@ -564,6 +620,7 @@ class InPlaneStateMachine(_Phased):
             t1 = pair.closing[0]
             self.cycle = replace(self.cycle, m1_earliest_s=-math.inf)
             self.phase = FirstPending(Pair(PairKind.CLOSING, t1, t1 + 0.5 * orbit, pair.closing[1], closing=pair.closing))
+            events.emit(ev.PAIR_PLANNED, "closing", t1, t1 + 0.5 * orbit)
             return
         if pair.kind is PairKind.CLOSING:  # back to the regular cycle as it was scheduled
             self.cycle = replace(self.cycle, t_next_cycle_s=pair.closing[4])
@@ -573,12 +630,12 @@ class InPlaneStateMachine(_Phased):
         self.phase = WaitCycle()
         if ctx.tc.midcycle_trim:
             self.cycle = replace(self.cycle, trims_left=trims_per_period(self.plan.t_end_s - pair.t2_s, orbit))
-            self._schedule_trim(ctx, after_s=pair.t2_s)
+            self._schedule_trim(ctx, events, after_s=pair.t2_s)
             if pair.kind is PairKind.REGULAR:
-                self._schedule_return_check(ctx, pair)
+                self._schedule_return_check(ctx, events, pair)
 
     # -- state 6: trims and returns (option, beyond the paper) ------------------------------------------
-    def _advance_before_ground_maneuver(self, ctx: ControlContext) -> None:
+    def _advance_before_ground_maneuver(self, ctx: ControlContext, events: StepEvents) -> None:
         """States 1, 6 -> 1 (option, N >= 6, with the reaction): a regular cycle due from ADVANCE_CLEAR
         before to ADVANCE_AFTER_ORBITS after an announced ground maneuver starts ADVANCE_CLEAR before
         it instead, so that its pair is made before the maneuver and the maneuver's execution error
@@ -595,11 +652,13 @@ class InPlaneStateMachine(_Phased):
         t_start = t_g - clear
         if not (ctx.t_s < t_start < self.cycle.t_next_cycle_s <= t_g + ADVANCE_AFTER_ORBITS * orbit):
             return
+        events.emit(ev.CYCLE_ADVANCED, self.cycle.t_next_cycle_s, t_start, t_g)
         self.cycle = replace(self.cycle, t_next_cycle_s=t_start)
         if isinstance(self.phase, (TrimPending, ReturnCheck)) and trim_epoch_s(self.phase) > t_start - ctx.tc.cmd_lead_time_s:
+            events.emit(ev.TRIM_DROPPED, _TRIM_NAME[type(self.phase)], trim_epoch_s(self.phase), "the cycle brought forward before a ground maneuver")
             self.phase = WaitCycle()
 
-    def _trim_after_ground_maneuver(self, ctx: ControlContext) -> None:
+    def _trim_after_ground_maneuver(self, ctx: ControlContext, events: StepEvents) -> None:
         """States 1, 6 -> 6: with the trim on, a ground maneuver inside the period brings the trim forward
         (or adds one) to one orbit after it, when the filter has taken in the maneuver's execution error:
         the formation "can be corrected right after the perturbation" (Sec. III.B) instead of drifting
@@ -611,23 +670,32 @@ class InPlaneStateMachine(_Phased):
         self.latches = replace(self.latches, external_handled_s=t_ext)
         orbit = TWO_PI / f.n_rad_s
         t_trim = max(t_ext + orbit, ctx.t_s + ctx.tc.cmd_lead_time_s + 10.0)
-        if t_trim > self.plan.t_end_s - 2.0 * orbit or self._trim_dropped(ctx, (t_trim,)):
+        what = "trim after a ground maneuver"
+        if t_trim > self.plan.t_end_s - 2.0 * orbit:
+            events.emit(ev.TRIM_DROPPED, what, t_trim, "within the period's last two orbits")
             return
-        self.phase = TrimPending(t_trim)  # replaces a mid-period trim not yet made
+        if not self._trim_dropped(ctx, events, what, (t_trim,)):
+            self.phase = TrimPending(t_trim)  # replaces a mid-period trim not yet made
+            events.emit(ev.TRIM_SCHEDULED, what, t_trim)
 
-    def _trim_dropped(self, ctx: ControlContext, epochs_s: tuple[float, ...]) -> bool:
+    def _trim_dropped(self, ctx: ControlContext, events: StepEvents, what: str, epochs_s: tuple[float, ...]) -> bool:
         """A trim (or a return's two) in an exclusion window is dropped: the delay policy with no orbit to spare."""
-        return delay_by_orbits(epochs_s, orbit_s=TWO_PI / ctx.filt.n_rad_s, skip=points_clear(ctx.tc.exclusion_windows_s()), max_orbits=0) is None
+        dropped = delay_by_orbits(epochs_s, orbit_s=TWO_PI / ctx.filt.n_rad_s, skip=points_clear(ctx.tc.exclusion_windows_s()),
+                                  max_orbits=0) is None
+        if dropped:
+            events.emit(ev.TRIM_DROPPED, what, epochs_s[0], "in an exclusion window")
+        return dropped
 
-    def _schedule_trim(self, ctx: ControlContext, *, after_s: float) -> None:
+    def _schedule_trim(self, ctx: ControlContext, events: StepEvents, *, after_s: float) -> None:
         """Next trim (-> 6): the rest of the period after ``after_s`` split evenly among the trims left."""
         if self.cycle.trims_left <= 0:
             return
         t_trim = after_s + (self.plan.t_end_s - after_s) / (self.cycle.trims_left + 1)
-        if not self._trim_dropped(ctx, (t_trim,)):
+        if not self._trim_dropped(ctx, events, "trim", (t_trim,)):
             self.phase = TrimPending(t_trim)
+            events.emit(ev.TRIM_SCHEDULED, "trim", t_trim)
 
-    def _schedule_return_check(self, ctx: ControlContext, pair: Pair) -> None:
+    def _schedule_return_check(self, ctx: ControlContext, events: StepEvents, pair: Pair) -> None:
         """State 5 -> 6 (option, N >= 6): check Du's offset from the regular line RETURN_CHECK_ORBITS after
         M2, ahead of the regular trims (the first of them kept for after the check); the return's two
         trims must fall outside the exclusion windows and before the period's last two orbits."""
@@ -636,22 +704,27 @@ class InPlaneStateMachine(_Phased):
             return
         t_check = pair.t2_s + RETURN_CHECK_ORBITS * orbit
         t_close = t_check + RETURN_HORIZON_ORBITS * orbit
-        if t_close > self.plan.t_end_s - 2.0 * orbit or self._trim_dropped(ctx, (t_check, t_close)):
+        if t_close > self.plan.t_end_s - 2.0 * orbit:
+            events.emit(ev.TRIM_DROPPED, "return check", t_check, "its closing trim within the period's last two orbits")
+            return
+        if self._trim_dropped(ctx, events, "return check", (t_check, t_close)):
             return
         resume = self.phase.t_trim_s if isinstance(self.phase, TrimPending) else math.nan
         self.phase = ReturnCheck(t_check, pair.t2_s, resume)
+        events.emit(ev.TRIM_SCHEDULED, "return check", t_check)
 
     def _trim_pending(self, ctx: ControlContext, events: StepEvents) -> ManeuverCommand | None:
         """State 6: a ground maneuver since may bring the trim forward; the trim (or the return check) from
         a lead time before its epoch on fresh data; none before a quarter of the lead time is left: a
         check gives way to the regular trim after it, a trim is dropped (-> 1: the cycle goes on)."""
-        self._trim_after_ground_maneuver(ctx)
+        self._trim_after_ground_maneuver(ctx, events)
         phase = self.phase
         due = lead_time(ctx.t_s, trim_epoch_s(phase), lead_s=ctx.tc.cmd_lead_time_s, ready=ctx.fresh_measurement,
                         last_call_fraction=LATEST_COMMAND_LEAD_FRACTION, anyway=False)
         if due is Due.DUE:
             return self._start_return(ctx, events, phase) if isinstance(phase, ReturnCheck) else self._trim(ctx, events, phase.t_trim_s)
         if due is Due.MISSED:
+            events.emit(ev.TRIM_DROPPED, _TRIM_NAME[type(phase)], trim_epoch_s(phase), "no fresh data by a quarter of the lead time")
             if isinstance(phase, ReturnCheck) and math.isfinite(phase.resume_trim_s):
                 self.phase = TrimPending(phase.resume_trim_s)  # no return check: the regular trims go on
                 return None
@@ -672,10 +745,10 @@ class InPlaneStateMachine(_Phased):
                                               t_end_s=plan.t_end_s, drift=self._drift_model(ctx))
         self.phase = WaitCycle()
         self.cycle = replace(self.cycle, trims_left=self.cycle.trims_left - 1)
-        command = _check_and_command(ctx, events, t_trim_s, np.array([0.0, dv_t, 0.0]), "inplane-trim")
+        command = _check_and_command(ctx, events, t_trim_s, np.array([0.0, dv_t, 0.0]), "inplane-trim", "trim")
         if command is not None:
             self.plan = replace(plan.with_span(plan.du_target_m, t_trim_s, plan.t_end_s, other, j2), da_m=da_new)
-        self._schedule_trim(ctx, after_s=t_trim_s)
+        self._schedule_trim(ctx, events, after_s=t_trim_s)
         return command
 
     def _start_return(self, ctx: ControlContext, events: StepEvents, check: ReturnCheck) -> ManeuverCommand | None:
@@ -689,14 +762,16 @@ class InPlaneStateMachine(_Phased):
         t_close = check.t_check_s + RETURN_HORIZON_ORBITS * orbit
         line = dict(du_target_m=self.plan.du_target_m, du_excursion_m=self.guidance.du_excursion_m, t_start_s=check.t2_s, t_end_s=self.plan.t_end_s)
         offset = float(x[DU]) - regular_du_line_m(check.t_check_s, **line)
+        events.emit(ev.RETURN_CHECKED, offset)
         command = None
         if abs(offset) > RETURN_MIN_DEVIATION_M:
             da_new, dv_t, _, _ = trim_for_du(x, t_trim_s=check.t_check_s, du_target_m=regular_du_line_m(t_close, **line), t_end_s=t_close,
                                              drift=self._drift_model(ctx))
-            command = _check_and_command(ctx, events, check.t_check_s, np.array([0.0, dv_t, 0.0]), "inplane-return")
+            command = _check_and_command(ctx, events, check.t_check_s, np.array([0.0, dv_t, 0.0]), "inplane-return", "return trim")
         if command is not None:
             self.plan = replace(self.plan, da_m=da_new)
             self.phase = ReturnClosing(t_close, dv_t)
+            events.emit(ev.TRIM_SCHEDULED, "return closing", t_close)
             return command
         self.phase = TrimPending(check.resume_trim_s) if math.isfinite(check.resume_trim_s) else WaitCycle()
         return None
@@ -719,6 +794,7 @@ class InPlaneStateMachine(_Phased):
         if moved != t_close:  # a window set since: whole orbits later
             self.phase = replace(closing, t_close_s=moved)
             events.postponed_by_exclusion = True
+            events.emit(ev.RETURN_CLOSING_POSTPONED, t_close, moved)
             return None
         if due is Due.WAIT:
             return None
@@ -726,7 +802,7 @@ class InPlaneStateMachine(_Phased):
         self.cycle = replace(self.cycle, trims_left=self.cycle.trims_left - 1)
         self.phase = WaitCycle() if ctx.tc.inplane_enabled else Off()
         if ctx.tc.inplane_enabled:
-            self._schedule_trim(ctx, after_s=t_close)
+            self._schedule_trim(ctx, events, after_s=t_close)
         return _command(t_close, dv, "inplane-return-close")
 
     def _closing_trim_dv(self, ctx: ControlContext, events: StepEvents, closing: ReturnClosing) -> np.ndarray:
@@ -791,10 +867,13 @@ class OutOfPlaneStateMachine(_Phased):
     def step(self, ctx: ControlContext, events: StepEvents, *, other_busy: bool) -> ManeuverCommand | None:
         """One update: disabled -> 0; a pending maneuver without a usable estimate aborts to 0; else the phase's action."""
         if not ctx.tc.outofplane_enabled:
+            if not isinstance(self.phase, OopOff):
+                events.emit(ev.CONTROL_DISABLED, "out-of-plane", type(self.phase).__name__)
             self.phase = OopOff()
             return None
         if isinstance(self.phase, OopPending) and not ctx.estimate_usable:
             events.aborted = True
+            events.emit(ev.CONTROL_ABORTED, "out-of-plane", "OopPending")
             self.phase = OopOff()
             return None
         match self.phase:
@@ -829,10 +908,15 @@ class OutOfPlaneStateMachine(_Phased):
         shifted = delay_by_orbits((t_m,), orbit_s=orbit, skip=points_clear(ctx.tc.exclusion_windows_s()))
         if shifted is None:
             events.postponed_by_exclusion = True
+            events.emit(ev.OOP_POSTPONED, f"not planned: no slot clear of the exclusion windows within {MAX_DELAY_ORBITS} orbits "
+                        "(tried again at the next update)")
             return
         if shifted[0] != t_m:  # a flag another machine raised at this update stays
             events.postponed_by_exclusion = True
+            events.emit(ev.OOP_POSTPONED, f"moved by {round((shifted[0] - t_m) / orbit)} orbits out of an exclusion window: {t_m:.1f} s -> "
+                        f"{shifted[0]:.1f} s")
         self.phase = OopPending(shifted[0], u_m)
+        events.emit(ev.OOP_PLANNED, shifted[0], float(np.linalg.norm(ddi)))
 
     def _pending(self, ctx: ControlContext, events: StepEvents, pending: OopPending) -> ManeuverCommand | None:
         """State 2 -> 3: commanded from a lead time before t_M on fresh data (Eq. 25 at the fixed location
@@ -842,13 +926,14 @@ class OutOfPlaneStateMachine(_Phased):
                         last_call_fraction=LATEST_COMMAND_LEAD_FRACTION, anyway=False)
         if due is Due.MISSED:
             events.aborted = True
+            events.emit(ev.OOP_DROPPED, pending.t_m_s, "no fresh data by a quarter of the lead time")
             self.phase = Monitor()
         if due is not Due.DUE:
             return None
         ddi = self._correction_m(ctx, f.predict(pending.t_m_s))
         direction = np.array((math.cos(pending.u_m_rad), math.sin(pending.u_m_rad)))
         dv_n = -f.n_rad_s * float(ddi @ direction)  # Eq. (25) at the fixed location u_M
-        command = _check_and_command(ctx, events, pending.t_m_s, np.array([0.0, 0.0, dv_n]), "outofplane")
+        command = _check_and_command(ctx, events, pending.t_m_s, np.array([0.0, 0.0, dv_n]), "outofplane", "cross-track maneuver")
         self.phase = OopComplete(pending.t_m_s) if command is not None else Monitor()
         return command
 

@@ -8,7 +8,9 @@ in, calls the flight software once (the 10 s update), and copies the outputs out
 Timing: at ``do_step(t, h)`` the inputs hold the navigation solutions of ``t + h`` (the master
 steps orbit, gnss, then taff); the outputs are the flight software's answer at ``t + h``.
 A new maneuver command increments ``cmd_id``; its epoch is always at least the lead time in
-the future, so the orbit unit executes it in a later step (no algebraic loop).
+the future, so the orbit unit executes it in a later step (no algebraic loop).  The events the
+flight software raised at the update go to the FMI logger, one line each, under the log category
+``taffEvents`` (:mod:`taff_fmu.events`).
 
 Lifecycle (:class:`fmu_support.slave.GuardedLifecycle`): no method raises into the FMI layer;
 a parameter outside its interface range is logged at exit of initialization mode and every
@@ -22,8 +24,10 @@ from __future__ import annotations
 from operator import itemgetter
 
 from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Status
 
 from fmu_support.slave import DataState, GuardedLifecycle, ValueTables, register_interface, state_layout
+from taff_fmu.events import FMI_STATUS, LOG_CATEGORY, LOG_CATEGORY_DESCRIPTION, event_line
 from taff_fmu.flight import AprioriManeuver, ControllerConfig, NavSolution, TaffFlightSoftware
 from taff_fmu.interface import INTERFACE, RTN, TELECOMMANDS, WHO, nav_names
 from taff_fmu.observer import ObserverConfig
@@ -52,6 +56,7 @@ class Taff(GuardedLifecycle, DataState, ValueTables, Fmi2Slave):
     description = "TanDEM-X Autonomous Formation Flying GNC: EKF of relative orbit elements, guidance, impulsive control, FSMs, passive-safety monitor"
 
     INTERFACE = INTERFACE
+    log_categories = {**Fmi2Slave.log_categories, LOG_CATEGORY: LOG_CATEGORY_DESCRIPTION}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -70,8 +75,11 @@ class Taff(GuardedLifecycle, DataState, ValueTables, Fmi2Slave):
         return TaffFlightSoftware(observer, ControllerConfig(max_dv_m_s=float(self.max_dv)))
 
     def _step(self, t_s: float, h_s: float) -> None:
-        out = self._model.step(t_s + h_s, chaser=self._nav("chaser"), leader=self._nav("leader"), tc=self._telecommands(), apriori=self._apriori())
+        model = self._model
+        out = model.step(t_s + h_s, chaser=self._nav("chaser"), leader=self._nav("leader"), tc=self._telecommands(), apriori=self._apriori())
         self._write(out)
+        for event in model.events:
+            self.log(event_line(event), Fmi2Status(FMI_STATUS[event.type.severity]), LOG_CATEGORY)
 
     # ------------------------------------------------------------------ copy in / out
     def _nav(self, who: str) -> NavSolution:

@@ -38,8 +38,8 @@ class Transition:
 
 INPLANE_TRANSITIONS: tuple[Transition, ...] = (
     Transition(IDLE + ("FirstPending", "Complete") + TRIMS, "in-plane control disabled by telecommand (a reaction or closing "
-               "pair ends, and with it the reaction's horizon for the next plan)", "step", ("Off",)),
-    Transition(("Plan", "FirstPending") + TRIMS, "the estimate not usable", "step", ("Off",), ("aborted",)),
+               "pair ends, and with it the reaction's horizon for the next plan)", "_to_off", ("Off",)),
+    Transition(("Plan", "FirstPending") + TRIMS, "the estimate not usable", "_to_off", ("Off",), ("aborted",)),
     Transition(IDLE + ("FirstPending",) + TRIMS, "`tc_ground_reaction`; a ground maneuver (or a start of the filter) not yet "
                "answered, fresh usable data, abs(Da - Da_plan) > 3 sigma_Da and at most 15 m, at N > 5 at least 3.5 orbits of the "
                "plan left; no reaction or closing pair planned; out-of-plane idle: the reaction pair, M1 a lead time "

@@ -38,7 +38,7 @@ class TargetClient:
         self.host, self.port = parse_address(address)
         self.address = f"tcp://{self.host}:{self.port}"
         self.timeout_s = timeout_s
-        self.events: deque[tuple[int, str, str]] = deque(maxlen=64)
+        self.events: deque[tuple[int, str, str]] = deque(maxlen=4096)
         """The latest events of the unit: (FMI status, category, message)."""
         self.target_build = ""
         try:

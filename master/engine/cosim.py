@@ -39,6 +39,7 @@ from master.engine.realtime import DeadlinesMissed, Pacer
 from master.engine.target_unit import TargetUnit
 from master.experiment.foreign import fmu_identity
 from master.experiment.plan import RunPlan
+from master.results.events import LOG_CATEGORY, EventRecorder
 from master.results.summary import RunInfo, summarize, write_summary
 from master.results.timing import TimingRecorder, timing_summary
 from master.results.timeseries import REAL, SERIES_DIR, Column, PART_ROWS, SeriesWriter, TIME_COLUMN, parts_of, read_time_series
@@ -190,10 +191,20 @@ class CoSimulation:
         """The flight software's call of the last step: its CPU time where it ran, its wall time as the master saw it (s)."""
 
     def _unit(self, name: str):
+        category = LOG_CATEGORY if name == "taff" else None
         if name == "taff" and self.target is not None:
             t = self.target
-            return TargetUnit(name, t.address, model_description=self.fmu_paths[name], token_file=t.token_file, timeout_s=t.timeout_s)
-        return FmuUnit(name, self.fmu_paths[name])
+            return TargetUnit(name, t.address, model_description=self.fmu_paths[name], token_file=t.token_file, timeout_s=t.timeout_s,
+                              event_category=category)
+        return FmuUnit(name, self.fmu_paths[name], event_category=category)
+
+    def take_events(self) -> list[str]:
+        """The event lines the flight software logged since the last call (:mod:`master.results.events`)."""
+        unit = self.units.get("taff")
+        if unit is None or not unit.events:
+            return []
+        lines, unit.events = unit.events, []
+        return lines
 
     def setup(self) -> None:
         for name in UNIT_ORDER:
@@ -368,7 +379,8 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
     of in this process, through the link (:class:`master.engine.target_unit.TargetUnit`).
     ``realtime``: pace the loop at that many times wall-clock speed (:class:`master.engine.realtime.Pacer`);
     ``max_misses``: stop after more deadline misses than that (None: go on).  Every step's timings
-    go to ``timing/`` (:mod:`master.results.timing`), their statistics to summary.json's ``timing``.
+    go to ``timing/`` (:mod:`master.results.timing`), their statistics to summary.json's ``timing``;
+    the flight software's events to ``events.parquet`` (:mod:`master.results.events`).
     Raises :class:`CheckpointError` before starting when the checkpoint cannot be
     used (the run directory left as it was), :class:`master.experiment.foreign.UnitRefused` when a foreign
     FMU cannot run, ValueError for a real-time factor or a miss count out of range.
@@ -389,6 +401,7 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
     checkpoint_note = (f"off: {blocker}" if blocker else "at every completed orbit") if checkpoints else "not asked for"
     recorder: Recorder | None = None
     timing: TimingRecorder | None = None
+    events: EventRecorder | None = None
     status, message, t_reached = "completed", "", sim.t0_s
     wall0 = time.perf_counter()
     stop = _StopRequest()
@@ -409,6 +422,8 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
         recorder.open(resume=resumed)
         timing = TimingRecorder(out_dir, rows_expected=steps, metadata=_series_metadata(plan))
         timing.open(keep_rows=k_first, earlier=resume_from)
+        events = EventRecorder(out_dir, metadata=_series_metadata(plan))
+        events.open(keep_until_s=t_reached if resumed is not None else None, earlier=resume_from)
         if on_start is not None:
             on_start()
         bar = _progress(steps, quiet)
@@ -420,15 +435,18 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
                 raise UnitError("taff", "fmi2DoStep", sim.t0_s + k * sim.h_s, "Error (injected by test)")
             t_next = sim.step(k)
             recorder.write(t_next, sim.latest)
+            events.add(sim.take_events())
             t_reached = t_next
             lateness = pacer.finish(k - k_first)
             timing.write(t_next, sim.fsw_cpu_s, sim.round_trip_s, lateness)
             if (k + 1) % PART_ROWS == 0:
                 timing.flush()
+                events.flush()
             pacer.check(lateness)
             if checkpointer is not None and checkpointer.due(k + 1):
                 recorder.flush()
                 timing.flush()
+                events.flush()
                 unit_states, master = sim.state()
                 checkpointer.write(k_next=k + 1, unit_states=unit_states,
                                    master={**master, "columns": recorder.columns})
@@ -450,6 +468,9 @@ def run_scenario(scenario: Scenario | RunPlan, out_dir: Path, *, quiet: bool = F
             recorder.close()
         if timing is not None:
             timing.close()
+        if events is not None:
+            events.add(sim.take_events())
+            events.close()
         stop.restore()
     wall = time.perf_counter() - wall0
     unit_time = {**sim.unit_time_s, "master": max(0.0, wall - sum(sim.unit_time_s.values()))}

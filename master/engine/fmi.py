@@ -4,8 +4,9 @@
 through pre-allocated ctypes arrays (:class:`Port`, whose fmi2Get*/fmi2Set* functions are
 looked up once), and every call is checked as :meth:`FmuUnit.call` checks it: a status above
 Warning becomes a :class:`UnitError` naming the unit, the FMI function, the simulation time,
-the variables involved and the last messages the FMU logged.  :meth:`FmuUnit.close` always
-terminates and frees the instance.
+the variables involved and the last messages the FMU logged.  Messages of the unit's event category (the flight software's
+events) are kept apart, in :attr:`FmuUnit.events`, for the master to record.  :meth:`FmuUnit.close`
+always terminates and frees the instance.
 """
 
 from __future__ import annotations
@@ -37,10 +38,14 @@ variadic message) keeps one Python logger for the process, the last one given to
 environment the FMU passes back says whose message it is."""
 
 
-def _route_log(env, _instance, status, _category, message) -> None:
+def _route_log(env, _instance, status, category, message) -> None:
     unit = _LOGGING_UNITS.get(env or 0)
     if unit is not None:
-        unit._log(status, message)
+        unit._log(status, category, message)
+
+
+def _text(message) -> str:
+    return message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
 
 
 class UnitError(RuntimeError):
@@ -86,8 +91,11 @@ class Port:
 class FmuUnit:
     """One instance of an FMU, driven by name."""
 
-    def __init__(self, name: str, path: Path):
+    def __init__(self, name: str, path: Path, *, event_category: str | None = None):
         self.name = name
+        self.event_category = event_category
+        self.events: list[str] = []
+        """The lines logged under ``event_category`` since the master last took them."""
         self.path = Path(path)
         self.md = read_model_description(str(self.path))
         self.variables = {v.name: v for v in self.md.modelVariables}
@@ -117,8 +125,11 @@ class FmuUnit:
         except Exception:  # noqa: BLE001 - fall back to unformatted messages
             pass
 
-    def _log(self, status, message) -> None:
-        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+    def _log(self, status, category, message) -> None:
+        text = _text(message)
+        if self.event_category is not None and _text(category) == self.event_category:
+            self.events.append(text)
+            return
         self.messages.append(f"[{STATUS_NAMES[status] if 0 <= status < 6 else status}] {text}")
 
     # -- the one call wrapper -------------------------------------------------------------

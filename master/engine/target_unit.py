@@ -44,8 +44,11 @@ class TargetUnit:
     """One instance of the taff unit on the target at ``address``, driven by name."""
 
     def __init__(self, name: str, address: str, *, model_description: Path, token_file: Path | None = None,
-                 timeout_s: float = DEFAULT_TIMEOUT_S):
+                 timeout_s: float = DEFAULT_TIMEOUT_S, event_category: str | None = None):
         self.name = name
+        self.event_category = event_category
+        self.events: list[str] = []
+        """The lines the target logged under ``event_category`` (the flight software's events), until the master takes them."""
         host, port = parse_address(address)
         self.address = f"tcp://{host}:{port}"
         self.path = Path(model_description)
@@ -83,10 +86,14 @@ class TargetUnit:
         return UnitError(self.name, call, self.time_s, f"{what} at step {step}", messages=[text, *self._events()])
 
     def _events(self) -> list[str]:
+        """The unit's messages, with what the target logged since (its events apart, in :attr:`events`)."""
         if self.client is None:
             return []
-        for status, _category, text in self.client.events:
-            self.messages.append(f"[{STATUS_NAMES[status] if status < 6 else status}] {text}")
+        for status, category, text in self.client.events:
+            if self.event_category is not None and category == self.event_category:
+                self.events.append(text)
+            else:
+                self.messages.append(f"[{STATUS_NAMES[status] if status < 6 else status}] {text}")
         self.client.events.clear()
         return list(self.messages)
 
@@ -144,6 +151,8 @@ class TargetUnit:
         self._check("fmi2DoStep", status)
         self.values.update(zip(OUTPUTS.names, outputs))
         self.time_s = t_s + h_s
+        if self.client.events:
+            self._events()
 
     def get_state_bytes(self) -> bytes:
         try:

@@ -1,0 +1,272 @@
+"""What the flight software decides, as named events: every one declared once, here.
+
+An event type has an id, a name, a severity (F Prime's scale, :class:`Severity`), typed arguments
+and a format string that makes its text from them.  The flight software raises an event at the
+update it decides (:class:`Event`: the update's time, the type, the arguments' values); the FMU
+adapter sends each one through the FMI logger under the log category :data:`LOG_CATEGORY` declared
+in modelDescription.xml, as one line (:func:`event_line`), which every host shows and the master
+reads back (:func:`parse_event_line`) into ``events.parquet``.  On the target link the same line
+travels as an event packet.  docs/taff.md's event table is generated from :data:`EVENT_TYPES`.
+
+Standard library only, like the rest of the unit's interface.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, NamedTuple
+
+from fmu_support.interface import BOOLEAN, INTEGER, REAL, STRING
+
+LOG_CATEGORY = "taffEvents"
+"""The FMI log category of the flight software's events."""
+LOG_CATEGORY_DESCRIPTION = "The flight software's events: its decisions, one line each (docs/taff.md, Events)."
+
+
+class Severity(enum.IntEnum):
+    """How much an event matters, lowest first (F Prime's event severities)."""
+
+    DIAGNOSTIC = 0
+    """Detail for the developer."""
+    ACTIVITY_LO = 1
+    """A routine step of the flight software."""
+    ACTIVITY_HI = 2
+    """A step an operator follows: a command, a telecommand set, the filter's start."""
+    WARNING_LO = 3
+    """Something did not go as planned and the flight software worked around it."""
+    WARNING_HI = 4
+    """Something an operator must look at: a refusal, a lost filter, a safety alarm."""
+    FATAL = 5
+    """The flight software failed at an update (and commanded nothing)."""
+
+
+FMI_STATUS = {Severity.DIAGNOSTIC: 0, Severity.ACTIVITY_LO: 0, Severity.ACTIVITY_HI: 0, Severity.WARNING_LO: 1, Severity.WARNING_HI: 1,
+              Severity.FATAL: 3}
+"""The fmi2Status an event is logged with (OK, Warning; Error for a fatal one)."""
+
+
+class Arg(NamedTuple):
+    """One typed argument of an event type."""
+
+    name: str
+    type: str
+    """REAL, INTEGER, BOOLEAN or STRING."""
+    unit: str = ""
+    description: str = ""
+
+
+_PY = {REAL: float, INTEGER: int, BOOLEAN: bool, STRING: str}
+
+
+@dataclass(frozen=True)
+class EventType:
+    """A declared event: id, name, severity, arguments, and the format string of its text."""
+
+    id: int
+    name: str
+    severity: Severity
+    args: tuple[Arg, ...]
+    format: str
+    """``str.format`` template over the arguments' names."""
+    description: str
+
+    def values(self, args: tuple) -> dict[str, Any]:
+        """The arguments by name, each of its declared type."""
+        return {a.name: _PY[a.type](v) for a, v in zip(self.args, args)}
+
+    def text(self, args: tuple) -> str:
+        """The event's text: the format string filled with the arguments."""
+        return self.format.format(**self.values(args))
+
+
+class Event(NamedTuple):
+    """One event raised: the update's time (s), its type, its arguments' values (in the type's order)."""
+
+    t_s: float
+    type: EventType
+    args: tuple
+
+
+_S = Arg("kind", STRING, "", "regular, reaction or closing")
+_REASON = Arg("reason", STRING, "", "why")
+
+
+def _e(id_: int, name: str, severity: Severity, format_: str, description: str, *args: Arg) -> EventType:
+    return EventType(id_, name, severity, args, format_, description)
+
+
+def _r(name: str, unit: str, description: str = "") -> Arg:
+    return Arg(name, REAL, unit, description)
+
+
+A, W = Severity.ACTIVITY_LO, Severity.WARNING_LO
+AH, WH = Severity.ACTIVITY_HI, Severity.WARNING_HI
+
+COMMAND_ISSUED = _e(1, "COMMAND_ISSUED", AH, "command {cmd_id} ({source}) for {epoch_s:.1f} s: dv RTN ({dv_r:+.5f}, {dv_t:+.5f}, "
+                    "{dv_n:+.5f}) m/s", "a maneuver command put on the outputs (cmd_id incremented)",
+                    Arg("cmd_id", INTEGER, "", "the command's id"), Arg("source", STRING, "", "inplane-1, inplane-2, inplane-trim, "
+                        "inplane-return, inplane-return-close or outofplane"), _r("epoch_s", "s", "its epoch"),
+                    _r("dv_r", "m/s"), _r("dv_t", "m/s"), _r("dv_n", "m/s"))
+TELECOMMANDS_ACCEPTED = _e(2, "TELECOMMANDS_ACCEPTED", AH, "telecommand set accepted: {changed}", "a new telecommand set taken into force",
+                           Arg("changed", STRING, "", "the telecommands it changed, name=value"))
+TELECOMMANDS_REFUSED = _e(3, "TELECOMMANDS_REFUSED", WH, "telecommand set refused (the previous set stays in force): {problems}",
+                          "a telecommand set refused whole (tc_refused_count incremented)", Arg("problems", STRING, "", "every reason"))
+GROUND_MANEUVER_ANNOUNCED = _e(4, "GROUND_MANEUVER_ANNOUNCED", A, "{satellite}'s ground maneuver {count} announced for {epoch_s:.1f} s: "
+                               "dv RTN ({dv_r:+.5f}, {dv_t:+.5f}, {dv_n:+.5f}) m/s", "an a-priori ground maneuver taken into the filter (Eq. 24)",
+                               Arg("satellite", STRING, "", "leader or chaser"), Arg("count", INTEGER, "", "its sequence number"),
+                               _r("epoch_s", "s"), _r("dv_r", "m/s"), _r("dv_t", "m/s"), _r("dv_n", "m/s"))
+GROUND_MANEUVER_REFUSED = _e(5, "GROUND_MANEUVER_REFUSED", W, "{satellite}'s ground maneuver {count} refused: not finite or 10 m/s and "
+                             "more", "an announced ground maneuver with unusable values (once per sequence number; APRIORI_INVALID flag)",
+                             Arg("satellite", STRING, "", "leader or chaser"), Arg("count", INTEGER, "", "its sequence number"))
+
+FILTER_STARTED = _e(10, "FILTER_STARTED", AH, "relative navigation filter started from the raw solutions",
+                    "the filter initialised (Eq. 23) from the first consistent pair of solutions")
+FILTER_REINITIALIZED = _e(11, "FILTER_REINITIALIZED", WH, "relative navigation filter re-initialised: {reason}",
+                          "the filter restarted, or marked to restart at the next consistent pair (FILTER_REINITIALIZED flag)", _REASON)
+MEASUREMENTS_REJECTED = _e(12, "MEASUREMENTS_REJECTED", W, "measurements rejected by the innovation gate: a rejection run begins",
+                           "the first epoch of a run of epochs with rejected measurements (MEASUREMENT_REJECTED flag)")
+MEASUREMENTS_ACCEPTED = _e(13, "MEASUREMENTS_ACCEPTED", A, "measurements accepted again after a rejection run of {duration_s:.0f} s",
+                           "a rejection run ended by a full measurement accepted", _r("duration_s", "s", "since the run began"))
+REINIT_UNCONFIRMED = _e(14, "REINIT_UNCONFIRMED", W, "measurements rejected for {epochs} epochs: re-initialisation waits for the raw "
+                        "solutions to agree", "the rejection run reached max_rejected_epochs (REINIT_UNCONFIRMED flag from here)",
+                        Arg("epochs", INTEGER, "", "epochs of the run"))
+NAV_GAP_BEGAN = _e(15, "NAV_GAP_BEGAN", W, "chaser navigation gap begins: {reason}", "the chaser's own solution not usable", _REASON)
+NAV_GAP_ENDED = _e(16, "NAV_GAP_ENDED", A, "chaser navigation gap ended after {duration_s:.0f} s", "the chaser's solution usable again",
+                   _r("duration_s", "s"))
+ISL_GAP_BEGAN = _e(17, "ISL_GAP_BEGAN", W, "ISL gap begins (the leader's solution): {reason}", "the leader's solution over the ISL not usable",
+                   _REASON)
+ISL_GAP_ENDED = _e(18, "ISL_GAP_ENDED", A, "ISL gap ended after {duration_s:.0f} s", "the leader's solution usable again", _r("duration_s", "s"))
+SAFETY_ALARM_RAISED = _e(19, "SAFETY_ALARM_RAISED", WH, "passive-safety alarm: minimum R/N separation {min_rn_m:.1f} m below {threshold_m:.1f} m",
+                         "Eq. (56) below tc_safety_threshold (safety_alarm true)", _r("min_rn_m", "m"), _r("threshold_m", "m"))
+SAFETY_ALARM_CLEARED = _e(20, "SAFETY_ALARM_CLEARED", A, "passive-safety alarm cleared: minimum R/N separation {min_rn_m:.1f} m",
+                          "Eq. (56) back above the threshold", _r("min_rn_m", "m"))
+
+PAIR_PLANNED = _e(30, "PAIR_PLANNED", A, "{kind} pair planned: M1 at {t1_s:.1f} s, M2 at {t2_s:.1f} s", "a pair of along-track burns placed "
+                  "(Eq. 30; a reaction's or a closing pair's slot)", _S, _r("t1_s", "s"), _r("t2_s", "s"))
+PAIR_POSTPONED = _e(31, "PAIR_POSTPONED", W, "{kind} pair postponed by {orbits} orbits ({reason}): M1 {t1_old_s:.1f} s -> {t1_s:.1f} s",
+                    "a planned pair moved by whole orbits (EXCLUSION_POSTPONED flag)", _S, Arg("orbits", INTEGER, "", "whole orbits"),
+                    _REASON, _r("t1_old_s", "s"), _r("t1_s", "s"))
+PAIR_REFUSED = _e(32, "PAIR_REFUSED", WH, "{kind} pair refused ({reason}): M1 {dv1_m_s:+.5f} m/s, M2 {dv2_m_s:+.5f} m/s", "a pair's burns "
+                  "refused by the gate: beyond max_dv (COMMAND_TOO_LARGE) or lowering the Eq. (56) separation under an alarm (SAFETY_INHIBIT)",
+                  _S, _REASON, _r("dv1_m_s", "m/s", "M1, along-track"), _r("dv2_m_s", "m/s", "M2 as planned, along-track"))
+SECOND_MOVED = _e(33, "SECOND_MOVED", W, "M2 of the {kind} pair moved: {t2_old_s:.1f} s -> {t2_s:.1f} s ({reason})", "M2's slot moved by "
+                  "whole orbits (SECOND_MOVED flag)", _S, _REASON, _r("t2_old_s", "s"), _r("t2_s", "s"))
+SECOND_FROM_PREDICTION = _e(34, "SECOND_FROM_PREDICTION", W, "M2 of the {kind} pair commanded from the prediction: no fresh usable "
+                            "estimate by half the lead time", "Eq. (44) on the estimate predicted to t_M2 (SECOND_FROM_PREDICTION flag)", _S)
+SECOND_PLANNED = _e(35, "SECOND_PLANNED", WH, "M2 of the {kind} pair commanded as planned with M1 ({reason})", "Eq. (29)'s M2: the filter "
+                    "lost since M1, or Eq. (44) beyond max_dv (SECOND_PLANNED flag)", _S, _REASON)
+REACTION_PLANNED = _e(36, "REACTION_PLANNED", AH, "Da {deviation_m:+.2f} m off the plan ({sigmas:.1f} sigma) after the event at "
+                      "{t_event_s:.1f} s: a reaction pair planned", "a ground maneuver's (or a filter start's) Da deviation beyond "
+                      "3 sigma (REACTION_PLANNED flag)", _r("deviation_m", "m", "estimated Da minus the plan's"),
+                      _r("sigmas", "1", "the deviation in 1-sigma of Da"), _r("t_event_s", "s", "the ground maneuver or the filter start"))
+REACTION_DECLINED = _e(37, "REACTION_DECLINED", W, "no reaction to Da {deviation_m:+.2f} m off the plan after the event at "
+                       "{t_event_s:.1f} s: {reason}", "a significant Da deviation left to the regular cycle", _REASON,
+                       _r("deviation_m", "m"), _r("t_event_s", "s"))
+CYCLE_SKIPPED = _e(38, "CYCLE_SKIPPED", W, "in-plane cycle skipped ({reason}): the next from {t_next_s:.1f} s", "no pair this cycle",
+                   _REASON, _r("t_next_s", "s", "start of the next cycle"))
+CYCLE_ADVANCED = _e(39, "CYCLE_ADVANCED", A, "in-plane cycle brought forward from {t_old_s:.1f} s to {t_new_s:.1f} s, before the ground "
+                    "maneuver at {t_ground_s:.1f} s", "a cycle started ahead of an announced ground maneuver (option)",
+                    _r("t_old_s", "s"), _r("t_new_s", "s"), _r("t_ground_s", "s"))
+CONTROL_ABORTED = _e(40, "CONTROL_ABORTED", W, "{machine} control aborted in {phase}: the estimate not usable", "a phase that needs the "
+                     "estimate left for OFF (CONTROL_ABORTED flag)", Arg("machine", STRING, "", "in-plane or out-of-plane"),
+                     Arg("phase", STRING, "", "the phase left"))
+CONTROL_DISABLED = _e(41, "CONTROL_DISABLED", A, "{machine} control disabled by telecommand in {phase}", "a machine sent to OFF by the "
+                      "telecommands", Arg("machine", STRING, "", "in-plane or out-of-plane"), Arg("phase", STRING, "", "the phase left"))
+TRIM_SCHEDULED = _e(42, "TRIM_SCHEDULED", A, "{what} scheduled for {t_s:.1f} s", "a trim, a return check or a return's closing trim "
+                    "placed (option)", Arg("what", STRING, "", "trim, trim after a ground maneuver, return check, return closing"),
+                    _r("t_s", "s"))
+TRIM_DROPPED = _e(43, "TRIM_DROPPED", W, "{what} at {t_s:.1f} s dropped: {reason}", "a trim or a return check not made", Arg("what", STRING),
+                  _r("t_s", "s"), _REASON)
+RETURN_CHECKED = _e(44, "RETURN_CHECKED", Severity.DIAGNOSTIC, "Du {offset_m:+.2f} m off the regular line half an orbit after M2",
+                    "the return check (option, N >= 6): a return beyond 10 m", _r("offset_m", "m"))
+RETURN_CLOSING_POSTPONED = _e(45, "RETURN_CLOSING_POSTPONED", W, "return's closing trim moved by whole orbits out of an exclusion window: "
+                              "{t_old_s:.1f} s -> {t_s:.1f} s", "EXCLUSION_POSTPONED flag", _r("t_old_s", "s"), _r("t_s", "s"))
+OOP_PLANNED = _e(50, "OOP_PLANNED", A, "cross-track maneuver planned at {t_s:.1f} s for dDi {ddi_m:.1f} m", "Di out of tolerance: the "
+                 "maneuver at u_M (Eq. 25)", _r("t_s", "s"), _r("ddi_m", "m", "|Di^man - Di|"))
+OOP_POSTPONED = _e(51, "OOP_POSTPONED", W, "cross-track maneuver {reason}", "exclusion windows over its slots (EXCLUSION_POSTPONED flag)",
+                   _REASON)
+OOP_DROPPED = _e(52, "OOP_DROPPED", W, "cross-track maneuver at {t_s:.1f} s dropped: {reason}", "back to monitoring", _r("t_s", "s"), _REASON)
+TIME_INVALID = _e(60, "TIME_INVALID", WH, "update time {t_s} not finite or not after the last one: nothing done", "TIME_INVALID flag",
+                  _r("t_s", "s"))
+INTERNAL_ERROR = _e(61, "INTERNAL_ERROR", Severity.FATAL, "internal error at this update, nothing commanded: {what}", "INTERNAL_ERROR flag",
+                    Arg("what", STRING))
+
+EVENT_TYPES: tuple[EventType, ...] = tuple(v for v in dict(globals()).values() if isinstance(v, EventType))
+"""Every event type of the flight software, by id."""
+BY_ID = {e.id: e for e in EVENT_TYPES}
+BY_NAME = {e.name: e for e in EVENT_TYPES}
+
+
+@dataclass
+class Watch:
+    """What the flight software remembers to report a condition once when it begins and once when it ends."""
+
+    nav_gap_since_s: float = math.nan
+    """Start of the chaser's navigation gap in progress (s); NaN: none."""
+    isl_gap_since_s: float = math.nan
+    """Start of the ISL gap (the leader's solution) in progress (s); NaN: none."""
+    rejecting_since_s: float = math.nan
+    """Start of the rejection run in progress (s); NaN: none."""
+    refused_announcements: set = field(default_factory=set)
+    """The a-priori ground maneuvers (by leader, count) already refused."""
+
+
+def watch_gap(since_s: float, t_s: float, reason: str, began: EventType, ended: EventType, emit: Callable[..., None]) -> float:
+    """A gap's start (s; NaN: none) after the update at ``t_s``: begun when ``reason`` says why the data are
+    not usable (event ``began``), ended when it is empty again (event ``ended``, with its duration)."""
+    if reason:
+        if math.isnan(since_s):
+            emit(began, reason)
+            return t_s
+        return since_s
+    if not math.isnan(since_s):
+        emit(ended, t_s - since_s)
+    return math.nan
+
+
+def event_line(event: Event) -> str:
+    """The line an event is logged as: ``<t s> <SEVERITY> <id> <NAME>: <text> <arguments as JSON>``
+    (floats as their shortest round-trip text; :func:`parse_event_line` reads it back)."""
+    kind = event.type
+    values = kind.values(event.args)
+    return f"{event.t_s!r} {kind.severity.name} {kind.id} {kind.name}: {kind.format.format(**values)} {json.dumps(values)}"
+
+
+class ParsedEvent(NamedTuple):
+    """An event line read back: what ``events.parquet`` holds of it."""
+
+    t_s: float
+    id: int
+    name: str
+    severity: str
+    arguments: str
+    """The arguments as a JSON object."""
+    text: str
+
+
+def parse_event_line(line: str) -> ParsedEvent | None:
+    """An :func:`event_line` read back, or None when ``line`` is not one."""
+    head = line.split(" ", 4)
+    if len(head) != 5 or not head[3].endswith(":") or head[1] not in Severity.__members__ or not head[2].isdigit():
+        return None
+    rest = head[4]
+    at = rest.find(" {")
+    while at >= 0:
+        try:
+            json.loads(rest[at + 1:])
+        except ValueError:
+            at = rest.find(" {", at + 1)
+            continue
+        try:
+            t_s = float(head[0])
+        except ValueError:
+            return None
+        return ParsedEvent(t_s if not math.isnan(t_s) else math.nan, int(head[2]), head[3][:-1], head[1], rest[at + 1:], rest[:at])
+    return None
+
+
+__all__ = ["BY_ID", "BY_NAME", "EVENT_TYPES", "Event", "EventType", "FMI_STATUS", "LOG_CATEGORY", "ParsedEvent", "Severity", "Watch",
+           "event_line", "parse_event_line", "watch_gap"]
