@@ -8,6 +8,7 @@ its time series and summary.  ``taff run`` and ``taff report`` are this module b
     df = run.to_pandas()                                  # a row per 10 s step, a column per output
     table = run.table()                                   # pyarrow.Table; units in the field metadata
     run.units()["ctrl_err_t"]                             # ("m", "true relative position minus ...")
+    run.events("warning_lo")                              # the flight software's warnings, a DataFrame
     again = api.load("runs/day")                          # a finished (or stopped) run directory
 
 A bad scenario raises :class:`ScenarioError`, an FMU given for a unit that cannot run in its place
@@ -65,6 +66,13 @@ class Run:
     def units(self) -> dict[str, tuple[str, str]]:
         """Each column's (unit, description), from the record's schema."""
         return {c.name: (c.unit, c.description) for c in columns_of(self.table().schema)}
+
+    def events(self, severity: str | None = None):
+        """The flight software's events (``events.parquet``) as a pandas DataFrame: time (s), id, name,
+        severity, arguments (JSON), text; of ``severity`` and above when given (``warning_lo``, ...)."""
+        from master.results.events import events_frame
+
+        return events_frame(self.out_dir, severity)
 
     def write_csv(self, path: Path | None = None) -> Path:
         """The time series as a CSV file (default: ``timeseries.csv`` in the run directory), as ``taff export-csv``."""

@@ -297,6 +297,47 @@ def _add_report(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=_report)
 
 
+def _events(args: argparse.Namespace) -> int:
+    from master.results.events import EVENTS_FILE, event_time_text, read_events, severity_at_least
+
+    run_dir = Path(args.run_dir)
+    if not (run_dir / EVENTS_FILE).is_file():
+        why = "not a run directory" if not (run_dir / "summary.json").is_file() else f"a run without {EVENTS_FILE} (written by an older version)"
+        print(f"taff events: {run_dir}: {why}", file=sys.stderr)
+        return 2
+    try:
+        events = severity_at_least(read_events(run_dir), args.severity)
+    except ValueError as exc:
+        print(f"taff events: {exc}", file=sys.stderr)
+        return 2
+    if args.name:
+        names = {n.upper() for n in args.name}
+        events = [e for e in events if e.name in names]
+    for e in events:
+        print(f"{event_time_text(e.t_s)}  {e.severity:<11}  {e.name:<25}  {e.text}")
+    print(f"{len(events)} events", file=sys.stderr)
+    return 0
+
+
+def _add_events(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "events",
+        help="print the flight software's events of a run directory",
+        description=(
+            "Print DIR/events.parquet: what the flight software decided, one line per event (time as day and\n"
+            "hh:mm:ss since the scenario's epoch, severity, name, text).  Severities, lowest first: diagnostic,\n"
+            "activity_lo, activity_hi, warning_lo, warning_hi, fatal; the events are declared in docs/taff.md."),
+        epilog="example: taff events runs/tandemx_n3\n"
+               "         taff events runs/tandemx_n3 --severity warning_lo    # warnings and worse\n"
+               "         taff events runs/tandemx_n3 --name COMMAND_ISSUED",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("run_dir", metavar="DIR", help="a directory written by 'taff run'")
+    parser.add_argument("--severity", metavar="S", default=None, help="only events of severity S and above")
+    parser.add_argument("--name", metavar="NAME", action="append", default=[], help="only events of this name (repeatable)")
+    parser.set_defaults(handler=_events)
+
+
 def _export_csv(args: argparse.Namespace) -> int:
     from master.results.timeseries import CSV_NAME, SeriesError, write_csv
 
@@ -558,6 +599,7 @@ SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_run,
     _add_target,
     _add_report,
+    _add_events,
     _add_export_csv,
     _add_export_ssp,
     _add_check_fmu,

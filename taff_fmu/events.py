@@ -139,14 +139,14 @@ NAV_GAP_ENDED = _e(16, "NAV_GAP_ENDED", A, "chaser navigation gap ended after {d
 ISL_GAP_BEGAN = _e(17, "ISL_GAP_BEGAN", W, "ISL gap begins (the leader's solution): {reason}", "the leader's solution over the ISL not usable",
                    _REASON)
 ISL_GAP_ENDED = _e(18, "ISL_GAP_ENDED", A, "ISL gap ended after {duration_s:.0f} s", "the leader's solution usable again", _r("duration_s", "s"))
-SAFETY_ALARM_RAISED = _e(19, "SAFETY_ALARM_RAISED", WH, "passive-safety alarm: minimum R/N separation {min_rn_m:.1f} m below {threshold_m:.1f} m",
+SAFETY_ALARM_RAISED = _e(19, "SAFETY_ALARM_RAISED", WH, "passive-safety alarm: minimum R/N separation {min_rn_m:.2f} m below {threshold_m:.2f} m",
                          "Eq. (56) below tc_safety_threshold (safety_alarm true)", _r("min_rn_m", "m"), _r("threshold_m", "m"))
 SAFETY_ALARM_CLEARED = _e(20, "SAFETY_ALARM_CLEARED", A, "passive-safety alarm cleared: minimum R/N separation {min_rn_m:.1f} m",
                           "Eq. (56) back above the threshold", _r("min_rn_m", "m"))
 
 PAIR_PLANNED = _e(30, "PAIR_PLANNED", A, "{kind} pair planned: M1 at {t1_s:.1f} s, M2 at {t2_s:.1f} s", "a pair of along-track burns placed "
                   "(Eq. 30; a reaction's or a closing pair's slot)", _S, _r("t1_s", "s"), _r("t2_s", "s"))
-PAIR_POSTPONED = _e(31, "PAIR_POSTPONED", W, "{kind} pair postponed by {orbits} orbits ({reason}): M1 {t1_old_s:.1f} s -> {t1_s:.1f} s",
+PAIR_POSTPONED = _e(31, "PAIR_POSTPONED", W, "{kind} pair postponed by {orbits} orbit(s) ({reason}): M1 {t1_old_s:.1f} s -> {t1_s:.1f} s",
                     "a planned pair moved by whole orbits (EXCLUSION_POSTPONED flag)", _S, Arg("orbits", INTEGER, "", "whole orbits"),
                     _REASON, _r("t1_old_s", "s"), _r("t1_s", "s"))
 PAIR_REFUSED = _e(32, "PAIR_REFUSED", WH, "{kind} pair refused ({reason}): M1 {dv1_m_s:+.5f} m/s, M2 {dv2_m_s:+.5f} m/s", "a pair's burns "

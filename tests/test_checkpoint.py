@@ -13,6 +13,7 @@ from master.engine.cosim import CheckpointError, run_scenario
 from master.fmutools.build import project_fmus
 from master.experiment.faults import parse_faults
 from master.experiment.plan import RunPlan
+from master.results.events import read_events
 from master.results.timeseries import read_time_series
 from master.experiment.scenario import load_scenario
 from series_check import assert_same_records, assert_series_is_the_files
@@ -67,6 +68,8 @@ def test_resume_from_the_last_completed_orbit_is_bit_for_bit(tmp_path, built):
     for i in halved:  # 0.5 x the command, within 5 sigma of the 2 % magnitude error of the orbit unit
         assert executed[i][1] / commanded[i] == pytest.approx(0.5, abs=5 * 0.02 * 0.5), i
     assert resumed.summary["maneuvers"] == whole.summary["maneuvers"]
+    # the events too: the earlier run's up to the checkpoint, then the resumed run's, as the uninterrupted run's
+    assert read_events(tmp_path / "run") == read_events(tmp_path / "whole") and any(e.name == "TELECOMMANDS_REFUSED" for e in read_events(tmp_path / "run"))
 
 
 def test_resume_refuses_another_scenario_or_a_missing_checkpoint(tmp_path, built):

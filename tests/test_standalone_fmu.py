@@ -343,6 +343,20 @@ def test_the_flight_softwares_log_reaches_the_host_as_taff_fmus_does(fmus, targe
     assert messages("link", targets().address) == want
 
 
+def test_the_flight_softwares_events_reach_the_host_under_their_category_as_taff_fmus_do(fmus, inputs, targets):
+    """The events of 700 steps (a pair's commands among them): the same lines, category taffEvents, as taff.fmu logs them."""
+    def events(name, address=None):
+        unit = Unit(*fmus[name])
+        unit.initialize(address)
+        unit.run(inputs[:700])
+        unit.free()
+        return [m for m in unit.messages if m[1] == "taffEvents"]
+
+    want = events("taff")
+    assert any(" COMMAND_ISSUED: " in text for _, _, text in want), want
+    assert events("link", targets().address) == want
+
+
 # --------------------------------------------------------------------------- FMU state across the link
 
 def test_state_get_set_and_serialize_round_trip(fmus, inputs, reference, targets):

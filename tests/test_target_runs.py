@@ -17,6 +17,7 @@ import pytest
 
 from master.engine.cosim import Target, run_scenario
 from master.experiment.scenario import load_scenario
+from master.results.events import read_events
 from master.results.timeseries import read_time_series, series_digest
 from master.results.timing import read_timing
 from targets import CuttingProxy, running_target
@@ -45,6 +46,7 @@ def test_a_run_on_a_target_is_bit_identical_to_the_in_process_run(fmus, in_proce
         result = run_scenario(load_scenario("tandemx_n3").with_days(0.15), tmp_path, quiet=True, fmu_paths=fmus, target=Target(address))
     assert result.status == "completed", result.summary["message"]
     assert series_digest(read_time_series(tmp_path)) == series_digest(read_time_series(in_process))
+    assert read_events(tmp_path) == read_events(in_process) and read_events(tmp_path)  # the event packets of the link
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["units"]["taff"]["target"] == address and "interface" in summary["units"]["taff"]["target_build"]
     timing = summary["timing"]
@@ -77,6 +79,7 @@ def test_a_lost_target_stops_the_run_keeping_the_record_and_resume_continues_it(
     assert resumed.status == "completed", resumed.summary["message"]
     assert series_digest(read_time_series(out)) == series_digest(read_time_series(in_process))
     assert read_timing(out)["time"].size == 1296
+    assert read_events(out) == read_events(in_process)
 
 
 def test_realtime_paces_the_loop_and_max_misses_stops_it(fmus, tmp_path):

@@ -16,6 +16,7 @@ import dataclasses
 import sys
 
 from master import REPO_ROOT
+from master.export.doc_section import DocSection
 from taff_fmu.inplane_state import PHASES
 from taff_fmu.state_machine import OOP_PHASES
 from taff_fmu.transitions import INPLANE_TRANSITIONS, OUTOFPLANE_TRANSITIONS, Transition
@@ -85,31 +86,12 @@ def generate_section() -> str:
     return "\n".join(lines)
 
 
-def generate(text: str | None = None) -> str:
-    """docs/taff.md (or ``text``) with the part between the markers generated anew."""
-    text = DOC_PATH.read_text(encoding="utf-8") if text is None else text
-    start, end = text.find(BEGIN), text.find(END)
-    if start < 0 or end < start:
-        raise ValueError(f"{DOC_PATH}: the markers {BEGIN!r} ... {END!r} are missing")
-    return text[:start] + generate_section() + text[end + len(END):]
+SECTION = DocSection(DOC_PATH, BEGIN, END, generate_section, "master.export.fsm_doc")
+generate = SECTION.generate
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m master.export.fsm_doc", description="Generate docs/taff.md's state tables.")
-    group = parser.add_mutually_exclusive_group()
-    group.add_argument("--write", action="store_true", help=f"write {DOC_PATH.name}")
-    group.add_argument("--check", action="store_true", help=f"exit 1 when {DOC_PATH.name} differs from the generated text")
-    args = parser.parse_args(argv)
-    if args.write:
-        DOC_PATH.write_text(generate(), encoding="utf-8")
-        return 0
-    if args.check:
-        stale = DOC_PATH.read_text(encoding="utf-8") != generate()
-        if stale:
-            print(f"{DOC_PATH} is stale: run python -m master.export.fsm_doc --write", file=sys.stderr)
-        return int(stale)
-    sys.stdout.write(generate_section() + "\n")
-    return 0
+    return SECTION.main(argv, description="Generate docs/taff.md's state tables.")
 
 
 if __name__ == "__main__":

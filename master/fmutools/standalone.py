@@ -22,7 +22,8 @@ file's header):
 ``modelDescription.xml`` is taff.fmu's (the same variables, units, ModelStructure, InitialUnknowns)
 with the modelIdentifier ``taff_standalone``, a GUID of its own (derived from taff.fmu's, the
 interface digest and the C sources, so a rebuild of the same sources gives the same GUID),
-``needsExecutionTool="false"``, the log category ``taffLink`` (the link's own messages) and the
+``needsExecutionTool="false"``, the log categories ``taffLink`` (the link's own messages) and
+``taffEvents`` (the flight software's events, as taff.fmu declares it) and the
 String parameter ``target_address`` appended (value reference after the last variable).  The FMU is
 then validated by ``fmpy validate`` and ``fmutool -check`` (:func:`master.fmutools.validation.validate_fmu`).
 
@@ -47,6 +48,7 @@ from xml.etree import ElementTree as ET
 
 from master.fmutools import native_loader
 from master.fmutools.validation import fmutool_available, validate_fmu
+from taff_fmu.events import LOG_CATEGORY, LOG_CATEGORY_DESCRIPTION
 
 MODEL_IDENTIFIER = "taff_standalone"
 NATIVE_DIR = Path(__file__).resolve().with_name("native")
@@ -64,8 +66,9 @@ LOG_CATEGORIES = (
     ("logStatusFatal", "Log messages with fmi2Fatal status."),
     ("logAll", "Log all messages."),
     ("taffLink", "The link to the target: start, connection, loss, timing (the standalone FMU's own messages)."),
+    (LOG_CATEGORY, LOG_CATEGORY_DESCRIPTION),
 )
-"""The FMU's log categories: pythonfmu's (the flight software's events keep theirs) and the link's."""
+"""The FMU's log categories: pythonfmu's, the link's and the flight software's events' (taff.fmu's)."""
 MAX_ZIPPED_BYTES = 40 * 1024 * 1024
 """The largest size of the FMU zipped, bytes (a larger one is built, and said)."""
 

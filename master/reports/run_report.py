@@ -12,6 +12,7 @@ from master.experiment.plan import orbit_steps
 from master.reports.plots import plot_errors, plot_fig7, plot_fig8
 from master.results.summary import RTN, RunInfo, summarize
 from master.results.timeseries import read_time_series
+from master.results.events import EVENTS_FILE, event_counts, event_time_text, read_events, severity_at_least
 from master.results.timing import fig8_lines, read_timing, timing_summary
 from master.experiment.schema import INTERFACES, STEP_S
 
@@ -85,6 +86,31 @@ def _fig8_section(run_dir: Path, run_info: dict, title: str) -> list[str]:
                              where=known.get("flight_software", "in-process"))
     plot_fig8(timing, run_dir / "fig8.png", title=title)
     return fig8_lines(summary)
+
+
+MAX_WARNINGS_LISTED = 40
+"""report.md lists at most this many warnings (``taff events DIR --severity warning_lo`` prints them all)."""
+
+
+def _events_section(run_dir: Path) -> list[str]:
+    """The flight software's events: their counts by name, and the warnings (and worse) listed."""
+    if not (run_dir / EVENTS_FILE).is_file():
+        return []
+    events = read_events(run_dir)
+    severity = {e.name: e.severity for e in events}
+    lines = ["## Flight software events", "", f"{len(events)} events (`taff events DIR` prints them; declared in docs/taff.md).", "",
+             "| event | severity | count |", "|---|---|---|"]
+    lines += [f"| {name or '(unreadable)'} | {severity[name]} | {n} |" for name, n in event_counts(events).items()]
+    warnings = severity_at_least(events, "warning_lo")
+    lines += ["", f"### Warnings ({len(warnings)})", ""]
+    if warnings:
+        lines += ["| time (day hh:mm:ss) | severity | event | text |", "|---|---|---|---|"]
+        lines += [f"| {event_time_text(e.t_s)} | {e.severity} | {e.name} | {e.text} |" for e in warnings[:MAX_WARNINGS_LISTED]]
+        if len(warnings) > MAX_WARNINGS_LISTED:
+            lines += ["", f"... and {len(warnings) - MAX_WARNINGS_LISTED} more: `taff events DIR --severity warning_lo`."]
+    else:
+        lines.append("None.")
+    return lines + [""]
 
 
 def write_report(run_dir: Path, *, command: str = "", series: dict[str, np.ndarray] | None = None) -> Path:
@@ -174,6 +200,7 @@ def write_report(run_dir: Path, *, command: str = "", series: dict[str, np.ndarr
         f"| ground maneuvers (both satellites) | 5 cm/s every 2 days | {man.get('ground', 0)} |",
         "",
         *_ground_window_lines(summary.get("after_ground_maneuvers", {})),
+        *_events_section(run_dir),
         *_fig8_section(run_dir, run_info, title),
         "## Plots",
         "",

@@ -37,7 +37,8 @@ COLUMNS = (("time", "s", "the update that raised the event, seconds since epoch_
            ("arguments", "", "the event's arguments, a JSON object"),
            ("text", "", "the event's text"))
 
-__all__ = ["COLUMNS", "EVENTS_FILE", "EventRecorder", "LOG_CATEGORY", "event_counts", "read_events", "severity_at_least"]
+__all__ = ["COLUMNS", "EVENTS_FILE", "EventRecorder", "LOG_CATEGORY", "arguments", "event_counts", "event_time_text", "events_frame",
+           "read_events", "severity_at_least"]
 
 
 def _row(line: str) -> ParsedEvent:
@@ -127,6 +128,15 @@ def event_counts(events: Iterable[ParsedEvent]) -> dict[str, int]:
         counts[e.name] = counts.get(e.name, 0) + 1
     order = {name: k for k, name in enumerate(BY_NAME)}
     return dict(sorted(counts.items(), key=lambda kv: (order.get(kv[0], len(order)), kv[0])))
+
+
+def event_time_text(t_s: float) -> str:
+    """An event's time as ``d<day> hh:mm:ss`` since the scenario's epoch (``t_s`` in s; NaN: ``?``)."""
+    if not t_s == t_s:
+        return "d? --:--:--"
+    whole = int(t_s)
+    day, rest = divmod(whole, 86400)
+    return f"d{day} {rest // 3600:02d}:{rest % 3600 // 60:02d}:{rest % 60:02d}"
 
 
 def arguments(event: ParsedEvent) -> dict[str, Any]:

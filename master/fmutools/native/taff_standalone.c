@@ -115,9 +115,9 @@ typedef struct {
 
 /* ------------------------------------------------------------------ the instance */
 enum phase { INSTANTIATED, INITIALIZATION, STEPPING, TERMINATED };
-enum { CAT_WARNING, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_ALL, CAT_LINK, N_CATEGORIES };
+enum { CAT_WARNING, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_ALL, CAT_LINK, CAT_EVENTS, N_CATEGORIES };
 static const char *const CATEGORIES[N_CATEGORIES] = {"logStatusWarning", "logStatusDiscard", "logStatusError",
-                                                     "logStatusFatal", "logAll", "taffLink"};
+                                                     "logStatusFatal", "logAll", "taffLink", "taffEvents"};
 static const char *const STATUS_NAMES[] = {"OK", "Warning", "Discard", "Error", "Fatal", "Pending"};
 
 typedef struct {
