@@ -199,7 +199,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"taff run: the flight software refused {refused['count']} telecommand set(s), at t = {times} s "
               "(flag TELECOMMAND_REFUSED; the previous set stayed in force)", file=sys.stderr)
     written = f"{SERIES_DIR}/" + (f", {CSV_NAME}" if (result.out_dir / CSV_NAME).is_file() and args.csv else "")
-    print(f"results: {result.out_dir}/{written}, timing/, summary.json, report.md, fig7.png, fig8.png, errors.png", file=sys.stderr)
+    print(f"results: {result.out_dir}/{written}, timing/, events.parquet, summary.json, report.md, fig7.png, fig8.png, errors.png", file=sys.stderr)
     return {"completed": 0, "interrupted": 130}.get(result.status, 1)
 
 

@@ -53,3 +53,18 @@ def test_the_state_tables_of_docs_taff_are_generated_and_current():
     for row in INPLANE_TRANSITIONS + OUTOFPLANE_TRANSITIONS:
         assert f"| `{row.action}` |" in section
     assert section.count("stateDiagram-v2") == 2
+
+
+def test_every_event_a_row_may_raise_is_declared_and_every_decision_event_is_some_rows():
+    """The rows' events are names of taff_fmu/events.py; every event the state machines raise is in a row
+    (the flight software's own, of its entry point and navigation, are not the machines')."""
+    from taff_fmu.events import BY_NAME
+
+    raised = {e for row in INPLANE_TRANSITIONS + OUTOFPLANE_TRANSITIONS for e in row.raises}
+    assert raised <= set(BY_NAME)
+    flight_software_own = {"TELECOMMANDS_ACCEPTED", "TELECOMMANDS_REFUSED", "GROUND_MANEUVER_ANNOUNCED", "GROUND_MANEUVER_REFUSED",
+                           "FILTER_STARTED", "FILTER_REINITIALIZED", "MEASUREMENTS_REJECTED", "MEASUREMENTS_ACCEPTED", "REINIT_UNCONFIRMED",
+                           "NAV_GAP_BEGAN", "NAV_GAP_ENDED", "ISL_GAP_BEGAN", "ISL_GAP_ENDED", "SAFETY_ALARM_RAISED", "SAFETY_ALARM_CLEARED",
+                           "TIME_INVALID", "INTERNAL_ERROR"}
+    assert raised | flight_software_own == set(BY_NAME)
+

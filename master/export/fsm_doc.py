@@ -42,14 +42,15 @@ def _phase_table(phases: tuple[type, ...]) -> list[str]:
 
 
 def _transition_table(rows: tuple[Transition, ...], phases: tuple[type, ...]) -> list[str]:
-    """The rows: from, guard, the method that makes the transition, to, the flags it may raise, the equations."""
+    """The rows: from, guard, the method that makes the transition, to, the events and flags it may raise, the equations."""
     by_name = {cls.__name__: cls for cls in phases}
-    lines = ["| from | guard | action | to | flags | Eqs. |", "|---|---|---|---|---|---|"]
+    lines = ["| from | guard | action | to | events | flags | Eqs. |", "|---|---|---|---|---|---|---|"]
     for row in rows:
         source = ", ".join(_name(by_name[s]) for s in row.source)
         targets = ", ".join(_name(by_name[t]) for t in row.targets)
-        flags = ", ".join(f"`{e}`" for e in row.events)
-        lines.append(f"| {source} | {row.guard} | `{row.action}` | {targets} | {flags} | {row.eqs} |")
+        raises = ", ".join(f"`{e}`" for e in row.raises)
+        flags = ", ".join(f"`{e}`" for e in row.flags)
+        lines.append(f"| {source} | {row.guard} | `{row.action}` | {targets} | {raises} | {flags} | {row.eqs} |")
     return lines
 
 

@@ -192,6 +192,18 @@ def _link_section() -> list[str]:
              "`timing/` beside `timeseries/` (Parquet, written the same way), kept out of the time series that the byte-identity"
              " and equivalence checks compare:", ""]
     lines += _table(("column", "unit", "meaning"), [(f"`{c.name}`", c.unit, c.description) for c in COLUMNS])
+    return lines + [""] + _events_section()
+
+
+def _events_section() -> list[str]:
+    """A run's events file (``master/results/events.py``)."""
+    from master.results.events import COLUMNS as EVENT_COLUMNS
+
+    lines = ["## A run's events (`master/results/events.py`)", "",
+             "`events.parquet` beside `timeseries/`: one row per event the flight software raised (docs/taff.md, Events), "
+             "rewritten whole whenever the time series writes a part, so a stopped run keeps its events up to its last part "
+             "(`taff events DIR`, `master.api.load(DIR).events()`):", ""]
+    lines += _table(("column", "unit", "meaning"), [(f"`{name}`", unit, meaning) for name, unit, meaning in EVENT_COLUMNS])
     return lines + [""]
 
 
