@@ -194,8 +194,8 @@ TIME_INVALID = _e(60, "TIME_INVALID", WH, "update time {t_s} not finite or not a
 INTERNAL_ERROR = _e(61, "INTERNAL_ERROR", Severity.FATAL, "internal error at this update, nothing commanded: {what}", "INTERNAL_ERROR flag",
                     Arg("what", STRING))
 
-EVENT_TYPES: tuple[EventType, ...] = tuple(v for v in dict(globals()).values() if isinstance(v, EventType))
-"""Every event type of the flight software, by id."""
+EVENT_TYPES: tuple[EventType, ...] = tuple(sorted((v for v in dict(globals()).values() if isinstance(v, EventType)), key=lambda e: e.id))
+"""Every event type of the flight software (the declarations above), by id."""
 BY_ID = {e.id: e for e in EVENT_TYPES}
 BY_NAME = {e.name: e for e in EVENT_TYPES}
 

@@ -64,3 +64,15 @@ def test_master_api_gives_them_as_a_dataframe(refusing_run):
     frame = api.load(out).events("warning_hi")
     assert list(frame.columns) == ["time", "id", "name", "severity", "arguments", "text"]
     assert (frame["name"] == "TELECOMMANDS_REFUSED").sum() == 3 and len(api.load(out).events()) == len(read_events(out))
+
+
+def test_taff_fmu_declares_the_event_log_category(built_fmu):
+    import zipfile
+    from xml.etree import ElementTree as ET
+
+    from taff_fmu.events import LOG_CATEGORY
+
+    with zipfile.ZipFile(built_fmu("taff")) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    categories = {c.get("name"): c.get("description") for c in root.find("LogCategories")}
+    assert LOG_CATEGORY == "taffEvents" and "events" in categories[LOG_CATEGORY]
