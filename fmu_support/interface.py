@@ -40,7 +40,8 @@ RTN = ("r", "t", "n")
 """Axes of the chaser's Hill frame (radial, along-track, cross-track), as the ``_<axis>`` suffix."""
 ROE = ("da", "dex", "dey", "dix", "diy", "du")
 """The relative orbit elements of Eq. (4), as the ``_<element>`` suffix (``roe_est_da``, ...)."""
-_PY_TYPE = {REAL: float, INTEGER: int, BOOLEAN: bool, STRING: str}
+PY_TYPE = {REAL: float, INTEGER: int, BOOLEAN: bool, STRING: str}
+"""The Python type of each FMI type (a value of the variable, an event's argument)."""
 _KIND_NAME = {REAL: "number", INTEGER: "integer", BOOLEAN: "true/false", STRING: "string"}
 
 
@@ -135,7 +136,7 @@ class Var:
 
     @property
     def py_type(self) -> type:
-        return _PY_TYPE[self.type]
+        return PY_TYPE[self.type]
 
     def describe(self) -> str:
         """What the value must be, for messages and docs: ``"number in [0, 1)"``."""
@@ -248,9 +249,13 @@ class InterfaceError(ValueError):
 class Interface:
     """The ordered variables of one unit; the order is the FMU's (registration, value references)."""
 
-    def __init__(self, unit: str, variables: Iterable[Var]):
+    def __init__(self, unit: str, variables: Iterable[Var], *, events: tuple = (), event_category: str = ""):
         self.unit = unit
         self.variables: tuple[Var, ...] = tuple(variables)
+        self.events = tuple(events)
+        """The unit's event types (:class:`fmu_support.events.EventType`), if it raises events."""
+        self.event_category = event_category
+        """The FMI log category its events are logged under ("" when it raises none)."""
         self._by_name = {v.name: v for v in self.variables}
         self._validate()
 
@@ -260,7 +265,7 @@ class Interface:
             seen: set[str] = set()
             problems += [f"{v.name} declared twice" for v in self.variables if v.name in seen or seen.add(v.name)]
         for v in self.variables:
-            if v.type not in _PY_TYPE:
+            if v.type not in PY_TYPE:
                 problems.append(f"{v.name}: unknown type {v.type!r}")
                 continue
             if v.type == REAL and not v.unit:
@@ -338,5 +343,5 @@ class Interface:
         return out
 
 
-__all__ = ["BOOLEAN", "CONTINUOUS", "DISCRETE", "FIXED", "INPUT", "INTEGER", "OUTPUT", "PARAMETER", "REAL", "STRING",
+__all__ = ["BOOLEAN", "CONTINUOUS", "DISCRETE", "FIXED", "INPUT", "INTEGER", "OUTPUT", "PARAMETER", "PY_TYPE", "REAL", "STRING",
            "Interface", "InterfaceError", "Range", "Var", "epoch_problem", "inport", "outport", "parameter", "utc_epoch"]

@@ -1,93 +1,30 @@
-"""What the flight software decides, as named events: every one declared once, here.
+"""What the flight software decides, as named events: every one declared once, here, part of the
+unit's interface (:data:`taff_fmu.interface.INTERFACE` carries them and their log category).
 
-An event type has an id, a name, a severity (F Prime's scale, :class:`Severity`), typed arguments
-and a format string that makes its text from them.  The flight software raises an event at the
-update it decides (:class:`Event`: the update's time, the type, the arguments' values); the FMU
-adapter sends each one through the FMI logger under the log category :data:`LOG_CATEGORY` declared
-in modelDescription.xml, as one line (:func:`event_line`), which every host shows and the master
-reads back (:func:`parse_event_line`) into ``events.parquet``.  On the target link the same line
-travels as an event packet.  docs/taff.md's event table is generated from :data:`EVENT_TYPES`.
+An event type (:class:`fmu_support.events.EventType`) has an id, a name, a severity (F Prime's
+scale), typed arguments and a format string that makes its text from them.  The flight software
+raises an event at the update it decides (:class:`~fmu_support.events.Event`: the update's time,
+the type, the arguments' values); the FMU adapter sends each one through the FMI logger under the
+log category :data:`LOG_CATEGORY` declared in modelDescription.xml, as one line
+(:func:`fmu_support.events.event_line`), which every host shows and the master reads back into
+``events.parquet``.  On the target link the same line travels as an event packet.  docs/taff.md's
+event table is generated from :data:`EVENT_TYPES`.
 
 Standard library only, like the rest of the unit's interface.
 """
 
 from __future__ import annotations
 
-import enum
-import json
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, NamedTuple
+from typing import Callable
 
-from fmu_support.interface import BOOLEAN, INTEGER, REAL, STRING
+from fmu_support.events import FMI_STATUS, Arg, Event, EventType, Severity, event_line
+from fmu_support.interface import INTEGER, REAL, STRING
 
 LOG_CATEGORY = "taffEvents"
 """The FMI log category of the flight software's events."""
 LOG_CATEGORY_DESCRIPTION = "The flight software's events: its decisions, one line each (docs/taff.md, Events)."
-
-
-class Severity(enum.IntEnum):
-    """How much an event matters, lowest first (F Prime's event severities)."""
-
-    DIAGNOSTIC = 0
-    """Detail for the developer."""
-    ACTIVITY_LO = 1
-    """A routine step of the flight software."""
-    ACTIVITY_HI = 2
-    """A step an operator follows: a command, a telecommand set, the filter's start."""
-    WARNING_LO = 3
-    """Something did not go as planned and the flight software worked around it."""
-    WARNING_HI = 4
-    """Something an operator must look at: a refusal, a lost filter, a safety alarm."""
-    FATAL = 5
-    """The flight software failed at an update (and commanded nothing)."""
-
-
-FMI_STATUS = {Severity.DIAGNOSTIC: 0, Severity.ACTIVITY_LO: 0, Severity.ACTIVITY_HI: 0, Severity.WARNING_LO: 1, Severity.WARNING_HI: 1,
-              Severity.FATAL: 3}
-"""The fmi2Status an event is logged with (OK, Warning; Error for a fatal one)."""
-
-
-class Arg(NamedTuple):
-    """One typed argument of an event type."""
-
-    name: str
-    type: str
-    """REAL, INTEGER, BOOLEAN or STRING."""
-    unit: str = ""
-    description: str = ""
-
-
-_PY = {REAL: float, INTEGER: int, BOOLEAN: bool, STRING: str}
-
-
-@dataclass(frozen=True)
-class EventType:
-    """A declared event: id, name, severity, arguments, and the format string of its text."""
-
-    id: int
-    name: str
-    severity: Severity
-    args: tuple[Arg, ...]
-    format: str
-    """``str.format`` template over the arguments' names."""
-    description: str
-
-    def values(self, args: tuple) -> dict[str, Any]:
-        """The arguments by name, each of its declared type."""
-        return {a.name: _PY[a.type](v) for a, v in zip(self.args, args)}
-
-    def text(self, args: tuple) -> str:
-        """The event's text: the format string filled with the arguments."""
-        return self.format.format(**self.values(args))
-
-
-class Event(NamedTuple):
-    """One event raised: the update's time (s), its type, its arguments' values (in the type's order)."""
-
-    t_s: float
-    type: EventType
-    args: tuple
 
 
 _S = Arg("kind", STRING, "", "regular, reaction or closing")
@@ -196,7 +133,6 @@ INTERNAL_ERROR = _e(61, "INTERNAL_ERROR", Severity.FATAL, "internal error at thi
 
 EVENT_TYPES: tuple[EventType, ...] = tuple(sorted((v for v in dict(globals()).values() if isinstance(v, EventType)), key=lambda e: e.id))
 """Every event type of the flight software (the declarations above), by id."""
-BY_ID = {e.id: e for e in EVENT_TYPES}
 BY_NAME = {e.name: e for e in EVENT_TYPES}
 
 
@@ -227,46 +163,5 @@ def watch_gap(since_s: float, t_s: float, reason: str, began: EventType, ended: 
     return math.nan
 
 
-def event_line(event: Event) -> str:
-    """The line an event is logged as: ``<t s> <SEVERITY> <id> <NAME>: <text> <arguments as JSON>``
-    (floats as their shortest round-trip text; :func:`parse_event_line` reads it back)."""
-    kind = event.type
-    values = kind.values(event.args)
-    return f"{event.t_s!r} {kind.severity.name} {kind.id} {kind.name}: {kind.format.format(**values)} {json.dumps(values)}"
-
-
-class ParsedEvent(NamedTuple):
-    """An event line read back: what ``events.parquet`` holds of it."""
-
-    t_s: float
-    id: int
-    name: str
-    severity: str
-    arguments: str
-    """The arguments as a JSON object."""
-    text: str
-
-
-def parse_event_line(line: str) -> ParsedEvent | None:
-    """An :func:`event_line` read back, or None when ``line`` is not one."""
-    head = line.split(" ", 4)
-    if len(head) != 5 or not head[3].endswith(":") or head[1] not in Severity.__members__ or not head[2].isdigit():
-        return None
-    rest = head[4]
-    at = rest.find(" {")
-    while at >= 0:
-        try:
-            json.loads(rest[at + 1:])
-        except ValueError:
-            at = rest.find(" {", at + 1)
-            continue
-        try:
-            t_s = float(head[0])
-        except ValueError:
-            return None
-        return ParsedEvent(t_s if not math.isnan(t_s) else math.nan, int(head[2]), head[3][:-1], head[1], rest[at + 1:], rest[:at])
-    return None
-
-
-__all__ = ["BY_ID", "BY_NAME", "EVENT_TYPES", "Event", "EventType", "FMI_STATUS", "LOG_CATEGORY", "ParsedEvent", "Severity", "Watch",
-           "event_line", "parse_event_line", "watch_gap"]
+__all__ = ["EVENT_TYPES", "BY_NAME", "FMI_STATUS", "LOG_CATEGORY", "LOG_CATEGORY_DESCRIPTION", "Event", "EventType", "Severity", "Watch",
+           "event_line", "watch_gap"]

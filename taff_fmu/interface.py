@@ -16,6 +16,7 @@ from enum import IntEnum, IntFlag
 
 from fmu_support.interface import BOOLEAN, CONTINUOUS, INTEGER, REAL, Interface, inport, outport, parameter
 
+from .events import EVENT_TYPES, LOG_CATEGORY
 from .tuning import MEASUREMENT_SIGMA_RTN_M
 
 UNIT = "taff"
@@ -171,8 +172,8 @@ INTERFACE = Interface(UNIT, (
     _out("tc_refused_count", INTEGER, "", 0, "telecommand sets refused so far"),
     _out("filter_converged", BOOLEAN, "", False, "the estimate is usable for control"),
     _out("safety_alarm", BOOLEAN, "", False, "min_rn_separation below tc_safety_threshold"),
-))
-"""Every variable of fmus/taff.fmu."""
+), events=EVENT_TYPES, event_category=LOG_CATEGORY)
+"""Every variable of fmus/taff.fmu, and the events its flight software raises (taff_fmu/events.py)."""
 
 __all__ = ["Flag", "INTERFACE", "InPlaneState", "OutOfPlaneState", "MAX_CONTROL_PERIOD_ORBITS", "MAX_NOMINAL_ROE_M", "NOMINAL_ROE_M", "PROCESS_NOISE_M2_S", "ROE",
            "TELECOMMANDS", "UNIT", "nav_names"]

@@ -76,3 +76,23 @@ def test_taff_fmu_declares_the_event_log_category(built_fmu):
         root = ET.fromstring(z.read("modelDescription.xml"))
     categories = {c.get("name"): c.get("description") for c in root.find("LogCategories")}
     assert LOG_CATEGORY == "taffEvents" and "events" in categories[LOG_CATEGORY]
+
+
+@pytest.mark.parametrize("categories, logged", [(None, True), (["taffEvents"], True), (["logStatusWarning"], False), ([], None)])
+def test_a_host_selects_the_events_by_their_log_category(built_fmu, categories, logged):
+    """Logging on and no selection, or taffEvents selected: the first update's events reach the host's
+    logger; another category selected, or logging switched off (``[]``): none."""
+    from master.engine.fmi import FmuUnit
+
+    unit = FmuUnit("taff", built_fmu("taff"), event_category="taffEvents")
+    try:
+        unit.instantiate(start_time_s=0.0, stop_time_s=100.0)
+        if categories is not None:
+            unit.fmu.setDebugLogging(bool(categories), categories)
+        unit.set_parameters({"tc_inplane_enabled": True})
+        unit.exit_initialization()
+        unit.do_step(0.0, 10.0)
+    finally:
+        unit.close()
+    names = [line.split(" ", 4)[3] for line in unit.events]
+    assert names == (["TELECOMMANDS_ACCEPTED:", "NAV_GAP_BEGAN:", "ISL_GAP_BEGAN:"] if logged else [])

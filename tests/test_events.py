@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from synthetic import default_formation, run_flight
+from fmu_support.events import parse_event_line
 from taff_fmu import events as ev
 from taff_fmu.flight import AprioriManeuver, NavSolution, TaffFlightSoftware
 from taff_fmu.telecommands import Telecommands
@@ -36,7 +37,7 @@ def test_every_event_type_is_declared_once_with_a_unique_id_and_name_and_a_forma
 def test_an_event_line_reads_back_exactly_as_written(kind):
     args = tuple(_SAMPLE[a.type] for a in kind.args)
     line = ev.event_line(ev.Event(86410.25, kind, args))
-    parsed = ev.parse_event_line(line)
+    parsed = parse_event_line(line)
     assert parsed is not None, line
     assert (parsed.t_s, parsed.id, parsed.name, parsed.severity) == (86410.25, kind.id, kind.name, kind.severity.name)
     assert json.loads(parsed.arguments) == kind.values(args) and parsed.text == kind.text(args)
@@ -46,8 +47,8 @@ def test_an_event_line_reads_back_exactly_as_written(kind):
 def test_lines_that_are_no_event_lines_are_told_apart():
     for line in ("", "hello", "10.0 NOTASEVERITY 1 X: y {}", "10.0 WARNING_LO x X: y {}", "10.0 WARNING_LO 1 X: no arguments",
                  "10.0 WARNING_LO 1 X: broken {json"):
-        assert ev.parse_event_line(line) is None, line
-    nan_time = ev.parse_event_line(ev.event_line(ev.Event(math.nan, ev.TIME_INVALID, (math.nan,))))
+        assert parse_event_line(line) is None, line
+    nan_time = parse_event_line(ev.event_line(ev.Event(math.nan, ev.TIME_INVALID, (math.nan,))))
     assert nan_time is not None and math.isnan(nan_time.t_s) and nan_time.name == "TIME_INVALID"
 
 

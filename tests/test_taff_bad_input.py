@@ -198,7 +198,7 @@ def test_flight_core_imports_only_the_standard_library_and_numpy():
     spec helper it uses (bundled into the FMU): stdlib only; its state declaration: stdlib, numpy
     and the bundled interface and state-format helpers."""
     stdlib = set(sys.stdlib_module_names)
-    bundled = {"interface.py": {"fmu_support.interface"},
+    bundled = {"interface.py": {"fmu_support.interface"}, "events.py": {"fmu_support.events", "fmu_support.interface"},
                "state.py": {"numpy", "fmu_support.interface", "fmu_support.state_format"}}
     for path in TAFF_DIR.glob("*.py"):
         if path.name == "taff_slave.py":
@@ -206,8 +206,9 @@ def test_flight_core_imports_only_the_standard_library_and_numpy():
         allowed = stdlib | bundled.get(path.name, {"numpy"})
         for name in _absolute_imports(path):
             assert name in allowed or name.split(".")[0] in allowed, f"{path.name} imports {name}"
-    spec_helper = TAFF_DIR.parent / "fmu_support" / "interface.py"
-    assert all(name.split(".")[0] in stdlib for name in _absolute_imports(spec_helper))
+    for helper in ("interface.py", "events.py"):
+        spec_helper = TAFF_DIR.parent / "fmu_support" / helper
+        assert all(name.split(".")[0] in stdlib or name == "fmu_support.interface" for name in _absolute_imports(spec_helper))
 
 
 BAD_INPUT = (Flag.CHASER_MISSING | Flag.LEADER_MISSING | Flag.CHASER_INVALID_VALUES | Flag.LEADER_INVALID_VALUES | Flag.INCONSISTENT_PAIR

@@ -146,8 +146,8 @@ def test_under_alarm_a_command_that_reduces_the_separation_is_inhibited():
     worse_sign = min(separation, key=separation.get)
     assert separation[worse_sign] < min_rn_separation_m(filt.x_m) < separation[-worse_sign]
     worse, better = StepEvents(), StepEvents()
-    assert _check_and_command(ctx, worse, 0.0, worse_sign * dv, "test") is None and worse.inhibited_by_safety
-    assert _check_and_command(ctx, better, 0.0, -worse_sign * dv, "test") is not None and not better.inhibited_by_safety
+    assert _check_and_command(ctx, worse, 0.0, worse_sign * dv, "test", "trim") is None and worse.inhibited_by_safety
+    assert _check_and_command(ctx, better, 0.0, -worse_sign * dv, "test", "trim") is not None and not better.inhibited_by_safety
 
 
 @pytest.mark.closedloop

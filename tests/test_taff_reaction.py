@@ -272,7 +272,7 @@ def test_reaction_answers_execution_errors_only(da_est_m, expected):
     as in the unannounced_maneuver fault, not an execution error) -- then marked answered."""
     from taff_fmu.observer import RelativeNavigationFilter
     from taff_fmu.inplane_state import DuPlan, WaitCycle
-    from taff_fmu.state_machine import REACTION_MAX_DEVIATION_M, ControlContext, InPlaneStateMachine
+    from taff_fmu.state_machine import REACTION_MAX_DEVIATION_M, ControlContext, InPlaneStateMachine, StepEvents
 
     assert 3.0 < REACTION_MAX_DEVIATION_M < 40.0
     filt = RelativeNavigationFilter()
@@ -283,8 +283,11 @@ def test_reaction_answers_execution_errors_only(da_est_m, expected):
     fsm = InPlaneStateMachine(phase=WaitCycle(), plan=DuPlan(da_m=0.0, t_end_s=1000.0 + 15 * ORBIT_S))
     ctx = ControlContext(t_s=3000.0, estimate_usable=True, fresh_measurement=True, filt=filt, tc=Telecommands(inplane_enabled=True),
                          safety_alarm=False, max_dv_m_s=0.05)
-    assert fsm._reaction_due(ctx, other_busy=False) is expected
+    events = StepEvents(t_s=3000.0)
+    assert fsm._reaction_due(ctx, events, other_busy=False) is expected
     assert (fsm.reaction_handled_s == 1000.0) is (da_est_m == 40.0)
+    declined = [(e.type.name, e.args[1:]) for e in events.raised]  # the decision to leave it to the regular cycle, and why
+    assert declined == ([("REACTION_DECLINED", (40.0, 1000.0))] if da_est_m == 40.0 else [])
 
 
 

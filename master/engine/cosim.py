@@ -39,7 +39,7 @@ from master.engine.realtime import DeadlinesMissed, Pacer
 from master.engine.target_unit import TargetUnit
 from master.experiment.foreign import fmu_identity
 from master.experiment.plan import RunPlan
-from master.results.events import LOG_CATEGORY, EventRecorder
+from master.results.events import EventRecorder
 from master.results.summary import RunInfo, summarize, write_summary
 from master.results.timing import TimingRecorder, timing_summary
 from master.results.timeseries import REAL, SERIES_DIR, Column, PART_ROWS, SeriesWriter, TIME_COLUMN, parts_of, read_time_series
@@ -191,7 +191,7 @@ class CoSimulation:
         """The flight software's call of the last step: its CPU time where it ran, its wall time as the master saw it (s)."""
 
     def _unit(self, name: str):
-        category = LOG_CATEGORY if name == "taff" else None
+        category = INTERFACES[name].event_category or None  # the unit's events, recorded apart from its messages
         if name == "taff" and self.target is not None:
             t = self.target
             return TargetUnit(name, t.address, model_description=self.fmu_paths[name], token_file=t.token_file, timeout_s=t.timeout_s,
@@ -199,11 +199,12 @@ class CoSimulation:
         return FmuUnit(name, self.fmu_paths[name], event_category=category)
 
     def take_events(self) -> list[str]:
-        """The event lines the flight software logged since the last call (:mod:`master.results.events`)."""
-        unit = self.units.get("taff")
-        if unit is None or not unit.events:
-            return []
-        lines, unit.events = unit.events, []
+        """The event lines the units logged since the last call (the flight software's: :mod:`master.results.events`)."""
+        lines: list[str] = []
+        for unit in self.units.values():
+            if unit.events:
+                lines += unit.events
+                unit.events = []
         return lines
 
     def setup(self) -> None:

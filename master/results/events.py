@@ -1,7 +1,7 @@
 """The events of a run: what the flight software decided, one row per event, in ``<run>/events.parquet``.
 
 The flight software raises its events itself and logs each as one line under its FMI log category
-(:mod:`taff_fmu.events`); the master takes the lines the taff unit logged at every step (in process,
+(:mod:`fmu_support.events`; the taff unit's declarations: docs/taff.md, Events); the master takes the lines the taff unit logged at every step (in process,
 or from the link's event packets with ``--target``) and keeps them here, read back into columns:
 
 - ``time``: the update that raised it, s since the scenario's epoch;
@@ -17,15 +17,13 @@ checkpoint.  A line that is not an event line is kept with id -1 and the line as
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from taff_fmu.events import BY_NAME, LOG_CATEGORY, ParsedEvent, Severity, parse_event_line
+from fmu_support.events import ParsedEvent, Severity, parse_event_line
 
 EVENTS_FILE = "events.parquet"
 """The events' file inside a run directory."""
@@ -37,8 +35,7 @@ COLUMNS = (("time", "s", "the update that raised the event, seconds since epoch_
            ("arguments", "", "the event's arguments, a JSON object"),
            ("text", "", "the event's text"))
 
-__all__ = ["COLUMNS", "EVENTS_FILE", "EventRecorder", "LOG_CATEGORY", "arguments", "event_counts", "event_time_text", "events_frame",
-           "read_events", "severity_at_least"]
+__all__ = ["COLUMNS", "EVENTS_FILE", "EventRecorder", "event_counts", "event_time_text", "events_frame", "read_events", "severity_at_least"]
 
 
 def _row(line: str) -> ParsedEvent:
@@ -122,12 +119,12 @@ def severity_at_least(events: Iterable[ParsedEvent], severity: str | None) -> li
 
 
 def event_counts(events: Iterable[ParsedEvent]) -> dict[str, int]:
-    """How many events of each name, in the declarations' order (names not declared last)."""
-    counts: dict[str, int] = {}
+    """How many events of each name, by id (unreadable lines last)."""
+    counts: dict[tuple[int, str], int] = {}
     for e in events:
-        counts[e.name] = counts.get(e.name, 0) + 1
-    order = {name: k for k, name in enumerate(BY_NAME)}
-    return dict(sorted(counts.items(), key=lambda kv: (order.get(kv[0], len(order)), kv[0])))
+        key = (e.id if e.id >= 0 else 1 << 30, e.name)
+        counts[key] = counts.get(key, 0) + 1
+    return {name: n for (_, name), n in sorted(counts.items())}
 
 
 def event_time_text(t_s: float) -> str:
@@ -137,11 +134,6 @@ def event_time_text(t_s: float) -> str:
     whole = int(t_s)
     day, rest = divmod(whole, 86400)
     return f"d{day} {rest // 3600:02d}:{rest % 3600 // 60:02d}:{rest % 60:02d}"
-
-
-def arguments(event: ParsedEvent) -> dict[str, Any]:
-    """An event's arguments as a dict."""
-    return json.loads(event.arguments)
 
 
 def events_frame(run_dir: Path, severity: str | None = None):
