@@ -304,6 +304,8 @@ class TaffFlightSoftware:
     def _watch_gaps(self, t_s: float, chaser_flag: int, leader_flag: int) -> None:
         """The navigation gap (the chaser's solution) and the ISL gap (the leader's) begun or ended at this update."""
         w = self.watch
+        if not (chaser_flag or leader_flag) and math.isnan(w.nav_gap_since_s) and math.isnan(w.isl_gap_since_s):
+            return  # no gap, none in progress: the common update
         w.nav_gap_since_s = ev.watch_gap(w.nav_gap_since_s, t_s, _WHY_NOT_USABLE.get(int(chaser_flag), ""), ev.NAV_GAP_BEGAN, ev.NAV_GAP_ENDED,
                                          self._raise)
         w.isl_gap_since_s = ev.watch_gap(w.isl_gap_since_s, t_s, _WHY_NOT_USABLE.get(int(leader_flag), ""), ev.ISL_GAP_BEGAN, ev.ISL_GAP_ENDED,
