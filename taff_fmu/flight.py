@@ -119,22 +119,6 @@ def _plausible_values(nav: NavSolution) -> tuple[float, float, float, float, flo
     return None
 
 
-_EVENT_FLAGS = tuple(
-    (name, int(flag))  # plain ints: IntFlag operations cost microseconds on the common path
-    for name, flag in (
-        ("inhibited_by_safety", Flag.SAFETY_INHIBIT),
-        ("postponed_by_exclusion", Flag.EXCLUSION_POSTPONED),
-        ("refused_too_large", Flag.COMMAND_TOO_LARGE),
-        ("aborted", Flag.CONTROL_ABORTED),
-        ("second_moved", Flag.SECOND_MOVED),
-        ("second_from_prediction", Flag.SECOND_FROM_PREDICTION),
-        ("second_planned", Flag.SECOND_PLANNED),
-        ("reaction_planned", Flag.REACTION_PLANNED),
-    )
-)
-"""The flag of each side result of the state machines (``StepEvents`` field)."""
-
-
 _FILTER_REINITIALIZED = int(Flag.FILTER_REINITIALIZED)
 """The bit as a plain int, tested at every update."""
 
@@ -160,16 +144,6 @@ Geometry = tuple[float, float, float, float]
 """The chaser's orbit at an update: (u rad, i rad, n rad/s, the orbit-averaged a m)."""
 Relative = tuple[Vector3, Vector3]
 """The relative state in the chaser's Hill frame: (dr_rtn m, dv_rtn m/s), Eqs. (45)-(46)."""
-
-
-def _event_flags(events: StepEvents) -> int:
-    """The flags of the state machines' side results at one update."""
-    raised = vars(events)
-    flags = 0
-    for name, flag in _EVENT_FLAGS:
-        if raised[name]:
-            flags |= flag
-    return flags
 
 
 class TaffFlightSoftware:
@@ -361,7 +335,8 @@ class TaffFlightSoftware:
             if rejected:
                 flags |= Flag.MEASUREMENT_REJECTED
                 f.offer_raw_solution(relative[0], relative[1])
-            self._watch_rejections(t_s)
+            if (f.rejected_epochs > 0) is math.isnan(self.watch.rejecting_since_s):  # a run begins or ends
+                self._watch_rejections(t_s)
         if f.needs_reinitialization:  # (this epoch had no accepted full measurement: fresh is False)
             flags |= self._reinitialize_if_confirmed()
         return flags, fresh
@@ -404,17 +379,9 @@ class TaffFlightSoftware:
 
     # -- control ---------------------------------------------------------------------------
     def _control_context(self, t_s: float, *, usable: bool, fresh: bool, alarm: bool, filter_reset: bool) -> ControlContext:
-        cfg = self.controller_config
-        return ControlContext(
-            t_s=t_s,
-            estimate_usable=usable,
-            fresh_measurement=fresh,
-            filt=self.filter,
-            tc=self.tc,
-            safety_alarm=alarm,
-            max_dv_m_s=cfg.max_dv_m_s,
-            filter_reset=filter_reset,
-        )
+        # positional, in ControlContext's field order (t_s, estimate_usable, fresh_measurement, filt, tc,
+        # safety_alarm, max_dv_m_s, filter_reset): formed at every update
+        return ControlContext(t_s, usable, fresh, self.filter, self.tc, alarm, self.controller_config.max_dv_m_s, filter_reset)
 
     def _issue(self, command: ManeuverCommand) -> None:
         """A new command: fed back to the filter (Eq. 24, own maneuver) and put on the outputs."""
@@ -444,7 +411,7 @@ class TaffFlightSoftware:
             out.filter_converged = False
             out.fsm_inplane_state = int(self.inplane.state)
             out.fsm_outofplane_state = int(self.outofplane.state)
-            return _event_flags(events)
+            return events.flags
         variances = f.variances_m2()
         usable = f.converged(variances)
         separation = min_rn_separation_m(f.x_m)
@@ -466,7 +433,7 @@ class TaffFlightSoftware:
         out.min_rn_separation_m = separation
         out.safety_alarm = alarm
         out.da_rate_m_s = self.inplane.da_drift_rate_m_s
-        return _event_flags(events)
+        return events.flags
 
     def snapshot(self) -> FlightOutput:
         """A copy of the last output (the live one is updated in place at every step)."""

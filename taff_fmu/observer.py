@@ -426,7 +426,8 @@ class RelativeNavigationFilter:
         """Estimate usable for control: every group 1-sigma under its threshold, a recent update, no rejection."""
         if not self.initialized or self.rejected_epochs or self.t_s - self.t_last_update_s > self.config.max_update_gap_s:
             return False
-        return all(s < limit for s, limit in zip(self.group_sigma_m(variances_m2), self.config.converged_sigma_m))
+        s, limit = self.group_sigma_m(variances_m2), self.config.converged_sigma_m
+        return s[0] < limit[0] and s[1] < limit[1] and s[2] < limit[2] and s[3] < limit[3]  # Da, a|De|, a|Di|, aDu
 
     def predict(self, t_s: float) -> np.ndarray:
         """State predicted to t_s >= t with the J2 model and the pending known maneuvers (no covariance)."""

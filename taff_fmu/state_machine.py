@@ -41,7 +41,7 @@ from .inplane_planning import (MAX_DELAY_ORBITS, REACTION_HORIZON_MIN_ORBITS, Dr
                                second_burn, trim_for_du, within_size_limit)
 from .inplane_state import (PHASES, Complete, Cycle, DuPlan, FirstPending, Latches, Off, Pair, PairKind, Phase, Plan,
                             ReturnCheck, ReturnClosing, SecondPending, TrimPending, WaitCycle, phase, trim_epoch_s)
-from .interface import InPlaneState, OutOfPlaneState
+from .interface import Flag, InPlaneState, OutOfPlaneState
 from .observer import RelativeNavigationFilter
 from .roe import DA, DEX, DEY, DIX, DIY, DU
 from .telecommands import Telecommands
@@ -73,26 +73,44 @@ class ControlContext(NamedTuple):
     """The filter was found lost and re-initialised (or marked for it) at this update."""
 
 
-@dataclass
-class StepEvents:
-    """Side results of one update: the flight software's flags, and the events raised (:mod:`taff_fmu.events`)."""
+def _flag_property(bit: int, doc: str) -> property:
+    """A boolean side result kept as its bit of :attr:`StepEvents.flags`."""
+    def get(self) -> bool:
+        return bool(self.flags & bit)
 
-    inhibited_by_safety: bool = False
-    postponed_by_exclusion: bool = False
-    refused_too_large: bool = False
-    aborted: bool = False
-    second_moved: bool = False
-    """M2's slot fell in an exclusion window: moved by whole orbits, Da^t re-aimed."""
-    second_from_prediction: bool = False
-    """M2 commanded without a fresh usable estimate: Eq. (44) on the estimate predicted to t_M2."""
-    second_planned: bool = False
-    """M2 commanded as the burn planned with M1 (Eq. 29): filter lost since M1, or Eq. (44) beyond the gate."""
-    reaction_planned: bool = False
-    """A ground maneuver's (or a start of the filter's) Da deviation beyond the noise: a correction pair planned at once."""
-    t_s: float = math.nan
-    """The update's time (s), the time of the events raised."""
-    raised: list = field(default_factory=list)
-    """The events raised at this update (:class:`taff_fmu.events.Event`), in order."""
+    def set_(self, raised: bool) -> None:
+        self.flags = self.flags | bit if raised else self.flags & ~bit
+    return property(get, set_, doc=doc)
+
+
+class StepEvents:
+    """Side results of one update: the flight software's flags (:attr:`flags`, bits of ``nav_flags``; each
+    also a boolean attribute) and the events raised (:mod:`taff_fmu.events`)."""
+
+    __slots__ = ("flags", "t_s", "raised")
+
+    inhibited_by_safety = _flag_property(int(Flag.SAFETY_INHIBIT), "A burn inhibited by the passive-safety alarm (Eq. 56).")
+    postponed_by_exclusion = _flag_property(int(Flag.EXCLUSION_POSTPONED), "A maneuver moved out of an exclusion window or past a ground maneuver.")
+    refused_too_large = _flag_property(int(Flag.COMMAND_TOO_LARGE), "A burn beyond max_dv.")
+    aborted = _flag_property(int(Flag.CONTROL_ABORTED), "A phase aborted or a command missed.")
+    second_moved = _flag_property(int(Flag.SECOND_MOVED), "M2's slot fell in an exclusion window: moved by whole orbits, Da^t re-aimed.")
+    second_from_prediction = _flag_property(int(Flag.SECOND_FROM_PREDICTION),
+                                            "M2 commanded without a fresh usable estimate: Eq. (44) on the estimate predicted to t_M2.")
+    second_planned = _flag_property(int(Flag.SECOND_PLANNED),
+                                    "M2 commanded as the burn planned with M1 (Eq. 29): filter lost since M1, or Eq. (44) beyond the gate.")
+    reaction_planned = _flag_property(int(Flag.REACTION_PLANNED), "A ground maneuver's (or a start of the filter's) Da deviation beyond "
+                                      "the noise: a correction pair planned at once.")
+
+    def __init__(self, t_s: float = math.nan, raised: list | None = None, **flags: bool) -> None:
+        self.flags = 0
+        """The side results' bits (``taff_fmu.interface.Flag``, plain int)."""
+        self.t_s = t_s
+        """The update's time (s), the time of the events raised."""
+        self.raised = [] if raised is None else raised
+        """The events raised at this update (:class:`taff_fmu.events.Event`), in order."""
+        if flags:
+            for name, value in flags.items():
+                setattr(self, name, value)
 
     def emit(self, kind: ev.EventType, *args) -> None:
         """Raise an event of type ``kind`` with these arguments (in its declared order)."""
