@@ -89,6 +89,8 @@ PAIR_POSTPONED = _e(31, "PAIR_POSTPONED", _W, "{kind} pair postponed by {orbits}
 PAIR_REFUSED = _e(32, "PAIR_REFUSED", _WH, "{kind} pair refused ({reason}): M1 {dv1_m_s:+.5f} m/s, M2 {dv2_m_s:+.5f} m/s", "a pair's burns "
                   "refused by the gate: beyond max_dv (COMMAND_TOO_LARGE) or lowering the Eq. (56) separation under an alarm (SAFETY_INHIBIT)",
                   _S, _REASON, _r("dv1_m_s", "m/s", "M1, along-track"), _r("dv2_m_s", "m/s", "M2 as planned, along-track"))
+PAIR_REPLACED = _e(46, "PAIR_REPLACED", _W, "{kind} pair planned for M1 at {t1_s:.1f} s replaced by a reaction pair", "a pair not "
+                   "started, given up for the reaction to a ground maneuver", _S, _r("t1_s", "s"))
 SECOND_MOVED = _e(33, "SECOND_MOVED", _W, "M2 of the {kind} pair moved: {t2_old_s:.1f} s -> {t2_s:.1f} s ({reason})", "M2's slot moved by "
                   "whole orbits (SECOND_MOVED flag)", _S, _REASON, _r("t2_old_s", "s"), _r("t2_s", "s"))
 SECOND_FROM_PREDICTION = _e(34, "SECOND_FROM_PREDICTION", _W, "M2 of the {kind} pair commanded from the prediction: no fresh usable "

@@ -523,11 +523,21 @@ class InPlaneStateMachine(_Phased):
         t1 = ctx.t_s + ctx.tc.cmd_lead_time_s + 10.0
         u1 = (f.u_rad + f.n_rad_s * (t1 - ctx.t_s)) % TWO_PI
         events.reaction_planned = True
+        self._replaced_by_reaction(events)
         self.phase = FirstPending(Pair(PairKind.REACTION, t1, t1 + 0.5 * orbit, u1))
         deviation, sigma_da = self._da_deviation(ctx)
         events.emit(ev.REACTION_PLANNED, deviation, abs(deviation) / sigma_da, self._event_epoch_s(ctx))
         events.emit(ev.PAIR_PLANNED, "reaction", t1, t1 + 0.5 * orbit)
         self._keep_pair_clear(ctx, events)
+
+    def _replaced_by_reaction(self, events: StepEvents) -> None:
+        """What a reaction pair replaces, said: a regular pair planned (``PAIR_REPLACED``) or a trim or return
+        check pending (``TRIM_DROPPED``)."""
+        phase = self.phase
+        if isinstance(phase, FirstPending):
+            events.emit(ev.PAIR_REPLACED, phase.pair.kind.name.lower(), phase.pair.t1_s)
+        elif isinstance(phase, (TrimPending, ReturnCheck)):
+            events.emit(ev.TRIM_DROPPED, _TRIM_NAME[type(phase)], trim_epoch_s(phase), "replaced by a reaction pair")
 
     def _first_reaction(self, ctx: ControlContext, events: StepEvents, pair: Pair) -> ManeuverCommand | None:
         """State 3 -> 4 for a reaction pair (:func:`~taff_fmu.inplane_planning.reaction_burns`, Eqs. 44, 19):
@@ -693,7 +703,9 @@ class InPlaneStateMachine(_Phased):
             events.emit(ev.TRIM_DROPPED, what, t_trim, "within the period's last two orbits")
             return
         if not self._trim_dropped(ctx, events, what, (t_trim,)):
-            self.phase = TrimPending(t_trim)  # replaces a mid-period trim not yet made
+            if isinstance(self.phase, (TrimPending, ReturnCheck)):  # a mid-period trim (or check) not yet made
+                events.emit(ev.TRIM_DROPPED, _TRIM_NAME[type(self.phase)], trim_epoch_s(self.phase), f"replaced by the {what}")
+            self.phase = TrimPending(t_trim)
             events.emit(ev.TRIM_SCHEDULED, what, t_trim)
 
     def _trim_dropped(self, ctx: ControlContext, events: StepEvents, what: str, epochs_s: tuple[float, ...]) -> bool:
