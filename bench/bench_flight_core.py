@@ -36,12 +36,14 @@ def machine() -> str:
     return f"{platform.node()} {platform.machine()} {cpu}, Python {platform.python_version()}, numpy {np.__version__}"
 
 
-def prepared_calls(calls: int = 5000) -> tuple[TaffFlightSoftware, Telecommands, list[tuple[float, NavSolution, NavSolution]]]:
+def prepared_calls(calls: int = 5000, *, flight=None, telecommands=None) -> tuple[TaffFlightSoftware, Telecommands, list[tuple[float, NavSolution, NavSolution]]]:
     """A flight software converged on one orbit of synthetic data and the inputs of its next ``calls`` calls
-    (also used by bench/profile_flight_core.py)."""
-    tc = Telecommands(inplane_enabled=True)
+    (also used by bench/profile_flight_core.py); ``flight``, ``telecommands``: the modules to take them
+    from (default: this tree's taff_fmu.flight and taff_fmu.telecommands; bench/pair_flight_core.py gives another revision's)."""
+    fsw_class, nav = (TaffFlightSoftware, NavSolution) if flight is None else (flight.TaffFlightSoftware, flight.NavSolution)
+    tc = (Telecommands if telecommands is None else telecommands.Telecommands)(inplane_enabled=True)
     truth = default_formation(mean_anomaly_rad=0.3)
-    fsw = TaffFlightSoftware(telecommands=tc)
+    fsw = fsw_class(telecommands=tc)
     rng = np.random.default_rng(1)
     run_flight(fsw, truth, steps=600, rng=rng, tc=tc)
     inputs = []
@@ -49,7 +51,7 @@ def prepared_calls(calls: int = 5000) -> tuple[TaffFlightSoftware, Telecommands,
         t = 10.0 * k
         truth.step_to(t)
         (rl, vl), (rc, vc) = truth.ecef(0), truth.ecef(1)
-        inputs.append((t, NavSolution(tuple(rc), tuple(vc), True), NavSolution(tuple(rl + rng.normal(0, 5, 3)), tuple(vl), True)))
+        inputs.append((t, nav(tuple(rc), tuple(vc), True), nav(tuple(rl + rng.normal(0, 5, 3)), tuple(vl), True)))
     return fsw, tc, inputs
 
 

@@ -24,15 +24,12 @@ import tarfile
 import tempfile
 import time
 
-import numpy as np
-
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from bench_flight_core import machine  # noqa: E402
+from bench_flight_core import machine, prepared_calls  # noqa: E402
 from master.results import provenance  # noqa: E402
-from synthetic import default_formation, run_flight  # noqa: E402
 
 
 def base_package(rev: str, into: pathlib.Path) -> str:
@@ -45,22 +42,6 @@ def base_package(rev: str, into: pathlib.Path) -> str:
     return subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", rev], check=True, capture_output=True, text=True).stdout.strip()
 
 
-def prepared(flight, telecommands, calls: int):
-    """A flight software of the module ``flight`` converged on one orbit, and the inputs of its next ``calls`` calls."""
-    tc = telecommands.Telecommands(inplane_enabled=True)
-    truth = default_formation(mean_anomaly_rad=0.3)
-    fsw = flight.TaffFlightSoftware(telecommands=tc)
-    rng = np.random.default_rng(1)
-    run_flight(fsw, truth, steps=600, rng=rng, tc=tc)
-    inputs = []
-    for k in range(601, 601 + calls):
-        t = 10.0 * k
-        truth.step_to(t)
-        (rl, vl), (rc, vc) = truth.ecef(0), truth.ecef(1)
-        inputs.append((t, flight.NavSolution(tuple(rc), tuple(vc), True), flight.NavSolution(tuple(rl + rng.normal(0, 5, 3)), tuple(vl), True)))
-    return fsw, tc, inputs
-
-
 def one_round(calls: int) -> tuple[float, float, float, bool]:
     """(this tree's median, BASE's median, median of the per-call differences) in us, and whether both ended alike."""
     import taff_fmu.flight as here_flight
@@ -68,7 +49,8 @@ def one_round(calls: int) -> tuple[float, float, float, bool]:
     import taff_fmu_base.flight as base_flight
     import taff_fmu_base.telecommands as base_tc
 
-    here, base = prepared(here_flight, here_tc, calls), prepared(base_flight, base_tc, calls)
+    here = prepared_calls(calls, flight=here_flight, telecommands=here_tc)
+    base = prepared_calls(calls, flight=base_flight, telecommands=base_tc)
     times = {id(here): [], id(base): []}
     for k in range(calls):
         for who in ((here, base) if k % 2 else (base, here)):
