@@ -68,8 +68,9 @@ class Run:
         return {c.name: (c.unit, c.description) for c in columns_of(self.table().schema)}
 
     def events(self, severity: str | None = None):
-        """The flight software's events (``events.parquet``) as a pandas DataFrame: time (s), id, name,
-        severity, arguments (JSON), text; of ``severity`` and above when given (``warning_lo``, ...)."""
+        """The flight software's events (``events.parquet``) as a pandas DataFrame (pandas must be installed):
+        time (s), id, name, severity, arguments (JSON), text; of ``severity`` and above when given
+        (``warning_lo``, ...; ValueError for an unknown one)."""
         from master.results.events import events_frame
 
         return events_frame(self.out_dir, severity)
