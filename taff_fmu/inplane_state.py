@@ -110,6 +110,8 @@ class Latches:
     """Epoch of the last ground maneuver (or start of the filter) answered by a pair (reaction or regular)."""
     external_handled_s: float = -math.inf
     """Epoch of the last ground maneuver a trim was brought forward for."""
+    advanced_for_s: float = -math.inf
+    """Epoch of the last announced ground maneuver a cycle was brought forward for."""
 
 
 # -- the phases ------------------------------------------------------------------------------------

@@ -677,11 +677,15 @@ class InPlaneStateMachine(_Phased):
         if not upcoming:
             return
         t_g = min(upcoming)
-        t_start = t_g - clear
-        if not (ctx.t_s < t_start < self.cycle.t_next_cycle_s <= t_g + ADVANCE_AFTER_ORBITS * orbit):
-            return
-        events.emit(ev.CYCLE_ADVANCED, self.cycle.t_next_cycle_s, t_start, t_g)
-        self.cycle = replace(self.cycle, t_next_cycle_s=t_start)
+        if t_g == self.latches.advanced_for_s:  # brought forward already: the start stays as given (the one the
+            t_start = self.cycle.t_next_cycle_s  # rule computes moves with the estimated orbit period)
+        else:
+            t_start = t_g - clear
+            if not (ctx.t_s < t_start < self.cycle.t_next_cycle_s <= t_g + ADVANCE_AFTER_ORBITS * orbit):
+                return
+            events.emit(ev.CYCLE_ADVANCED, self.cycle.t_next_cycle_s, t_start, t_g)
+            self.latches = replace(self.latches, advanced_for_s=t_g)
+            self.cycle = replace(self.cycle, t_next_cycle_s=t_start)
         if isinstance(self.phase, (TrimPending, ReturnCheck)) and trim_epoch_s(self.phase) > t_start - ctx.tc.cmd_lead_time_s:
             events.emit(ev.TRIM_DROPPED, _TRIM_NAME[type(self.phase)], trim_epoch_s(self.phase), "the cycle brought forward before a ground maneuver")
             self.phase = WaitCycle()

@@ -546,3 +546,32 @@ def test_return_is_closed_through_events_between_its_trims(at_return, event):
     if event == "disabled":
         assert close.dv_rtn_m_s[1] == pytest.approx(-ret.dv_rtn_m_s[1], abs=1e-15)
     assert close.dv_rtn_m_s[1] * ret.dv_rtn_m_s[1] < 0.0
+
+
+def test_a_cycle_brought_before_a_ground_maneuver_is_brought_once():
+    """The advance is one decision per announced ground maneuver.  At the updates after it the orbit
+    period the filter estimates moves by parts per million, and with it the start the rule computes
+    (ADVANCE_CLEAR_ORBITS and two lead times before the maneuver): the cycle keeps the start it was
+    given, and one CYCLE_ADVANCED says so (not one at every update, each moving the start by a tenth
+    of a second)."""
+    from taff_fmu.inplane_state import Cycle, WaitCycle
+    from taff_fmu.observer import KnownManeuver, RelativeNavigationFilter
+    from taff_fmu.state_machine import ControlContext, InPlaneStateMachine, StepEvents
+
+    t_g = 100_000.0
+    filt = RelativeNavigationFilter()
+    filt.initialized = True
+    filt.pending = [KnownManeuver(t_g, (0.0, 0.05, 0.0), True, 0.02, 0.0)]  # announced, the leader's
+    tc = Telecommands(inplane_enabled=True, midcycle_trim=True, ground_reaction=True, control_period_orbits=15)
+    fsm = InPlaneStateMachine(phase=WaitCycle(), cycle=Cycle(t_next_cycle_s=t_g + ORBIT_S))
+    starts, raised = [], []
+    for k, n_rad_s in enumerate((N_RAD_S, N_RAD_S * (1.0 - 2e-6), N_RAD_S * (1.0 - 4e-6))):  # the orbit a little longer each time
+        filt.n_rad_s = n_rad_s
+        ctx = ControlContext(t_s=t_g - 4.0 * ORBIT_S + 10.0 * k, estimate_usable=True, fresh_measurement=True, filt=filt, tc=tc,
+                             safety_alarm=False, max_dv_m_s=0.05)
+        events = StepEvents(t_s=ctx.t_s)
+        fsm._advance_before_ground_maneuver(ctx, events)
+        starts.append(fsm.cycle.t_next_cycle_s)
+        raised += [e.type.name for e in events.raised]
+    assert starts[0] == pytest.approx(t_g - ADVANCE_CLEAR_ORBITS * ORBIT_S - 2.0 * tc.cmd_lead_time_s)
+    assert starts == [starts[0]] * 3 and raised == ["CYCLE_ADVANCED"]
