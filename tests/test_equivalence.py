@@ -29,7 +29,8 @@ def test_a_summary_is_equivalent_to_itself_and_timings_do_not_count(summary):
     other = copy.deepcopy(summary)
     other["wall_time_s"] *= 3.0
     other["unit_time_s"]["taff"] *= 2.0
-    assert eq.summary_differences(summary, other) == []
+    other["timing"]["round_trip_time_s"]["max"] *= 1.6  # the flight software's call times: measured, not results
+    assert "timing" in summary and eq.summary_differences(summary, other) == []
 
 
 def test_figures_within_half_a_percent_or_a_millimetre(summary):

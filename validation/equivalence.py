@@ -45,8 +45,8 @@ FLOOR_M_S = 1e-6
 FLOOR_S = 10.0
 """(b) ... or within one step for a time (s)."""
 
-NOT_FIGURES = ("wall_time_s", "unit_time_s", "units", "message", "checkpoints", "data_notes", "telecommands_refused.at_s")
-"""summary.json keys that are not results of the simulation (timings, provenance)."""
+NOT_FIGURES = ("wall_time_s", "unit_time_s", "units", "message", "checkpoints", "data_notes", "telecommands_refused.at_s", "timing")
+"""summary.json keys that are not results of the simulation (timings, the flight software's call times, provenance)."""
 
 EXACT = ("status", "scenario", "days", "days_planned", "control_period_orbits", "orbit_s", "seed", "stopped_at_s",
          "maneuvers.count", "maneuvers.refused", "maneuvers.ground", "telecommands_refused.count")
