@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import enum
 import json
-import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -106,19 +105,19 @@ def parse_event_line(line: str) -> ParsedEvent | None:
     head = line.split(" ", 4)
     if len(head) != 5 or not head[3].endswith(":") or head[1] not in Severity.__members__ or not head[2].isdigit():
         return None
+    try:
+        t_s = float(head[0])
+    except ValueError:
+        return None
     rest = head[4]
-    at = rest.find(" {")
+    at = rest.find(" {")  # the arguments: the first " {" from which the rest reads as JSON (the text holds no braces)
     while at >= 0:
         try:
             json.loads(rest[at + 1:])
         except ValueError:
             at = rest.find(" {", at + 1)
             continue
-        try:
-            t_s = float(head[0])
-        except ValueError:
-            return None
-        return ParsedEvent(t_s if not math.isnan(t_s) else math.nan, int(head[2]), head[3][:-1], head[1], rest[at + 1:], rest[:at])
+        return ParsedEvent(t_s, int(head[2]), head[3][:-1], head[1], rest[at + 1:], rest[:at])
     return None
 
 

@@ -358,12 +358,13 @@ class TaffFlightSoftware:
         return Flag.REINIT_UNCONFIRMED
 
     def _watch_rejections(self, t_s: float) -> None:
-        """A rejection run (epochs with a measurement rejected by the innovation gate) begun or ended at this update."""
-        w, rejecting = self.watch, self.filter.rejected_epochs > 0
-        if rejecting and math.isnan(w.rejecting_since_s):
+        """A rejection run (epochs with a measurement rejected by the innovation gate) begins at this update,
+        or the one in progress ends (called only then, by :meth:`_filter_update`)."""
+        w = self.watch
+        if math.isnan(w.rejecting_since_s):
             w.rejecting_since_s = t_s
             self._raise(ev.MEASUREMENTS_REJECTED)
-        elif not rejecting and not math.isnan(w.rejecting_since_s):
+        else:
             self._raise(ev.MEASUREMENTS_ACCEPTED, t_s - w.rejecting_since_s)
             w.rejecting_since_s = math.nan
 

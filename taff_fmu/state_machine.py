@@ -205,16 +205,14 @@ def _command(epoch_s: float, dv: np.ndarray, source: str) -> ManeuverCommand:
     return ManeuverCommand(epoch_s, (float(dv[0]), float(dv[1]), float(dv[2])), source)
 
 
-def _check_and_command(ctx: ControlContext, events: StepEvents, epoch_s: float, dv: np.ndarray, source: str, what: str) -> ManeuverCommand | None:
-    """The gate of a single burn (a trim of kind ``what``, or the out-of-plane one): size limit and the
-    passive-safety inhibition (Eq. 56); refused, the burn is dropped (its event says why)."""
+def _check_and_command(ctx: ControlContext, events: StepEvents, epoch_s: float, dv: np.ndarray, source: str,
+                       dropped: tuple[ev.EventType, tuple]) -> ManeuverCommand | None:
+    """The gate of a single burn (trim, out-of-plane): size limit and the passive-safety inhibition (Eq. 56);
+    refused, the burn is dropped: the event ``dropped`` (its type, the arguments before the epoch and the reason)."""
     verdict = gate(ctx, ((epoch_s, dv),))
     if verdict is not Gate.PASS:
-        reason = f"refused, {events.refused(verdict)}"
-        if source == "outofplane":
-            events.emit(ev.OOP_DROPPED, epoch_s, reason)
-        else:
-            events.emit(ev.TRIM_DROPPED, what, epoch_s, reason)
+        kind, first_args = dropped
+        events.emit(kind, *first_args, epoch_s, f"refused, {events.refused(verdict)}")
         return None
     return _command(epoch_s, dv, source)
 
@@ -779,7 +777,7 @@ class InPlaneStateMachine(_Phased):
                                               t_end_s=plan.t_end_s, drift=self._drift_model(ctx))
         self.phase = WaitCycle()
         self.cycle = replace(self.cycle, trims_left=self.cycle.trims_left - 1)
-        command = _check_and_command(ctx, events, t_trim_s, np.array([0.0, dv_t, 0.0]), "inplane-trim", "trim")
+        command = _check_and_command(ctx, events, t_trim_s, np.array([0.0, dv_t, 0.0]), "inplane-trim", (ev.TRIM_DROPPED, ("trim",)))
         if command is not None:
             self.plan = replace(plan.with_span(plan.du_target_m, t_trim_s, plan.t_end_s, other, j2), da_m=da_new)
         self._schedule_trim(ctx, events, after_s=t_trim_s)
@@ -801,7 +799,8 @@ class InPlaneStateMachine(_Phased):
         if abs(offset) > RETURN_MIN_DEVIATION_M:
             da_new, dv_t, _, _ = trim_for_du(x, t_trim_s=check.t_check_s, du_target_m=regular_du_line_m(t_close, **line), t_end_s=t_close,
                                              drift=self._drift_model(ctx))
-            command = _check_and_command(ctx, events, check.t_check_s, np.array([0.0, dv_t, 0.0]), "inplane-return", "return trim")
+            command = _check_and_command(ctx, events, check.t_check_s, np.array([0.0, dv_t, 0.0]), "inplane-return",
+                                         (ev.TRIM_DROPPED, ("return trim",)))
         if command is not None:
             self.plan = replace(self.plan, da_m=da_new)
             self.phase = ReturnClosing(t_close, dv_t)
@@ -967,7 +966,7 @@ class OutOfPlaneStateMachine(_Phased):
         ddi = self._correction_m(ctx, f.predict(pending.t_m_s))
         direction = np.array((math.cos(pending.u_m_rad), math.sin(pending.u_m_rad)))
         dv_n = -f.n_rad_s * float(ddi @ direction)  # Eq. (25) at the fixed location u_M
-        command = _check_and_command(ctx, events, pending.t_m_s, np.array([0.0, 0.0, dv_n]), "outofplane", "cross-track maneuver")
+        command = _check_and_command(ctx, events, pending.t_m_s, np.array([0.0, 0.0, dv_n]), "outofplane", (ev.OOP_DROPPED, ()))
         self.phase = OopComplete(pending.t_m_s) if command is not None else Monitor()
         return command
 

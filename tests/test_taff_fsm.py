@@ -9,6 +9,7 @@ import pytest
 from synthetic import default_formation, run_flight
 from taff_fmu.flight import ControllerConfig, Flag, TaffFlightSoftware
 from taff_fmu.guidance import control_period_s
+from taff_fmu import events as ev
 from taff_fmu.roe import DA, DIX, DIY, DU
 from taff_fmu.state_machine import InPlaneState, OutOfPlaneState
 from taff_fmu.telecommands import Telecommands
@@ -135,7 +136,8 @@ def test_under_alarm_a_command_that_reduces_the_separation_is_inhibited():
     -+dv_R/n) the one that lowers Eq. (56) is refused, the other one passes."""
     from taff_fmu.observer import RelativeNavigationFilter
     from taff_fmu.safety import min_rn_separation_m
-    from taff_fmu.state_machine import ControlContext, StepEvents, _check_and_command
+    from taff_fmu.inplane_planning import Gate
+    from taff_fmu.state_machine import GATE_REASON, ControlContext, StepEvents, _check_and_command
 
     filt = RelativeNavigationFilter()
     filt.initialize(t_s=0.0, dr_rtn_m=np.zeros(3), dv_rtn_m_s=np.zeros(3), u_rad=0.0, i_rad=math.radians(97.44), n_rad_s=2 * math.pi / ORBIT_S, a_m=6892e3)
@@ -146,8 +148,10 @@ def test_under_alarm_a_command_that_reduces_the_separation_is_inhibited():
     worse_sign = min(separation, key=separation.get)
     assert separation[worse_sign] < min_rn_separation_m(filt.x_m) < separation[-worse_sign]
     worse, better = StepEvents(), StepEvents()
-    assert _check_and_command(ctx, worse, 0.0, worse_sign * dv, "test", "trim") is None and worse.inhibited_by_safety
-    assert _check_and_command(ctx, better, 0.0, -worse_sign * dv, "test", "trim") is not None and not better.inhibited_by_safety
+    assert _check_and_command(ctx, worse, 0.0, worse_sign * dv, "test", (ev.TRIM_DROPPED, ("trim",))) is None and worse.inhibited_by_safety
+    assert _check_and_command(ctx, better, 0.0, -worse_sign * dv, "test", (ev.TRIM_DROPPED, ("trim",))) is not None and not better.inhibited_by_safety
+    assert [(e.type, e.args) for e in worse.raised] == [(ev.TRIM_DROPPED, ("trim", 0.0, "refused, " + GATE_REASON[Gate.SAFETY]))]
+    assert not better.raised  # the drop event the caller named, and nothing for a burn commanded
 
 
 @pytest.mark.closedloop
